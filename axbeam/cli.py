@@ -1,0 +1,129 @@
+"""The `axbeam` command: a thin layer over the Python API.
+
+Exit status: 0 ok, 2 bad input (any `AxbeamError`, or a bad command line),
+reported as one line `axbeam: error: <message>` on stderr, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Sequence
+
+from axbeam.errors import AxbeamError, SceneError
+
+__all__ = ["main", "build_parser"]
+
+EXIT_OK, EXIT_BAD_INPUT = 0, 2
+
+
+class _UsageError(Exception):
+    """argparse's complaint, turned into our one-line error instead of SystemExit."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise _UsageError(f"{message} (see `{self.prog} --help`)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="axbeam", description="Flexible beams sliding through a prismatic joint.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def scene_args(p, overrides=True):
+        p.add_argument("scene", metavar="SCENE.toml", help="scene file (see SCENES.md)")
+        if overrides:
+            p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                           help="override a scene key, e.g. --set modes.n=8 (repeatable)")
+
+    p = sub.add_parser("run", help="simulate one scene")
+    scene_args(p)
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.set_defaults(handler=_run)
+
+    p = sub.add_parser("derive", help="derive and generate the model of a scene")
+    scene_args(p)
+    p.add_argument("--force", action="store_true", help="regenerate even if the manifest matches")
+    p.set_defaults(handler=_derive)
+
+    p = sub.add_parser("paper", help="regenerate the paper's figures from the shipped scenes")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(handler=_paper)
+
+    p = sub.add_parser("modes", help="mode roots and frequencies of a scene's basis at one length")
+    scene_args(p)
+    p.add_argument("--l", type=float, metavar="L", help="length in (0, l0] (default: l at t = 0)")
+    p.add_argument("--n", type=int, metavar="N", help="number of modes (default: the scene's modes.n)")
+    p.add_argument("--json", action="store_true", help='print {"l": L, "beta": [...], "omega": [...], "f": [...]}')
+    p.set_defaults(handler=_modes)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return int(args.handler(args) or EXIT_OK)
+    except (_UsageError, AxbeamError) as exc:
+        message = " | ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+        print(f"axbeam: error: {message}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except SystemExit as exc:          # --help
+        return exc.code if isinstance(exc.code, int) else EXIT_OK
+    except KeyboardInterrupt:
+        print("axbeam: interrupted", file=sys.stderr)
+        return 130
+
+
+# ----------------------------------------------------------------------------- handlers
+
+def _run(args) -> int:
+    from axbeam.runtime.api import run_scene_cli
+    return run_scene_cli(args)
+
+
+def _derive(args) -> int:
+    from axbeam.derive.api import derive_scene_cli
+    return derive_scene_cli(args)
+
+
+def _paper(args) -> int:
+    from axbeam.runtime.paper import paper_cli
+    return paper_cli(args)
+
+
+def _modes(args) -> int:
+    from axbeam.scene import load_scene
+
+    overrides = list(args.set) + ([f"modes.n={args.n}"] if args.n is not None else [])
+    scene = load_scene(args.scene, overrides)
+    beam, m = scene.beam, scene.motion
+    l = args.l if args.l is not None else (float(m.l(0.0)) if m.axial == "prescribed" else m.l_init)
+    if not (math.isfinite(l) and 0 < l <= beam.l0):
+        raise SceneError(f"`--l` must be in (0, l0] = (0, {beam.l0!r}] (got {l!r})")
+
+    from axbeam.modes import make_basis, modes_report
+
+    # The basis of the system being modelled: a tip load switched off is not in it.
+    M_L = beam.M_L if scene.effects.tip_mass else 0.0
+    J_L = beam.J_L if scene.effects.rotary_inertia else 0.0
+    basis = make_basis(scene.modes.basis, scene.modes.n, rho_A=beam.rho_A, M_L=M_L, J_L=J_L,
+                       l_ref=scene.modes.l_ref)
+    report = modes_report(basis, l, beam.EI, beam.rho_A)
+    out = {"l": float(report.get("l", l))}
+    for key in ("beta", "omega", "f"):
+        out[key] = [float(x) for x in report[key]]
+    if args.json:
+        print(json.dumps(out))
+        return EXIT_OK
+    print(f"{scene.modes.basis} basis of {scene.name}: n = {scene.modes.n}, l = {out['l']:g} m, "
+          f"EI = {beam.EI:g} N m^2, rho_A = {beam.rho_A:g} kg/m, M_L = {M_L:g} kg, J_L = {J_L:g} kg m^2")
+    print(f"{'i':>3} {'beta_i':>16} {'omega_i [rad/s]':>18} {'f_i [Hz]':>16}")
+    for i, (b, w, f) in enumerate(zip(out["beta"], out["omega"], out["f"]), start=1):
+        print(f"{i:>3} {b:>16.10g} {w:>18.10g} {f:>16.10g}")
+    return EXIT_OK

@@ -1,0 +1,435 @@
+"""Scenes: load a TOML file (plus `--set KEY=VALUE` overrides), validate, resolve defaults.
+
+Every problem with the input is a `SceneError` whose one-line message names the
+key, the value received and what is allowed, e.g.
+"`beam.EI` must be > 0 (got -250.0) in h2.toml". The contract is SCENES.md.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy
+
+from axbeam.errors import SceneError
+from axbeam.expr import Expression, parse_expression
+
+__all__ = ["Beam", "Modes", "Effects", "Motion", "Initial", "Solver", "Time", "Scene",
+           "load_scene", "scene_from_dict", "BASES", "AXIAL", "METHODS", "TRACKING", "EFFECTS"]
+
+BASES = ("clamped-mass", "clamped-free", "frozen", "hermite-fe")
+AXIAL = ("prescribed", "force")
+METHODS = ("auto", "cvodes-bdf", "cvodes-adams", "lsoda", "radau", "bdf", "dop853")
+TRACKING = ("table", "newton", "ode")
+EFFECTS = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping")
+# Effects that need a nonzero beam parameter, and their default (on iff the parameter != 0).
+EFFECT_PARAMETER = {"tip_mass": "M_L", "rotary_inertia": "J_L", "gravity": "g", "damping": "kv"}
+
+# The keys a scene may hold: section -> key -> kind. Top-level strings use section "".
+SCHEMA: dict[str, dict[str, str]] = {
+    "": {"name": "str", "description": "str"},
+    "beam": {"rho_A": "float", "EI": "float", "l0": "float", "M_L": "float", "J_L": "float",
+             "kv": "float", "g": "float"},
+    "modes": {"basis": "str", "n": "int", "l_ref": "float", "tracking": "str"},
+    "effects": {name: "bool" for name in EFFECTS},
+    "motion": {"axial": "str", "l": "expr", "F": "expr", "l_init": "float", "U_init": "float"},
+    "initial": {"xi": "floats", "xidot": "floats", "V0": "float"},
+    "solver": {"method": "str", "rtol": "float", "atol": "float", "max_steps": "int"},
+    "time": {"t_end": "float", "dt_out": "float"},
+}
+_KIND_TEXT = {"str": "a string", "float": "a number", "int": "an integer", "bool": "a boolean (true/false)",
+              "expr": "an expression string in t", "floats": "a list of numbers"}
+_MISSING = object()
+
+
+@dataclass(frozen=True)
+class Beam:
+    rho_A: float
+    EI: float
+    l0: float
+    M_L: float = 0.0
+    J_L: float = 0.0
+    kv: float = 0.0
+    g: float = 0.0
+
+
+@dataclass(frozen=True)
+class Modes:
+    basis: str
+    n: int
+    l_ref: float | None
+    tracking: str = "table"
+
+
+@dataclass(frozen=True)
+class Effects:
+    convection: bool
+    shape_rate: bool
+    tip_mass: bool
+    rotary_inertia: bool
+    gravity: bool
+    damping: bool
+
+    def enabled(self) -> tuple[str, ...]:
+        """Names of the effects that are on, in declaration order."""
+        return tuple(name for name in EFFECTS if getattr(self, name))
+
+
+@dataclass(frozen=True)
+class Motion:
+    axial: str
+    l: Expression | None
+    F: Expression | None
+    l_init: float | None
+    U_init: float
+
+
+@dataclass(frozen=True)
+class Initial:
+    xi: tuple[float, ...]
+    xidot: tuple[float, ...]
+    V0: float | None
+
+
+@dataclass(frozen=True)
+class Solver:
+    method: str
+    rtol: float
+    atol: float
+    max_steps: int = 100000
+
+
+@dataclass(frozen=True)
+class Time:
+    t_end: float
+    dt_out: float
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    description: str
+    beam: Beam
+    modes: Modes
+    effects: Effects
+    motion: Motion
+    initial: Initial
+    solver: Solver
+    time: Time
+    source: str
+    # The input as given (before defaults), so that replace() re-derives defaults.
+    _data: dict = field(default_factory=dict, compare=False, hash=False, repr=False)
+
+    def to_dict(self) -> dict:
+        """The scene as resolved, defaults filled in; JSON-serialisable (expressions as text).
+
+        `scene_from_dict(scene.to_dict())` gives the scene back (None means "not set").
+        """
+        m = self.motion
+        return {
+            "name": self.name,
+            "description": self.description,
+            "beam": vars(self.beam).copy(),
+            "modes": vars(self.modes).copy(),
+            "effects": vars(self.effects).copy(),
+            "motion": ({"axial": m.axial, "l": m.l.text} if m.axial == "prescribed" else
+                       {"axial": m.axial, "F": m.F.text, "l_init": m.l_init, "U_init": m.U_init}),
+            "initial": {"xi": list(self.initial.xi), "xidot": list(self.initial.xidot), "V0": self.initial.V0},
+            "solver": vars(self.solver).copy(),
+            "time": vars(self.time).copy(),
+            "source": self.source,
+        }
+
+    def replace(self, **dotted: Any) -> "Scene":
+        """A new, re-validated scene with keys replaced: `scene.replace(**{"modes.n": 8})`."""
+        data = copy.deepcopy(self._data)
+        for key, value in dotted.items():
+            _set_dotted(data, key, value, where=f"replace({key}=...)")
+        return scene_from_dict(data, self.source)
+
+
+def load_scene(path, overrides: Sequence[str] = ()) -> Scene:
+    """Read a scene file and apply `KEY=VALUE` overrides (values coerced to the key's type)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SceneError(f"scene file not found: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"cannot read scene file {path}: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{path.name} is not valid TOML: {exc}") from None
+    set_from: dict[str, str] = {}
+    for item in overrides:
+        key, value = _parse_override(item)
+        _set_dotted(data, key, value, where=f"--set {item}")
+        set_from[key] = item
+    return _build(data, str(path), set_from)
+
+
+def scene_from_dict(data: Mapping, source: str = "<dict>") -> Scene:
+    """Validate a scene given as nested dicts (TOML layout); None values count as missing.
+
+    A top-level "source" (as written by `Scene.to_dict`) is ignored.
+    """
+    data = copy.deepcopy(dict(data))
+    data.pop("source", None)
+    return _build(data, source, {})
+
+
+# ----------------------------------------------------------------------------- overrides
+
+def _split_key(key: str, where: str) -> tuple[str, str]:
+    section, _, name = key.rpartition(".")
+    if section not in SCHEMA or name not in SCHEMA[section]:
+        known = ", ".join(f"{s}.{k}" if s else k for s, keys in SCHEMA.items() for k in keys)
+        raise SceneError(f"unknown key `{key}` in {where}; allowed: {known}")
+    return section, name
+
+
+def _parse_override(item: str) -> tuple[str, Any]:
+    key, eq, raw = item.partition("=")
+    key, raw = key.strip(), raw.strip()
+    if not eq or not key:
+        raise SceneError(f"--set expects KEY=VALUE (got {item!r})")
+    section, name = _split_key(key, f"--set {item}")
+    kind = SCHEMA[section][name]
+    if kind in ("str", "expr"):
+        if len(raw) >= 2 and raw[0] == raw[-1] and raw[0] in "\"'":
+            raw = raw[1:-1]
+        return key, raw
+    if kind == "bool":
+        return key, {"true": True, "false": False}.get(raw.lower(), raw)
+    if kind == "floats":
+        try:
+            value = tomllib.loads(f"v = {raw if raw.startswith('[') else '[' + raw + ']'}")["v"]
+        except tomllib.TOMLDecodeError:
+            return key, raw        # reported as a wrong type by the validation
+        return key, value
+    try:                           # int / float
+        return key, int(raw) if kind == "int" else float(raw)
+    except ValueError:
+        return key, raw
+
+
+def _set_dotted(data: dict, key: str, value: Any, where: str) -> None:
+    section, name = _split_key(key, where)
+    target = data
+    if section:
+        target = data.setdefault(section, {})
+        if not isinstance(target, dict):
+            raise SceneError(f"`{section}` must be a table (got {target!r}) in {where}")
+    target[name] = value
+
+
+# ----------------------------------------------------------------------------- validation
+
+class _Reader:
+    """Typed access to the input with messages that say where a value came from."""
+
+    def __init__(self, data: dict, source: str, set_from: Mapping[str, str]):
+        self.source, self.set_from = source, set_from
+        self.file = Path(source).name if source != "<dict>" else source
+        for key, value in data.items():
+            if key not in SCHEMA[""] and (key not in SCHEMA or not key):
+                self.fail(key, f"unknown key `{key}`; allowed: {', '.join(k for k in [*SCHEMA[''], *SCHEMA] if k)}")
+            if key in SCHEMA and key and not isinstance(value, dict):
+                self.fail(key, f"`{key}` must be a table (got {value!r})")
+        for section, table in data.items():
+            if section in SCHEMA and section:
+                for key in table:
+                    if key not in SCHEMA[section]:
+                        self.fail(f"{section}.{key}", f"unknown key `{section}.{key}`; "
+                                  f"allowed in [{section}]: {', '.join(SCHEMA[section])}")
+        self.data = data
+
+    def where(self, key: str) -> str:
+        return f"--set {self.set_from[key]}" if key in self.set_from else self.file
+
+    def fail(self, key: str, message: str):
+        raise SceneError(f"{message} in {self.where(key)}")
+
+    def has(self, key: str) -> bool:
+        return self._raw(key) is not _MISSING
+
+    def _raw(self, key: str):
+        section, _, name = key.rpartition(".")
+        table = self.data.get(section, {}) if section else self.data
+        value = table.get(name, _MISSING)
+        return _MISSING if value is None else value
+
+    def get(self, key: str, default: Any = _MISSING) -> Any:
+        """The value of `key`, type-checked against the schema; `default` when absent."""
+        value = self._raw(key)
+        if value is _MISSING:
+            if default is _MISSING:
+                self.fail(key, f"`{key}` is required (missing)")
+            return default
+        section, _, name = key.rpartition(".")
+        kind = SCHEMA[section][name]
+        bad = f"`{key}` must be {_KIND_TEXT[kind]} (got {value!r}"
+        if kind == "str" and not isinstance(value, str):
+            self.fail(key, bad + ")")
+        if kind == "bool" and not isinstance(value, bool):
+            self.fail(key, bad + f" of type {type(value).__name__})")
+        if kind == "int" and (isinstance(value, bool) or not isinstance(value, int)):
+            self.fail(key, bad + ")")
+        if kind == "float":
+            value = self._number(key, value, bad + ")")
+        if kind == "floats":
+            if not isinstance(value, (list, tuple)):
+                self.fail(key, bad + ")")
+            value = tuple(self._number(key, v, bad + ")") for v in value)
+        if kind == "expr":
+            try:
+                value = parse_expression(value, key)
+            except SceneError as exc:
+                self.fail(key, str(exc))
+        return value
+
+    def _number(self, key: str, value, message: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(key, message)
+        value = float(value)
+        if not math.isfinite(value):
+            self.fail(key, f"`{key}` must be finite (got {value!r})")
+        return value
+
+    def choice(self, key: str, allowed: Sequence[str], default: Any = _MISSING) -> str:
+        value = self.get(key, default)
+        if value not in allowed:
+            self.fail(key, f"`{key}` must be one of {' | '.join(allowed)} (got {value!r})")
+        return value
+
+    def positive(self, key: str, default: Any = _MISSING) -> float:
+        value = self.get(key, default)
+        if not value > 0:
+            self.fail(key, f"`{key}` must be > 0 (got {value!r})")
+        return value
+
+    def nonnegative(self, key: str, default: Any = 0.0) -> float:
+        value = self.get(key, default)
+        if value < 0:
+            self.fail(key, f"`{key}` must be >= 0 (got {value!r})")
+        return value
+
+    def in_length_range(self, key: str, l0: float, default: Any = _MISSING) -> float:
+        value = self.get(key, default)
+        if value is not None and not 0 < value <= l0:
+            self.fail(key, f"`{key}` must be in (0, l0] = (0, {l0!r}] (got {value!r})")
+        return value
+
+
+def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
+    r = _Reader(data, source, set_from)
+
+    beam = Beam(rho_A=r.positive("beam.rho_A"), EI=r.positive("beam.EI"), l0=r.positive("beam.l0"),
+                M_L=r.nonnegative("beam.M_L"), J_L=r.nonnegative("beam.J_L"),
+                kv=r.nonnegative("beam.kv"), g=r.get("beam.g", 0.0))
+
+    basis = r.choice("modes.basis", BASES)
+    n = r.get("modes.n")
+    if n < 1:
+        r.fail("modes.n", f"`modes.n` must be >= 1 (got {n})")
+    if basis == "hermite-fe" and n % 2:
+        r.fail("modes.n", f"`modes.n` must be even for basis hermite-fe, n = 2 * elements (got {n})")
+    # l_ref is read (and checked) whatever the basis, but only the frozen basis uses it.
+    l_ref = r.in_length_range("modes.l_ref", beam.l0, default=beam.l0)
+    modes = Modes(basis=basis, n=n, l_ref=l_ref if basis == "frozen" else None,
+                  tracking=r.choice("modes.tracking", TRACKING, "table"))
+
+    switches = {"convection": r.get("effects.convection", True), "shape_rate": r.get("effects.shape_rate", True)}
+    for name, parameter in EFFECT_PARAMETER.items():
+        value = getattr(beam, parameter)
+        on = r.get(f"effects.{name}", value != 0)
+        if on and value == 0:
+            r.fail(f"effects.{name}", f"`effects.{name}` = true needs a nonzero `beam.{parameter}` "
+                                      f"(got {value!r}); set beam.{parameter} or switch the effect off")
+        switches[name] = on
+    effects = Effects(**switches)
+
+    t_end = r.positive("time.t_end")
+    dt_out = r.positive("time.dt_out", t_end / 1000)
+    if dt_out > t_end:
+        r.fail("time.dt_out", f"`time.dt_out` must be <= time.t_end = {t_end!r} (got {dt_out!r})")
+    time = Time(t_end=t_end, dt_out=dt_out)
+
+    motion = _motion(r, beam.l0, time)
+    initial = _initial(r, n)
+    solver = Solver(method=r.choice("solver.method", METHODS, "auto"), rtol=r.positive("solver.rtol", 1e-8),
+                    atol=r.positive("solver.atol", 1e-10), max_steps=r.get("solver.max_steps", 100000))
+    if solver.max_steps < 1:
+        r.fail("solver.max_steps", f"`solver.max_steps` must be >= 1 (got {solver.max_steps})")
+
+    default_name = Path(source).stem if source != "<dict>" else "scene"
+    return Scene(name=r.get("name", default_name), description=r.get("description", ""), beam=beam,
+                 modes=modes, effects=effects, motion=motion, initial=initial, solver=solver, time=time,
+                 source=source, _data=data)
+
+
+def _motion(r: _Reader, l0: float, time: Time) -> Motion:
+    axial = r.choice("motion.axial", AXIAL)
+    used = {"prescribed": ("motion.l",), "force": ("motion.F", "motion.l_init", "motion.U_init")}[axial]
+    for key in ("motion.l", "motion.F", "motion.l_init", "motion.U_init"):
+        if key not in used and r.has(key):
+            r.fail(key, f"`{key}` does not apply to motion.axial = {axial!r} (it uses {', '.join(used)})")
+    grid = numpy.linspace(0.0, time.t_end, int(min(max(10_001, 4 * time.t_end / time.dt_out + 1), 400_001)))
+    if axial == "prescribed":
+        l = r.get("motion.l")
+        values = _on_grid(l, grid)
+        for name, v in zip(("l", "dl/dt", "d2l/dt2"), values):
+            bad = ~numpy.isfinite(v)
+            if bad.any():
+                r.fail("motion.l", f"`motion.l` = {l.text!r} must be twice differentiable on [0, t_end]: "
+                                   f"{name} is not finite at t = {grid[bad.argmax()]:.6g}")
+        outside = (values[0] <= 0) | (values[0] > l0 * (1 + 1e-12))
+        if outside.any():
+            i = outside.argmax()
+            r.fail("motion.l", f"`motion.l` = {l.text!r} must stay in (0, l0] = (0, {l0!r}] for t in "
+                               f"[0, {time.t_end!r}] (got l({grid[i]:.6g}) = {values[0][i]:.6g})")
+        return Motion(axial=axial, l=l, F=None, l_init=None, U_init=0.0)
+    F = r.get("motion.F")
+    with numpy.errstate(all="ignore"):
+        values = numpy.broadcast_to(F(grid, numpy), grid.shape)
+    bad = ~numpy.isfinite(values)
+    if bad.any():
+        r.fail("motion.F", f"`motion.F` = {F.text!r} is not finite at t = {grid[bad.argmax()]:.6g}")
+    return Motion(axial=axial, l=None, F=F, l_init=r.in_length_range("motion.l_init", l0),
+                  U_init=r.get("motion.U_init", 0.0))
+
+
+def _on_grid(expr: Expression, grid: numpy.ndarray) -> list[numpy.ndarray]:
+    """l, dl/dt and d²l/dt² of a prescribed length on a time grid (casadi, as the runtime does)."""
+    import casadi
+
+    t = casadi.SX.sym("t")
+    l = expr(t, casadi)
+    U = casadi.jacobian(l, t)
+    f = casadi.Function("l_U_dU", [t], [l, U, casadi.jacobian(U, t)])
+    with numpy.errstate(all="ignore"):
+        return [numpy.asarray(v, dtype=float).ravel() for v in f.map(grid.size, "serial")(grid[None, :])]
+
+
+def _initial(r: _Reader, n: int) -> Initial:
+    out = {}
+    for name in ("xi", "xidot"):
+        key = f"initial.{name}"
+        values = r.get(key, ())
+        if len(values) > n:
+            r.fail(key, f"`{key}` has {len(values)} entries, more than modes.n = {n}")
+        out[name] = tuple(values) + (0.0,) * (n - len(values))
+    V0 = r.get("initial.V0", None)
+    if V0 is not None:
+        if V0 < 0:
+            r.fail("initial.V0", f"`initial.V0` must be >= 0 (got {V0!r})")
+        if any(out["xi"]):
+            r.fail("initial.V0", "`initial.V0` and a nonzero `initial.xi` are both given; "
+                                 "use one of them (V0 sizes mode 1 to that potential energy)")
+    return Initial(xi=out["xi"], xidot=out["xidot"], V0=V0)

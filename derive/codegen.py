@@ -1,0 +1,143 @@
+"""Write a derived model into generated/<key>/ and compile its C into a cache.
+
+generated/<key>/ holds source, not binaries (SymForce's practice):
+  model.casadi   the CasADi Functions (named inputs and outputs), loaded by the runtime
+  <prefix>.c/.h  the same Functions as C, every symbol prefixed with the model name
+  manifest.json  what went in (basis, n, effects), versions, operation counts, timings
+Regeneration is byte-identical except the manifest's "timing" block.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+from ..errors import BuildError
+
+GENERATOR_VERSION = "1"
+GENERATED_DIR = Path(__file__).resolve().parent.parent / "generated"
+CC = os.environ.get("CC", "gcc")
+CFLAGS = ["-O2", "-fPIC", "-shared"]
+
+
+def model_spec(basis: str, l_dependent: bool, n: int, effects) -> dict:
+    """Everything that enters the equations' form (numbers enter at run time)."""
+    from .lagrangian import EFFECTS
+    return {"generator": GENERATOR_VERSION, "basis": basis, "l_dependent": bool(l_dependent),
+            "n": int(n), "effects": [e for e in EFFECTS if e in set(effects)]}
+
+
+def model_key(spec: dict) -> str:
+    digest = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:10]
+    return f"{spec['basis']}-n{spec['n']}-{digest}"
+
+
+def c_prefix(key: str) -> str:
+    return "axb_" + key.rsplit("-", 1)[-1] + "_"
+
+
+@dataclass(frozen=True)
+class Generated:
+    """Where a generated model went."""
+
+    key: str
+    folder: Path
+    manifest: dict
+
+    @property
+    def c_file(self) -> Path:
+        return self.folder / (c_prefix(self.key) + "model.c")
+
+
+def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated:
+    """Derive, emit and write the model for `spec` (from model_spec)."""
+    from . import emit, lagrangian
+    import sympy
+
+    key = model_key(spec)
+    folder = Path(folder or GENERATED_DIR) / key
+    t0 = time.perf_counter()
+    d = lagrangian.derive(spec["n"], spec["basis"], spec["l_dependent"], spec["effects"])
+    t_derive = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    fns = emit.build_functions(d)
+    t_emit = time.perf_counter() - t0
+    prefix = c_prefix(key)
+
+    tmp = Path(tempfile.mkdtemp(prefix=".gen-", dir=folder.parent if folder.parent.exists() else None))
+    try:
+        ser = ca.FileSerializer(str(tmp / "model.casadi"))
+        ser.pack([fns[name] for name in sorted(fns)])
+        del ser
+        cg = ca.CodeGenerator(prefix + "model.c", {"with_header": True, "prefix": prefix})
+        for name in sorted(fns):
+            cg.add(fns[name])
+        cg.generate(str(tmp) + os.sep)
+        banner = (f"/* axbeam generated model {key}: basis {spec['basis']}, n = {spec['n']}, "
+                  f"effects {', '.join(spec['effects']) or 'none'}.\n"
+                  f"   Made by axbeam.derive (generator {GENERATOR_VERSION}) from MODEL.md's energies; "
+                  f"regenerate with `axbeam derive SCENE.toml`. Do not edit. */\n")
+        for suffix in (".c", ".h"):
+            path = tmp / (prefix + "model" + suffix)
+            path.write_text(banner + path.read_text())
+        manifest = {
+            "key": key,
+            "spec": spec,
+            "versions": {"sympy": sympy.__version__, "casadi": ca.__version__},
+            "c_prefix": prefix,
+            "functions": {name: {"inputs": f.name_in(), "outputs": f.name_out(),
+                                 "operations": int(f.n_instructions())} for name, f in sorted(fns.items())},
+            "coefficients": [[int(c.args[0]), int(c.args[1])] for c in d.coefficients],
+            "shapes": [list(shape_key_json(s)) for s in d.shapes],
+            "parameters": list(lagrangian.PARAMETERS),
+            "timing": {"derive_s": round(t_derive, 3), "emit_s": round(t_emit, 3)},
+        }
+        t0 = time.perf_counter()
+        compile_library(tmp / (prefix + "model.c"))
+        manifest["timing"]["compile_s"] = round(time.perf_counter() - t0, 3)
+        manifest["compiler"] = {"cc": CC, "flags": CFLAGS}
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
+        if folder.exists():
+            shutil.rmtree(folder)
+        os.replace(tmp, folder)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return Generated(key, folder, manifest)
+
+
+def shape_key_json(s):
+    from .expansion import shape_key
+    return shape_key(s)
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("AXBEAM_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "axbeam")
+    return Path(root)
+
+
+def compile_library(c_file: Path) -> Path:
+    """Compile a C file into cache/<content hash>.so (atomic; a stale library is never loaded)."""
+    source = Path(c_file).read_bytes()
+    digest = hashlib.sha256(source + " ".join([CC, *CFLAGS, platform.machine()]).encode()).hexdigest()[:16]
+    out = cache_dir() / f"{Path(c_file).stem}-{digest}.so"
+    if out.exists():
+        return out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(f".{os.getpid()}.tmp")
+    cmd = [CC, *CFLAGS, str(c_file), "-o", str(tmp), "-lm"]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        tmp.unlink(missing_ok=True)
+        raise BuildError(f"compiling {c_file.name} failed: {' '.join(cmd)}\n{res.stderr.strip()}")
+    os.replace(tmp, out)
+    return out

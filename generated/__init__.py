@@ -1,0 +1,1 @@
+"""axbeam.generated: committed generated models, one folder per model key."""

@@ -1,0 +1,1 @@
+"""axbeam.runtime: integrate generated models and write the outputs."""
