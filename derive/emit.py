@@ -85,6 +85,9 @@ def build_functions(d: Derivation) -> dict[str, ca.Function]:
     M, h, k, dD, N = mat(d.M), mat(d.h), mat(d.k), mat(d.dD), mat(d.N)
     T, V, Dis, tip = conv(d.T), conv(d.V), conv(d.dissipation), conv(d.tip)
     definitions = ca.vertcat(*[conv(e) for e in d.definitions]) if d.definitions else ca.SX(0, 1)
+    # the size of each coefficient's terms before they cancel: the scale a table is accurate to
+    scales = ca.vertcat(*[sum((ca.fabs(conv(t)) for t in sp.Add.make_args(e)), ca.SX(0))
+                          for e in d.definitions]) if d.definitions else ca.SX(0, 1)
 
     # prescribed axial motion: l, U, U' given; the flexible rows are linear in (xi, xi')
     Udot = ca.SX.sym("Udot")
@@ -121,7 +124,7 @@ def build_functions(d: Derivation) -> dict[str, ca.Function]:
         "damping": ([q, qd, coef, p], ["q", "qd", "coef", "p"], [dD, Dis], ["dD", "D"]),
         "energy": ([q, qd, coef, p], ["q", "qd", "coef", "p"], [T + V, T, V], ["E", "T", "V"]),
         "tip": ([q, coef, p], ["q", "coef", "p"], [tip], ["tip"]),
-        "coefficients": ([l_in, p, S], ["l", "p", "S"], [definitions], ["coef"]),
+        "coefficients": ([l_in, p, S], ["l", "p", "S"], [definitions, scales], ["coef", "scale"]),
         "rhs_prescribed": (inputs_p, names_p, [ode_p, F, F * U_in, 2 * Dis], ["ode", "F", "power", "dissipation"]),
         "jac_rhs_prescribed": (inputs_p, names_p, [ca.jacobian(ode_p, state_p)], ["jac"]),
         "force_prescribed": (inputs_p, names_p, [F, qdd_prescribed], ["F", "qdd"]),

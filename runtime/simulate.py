@@ -1,0 +1,263 @@
+"""Integrate a scene: prescribed or force-driven axial motion, CVODES or scipy.
+
+The state carries W = ∫F U dt and D = ∫2𝒟 dt so the energy balance is
+integrated, not summed afterwards:
+  prescribed  x = (xi, xi', W, D),        l(t), U, U' from the scene's expression
+  force       x = (l, xi, U, xi', W, D),  F(t) from the scene's expression
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..errors import SceneError, SolverError
+from .compiled import CFunction, build_library
+from .model import CoefficientTable, Model, ensure_model, parameter_vector, scene_basis, scene_spec
+
+METHODS = ("auto", "cvodes-adams", "cvodes-bdf", "lsoda", "radau", "bdf", "dop853")
+_SCIPY = {"lsoda": "LSODA", "radau": "Radau", "bdf": "BDF", "dop853": "DOP853"}
+_IMPLICIT = {"radau", "bdf", "lsoda"}
+
+
+@dataclass
+class Result:
+    """What a run produced, in the manner of scipy's OdeResult."""
+
+    t: np.ndarray
+    l: np.ndarray
+    U: np.ndarray
+    F: np.ndarray
+    tip: np.ndarray
+    E: np.ndarray
+    W: np.ndarray
+    D: np.ndarray
+    xi: np.ndarray          # (len(t), n)
+    xidot: np.ndarray
+    beta: np.ndarray | None
+    status: int
+    message: str
+    method: str
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.status == 0
+
+    @property
+    def energy_error(self) -> float:
+        """max |E - E(0) - W + D| / max E."""
+        return float(np.max(np.abs(self.E - self.E[0] - self.W + self.D)) / np.max(np.abs(self.E)))
+
+    def columns(self) -> dict[str, np.ndarray]:
+        cols = {k: getattr(self, k) for k in ("t", "l", "U", "F", "tip", "E", "W", "D")}
+        n = self.xi.shape[1]
+        cols.update({f"xi_{i + 1}": self.xi[:, i] for i in range(n)})
+        cols.update({f"xidot_{i + 1}": self.xidot[:, i] for i in range(n)})
+        if self.beta is not None:
+            cols.update({f"beta_{i + 1}": self.beta[:, i] for i in range(n)})
+        return cols
+
+
+class Problem:
+    """A scene turned into a compiled first-order system and its output map."""
+
+    def __init__(self, scene, model: Model | None = None, log=None):
+        self.scene = scene
+        self.basis = scene_basis(scene)
+        self.model = model or ensure_model(scene_spec(scene), log=log)
+        self.p = parameter_vector(scene)
+        self.n = scene.modes.n
+        self.prescribed = scene.motion.axial == "prescribed"
+        self.t_out = np.linspace(0.0, scene.time.t_end, int(round(scene.time.t_end / scene.time.dt_out)) + 1)
+        a, b = self.length_range()
+        t0 = time.perf_counter()
+        self.table = CoefficientTable.build(self.model, self.basis, self.p, a, b)
+        self.beta_table = None
+        if self.basis.is_eigen:
+            from ..modes import ChebTable
+            if self.basis.depends_on_l and b > a:
+                self.beta_table = ChebTable.fit(lambda ls: np.array([self.basis.roots(x) for x in ls]), a, b)
+            else:
+                beta0 = self.basis.roots(a)
+                self.beta_table = lambda ls, deriv=0: np.tile(beta0, (np.size(ls), 1))
+        self.table_time = time.perf_counter() - t0
+        self._build()
+
+    def length_range(self) -> tuple[float, float]:
+        s = self.scene
+        if self.prescribed:
+            ls = np.asarray(s.motion.l(np.linspace(0, s.time.t_end, 20001)), float) * np.ones(20001)
+            lo, hi = float(ls.min()), float(ls.max())
+            pad = 1e-9 * hi
+            return lo - pad if hi - lo > pad else lo, hi + pad if hi - lo > pad else lo
+        # force-driven: the length is free; tabulate from a fifth of l(0) to l0
+        return 0.2 * min(s.motion.l_init, s.beam.l0), s.beam.l0
+
+    def _build(self):
+        n, m = self.n, self.model
+        t = ca.SX.sym("t")
+        if self.prescribed:
+            l = self.scene.motion.l(t, ca)
+            l = l if isinstance(l, ca.SX) else ca.SX(l)
+            U = ca.jacobian(l, t)
+            Udot = ca.jacobian(U, t)
+            x = ca.SX.sym("x", 2 * n + 2)
+            xi, xid = x[:n], x[n:2 * n]
+            coef = self.table.casadi(l)
+            ode, F, power, dis = m["rhs_prescribed"](l, U, Udot, xi, xid, coef, self.p)
+            q = ca.vertcat(l, xi)
+            qd = ca.vertcat(U, xid)
+        else:
+            x = ca.SX.sym("x", 2 * n + 4)
+            q, qd = x[: n + 1], x[n + 1: 2 * n + 2]
+            F = self.scene.motion.F(t, ca)
+            F = F if isinstance(F, ca.SX) else ca.SX(F)
+            coef = self.table.casadi(q[0])
+            ode, power, dis = m["rhs_force"](x[: 2 * n + 2], F, coef, self.p)
+            l, U = q[0], qd[0]
+        xdot = ca.vertcat(ode, power, dis)
+        z, p, u = ca.SX.sym("z", 0), ca.SX.sym("p", 0), ca.SX.sym("u", 0)
+        empty = ca.SX(0, 1)
+        tag = self.model.key.rsplit("-", 1)[-1]
+        name = f"axb_{tag}_{'pre' if self.prescribed else 'frc'}"
+        self.dae = ca.Function(name + "_dae", [t, x, z, p, u], [xdot, empty, empty, empty], ca.dyn_in(), ca.dyn_out())
+        rhs = ca.Function(name + "_rhs", [t, x], [xdot], ["t", "x"], ["xdot"])
+        jac = ca.Function(name + "_jac", [t, x], [ca.densify(ca.jacobian(xdot, x))], ["t", "x"], ["jac"])
+        E = m["energy"](q, qd, coef, self.p)[0]
+        tip = m["tip"](q, coef, self.p)
+        self.outputs = ca.Function(name + "_out", [t, x], [ca.vertcat(l, U, F, tip, E)])
+        self.ops = {"rhs": int(rhs.n_instructions()), "jacobian": int(jac.n_instructions()),
+                    "table": self.table.operations}
+        t0 = time.perf_counter()
+        self.library = build_library(name + "_" + _digest(self.dae, self.table), [self.dae, self.dae.jacobian(), rhs, jac])
+        self.compile_time = time.perf_counter() - t0
+        self.dae_c = ca.external(self.dae.name(), str(self.library))
+        self.rhs_c = CFunction(self.library, rhs)
+        self.jac_c = CFunction(self.library, jac)
+
+    def initial_state(self) -> np.ndarray:
+        s, n = self.scene, self.n
+        xi = np.array(s.initial.xi, float)
+        xid = np.array(s.initial.xidot, float)
+        l0 = float(np.asarray(s.motion.l(0.0))) if self.prescribed else s.motion.l_init
+        if s.initial.V0 is not None:
+            xi[:] = 0.0
+            xi[0] = self._mode1_for_energy(l0, s.initial.V0)
+        if self.prescribed:
+            return np.concatenate([xi, xid, [0.0, 0.0]])
+        return np.concatenate([[l0], xi, [s.motion.U_init], xid, [0.0, 0.0]])
+
+    def _mode1_for_energy(self, l0: float, V0: float) -> float:
+        """xi_1 > 0 with V(xi_1 e_1) - V(0) = V0 (V is quadratic, affine with gravity)."""
+        coef = self.table(l0)[0] if np.ndim(self.table(l0)) > 1 else self.table(l0)
+        V = lambda s: float(self.model["energy"](np.r_[l0, s, np.zeros(self.n - 1)], np.zeros(self.n + 1), coef, self.p)[2])
+        c0 = V(0.0)
+        a = (V(1.0) + V(-1.0)) / 2 - c0
+        b = (V(1.0) - V(-1.0)) / 2
+        if a <= 0:
+            raise SceneError("`initial.V0`: mode 1 has no elastic energy at l(0)")
+        return float((-b + np.sqrt(b * b + 4 * a * V0)) / (2 * a))
+
+    def choose_method(self) -> str:
+        """Adams for the undamped (oscillatory, non-stiff) beam; BDF when damping makes it stiff."""
+        if not self.scene.effects.damping:
+            return "cvodes-adams"
+        x0 = self.initial_state()
+        J = self.jac_c(0.0, x0)[0]
+        rate = np.max(np.abs(np.linalg.eigvals(J).real))
+        return "cvodes-bdf" if rate * self.scene.time.t_end > 1e3 else "cvodes-adams"
+
+
+def _digest(f: ca.Function, table: CoefficientTable) -> str:
+    import hashlib
+    h = hashlib.sha256(f.serialize().encode() if isinstance(f.serialize(), str) else f.serialize())
+    return h.hexdigest()[:8]
+
+
+def simulate(scene, method: str | None = None, problem: Problem | None = None, progress: bool | None = None,
+             log=None) -> Result:
+    """Run a scene; returns a Result (never raises for a failed integration, only for bad input)."""
+    problem = problem or Problem(scene, log=log)
+    method = method or scene.solver.method
+    if method not in METHODS:
+        raise SceneError(f"`solver.method` must be one of {', '.join(METHODS)} (got {method!r})")
+    if method == "auto":
+        method = problem.choose_method()
+    x0 = problem.initial_state()
+    t_out = problem.t_out
+    rtol, atol = scene.solver.rtol, scene.solver.atol
+    t0 = time.perf_counter()
+    status, message, stats = 0, "integration finished", {}
+    try:
+        if method.startswith("cvodes"):
+            X, stats = _cvodes(problem, x0, method, rtol, atol, progress)
+        else:
+            X, stats = _scipy(problem, x0, method, rtol, atol)
+    except _Failed as e:
+        status, message, X = -1, str(e), None
+    wall = time.perf_counter() - t0
+    stats.update(method=method, integration_s=wall, table_s=problem.table_time,
+                 compile_s=problem.compile_time, ops=problem.ops,
+                 table_range=[problem.table.a, problem.table.b])
+    if X is None:
+        X = np.full((t_out.size, x0.size), np.nan)
+        X[0] = x0
+    return _result(problem, X, status, message, method, stats)
+
+
+class _Failed(Exception):
+    pass
+
+
+def _cvodes(problem: Problem, x0, method, rtol, atol, progress):
+    opts = {"reltol": rtol, "abstol": atol, "max_num_steps": problem.scene.solver.max_steps,
+            "linear_multistep_method": "adams" if method == "cvodes-adams" else "bdf"}
+    if method == "cvodes-adams":
+        opts["max_multistep_order"] = 12
+    integ = ca.integrator("I", "cvodes", problem.dae_c, 0.0, problem.t_out[1:], opts)
+    try:
+        res = integ(x0=x0)
+    except RuntimeError as e:
+        raise _Failed(f"CVODES failed: {str(e).splitlines()[-1]}") from None
+    X = np.vstack([x0, np.asarray(res["xf"]).T])
+    s = integ.stats()
+    keep = ("nfevals", "nsteps", "njevals", "nlinsetups", "netfails", "nniters", "nncfails")
+    return X, {k: int(s[k]) for k in keep if k in s}
+
+
+def _scipy(problem: Problem, x0, method, rtol, atol):
+    from scipy.integrate import solve_ivp
+    rhs, jac = problem.rhs_c, problem.jac_c
+    kw = {"jac": lambda t, y: jac(t, y)[0].copy()} if method in _IMPLICIT else {}
+    sol = solve_ivp(lambda t, y: rhs(t, y)[0].copy(), (0.0, problem.t_out[-1]), x0, method=_SCIPY[method],
+                    t_eval=problem.t_out, rtol=rtol, atol=atol, **kw)
+    if sol.status != 0:
+        raise _Failed(f"scipy {method} failed: {sol.message}")
+    return sol.y.T, {"nfevals": int(sol.nfev), "njevals": int(sol.njev), "nlu": int(sol.nlu)}
+
+
+def _result(problem: Problem, X, status, message, method, stats) -> Result:
+    n, t = problem.n, problem.t_out
+    ok = np.all(np.isfinite(X), axis=1)
+    out = np.full((t.size, 5), np.nan)
+    if ok.any():
+        out[ok] = np.asarray(problem.outputs.map(int(ok.sum()))(t[ok], X[ok].T)).T
+    l, U, F, tip, E = out.T
+    if problem.prescribed:
+        xi, xid = X[:, :n], X[:, n:2 * n]
+    else:
+        xi, xid = X[:, 1:n + 1], X[:, n + 2:2 * n + 2]
+        inside = (l > 0) & (l <= problem.scene.beam.l0 * (1 + 1e-12))
+        if status == 0 and not np.all(inside[ok]):
+            i = int(np.argmin(inside))
+            raise SolverError(f"`motion.F` drives l out of (0, l0] = (0, {problem.scene.beam.l0}] "
+                              f"at t = {t[i]:.4g} s (l = {l[i]:.6g})")
+        if status == 0 and (np.nanmin(l) < problem.table.a or np.nanmax(l) > problem.table.b):
+            raise SolverError(f"l left the tabulated range [{problem.table.a:.4g}, {problem.table.b:.4g}] "
+                              f"(l(t) from {np.nanmin(l):.4g} to {np.nanmax(l):.4g})")
+    beta = problem.beta_table(l) if problem.beta_table is not None and ok.all() else None
+    return Result(t=t, l=l, U=U, F=F, tip=tip, E=E, W=X[:, -2], D=X[:, -1], xi=xi, xidot=xid, beta=beta,
+                  status=status, message=message, method=method, stats=stats)
