@@ -1,0 +1,75 @@
+"""Chebyshev interpolants of functions of l (roots, shape integrals) on [a, b]."""
+from __future__ import annotations
+
+import numpy as np
+from numpy.polynomial import chebyshev as C
+
+
+class ChebTable:
+    """Chebyshev interpolant in x = (2l - a - b)/(b - a), one common degree for all columns.
+
+    coefficients: (k, degree+1) so that column j is chebval(x, coefficients[j]).
+    """
+
+    def __init__(self, a, b, coefficients, scalar=False):
+        self.a, self.b = float(a), float(b)
+        self.coefficients = np.atleast_2d(np.asarray(coefficients, float))
+        self.scalar = scalar
+
+    @property
+    def degree(self):
+        return self.coefficients.shape[1] - 1
+
+    @classmethod
+    def fit(cls, func, a, b, tol=1e-13, max_degree=256, scale=None, atol=0.0):
+        """Chebyshev-Lobatto sampling on 2^p + 1 nested points (evaluations reused),
+        doubled until the chopped interpolant reproduces func at the next level's new
+        points to tol relative to each column's max magnitude (or to `scale`, a
+        callable giving each column's natural size, for columns that cancel to ~0),
+        plus atol (an absolute floor, e.g. for columns that are analytically zero and
+        numerically rounding noise). Common degree: the max over columns of the
+        per-column chopped degree."""
+        a, b = float(a), float(b)
+        vals, N, prev = None, 8, None
+        while True:
+            x = np.cos(np.pi * np.arange(N + 1) / N)
+            l = 0.5 * (a + b) + 0.5 * (b - a) * x
+            if vals is None:
+                y = np.asarray(func(l), float)
+                scalar = y.ndim == 1
+                vals = y.reshape(N + 1, -1)
+            else:                       # reuse the old points (even indices)
+                ynew = np.asarray(func(l[1::2]), float).reshape(N // 2, -1)
+                v = np.empty((N + 1, vals.shape[1]))
+                v[0::2], v[1::2] = vals, ynew
+                if prev is not None:    # the previous interpolant, checked at new points
+                    err = np.abs(prev(l[1::2]).reshape(ynew.shape) - ynew)
+                    size = np.maximum(np.abs(v).max(axis=0), 1e-300)
+                    if scale is not None:
+                        size = np.maximum(size, scale())
+                    if np.all(err.max(axis=0) <= tol * size + atol):
+                        return prev
+                vals = v
+            coef = C.chebfit(x, vals, N).T          # (k, N+1), interpolation
+            size = np.maximum(np.abs(vals).max(axis=0), 1e-300)
+            if scale is not None:
+                size = np.maximum(size, scale())
+            # chop: drop trailing coefficients below tol/10 of the column scale
+            big = np.abs(coef) > 0.1 * (tol * size[:, None] + atol)
+            deg = max(int(np.nonzero(row)[0].max()) if row.any() else 0 for row in big)
+            prev = cls(a, b, coef[:, :deg + 1], scalar)
+            if N >= max_degree:
+                raise ValueError(f"ChebTable.fit: tol {tol} not reached with degree {N}")
+            N *= 2
+
+    def x(self, l):
+        return (2.0 * np.asarray(l, float) - self.a - self.b) / (self.b - self.a)
+
+    def __call__(self, l, deriv=0):
+        l = np.asarray(l, float)
+        c = self.coefficients.T                      # (deg+1, k)
+        if deriv:
+            c = C.chebder(c, deriv) * (2.0 / (self.b - self.a)) ** deriv
+        y = C.chebval(self.x(l), c)                  # (k,) + l.shape
+        y = np.moveaxis(np.atleast_1d(y), 0, -1) if y.ndim else y
+        return y[..., 0] if self.scalar else y
