@@ -27,6 +27,8 @@ GENERATOR_VERSION = "1"
 GENERATED_DIR = Path(__file__).resolve().parent.parent / "generated"
 CC = os.environ.get("CC", "gcc")
 CFLAGS = ["-O2", "-fPIC", "-shared"]
+# evaluated once per table node from Python (CasADi's VM), never per step: kept out of the C
+NOT_IN_C = ("coefficients",)
 
 
 def model_spec(basis: str, l_dependent: bool, n: int, effects) -> dict:
@@ -80,7 +82,8 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
         del ser
         cg = ca.CodeGenerator(prefix + "model.c", {"with_header": True, "prefix": prefix})
         for name in sorted(fns):
-            cg.add(fns[name])
+            if name not in NOT_IN_C:
+                cg.add(fns[name])
         cg.generate(str(tmp) + os.sep)
         banner = (f"/* axbeam generated model {key}: basis {spec['basis']}, n = {spec['n']}, "
                   f"effects {', '.join(spec['effects']) or 'none'}.\n"

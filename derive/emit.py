@@ -58,8 +58,11 @@ class _ToCasadi:
         raise TypeError(f"cannot emit {type(e).__name__}: {e}")
 
 
-def matrix(x, rows, cols):
-    return ca.reshape(ca.vertcat(*x), rows, cols) if rows * cols else ca.SX(rows, cols)
+def spd_solve(A, B):
+    """A^-1 B for a symmetric positive definite A (a mass matrix): Cholesky, then two
+    triangular substitutions; about half the operations of casadi.solve's QR."""
+    R = ca.chol(A)
+    return ca.solve(R, ca.solve(R.T, B))
 
 
 def build_functions(d: Derivation) -> dict[str, ca.Function]:
@@ -93,25 +96,34 @@ def build_functions(d: Derivation) -> dict[str, ca.Function]:
     Udot = ca.SX.sym("Udot")
     xi, xid = q[1:], qd[1:]
     f_flex = M[1:, 0] * Udot + h[1:] + k[1:] + dD[1:]
-    xidd = -ca.solve(M[1:, 1:], f_flex)
+    xidd = -spd_solve(M[1:, 1:], f_flex)
     F = M[0, 0] * Udot + ca.mtimes(M[0, 1:], xidd) + h[0] + k[0] + dD[0]
     qdd_prescribed = ca.vertcat(Udot, xidd)
-    state_p = ca.vertcat(xi, xid)
     ode_p = ca.vertcat(xid, xidd)
-    A_p = ca.solve(M[1:, 1:], ca.jacobian(f_flex, xi))
-    A_v = ca.solve(M[1:, 1:], ca.jacobian(f_flex, xid))
-    b = ca.solve(M[1:, 1:], ca.substitute(f_flex, ca.vertcat(xi, xid), ca.DM.zeros(2 * n)))
+    # the flexible rows are linear in (xi, xi'): xi'' = -A_p xi - A_v xi' - b  (eq. 35 with b = 0)
+    zero_state = ca.DM.zeros(2 * n)
+    A_p, A_v, b = ca.horzsplit(spd_solve(M[1:, 1:], ca.horzcat(
+        ca.jacobian(f_flex, xi), ca.jacobian(f_flex, xid),
+        ca.substitute(f_flex, ca.vertcat(xi, xid), zero_state))), [0, n, 2 * n, 2 * n + 1])
+    jac_p = ca.vertcat(ca.horzcat(ca.SX(n, n), ca.SX.eye(n)), ca.horzcat(-A_p, -A_v))
     l_in, U_in = q[0], qd[0]
 
     # force-driven: the full state x = (l, xi, U, xi')
     Fin = ca.SX.sym("F")
     x = ca.vertcat(q, qd)
     rhs_gen = ca.vertcat(Fin, ca.DM.zeros(n)) - h - k - dD
-    qdd = ca.solve(M, rhs_gen)
+    qdd = spd_solve(M, rhs_gen)
     ode_f = ca.vertcat(qd, qdd)
     dcoef = ca.SX.sym("dcoef", coef.numel())
-    # d/dl through the coefficients' l-dependence is supplied by the caller (dcoef = d coef/dl)
-    jac_f = ca.jacobian(ode_f, x) + ca.horzcat(ca.jtimes(ode_f, coef, dcoef), ca.SX(2 * nq, 2 * nq - 1))
+    # d qdd/dx = M^-1 (d rhs/dx - dM/dx qdd): one factorisation of M for all columns instead of
+    # differentiating through the solve (which grows like n^4); d/dl through the coefficients'
+    # l-dependence is supplied by the caller (dcoef = d coef/dl).
+    held = ca.SX.sym("held", nq)
+    residual = rhs_gen - ca.mtimes(M, held)
+    d_residual = ca.jacobian(residual, x)
+    d_residual[:, 0] += ca.jtimes(residual, coef, dcoef)
+    d_qdd = ca.substitute(spd_solve(M, d_residual), held, qdd)
+    jac_f = ca.vertcat(ca.horzcat(ca.SX(nq, nq), ca.SX.eye(nq)), d_qdd)
     power, twice_dis = Fin * U_in, 2 * Dis
 
     inputs_p = [l_in, U_in, Udot, xi, xid, coef, p]
@@ -126,12 +138,10 @@ def build_functions(d: Derivation) -> dict[str, ca.Function]:
         "tip": ([q, coef, p], ["q", "coef", "p"], [tip], ["tip"]),
         "coefficients": ([l_in, p, S], ["l", "p", "S"], [definitions, scales], ["coef", "scale"]),
         "rhs_prescribed": (inputs_p, names_p, [ode_p, F, F * U_in, 2 * Dis], ["ode", "F", "power", "dissipation"]),
-        "jac_rhs_prescribed": (inputs_p, names_p, [ca.jacobian(ode_p, state_p)], ["jac"]),
+        "jac_rhs_prescribed": (inputs_p, names_p, [jac_p], ["jac"]),
         "force_prescribed": (inputs_p, names_p, [F, qdd_prescribed], ["F", "qdd"]),
         "linearized": ([l_in, U_in, Udot, coef, p], ["l", "U", "Udot", "coef", "p"],
-                       [ca.substitute(A_p, state_p, ca.DM.zeros(2 * n)),
-                        ca.substitute(A_v, state_p, ca.DM.zeros(2 * n)),
-                        ca.substitute(b, state_p, ca.DM.zeros(2 * n))], ["A_p", "A_v", "b"]),
+                       [A_p, A_v, b], ["A_p", "A_v", "b"]),
         "rhs_force": ([x, Fin, coef, p], ["x", "F", "coef", "p"], [ode_f, power, twice_dis],
                       ["ode", "power", "dissipation"]),
         "jac_rhs_force": ([x, Fin, coef, dcoef, p], ["x", "F", "coef", "dcoef", "p"], [jac_f], ["jac"]),

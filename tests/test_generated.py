@@ -1,0 +1,83 @@
+"""Generated code stays current with the generator, and models are reused or regenerated as they should."""
+import difflib
+import json
+from pathlib import Path
+
+import pytest
+
+import axbeam
+from axbeam.derive import codegen
+from axbeam.derive.codegen import GENERATED_DIR, generate, model_key
+from axbeam.runtime import model as runtime_model
+from axbeam.runtime.model import ensure_model, scene_spec
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENES = sorted((ROOT / "scenes").glob("*.toml"))
+
+
+def shipped_specs():
+    specs = {}
+    for path in SCENES:
+        spec = scene_spec(axbeam.load_scene(path))
+        specs.setdefault(model_key(spec), (spec, path.name))
+    return sorted(specs.values(), key=lambda sp: model_key(sp[0]))
+
+
+def _without_timing(text):
+    data = json.loads(text)
+    data.pop("timing", None)
+    return data
+
+
+@pytest.mark.parametrize("spec,scene", shipped_specs(), ids=lambda v: v if isinstance(v, str) else "")
+def test_committed_model_is_current(spec, scene, tmp_path):
+    key = model_key(spec)
+    committed = GENERATED_DIR / key
+    fix = f"run `axbeam derive scenes/{scene} --force` and commit generated/{key}"
+    assert (committed / "manifest.json").exists(), f"generated/{key} is missing: {fix}"
+    fresh = generate(spec, tmp_path).folder
+    names = sorted(p.name for p in fresh.iterdir())
+    assert sorted(p.name for p in committed.iterdir()) == names, fix
+    for name in names:
+        old, new = (committed / name).read_bytes(), (fresh / name).read_bytes()
+        if name == "manifest.json":
+            assert _without_timing(old) == _without_timing(new), f"manifest differs: {fix}"
+        elif old != new:
+            diff = "".join(list(difflib.unified_diff(
+                old.decode(errors="replace").splitlines(True), new.decode(errors="replace").splitlines(True),
+                f"generated/{key}/{name}", "regenerated"))[:40]) if not name.endswith(".casadi") else ""
+            pytest.fail(f"{name} differs from a fresh generation: {fix}\n{diff}")
+
+
+def test_generated_c_says_what_made_it():
+    for spec, scene in shipped_specs():
+        folder = GENERATED_DIR / model_key(spec)
+        head = next(folder.glob("*.c")).read_text().splitlines()[0]
+        assert "axbeam generated model" in head and spec["basis"] in head
+        assert "/work" not in (folder / "manifest.json").read_text()   # no machine paths
+
+
+def test_model_reused_when_current_and_regenerated_when_spec_changes(tmp_path, monkeypatch):
+    monkeypatch.setattr(runtime_model, "GENERATED_DIR", tmp_path)
+    spec = codegen.model_spec("clamped-free", False, 1, [])
+    messages = []
+    m1 = ensure_model(spec, log=messages.append)
+    assert len(messages) == 1 and "not generated yet" in messages[0]
+    ensure_model(spec, log=messages.append)
+    assert len(messages) == 1, "a current model must be reused, not regenerated"
+    manifest = m1.folder / "manifest.json"
+    data = json.loads(manifest.read_text())
+    data["versions"]["casadi"] = "0.0"
+    manifest.write_text(json.dumps(data))
+    ensure_model(spec, log=messages.append)
+    assert "casadi 0.0 ->" in messages[-1], messages[-1]
+    # a different effect set is a different model
+    other = codegen.model_spec("clamped-free", False, 1, ["damping"])
+    assert model_key(other) != model_key(spec)
+
+
+def test_effects_change_the_emitted_operations():
+    paper = ensure_model(scene_spec(axbeam.load_scene(ROOT / "scenes/paper-retraction.toml")))
+    full = ensure_model(scene_spec(axbeam.load_scene(ROOT / "scenes/gravity-damping-inertia.toml")))
+    for name in ("rhs_prescribed", "bias", "stiffness", "energy"):
+        assert paper.manifest["functions"][name]["operations"] < full.manifest["functions"][name]["operations"], name
