@@ -75,15 +75,17 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
     t_emit = time.perf_counter() - t0
     prefix = c_prefix(key)
 
-    tmp = Path(tempfile.mkdtemp(prefix=".gen-", dir=folder.parent if folder.parent.exists() else None))
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".gen-", dir=folder.parent))   # same filesystem: atomic rename
     try:
         ser = ca.FileSerializer(str(tmp / "model.casadi"))
         ser.pack([fns[name] for name in sorted(fns)])
         del ser
         cg = ca.CodeGenerator(prefix + "model.c", {"with_header": True, "prefix": prefix})
         for name in sorted(fns):
-            if name not in NOT_IN_C:
-                cg.add(fns[name])
+            if name not in NOT_IN_C:    # exported as <prefix><name>, so several models link together
+                f = fns[name]
+                cg.add(ca.Function(prefix + name, f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out()))
         cg.generate(str(tmp) + os.sep)
         banner = (f"/* axbeam generated model {key}: basis {spec['basis']}, n = {spec['n']}, "
                   f"effects {', '.join(spec['effects']) or 'none'}.\n"
@@ -91,7 +93,11 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
                   f"regenerate with `axbeam derive SCENE.toml`. Do not edit. */\n")
         for suffix in (".c", ".h"):
             path = tmp / (prefix + "model" + suffix)
-            path.write_text(banner + path.read_text())
+            body = path.read_text()
+            if suffix == ".h":
+                guard = prefix.upper() + "MODEL_H"
+                body = f"#ifndef {guard}\n#define {guard}\n{body}#endif /* {guard} */\n"
+            path.write_text(banner + body)
         manifest = {
             "key": key,
             "spec": spec,

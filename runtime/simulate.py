@@ -152,7 +152,7 @@ class Problem:
 
     def _mode1_for_energy(self, l0: float, V0: float) -> float:
         """xi_1 > 0 with V(xi_1 e_1) - V(0) = V0 (V is quadratic, affine with gravity)."""
-        coef = self.table(l0)[0] if np.ndim(self.table(l0)) > 1 else self.table(l0)
+        coef = self.table(l0)
         V = lambda s: float(self.model["energy"](np.r_[l0, s, np.zeros(self.n - 1)], np.zeros(self.n + 1), coef, self.p)[2])
         c0 = V(0.0)
         a = (V(1.0) + V(-1.0)) / 2 - c0

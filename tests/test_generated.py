@@ -8,7 +8,6 @@ import pytest
 import axbeam
 from axbeam.derive import codegen
 from axbeam.derive.codegen import GENERATED_DIR, generate, model_key
-from axbeam.runtime import model as runtime_model
 from axbeam.runtime.model import ensure_model, scene_spec
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -58,11 +57,12 @@ def test_generated_c_says_what_made_it():
 
 
 def test_model_reused_when_current_and_regenerated_when_spec_changes(tmp_path, monkeypatch):
-    monkeypatch.setattr(runtime_model, "GENERATED_DIR", tmp_path)
+    monkeypatch.setenv("AXBEAM_CACHE", str(tmp_path))     # a model not shipped goes to the cache
     spec = codegen.model_spec("clamped-free", False, 1, [])
     messages = []
     m1 = ensure_model(spec, log=messages.append)
     assert len(messages) == 1 and "not generated yet" in messages[0]
+    assert m1.folder.parent == tmp_path / "models"
     ensure_model(spec, log=messages.append)
     assert len(messages) == 1, "a current model must be reused, not regenerated"
     manifest = m1.folder / "manifest.json"
