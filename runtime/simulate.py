@@ -144,22 +144,35 @@ class Problem:
         xid = np.array(s.initial.xidot, float)
         l0 = float(np.asarray(s.motion.l(0.0))) if self.prescribed else s.motion.l_init
         if s.initial.V0 is not None:
-            xi[:] = 0.0
-            xi[0] = self._mode1_for_energy(l0, s.initial.V0)
+            xi = self._mode1_for_energy(l0, s.initial.V0)
         if self.prescribed:
             return np.concatenate([xi, xid, [0.0, 0.0]])
         return np.concatenate([[l0], xi, [s.motion.U_init], xid, [0.0, 0.0]])
 
-    def _mode1_for_energy(self, l0: float, V0: float) -> float:
-        """xi_1 > 0 with V(xi_1 e_1) - V(0) = V0 (V is quadratic, affine with gravity)."""
-        coef = self.table(l0)
-        V = lambda s: float(self.model["energy"](np.r_[l0, s, np.zeros(self.n - 1)], np.zeros(self.n + 1), coef, self.p)[2])
+    def _mode1_for_energy(self, l0: float, V0: float) -> np.ndarray:
+        """xi = s * mode 1 with V(xi) - V(0) = V0, s > 0 (V is quadratic, affine with gravity).
+
+        For an eigen basis mode 1 is e_1; for hermite-fe it is the first eigenvector of the
+        discretised (K, M) at l(0), signed so that its tip deflection is positive."""
+        coef, n = self.table(l0), self.n
+        q = lambda xi: np.r_[l0, xi]
+        if self.basis.is_eigen:
+            direction = np.eye(n)[0]
+        else:
+            from scipy.linalg import eigh
+            Mff = np.asarray(self.model["mass"](q(np.zeros(n)), coef, self.p))[1:, 1:]
+            k0 = np.asarray(self.model["stiffness"](q(np.zeros(n)), coef, self.p)).ravel()[1:]
+            K = np.column_stack([np.asarray(self.model["stiffness"](q(e), coef, self.p)).ravel()[1:] - k0
+                                 for e in np.eye(n)])
+            direction = eigh((K + K.T) / 2, Mff)[1][:, 0]
+            direction *= np.sign(float(self.model["tip"](q(direction), coef, self.p)))
+        V = lambda s: float(self.model["energy"](q(s * direction), np.zeros(n + 1), coef, self.p)[2])
         c0 = V(0.0)
         a = (V(1.0) + V(-1.0)) / 2 - c0
         b = (V(1.0) - V(-1.0)) / 2
         if a <= 0:
             raise SceneError("`initial.V0`: mode 1 has no elastic energy at l(0)")
-        return float((-b + np.sqrt(b * b + 4 * a * V0)) / (2 * a))
+        return direction * (-b + np.sqrt(b * b + 4 * a * V0)) / (2 * a)
 
     def choose_method(self) -> str:
         """Adams for the undamped (oscillatory, non-stiff) beam; BDF when damping makes it stiff."""
@@ -214,7 +227,8 @@ class _Failed(Exception):
 
 def _cvodes(problem: Problem, x0, method, rtol, atol, progress):
     opts = {"reltol": rtol, "abstol": atol, "max_num_steps": problem.scene.solver.max_steps,
-            "linear_multistep_method": "adams" if method == "cvodes-adams" else "bdf"}
+            "linear_multistep_method": "adams" if method == "cvodes-adams" else "bdf",
+            "disable_internal_warnings": True}     # failures come back as one message
     if method == "cvodes-adams":
         opts["max_multistep_order"] = 12
     integ = ca.integrator("I", "cvodes", problem.dae_c, 0.0, problem.t_out[1:], opts)

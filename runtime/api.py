@@ -1,0 +1,114 @@
+"""The Python API and the `axbeam run` handler.
+
+    >>> from axbeam.runtime.api import run
+    >>> result = run("scenes/paper-retraction.toml", set={"modes.n": 8})
+    >>> result.t, result.tip, result.xi, result.energy_error
+    >>> run("scenes/paper-retraction.toml", out="out/retraction")   # also writes the files
+"""
+from __future__ import annotations
+
+import contextlib
+import sys
+import time
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from ..scene import Scene, load_scene
+from .outputs import write_outputs
+from .simulate import Problem, Result, simulate
+
+__all__ = ["run", "load", "run_scene_cli"]
+
+
+def load(scene_or_path, set: Mapping | None = None) -> Scene:
+    """A Scene from a path (with dotted-key overrides) or a Scene (overrides via Scene.replace)."""
+    set = dict(set or {})
+    if isinstance(scene_or_path, Scene):
+        return scene_or_path.replace(**set) if set else scene_or_path
+    return load_scene(scene_or_path, [f"{k}={_text(v)}" for k, v in set.items()])
+
+
+def _text(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(repr(float(v)) for v in value) + "]"
+    return str(value)
+
+
+def run(scene_or_path, out=None, set: Mapping | None = None, method: str | None = None,
+        plots: bool = True, progress: bool | None = None) -> Result:
+    """Load (with overrides), simulate and, given `out`, write the outputs; returns the Result.
+
+    A failed integration is returned (result.success False), nothing is written for it.
+    progress: None shows a stage bar on a terminal for runs over 2 s; True/False force it.
+    """
+    scene = load(scene_or_path, set)
+    result, wall, problem = _simulate(scene, method, progress)
+    if out is not None and result.success:
+        write_outputs(result, scene, out, plots=plots, extra=_extra(problem, wall))
+    return result
+
+
+@contextlib.contextmanager
+def _stages(enabled: bool | None):
+    """A stage-by-stage tqdm bar, shown only on a terminal and only after 2 s.
+
+    The integration is one C call, so the bar reports stages, not time steps."""
+    from tqdm import tqdm
+    bar = tqdm(total=2, delay=2, disable=None if enabled is None else not enabled, file=sys.stderr,
+               bar_format="{desc:<22} {n}/{total} stages [{elapsed}]", leave=False)
+
+    started = []
+
+    def stage(name):
+        if started:
+            bar.update(1)
+        started.append(name)
+        bar.set_description_str(name)
+
+    try:
+        yield stage, bar
+    finally:
+        bar.close()
+
+
+def _simulate(scene, method, progress):
+    t0 = time.perf_counter()
+    with _stages(progress) as (stage, bar):
+        stage("model and table")
+        log = (lambda msg: bar.write(msg, file=sys.stderr))
+        problem = Problem(scene, log=log)
+        stage("integrating")
+        result = simulate(scene, method=method, problem=problem)
+        bar.update(1)
+    return result, time.perf_counter() - t0, problem
+
+
+def _extra(problem: Problem, wall: float) -> dict:
+    m = problem.model
+    return {"model": {"key": m.key, "folder": str(m.folder), "spec": m.manifest.get("spec")},
+            "wall_time_s": wall}
+
+
+def run_scene_cli(args) -> int:
+    """`axbeam run SCENE --out DIR [--set K=V ...] [--no-plots] [--quiet]`."""
+    scene = load_scene(args.scene, args.set)          # bad input raises before DIR exists
+    quiet = getattr(args, "quiet", False)
+    result, wall, problem = _simulate(scene, None, False if quiet else None)
+    if not result.success:
+        message = " | ".join(s.strip() for s in str(result.message).splitlines() if s.strip())
+        print(f"axbeam: error: {scene.name}: integration failed ({result.method}): {message}", file=sys.stderr)
+        return 1
+    out = write_outputs(result, scene, args.out, plots=not args.no_plots, extra=_extra(problem, wall))
+    if not quiet:
+        s = result.stats
+        print(f"{scene.name}: {result.method}, {s.get('nsteps', s.get('nfevals', '?'))} "
+              f"{'steps' if 'nsteps' in s else 'RHS evaluations'}, n = {scene.modes.n}, "
+              f"model {problem.model.key}")
+        print(f"wall time {wall:.3f} s (integration {s.get('integration_s', float('nan')):.3f} s)")
+        print(f"energy-balance error max|E - E(0) - W + D| / max E = {result.energy_error:.3e}")
+        print(f"max |tip| = {np.nanmax(np.abs(result.tip)):.6g} m; outputs in {Path(out)}")
+    return 0
