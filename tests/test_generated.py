@@ -79,5 +79,5 @@ def test_model_reused_when_current_and_regenerated_when_spec_changes(tmp_path, m
 def test_effects_change_the_emitted_operations():
     paper = ensure_model(scene_spec(axbeam.load_scene(ROOT / "scenes/paper-retraction.toml")))
     full = ensure_model(scene_spec(axbeam.load_scene(ROOT / "scenes/gravity-damping-inertia.toml")))
-    for name in ("rhs_prescribed", "bias", "stiffness", "energy"):
+    for name in ("rhs_prescribed", "coefficients", "stiffness", "energy"):
         assert paper.manifest["functions"][name]["operations"] < full.manifest["functions"][name]["operations"], name

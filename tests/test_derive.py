@@ -1,0 +1,454 @@
+"""The derived equations of motion against an independent numeric route and the paper.
+
+Models are generated fresh (ensure_model(..., force=True)) into a temporary
+folder, so the tests check the current derivation and leave generated/ alone.
+The reference is tests/quadrature.py: T, V, 𝒟 by Gauss quadrature of the mode
+expansion straight from MODEL.md, then finite differences. Every check runs on
+the CasADi Functions and on the compiled C.
+"""
+from __future__ import annotations
+
+import inspect
+import sys
+import time
+import zlib
+from functools import lru_cache
+from pathlib import Path
+from unittest import mock
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from quadrature import CompiledFunction, QuadratureModel, casadi_dense  # noqa: E402
+
+from axbeam.derive import codegen  # noqa: E402
+from axbeam.derive.codegen import model_spec  # noqa: E402
+from axbeam.modes import make_basis  # noqa: E402
+from axbeam.runtime import model as model_mod  # noqa: E402
+
+ALL = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping")
+PAPER = ("tip_mass",)
+RHO_A, EI, L0, M_L, J_L, G, KV = 0.5, 100.0, 3.0, 0.125, 0.002, 9.81, 1e-3
+P_ALL = np.array([RHO_A, EI, L0, M_L, J_L, G, KV])
+P_PAPER = np.array([RHO_A, EI, L0, M_L, 0.0, G, KV])
+
+# name: (basis, n, effects, basis tip inertia J_L). Each effect alone uses the
+# clamped-mass basis with the tip body (M_L, J_L) so that its modes depend on l
+# (shape_rate then has something to act on) even when the effect itself adds no
+# tip term; the basis is a choice of functions, the effects choose the physics.
+CASES = {
+    "cm4-paper": ("clamped-mass", 4, PAPER, 0.0),
+    "cm3-paper": ("clamped-mass", 3, PAPER, 0.0),
+    "cm4-all": ("clamped-mass", 4, ALL, J_L),
+    "fe4-paper": ("hermite-fe", 4, PAPER, 0.0),
+    "fe4-all": ("hermite-fe", 4, ALL, J_L),
+}
+for _e in ALL:
+    CASES[f"cm2-{_e}"] = ("clamped-mass", 2, (_e,), J_L)
+    CASES[f"fe2-{_e}"] = ("hermite-fe", 2, (_e,), J_L)
+
+# functions evaluated only through CasADi (the coefficient definitions, once per table node)
+NOT_IN_C = tuple(getattr(codegen, "NOT_IN_C", ()))
+TOL = {"M": 1e-8, "k": 1e-7, "h": 1e-6, "dD": 1e-8}
+N_STATES = 100
+REPORT: dict = {}          # check -> max error, printed at the end (pytest -s)
+
+
+def record(check, value):
+    REPORT[check] = max(REPORT.get(check, 0.0), float(value))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _print_report():
+    t0 = time.perf_counter()
+    yield
+    print(f"\n--- test_derive max errors ({time.perf_counter() - t0:.1f} s) ---")
+    for k in sorted(REPORT):
+        print(f"{k:55s} {REPORT[k]:.3e}")
+
+
+def generate_into(spec, root):
+    """ensure_model(spec), freshly derived into `root` (never into the shipped generated/)."""
+    if "into" in inspect.signature(model_mod.ensure_model).parameters:
+        return model_mod.ensure_model(spec, force=True, log=lambda msg: None, into=root)
+    with mock.patch.object(model_mod, "_writable_root", lambda: root):
+        return model_mod.ensure_model(spec, force=True, log=lambda msg: None)
+
+
+class Case:
+    """One generated model with its basis, parameters, quadrature route and C bindings."""
+
+    def __init__(self, name, root, case=None):
+        basis_name, n, effects, jl = case or CASES[name]
+        self.name, self.effects = name, effects
+        self.basis = make_basis(basis_name, n, rho_A=RHO_A, M_L=M_L, J_L=jl)
+        self.p = P_ALL if jl else P_PAPER
+        spec = model_spec(basis_name, self.basis.depends_on_l, n, effects)
+        self.model = generate_into(spec, root)
+        self.n = n
+        self.quad = QuadratureModel(self.basis, effects, self.p)
+        self._c = {}
+
+    def coef(self, l):
+        return self.model.coefficient_values(self.basis, self.p, [l])[0][0]
+
+    def dcoef(self, l, h=1e-3):
+        """d coef/dl by Richardson-extrapolated central differences (error ~ h^4)."""
+        return QuadratureModel._richardson(lambda s: self.coef(l + s), h)
+
+    def casadi(self, name, *args):
+        return casadi_dense(self.model[name], *args)
+
+    def c(self, name, *args):
+        if name not in self._c:
+            self._c[name] = CompiledFunction(self.model.library(), self.model[name],
+                                             self.model.manifest.get("c_prefix", ""))
+        return self._c[name](*args)
+
+    def states(self, count, seed):
+        rng = np.random.default_rng(seed)
+        for _ in range(count):
+            q = np.r_[rng.uniform(0.6, 2.8), 1e-2 * rng.standard_normal(self.n)]
+            qd = np.r_[rng.uniform(-1.0, 1.0), 0.5 * rng.standard_normal(self.n)]
+            yield q, qd
+
+
+@pytest.fixture(scope="module")
+def cases(tmp_path_factory):
+    root = tmp_path_factory.mktemp("generated")
+
+    @lru_cache(maxsize=None)
+    def get(name):
+        return Case(name, root)
+
+    return get
+
+
+def rel(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    scale = np.linalg.norm(b)
+    return np.linalg.norm(a - b) / (scale if scale > 0 else 1.0)
+
+
+# --------------------------------------------------------------- 1. quadrature
+def test_basis_l_derivatives_the_routes_share(cases):
+    """Both routes take ∂ψ/∂l from the basis: check it against differences of ψ in l."""
+    b = cases("cm4-all").basis
+    x = np.r_[np.linspace(0.0, 1.0, 41)]
+    worst = 0.0
+    for l in (0.7, 1.5, 2.7):
+        for de in (0, 1, 2):
+            fd = QuadratureModel._richardson(lambda s: b.shapes(x, l + s, de, 0), 1e-3)
+            worst = max(worst, rel(b.shapes(x, l, de, 1), fd))
+    record("0 basis dpsi/dl vs differences (cm4, J_L > 0)", worst)
+    assert worst < 1e-9
+
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_M_h_k_against_quadrature(cases, name):
+    """M, h, k (and d𝒟/dq') from CasADi and from the C against T, V, 𝒟 by quadrature."""
+    cs = cases(name)
+    errs = {}
+    for idx, (q, qd) in enumerate(cs.states(N_STATES, seed=zlib.crc32(name.encode()))):
+        coef = cs.coef(q[0])
+        ref = {"M": cs.quad.M(q), "h": cs.quad.h(q, qd), "k": cs.quad.k(q), "dD": cs.quad.dD(q, qd)}
+        for route in ("casadi", "C"):
+            ev = cs.casadi if route == "casadi" else cs.c
+            got = {"M": ev("mass", q, coef, cs.p)[0], "h": ev("bias", q, qd, coef, cs.p)[0].ravel(),
+                   "k": ev("stiffness", q, coef, cs.p)[0].ravel(),
+                   "dD": ev("damping", q, qd, coef, cs.p)[0].ravel()}
+            for key in got:
+                if key == "dD" and "damping" not in cs.effects:
+                    e = np.abs(got[key]).max()            # no damping: exactly zero
+                elif key == "k" and np.linalg.norm(ref[key]) == 0:
+                    e = np.abs(got[key]).max()
+                else:
+                    e = rel(got[key], ref[key])
+                errs[(key, route)] = max(errs.get((key, route), 0.0), e)
+    for (key, route), e in errs.items():
+        group = name[:3] + "-each-alone" if name.split("-", 1)[1] in ALL else name
+        record(f"1 {key:2s} {route:6s} {group}", e)
+    bad = {f"{k}/{r}": f"{e:.2e}" for (k, r), e in errs.items() if e > TOL[k]}
+    assert not bad, f"{name}: above tolerance {TOL}: {bad}"
+
+
+def test_quadrature_route_is_sensitive(cases):
+    """The reference does see each effect: switching one off changes M, h or k well above tolerance."""
+    cs = cases("cm4-all")
+    q, qd = next(cs.states(1, seed=7))
+    full = (cs.quad.M(q), cs.quad.h(q, qd), cs.quad.k(q))
+    for e in ALL:
+        if e == "damping":
+            continue
+        other = QuadratureModel(cs.basis, [x for x in ALL if x != e], cs.p)
+        diff = max(rel(other.M(q), full[0]), rel(other.h(q, qd), full[1]), rel(other.k(q), full[2]))
+        assert diff > 1e-5, f"{e}: the quadrature route hardly depends on it ({diff:.1e})"
+
+
+# ---------------------------------------------------- 2. the paper's closed forms
+def paper_matrices(basis, l):
+    C = basis.integral(l, 2, (1, 0), (1, 0))          # ∫ η² ψ_i' ψ_j'
+    D = basis.integral(l, 1, (0, 0), (1, 0))          # ∫ η ψ_i ψ_j'
+    K = basis.integral(l, 0, (2, 0), (2, 0))          # ∫ ψ_i'' ψ_j''
+    K_l = basis.integral(l, 0, (2, 1), (2, 0))
+    dK = K_l + K_l.T                                  # dK/dl
+    return C, D, K, dK
+
+
+@pytest.fixture(scope="module")
+def clamped_free(tmp_path_factory):
+    """clamped-free (= clamped-mass with M_L = 0), no effects: the paper's kinematics, M_L = 0."""
+    root = tmp_path_factory.mktemp("cf")
+    cs = Case("cf4-none", root, ("clamped-free", 4, (), 0.0))
+    cs.p = np.array([RHO_A, EI, L0, 0.0, 0.0, G, KV])
+    cs.quad = QuadratureModel(cs.basis, (), cs.p)
+    return cs
+
+
+def test_paper_closed_forms_without_tip_mass(clamped_free):
+    """Eqs. (21)-(23), (26)-(27) with M_L = 0: m_rr, m_rf, M_ff = ρA l I, k_r, k_f."""
+    cs = clamped_free
+    assert not cs.basis.depends_on_l
+    errs = {}
+    for q, qd in cs.states(30, seed=21):
+        l, xi = q[0], q[1:]
+        C, D, K, dK = paper_matrices(cs.basis, l)
+        assert np.abs(dK).max() == 0.0                # clamped-free shapes do not change with l
+        coef = cs.coef(l)
+        for route, ev in (("casadi", cs.casadi), ("C", cs.c)):
+            M = ev("mass", q, coef, cs.p)[0]
+            k = ev("stiffness", q, coef, cs.p)[0].ravel()
+            m_rr = RHO_A * L0 + RHO_A / l * xi @ C @ xi
+            m_rf = -RHO_A * D @ xi
+            k_r = -1.5 * EI / l ** 4 * xi @ K @ xi + 0.5 * EI / l ** 3 * xi @ dK @ xi
+            k_f = EI / l ** 3 * K @ xi
+            for key, a, b in (("21 m_rr", M[0, 0], m_rr), ("22 m_rf", M[1:, 0], m_rf),
+                              ("22 m_fr", M[0, 1:], m_rf), ("23 M_ff", M[1:, 1:], RHO_A * l * np.eye(cs.n)),
+                              ("26 k_r", k[0], k_r), ("27 k_f", k[1:], k_f)):
+                errs[(key, route)] = max(errs.get((key, route), 0.0), rel(a, b))
+    for (key, route), e in errs.items():
+        record(f"2 M_L=0 eq.{key} {route}", e)
+    bad = {f"{k}/{r}": f"{e:.2e}" for (k, r), e in errs.items() if e > 1e-12}
+    assert not bad, bad
+
+
+def test_paper_closed_forms_with_tip_mass(cases):
+    """With M_L > 0: (21), (22) exactly, M_ff = ρA l diag(1 + M ψ_i(1)²), (26), (27)."""
+    cs = cases("cm4-paper")
+    errs = {}
+    for q, qd in cs.states(30, seed=22):
+        l, xi = q[0], q[1:]
+        C, D, K, dK = paper_matrices(cs.basis, l)
+        t, t_e = cs.basis.tip(l), cs.basis.tip(l, 1)
+        Ct, Dt = np.outer(t_e, t_e), np.outer(t, t_e)
+        Mr = M_L / (RHO_A * l)
+        coef = cs.coef(l)
+        for route, ev in (("casadi", cs.casadi), ("C", cs.c)):
+            M = ev("mass", q, coef, cs.p)[0]
+            k = ev("stiffness", q, coef, cs.p)[0].ravel()
+            m_rr = RHO_A * L0 + M_L + RHO_A / l * xi @ C @ xi + M_L / l ** 2 * xi @ Ct @ xi
+            m_rf = -RHO_A * D @ xi - M_L / l * Dt @ xi
+            M_ff = RHO_A * l * np.diag(1.0 + Mr * t ** 2)
+            k_r = -1.5 * EI / l ** 4 * xi @ K @ xi + 0.5 * EI / l ** 3 * xi @ dK @ xi
+            k_f = EI / l ** 3 * K @ xi
+            for key, a, b in (("21 m_rr", M[0, 0], m_rr), ("22 m_rf", M[1:, 0], m_rf),
+                              ("23' M_ff", M[1:, 1:], M_ff), ("26 k_r", k[0], k_r), ("27 k_f", k[1:], k_f)):
+                errs[(key, route)] = max(errs.get((key, route), 0.0), rel(a, b))
+    for (key, route), e in errs.items():
+        record(f"2 M_L>0 eq.{key} {route}", e)
+    # M_ff is diagonal only to the accuracy of the modes' mass-weighted orthogonality
+    bad = {f"{k}/{r}": f"{e:.2e}" for (k, r), e in errs.items() if e > (1e-10 if "M_ff" in k else 1e-12)}
+    assert not bad, bad
+
+
+# ------------------------------------------------ 3. structure, C, continuity
+def mdot_fd(cs, q, qd, h=1e-3):
+    """dM/dt along q' by central differences (coefficients re-evaluated at the moved l)."""
+    def M_at(s):
+        y = q + s * qd
+        return cs.casadi("mass", y, cs.coef(y[0]), cs.p)[0]
+    size = max(abs(qd[0]), 1e-300)
+    h = min(h / size, 0.05)
+    d = [(M_at(s) - M_at(-s)) / (2 * s) for s in (4 * h, 2 * h, h)]
+    d1 = [(4 * d[i + 1] - d[i]) / 3 for i in range(2)]
+    return (16 * d1[1] - d1[0]) / 15
+
+
+@pytest.mark.parametrize("name", ["cm4-paper", "cm4-all", "fe4-all", "cm2-shape_rate", "cm2-rotary_inertia"])
+def test_skew_symmetry(cases, name):
+    """Ṁ − 2N is skew-symmetric and h = N q'."""
+    cs = cases(name)
+    worst_skew = worst_hN = 0.0
+    for q, qd in cs.states(15, seed=3):
+        coef = cs.coef(q[0])
+        Md = mdot_fd(cs, q, qd)
+        for ev in (cs.casadi, cs.c):
+            N = ev("coriolis", q, qd, coef, cs.p)[0]
+            h = ev("bias", q, qd, coef, cs.p)[0].ravel()
+            S = Md - 2 * N
+            worst_skew = max(worst_skew, np.linalg.norm(S + S.T) / np.linalg.norm(Md))
+            worst_hN = max(worst_hN, rel(N @ qd, h))
+    record(f"3 skew ||S+S^T||/||Mdot|| {name}", worst_skew)
+    record(f"3 h = N qd {name}", worst_hN)
+    assert worst_skew < 1e-10
+    assert worst_hN < 1e-12
+
+
+def input_values(cs, q, qd, rng):
+    """Physical values for every named input of the model's functions."""
+    l = q[0]
+    return {"q": q, "qd": qd, "coef": cs.coef(l), "p": cs.p, "l": l, "U": qd[0],
+            "Udot": rng.uniform(-1, 1), "xi": q[1:], "xidot": qd[1:], "x": np.r_[q, qd],
+            "F": rng.uniform(-2, 2), "dcoef": cs.dcoef(l), "S": cs.model.shape_values(cs.basis, l)}
+
+
+def with_U(f, args, U, n):
+    """The same inputs with the axial speed set to U (wherever it enters)."""
+    out = []
+    for i, a in enumerate(args):
+        name = f.name_in(i)
+        a = np.array(a, float, copy=True)
+        if name == "qd":
+            a[0] = U
+        elif name == "U":
+            a = np.array(U)
+        elif name == "x":
+            a[n + 1] = U
+        out.append(a)
+    return out
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_C_matches_casadi_and_is_continuous_in_U(cases, name):
+    """Every function: C = CasADi to 1e-12; finite at U = 0 and continuous as U changes sign."""
+    cs = cases(name)
+    rng = np.random.default_rng(11)
+    worst_c = worst_jump = 0.0
+    for q, qd in cs.states(5, seed=5):
+        vals = input_values(cs, q, qd, rng)
+        for fname, f in cs.model.functions.items():
+            if fname in NOT_IN_C:
+                continue
+            args = [vals[f.name_in(i)] for i in range(f.n_in())]
+            a_ca, a_c = cs.casadi(fname, *args), cs.c(fname, *args)
+            for x, y in zip(a_c, a_ca):
+                assert np.all(np.isfinite(x)) and np.all(np.isfinite(y)), fname
+                worst_c = max(worst_c, rel(x, y) if np.linalg.norm(y) > 0 else np.abs(x).max())
+            moves = any(f.name_in(i) in ("qd", "U", "x") for i in range(f.n_in()))
+            if not moves:
+                continue
+            for ev in (cs.casadi, cs.c) if fname not in NOT_IN_C else (cs.casadi,):
+                at = {U: ev(fname, *with_U(f, args, U, cs.n)) for U in (-1e-4, -1e-8, 0.0, 1e-8, 1e-4)}
+                for j in range(len(at[0.0])):
+                    y0 = at[0.0][j]
+                    assert np.all(np.isfinite(y0)), f"{fname} output {j} not finite at U = 0"
+                    slope = max(np.linalg.norm(at[1e-4][j] - y0), np.linalg.norm(at[-1e-4][j] - y0)) / 1e-4
+                    for U in (-1e-8, 1e-8):
+                        assert np.all(np.isfinite(at[U][j])), f"{fname} not finite at U = {U}"
+                        jump = np.linalg.norm(at[U][j] - y0)
+                        # a jump O(1e-8) measured in units of the function's own size and slope
+                        bound = 1e-8 * (slope + np.linalg.norm(y0) + 1e-300)
+                        worst_jump = max(worst_jump, jump / bound)
+                        assert jump <= 10 * bound, (f"{fname}[{j}] jumps {jump:.2e} between U = 0 and "
+                                                    f"{U} (slope {slope:.2e}, size {np.linalg.norm(y0):.2e})")
+    record(f"3 C vs CasADi (all functions) {name[:3]}", worst_c)
+    record(f"3 U-jump / (1e-8 (slope+size)) {name[:3]}", worst_jump)
+    assert worst_c < 1e-12
+
+
+# ---------------------------------------------------------- 4. operation counts
+@pytest.mark.parametrize("fname", ["rhs_prescribed", "coefficients", "rhs_force", "energy"])
+@pytest.mark.parametrize("basis", ["cm4", "fe4"])
+def test_paper_set_emits_fewer_operations(cases, basis, fname):
+    """The manifest's operation counts: the paper's effect set is cheaper than the full set.
+
+    `bias` is not among them: in the grouped form h is a sum of l-coefficients times monomials
+    in (U, xi, xidot), and convection, shape_rate and the tip body change only what goes into
+    the coefficients (the `coefficients` function and the run's table), not those monomials."""
+    paper, full = (cases(f"{basis}-{s}").model for s in ("paper", "all"))
+    for m in (paper, full):
+        for f, entry in m.manifest["functions"].items():
+            assert entry["operations"] == m[f].n_instructions(), f
+    ops = {s: m.manifest["functions"] for s, m in (("paper", paper), ("all", full))}
+    for f in ("coefficients", fname):
+        record(f"4 ops {basis} {f} paper/all = {ops['paper'][f]['operations']}/{ops['all'][f]['operations']}",
+               ops["paper"][f]["operations"] / ops["all"][f]["operations"])
+    assert ops["paper"][fname]["operations"] < ops["all"][fname]["operations"], (
+        f"{fname}: paper set {ops['paper'][fname]['operations']} operations, "
+        f"all effects {ops['all'][fname]['operations']}")
+
+
+# ----------------------------------------------------------- 5. energy rate
+@pytest.mark.parametrize("name", ["cm4-all", "fe4-all", "cm4-paper", "cm2-damping", "cm2-gravity"])
+def test_energy_rate_force_driven(cases, name):
+    """dE/dt along rhs_force = F U − 2𝒟 (chain rule: CasADi gradient of E, d coef/dl by differences)."""
+    import casadi as ca
+    cs = cases(name)
+    fE = cs.model["energy"]
+    nq = cs.n + 1
+    q_s, qd_s, c_s, p_s = (ca.MX.sym(s, fE.size_in(i)) for i, s in enumerate(("q", "qd", "coef", "p")))
+    E = fE(q_s, qd_s, c_s, p_s)[0]
+    gradE = ca.Function("gradE", [q_s, qd_s, c_s, p_s], [ca.gradient(E, ca.vertcat(q_s, qd_s, c_s))])
+    rng = np.random.default_rng(17)
+    worst = worst_D = 0.0
+    for q, qd in cs.states(50, seed=9):
+        F = rng.uniform(-2, 2)
+        l = q[0]
+        coef = cs.coef(l)
+        dcoef = cs.dcoef(l)
+        for ev in (cs.casadi, cs.c):
+            ode, power, diss = (o.ravel() for o in ev("rhs_force", np.r_[q, qd], F, coef, cs.p))
+            g = np.asarray(gradE(q, qd, coef, cs.p)).ravel()
+            parts = np.r_[g[:nq] * ode[:nq], g[nq:2 * nq] * ode[nq:], g[2 * nq:] * dcoef * qd[0]]
+            dEdt = parts.sum()
+            scale = max(np.abs(parts).max(), abs(F * qd[0]), abs(diss[0]))
+            worst = max(worst, abs(dEdt - (F * qd[0] - diss[0])) / scale)
+            assert abs(power[0] - F * qd[0]) <= 1e-15 * abs(F * qd[0])
+            # the dissipation output against 2𝒟 by quadrature
+            twoD = 2 * cs.quad.dissipation(q, qd)[0]
+            worst_D = max(worst_D, abs(diss[0] - twoD) / max(abs(twoD), 1e-300) if twoD else abs(diss[0]))
+    record(f"5 energy rate {name}", worst)
+    record(f"5 dissipation vs quadrature {name}", worst_D)
+    assert worst < 1e-9
+    assert worst_D < 1e-12
+
+
+# ------------------------------------------------- Jacobians of both right-hand sides
+@pytest.mark.parametrize("name", ["cm4-all", "fe4-all", "cm4-paper"])
+def test_rhs_jacobians_against_differences(cases, name):
+    """jac_rhs_force (with dcoef = d coef/dl) and jac_rhs_prescribed against central differences."""
+    cs = cases(name)
+    n, nq = cs.n, cs.n + 1
+    rng = np.random.default_rng(4)
+    worst_f = worst_p = 0.0
+    for q, qd in cs.states(10, seed=13):
+        F, Udot = rng.uniform(-2, 2), rng.uniform(-1, 1)
+        x = np.r_[q, qd]
+        l = x[0]
+        dcoef = cs.dcoef(l)
+
+        def ode_f(y):
+            return cs.casadi("rhs_force", y, F, cs.coef(y[0]), cs.p)[0].ravel()
+
+        def ode_p(s):
+            return cs.casadi("rhs_prescribed", l, qd[0], Udot, s[:n], s[n:], cs.coef(l), cs.p)[0].ravel()
+
+        s0 = np.r_[q[1:], qd[1:]]
+        for fun, y0, steps, jac_args, fname in (
+                (ode_f, x, [1e-3] * (2 * nq), (x, F, cs.coef(l), dcoef, cs.p), "jac_rhs_force"),
+                (ode_p, s0, [1e-3] * (2 * n), (l, qd[0], Udot, q[1:], qd[1:], cs.coef(l), cs.p),
+                 "jac_rhs_prescribed")):
+            fd = np.column_stack([QuadratureModel._richardson(lambda s, e=e: fun(y0 + s * e), h)
+                                  for h, e in zip(steps, np.eye(y0.size))])
+            for ev in (cs.casadi, cs.c):
+                J = ev(fname, *jac_args)[0]
+                e = rel(J, fd)
+                if fname == "jac_rhs_force":
+                    worst_f = max(worst_f, e)
+                else:
+                    worst_p = max(worst_p, e)
+    record(f"jac_rhs_force vs differences {name}", worst_f)
+    record(f"jac_rhs_prescribed vs differences {name}", worst_p)
+    assert worst_f < 1e-7 and worst_p < 1e-7
