@@ -8,12 +8,13 @@ Pipeline (one module per stage):
     scene = axbeam.load_scene("scenes/paper-retraction.toml", ["modes.n=6"])
     result = axbeam.simulate(scene)           # Result: t, l, F, tip, xi, ..., success, message
     print(result.energy_error, result.tip.max())
+    axbeam.run("scenes/paper-extension.toml", out="out/ext", set={"modes.n": 6})   # + files
 """
 from .errors import AxbeamError, BuildError, SceneError, SolverError
 from .scene import load_scene, scene_from_dict
 
 __version__ = "0.1.0"
-__all__ = ["load_scene", "scene_from_dict", "simulate", "model", "AxbeamError", "SceneError",
+__all__ = ["load_scene", "scene_from_dict", "simulate", "run", "model", "AxbeamError", "SceneError",
            "BuildError", "SolverError"]
 
 
@@ -23,6 +24,12 @@ def simulate(scene, method=None, **kw):
     if not hasattr(scene, "modes"):
         scene = load_scene(scene)
     return _simulate(scene, method=method, **kw)
+
+
+def run(scene_or_path, out=None, set=None, method=None, plots=True, progress=None):
+    """Load a scene (with dotted-key overrides in `set`), simulate, and write outputs into `out`."""
+    from .runtime.api import run as _run
+    return _run(scene_or_path, out=out, set=set, method=method, plots=plots, progress=progress)
 
 
 def model(scene):
