@@ -272,6 +272,26 @@ def _result(problem: Problem, X, status, message, method, stats) -> Result:
         if status == 0 and (np.nanmin(l) < problem.table.a or np.nanmax(l) > problem.table.b):
             raise SolverError(f"l left the tabulated range [{problem.table.a:.4g}, {problem.table.b:.4g}] "
                               f"(l(t) from {np.nanmin(l):.4g} to {np.nanmax(l):.4g})")
-    beta = problem.beta_table(l) if problem.beta_table is not None and ok.all() else None
+    beta = track_beta(problem, t, l, U) if problem.beta_table is not None and ok.all() else None
     return Result(t=t, l=l, U=U, F=F, tip=tip, E=E, W=X[:, -2], D=X[:, -1], xi=xi, xidot=xid, beta=beta,
                   status=status, message=message, method=method, stats=stats)
+
+
+def track_beta(problem: Problem, t, l, U) -> np.ndarray:
+    """The beta_i(t) output columns by the scene's `modes.tracking` (issue 2's three methods).
+
+    table (default): the Chebyshev table of exact roots; newton: a safeguarded Newton solve
+    from the previous output's roots; ode: the paper's eq. (11) integrated along the run
+    (it drifts: see benchmarks/beta_tracking.py). The equations' coefficients always come
+    from exact roots at the table nodes, so the choice never changes the dynamics."""
+    how, basis = problem.scene.modes.tracking, problem.basis
+    if how == "table" or not basis.depends_on_l:
+        return problem.beta_table(l)
+    from ..modes import tracking
+    if how == "newton":
+        tracker = tracking.NewtonTracker(basis.n, basis.rho_A, basis.M_L, basis.J_L)
+        return np.array([tracker(x) for x in l])
+    sol = tracking.integrate_paper(lambda s: np.interp(s, t, l), lambda s: np.interp(s, t, U), (t[0], t[-1]),
+                                   basis.n, basis.rho_A, basis.M_L, basis.J_L, rtol=problem.scene.solver.rtol,
+                                   t_eval=t)
+    return sol.y.T

@@ -77,3 +77,17 @@ def test_beta_table_matches_newton():
     ls = np.random.default_rng(1).uniform(0.5, 2.5, 50)
     exact = np.array([clamped_mass_roots(4, ML / (RA * l)) for l in ls])
     assert np.abs(tb(ls) - exact).max() < 1e-12
+
+
+def test_runtime_tracking_selects_the_beta_columns():
+    """modes.tracking = table | newton | ode along the paper's retraction: all within their accuracy."""
+    from pathlib import Path
+    import axbeam
+    scene = Path(__file__).resolve().parent.parent / "scenes" / "paper-retraction.toml"
+    runs = {how: axbeam.simulate(axbeam.load_scene(scene, [f"modes.tracking={how}", "time.t_end=2",
+                                                           "solver.rtol=1e-8"])) for how in ("table", "newton", "ode")}
+    exact = runs["newton"].beta
+    assert np.max(np.abs(runs["table"].beta - exact)) < 1e-12       # measured 2.4e-13
+    drift = np.max(np.abs(runs["ode"].beta - exact))
+    assert 1e-12 < drift < 1e-6, drift                               # eq. (11) drifts (3.5e-9 at rtol 1e-10)
+    assert np.array_equal(runs["table"].tip, runs["ode"].tip)        # tracking never changes the dynamics
