@@ -22,25 +22,13 @@ from pathlib import Path
 import casadi as ca
 
 from ..errors import BuildError
+from .spec import GENERATOR_VERSION, PARAMETERS, model_key, model_spec  # noqa: F401 (re-exported)
 
-GENERATOR_VERSION = "1"
 GENERATED_DIR = Path(__file__).resolve().parent.parent / "generated"
 CC = os.environ.get("CC", "gcc")
 CFLAGS = ["-O2", "-fPIC", "-shared"]
 # evaluated once per table node from Python (CasADi's VM), never per step: kept out of the C
 NOT_IN_C = ("coefficients",)
-
-
-def model_spec(basis: str, l_dependent: bool, n: int, effects) -> dict:
-    """Everything that enters the equations' form (numbers enter at run time)."""
-    from .lagrangian import EFFECTS
-    return {"generator": GENERATOR_VERSION, "basis": basis, "l_dependent": bool(l_dependent),
-            "n": int(n), "effects": [e for e in EFFECTS if e in set(effects)]}
-
-
-def model_key(spec: dict) -> str:
-    digest = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:10]
-    return f"{spec['basis']}-n{spec['n']}-{digest}"
 
 
 def c_prefix(key: str) -> str:
@@ -100,7 +88,7 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
                 sizes = (f"#define {P}N {spec['n']}              /* modes */\n"
                          f"#define {P}NQ {spec['n'] + 1}             /* q = (l, xi), qd = (U, xidot) */\n"
                          f"#define {P}NCOEF {len(d.coefficients)}        /* coef: tabulated coefficients at l */\n"
-                         f"#define {P}NP {len(lagrangian.PARAMETERS)}              /* p = (rho_A, EI, l0, M_L, J_L, g, kv) */\n")
+                         f"#define {P}NP {len(PARAMETERS)}              /* p = (rho_A, EI, l0, M_L, J_L, g, kv) */\n")
                 body = f"#ifndef {guard}\n#define {guard}\n{sizes}{body}#endif /* {guard} */\n"
             path.write_text(banner + body)
         (tmp / "Makefile").write_text(MAKEFILE.format(prefix=prefix))
@@ -114,7 +102,7 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
                                  "operations": int(f.n_instructions())} for name, f in sorted(fns.items())},
             "coefficients": [[int(c.args[0]), int(c.args[1])] for c in d.coefficients],
             "shapes": [list(shape_key_json(s)) for s in d.shapes],
-            "parameters": list(lagrangian.PARAMETERS),
+            "parameters": list(PARAMETERS),
             "timing": {"derive_s": round(t_derive, 3), "emit_s": round(t_emit, 3)},
         }
         t0 = time.perf_counter()

@@ -18,9 +18,8 @@ import sympy as sp
 
 from .expansion import SHAPE_CLASSES, Field, l, shape_key
 
-EFFECTS = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping")
-# the beam parameters an effect needs as inputs
-PARAMETERS = ("rho_A", "EI", "l0", "M_L", "J_L", "g", "kv")
+from .spec import EFFECTS, PARAMETERS
+
 _EFFECT_PARAMETER = {"tip_mass": "M_L", "rotary_inertia": "J_L", "gravity": "g", "damping": "kv"}
 
 
@@ -55,10 +54,10 @@ class Derivation:
 
 def derive(n: int, basis: str, l_dependent: bool, effects) -> Derivation:
     """Derive the model for n modes of a basis; `effects` is any subset of EFFECTS."""
-    effects = tuple(e for e in EFFECTS if e in set(effects))
     unknown = set(effects) - set(EFFECTS)
     if unknown:
         raise ValueError(f"unknown effects {sorted(unknown)}; allowed: {', '.join(EFFECTS)}")
+    effects = tuple(e for e in EFFECTS if e in set(effects))
     on = set(effects)
     xi = sp.symbols(f"xi1:{n + 1}")
     xid = sp.symbols(f"xid1:{n + 1}")

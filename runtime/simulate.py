@@ -243,14 +243,32 @@ def _cvodes(problem: Problem, x0, method, rtol, atol, progress):
 
 
 def _scipy(problem: Problem, x0, method, rtol, atol):
-    from scipy.integrate import solve_ivp
+    """scipy's OdeSolver stepped by hand: outputs from its dense output, and `solver.max_steps`
+    bounds the steps between two output times as CVODES' max_num_steps does."""
+    from scipy import integrate
     rhs, jac = problem.rhs_c, problem.jac_c
     kw = {"jac": lambda t, y: jac(t, y)[0].copy()} if method in _IMPLICIT else {}
-    sol = solve_ivp(lambda t, y: rhs(t, y)[0].copy(), (0.0, problem.t_out[-1]), x0, method=_SCIPY[method],
-                    t_eval=problem.t_out, rtol=rtol, atol=atol, **kw)
-    if sol.status != 0:
-        raise _Failed(f"scipy {method} failed: {sol.message}")
-    return sol.y.T, {"nfevals": int(sol.nfev), "njevals": int(sol.njev), "nlu": int(sol.nlu)}
+    t_out, max_steps = problem.t_out, problem.scene.solver.max_steps
+    solver = getattr(integrate, _SCIPY[method])(lambda t, y: rhs(t, y)[0].copy(), t_out[0], x0, t_out[-1],
+                                               rtol=rtol, atol=atol, **kw)
+    X, k, since_output, steps = [np.array(x0, float)], 1, 0, 0
+    while k < t_out.size:
+        message = solver.step()
+        steps += 1
+        since_output += 1
+        if solver.status == "failed":
+            raise _Failed(f"scipy {method} failed at t = {solver.t:.6g}: {message}")
+        if k < t_out.size and t_out[k] <= solver.t:
+            dense = solver.dense_output()
+            while k < t_out.size and t_out[k] <= solver.t:
+                X.append(dense(t_out[k]))
+                k += 1
+            since_output = 0
+        elif since_output >= max_steps:
+            raise _Failed(f"scipy {method}: more than solver.max_steps = {max_steps} steps before "
+                          f"t = {t_out[k]:.6g} (reached t = {solver.t:.6g})")
+    return np.array(X), {"nfevals": int(solver.nfev), "njevals": int(solver.njev), "nlu": int(solver.nlu),
+                         "nsteps": steps}
 
 
 def _result(problem: Problem, X, status, message, method, stats) -> Result:

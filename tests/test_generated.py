@@ -81,3 +81,14 @@ def test_effects_change_the_emitted_operations():
     full = ensure_model(scene_spec(axbeam.load_scene(ROOT / "scenes/gravity-damping-inertia.toml")))
     for name in ("rhs_prescribed", "coefficients", "stiffness", "energy"):
         assert paper.manifest["functions"][name]["operations"] < full.manifest["functions"][name]["operations"], name
+
+
+def test_running_a_scene_imports_no_sympy():
+    """With the generated code in place the hot path is sympy-free (checked in a fresh interpreter)."""
+    import subprocess
+    import sys
+    code = ("import sys, axbeam; r = axbeam.simulate(sys.argv[1], 'cvodes-adams'); "
+            "print(r.success, 'sympy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code, str(ROOT / "scenes" / "free-vibration.toml")],
+                         capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["True", "False"], out
