@@ -18,16 +18,19 @@ def derive_scene(scene_or_path, set=None, force: bool = False, log=None):
     from ..runtime.api import load
     from ..runtime.model import ensure_model, scene_spec
     scene = load(scene_or_path, set)
-    return ensure_model(scene_spec(scene), force=force, log=log)
+    from .codegen import GENERATED_DIR
+    return ensure_model(scene_spec(scene), force=force, log=log, into=GENERATED_DIR)
 
 
 def derive_scene_cli(args) -> int:
     """`axbeam derive SCENE [--set K=V ...] [--force]`."""
     from ..runtime.model import ensure_model, scene_spec
+    from .codegen import GENERATED_DIR
     scene = load_scene(args.scene, args.set)
     spec = scene_spec(scene)
     t0 = time.perf_counter()
-    model = ensure_model(spec, force=args.force, log=lambda m: print(m, file=sys.stderr))
+    # `axbeam derive` is how a model joins the shipped ones: it writes into generated/
+    model = ensure_model(spec, force=args.force, log=lambda m: print(m, file=sys.stderr), into=GENERATED_DIR)
     wall = time.perf_counter() - t0
     man = model.manifest
     print(f"model {model.key}: basis {spec['basis']}, n = {spec['n']}, "

@@ -137,6 +137,8 @@ def ensure_model(spec: dict, force: bool = False, log=None, into: Path | None = 
     log = log or (lambda msg: print(msg, file=sys.stderr))
     key = model_key(spec)
     folder = _find(key)
+    if folder and into is not None and folder.parent != Path(into):
+        folder = None                     # asked for it in `into`: a cached copy elsewhere does not count
     reason = "forced" if force else None
     if folder and not force:
         manifest = json.loads((folder / "manifest.json").read_text())
