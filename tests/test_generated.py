@@ -51,8 +51,10 @@ def test_committed_model_is_current(spec, scene, tmp_path):
 def test_generated_c_says_what_made_it():
     for spec, scene in shipped_specs():
         folder = GENERATED_DIR / model_key(spec)
-        head = next(folder.glob("*.c")).read_text().splitlines()[0]
+        head = next(folder.glob("*_model.c")).read_text().splitlines()[0]
         assert "axbeam generated model" in head and spec["basis"] in head
+        for other in ("example.c", "Makefile"):
+            assert "axbeam" in (folder / other).read_text().splitlines()[0] + (folder / other).read_text()[:400]
         assert "/work" not in (folder / "manifest.json").read_text()   # no machine paths
 
 
