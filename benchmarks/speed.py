@@ -139,6 +139,39 @@ def accuracy_cost(out: Path, repeat: int):
     return rows
 
 
+def cvodes_breakdown(problem, repeat):
+    """Where cvodes-adams spends its time: the compiled RHS and Jacobian, timed inside CasADi
+    (a C++ loop over `map`, no Python per call), and the rest (SUNDIALS + CasADi's interface)."""
+    import casadi as ca
+    x0 = problem.initial_state()
+    integ = ca.integrator("I", "cvodes", problem.dae_c, 0.0, problem.t_out[1:],
+                          {"reltol": 1e-8, "abstol": 1e-10, "linear_multistep_method": "adams",
+                           "max_num_steps": 100000})
+    best = min(_time(lambda: integ(x0=x0)) for _ in range(repeat))
+    st = integ.stats()
+    N = 20000
+    rhs = problem.dae_c.map(N, "serial")
+    empty = np.zeros((0, N))
+    rhs_us = min(_time(lambda: rhs(np.linspace(0, 4, N), np.tile(x0[:, None], (1, N)), empty, empty, empty))
+                 for _ in range(3)) / N * 1e6
+    jac = problem.dae_c.jacobian()
+    jac_args = [np.full((1, 2000), 0.5), np.tile(x0[:, None], (1, 2000)), np.zeros((0, 2000)), np.zeros((0, 2000)),
+                np.zeros((0, 2000)), np.zeros((x0.size, 2000))] + [np.zeros((0, 2000))] * 3
+    jm = jac.map(2000, "serial")
+    jac_us = min(_time(lambda: jm(*jac_args)) for _ in range(3)) / 2000 * 1e6
+    rest_ms = best * 1e3 - (st["nfevals"] * rhs_us + st["nlinsetups"] * jac_us) / 1e3
+    return {"total_ms": best * 1e3, "nsteps": st["nsteps"], "nfevals": st["nfevals"], "njac": st["nlinsetups"],
+            "rhs_us": rhs_us, "jac_us": jac_us, "rhs_ms": st["nfevals"] * rhs_us / 1e3,
+            "jac_ms": st["nlinsetups"] * jac_us / 1e3, "rest_ms": rest_ms, "rest_us_per_step": rest_ms * 1e3 / st["nsteps"],
+            "rhs_operations": problem.ops}
+
+
+def _time(fn):
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "out"))
@@ -180,8 +213,13 @@ def main():
     print(f"fastest: {best['method']} {best['time_ms']:.2f} ms, {best['speedup']:.0f}x the baseline "
           f"(goal >= 50x and < 20 ms: {'met' if best['speedup'] >= 50 and best['time_ms'] < 20 else 'NOT met'})")
 
+    bd = cvodes_breakdown(pr, a.repeat)
+    print(f"cvodes-adams breakdown: {bd['total_ms']:.1f} ms = RHS {bd['rhs_ms']:.1f} ms ({bd['nfevals']} x "
+          f"{bd['rhs_us']:.2f} us, {bd['rhs_operations']['rhs']} operations of which table "
+          f"{bd['rhs_operations']['table']}) + Jacobians {bd['jac_ms']:.1f} ms ({bd['njac']} x {bd['jac_us']:.2f} us) "
+          f"+ SUNDIALS/CasADi {bd['rest_ms']:.1f} ms ({bd['rest_us_per_step']:.2f} us per step, {bd['nsteps']} steps)")
     result = {"scene": "paper-retraction", "settings": SETTINGS, "repeat": a.repeat, "build_s": build_s,
-              "ours": rows,
+              "cvodes_breakdown": bd, "ours": rows,
               "baseline": {"method": "solve_ivp LSODA + sympy.lambdify RHS", "time_ms": base_ms,
                            "nfevals": base["nfevals"], "tip_end": float(base["tip"][-1]),
                            "derive_s": base["derive_s"], "lambdify_s": base["lambdify_s"]}}
