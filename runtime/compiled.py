@@ -34,23 +34,24 @@ def build_library(name: str, functions: list[ca.Function]) -> Path:
 
 
 class CFunction:
-    """A CasADi-generated C function with dense inputs and outputs, called through ctypes."""
+    """A CasADi-generated C function called through ctypes: dense inputs in, dense arrays out.
 
-    def __init__(self, library: Path, f: ca.Function):
-        self._lib = ctypes.CDLL(str(library))
-        name = f.name()
-        self._fn = getattr(self._lib, name)
+    `symbol` is the exported name when it differs from f.name() (the committed models export
+    <prefix><name>); sparse outputs are scattered from their sparsity pattern."""
+
+    def __init__(self, library: Path, f: ca.Function, symbol: str | None = None):
+        self._lib = lib = ctypes.CDLL(str(library))      # dlopen again is cheap: same handle
+        self.name = symbol or f.name()
+        self._fn = getattr(lib, self.name)
         self._fn.restype = ctypes.c_int
-        work = getattr(self._lib, name + "_work")
         sz = [_INT() for _ in range(4)]
-        work(*[ctypes.byref(s) for s in sz])
+        getattr(lib, self.name + "_work")(*[ctypes.byref(s) for s in sz])
         n_arg, n_res, n_iw, n_w = (int(s.value) for s in sz)
         self.inputs = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
         self.outputs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
-        self._shapes = [f.size_out(i) for i in range(f.n_out())]
-        for i in range(f.n_out()):
-            if not f.sparsity_out(i).is_dense():
-                raise ValueError(f"{name}: output {i} is sparse; densify it before binding")
+        self._dense = [f.sparsity_out(i).is_dense() for i in range(f.n_out())]
+        self._pattern = [(f.size_out(i), np.array(f.sparsity_out(i).row(), int),
+                          np.array(f.sparsity_out(i).get_col(), int)) for i in range(f.n_out())]
         self._arg = (_DBL_P * max(n_arg, 1))()
         self._res = (_DBL_P * max(n_res, 1))()
         for i, a in enumerate(self.inputs):
@@ -62,8 +63,15 @@ class CFunction:
 
     def __call__(self, *args) -> list[np.ndarray]:
         for buf, a in zip(self.inputs, args):
-            buf[...] = a
+            buf[...] = np.asarray(a, float).ravel(order="F")     # CasADi stores column-major
         if self._fn(self._arg, self._res, self._iw, self._w, 0):
-            raise RuntimeError("generated function reported an error")
-        # CasADi stores dense matrices column-major
-        return [r.reshape(s[1], s[0]).T if s[1] > 1 else r for r, s in zip(self.outputs, self._shapes)]
+            raise RuntimeError(f"{self.name} reported an error")
+        out = []
+        for r, dense, ((n1, n2), row, col) in zip(self.outputs, self._dense, self._pattern):
+            if dense:
+                out.append(r.reshape(n2, n1).T if n2 > 1 else r)
+            else:
+                D = np.zeros((n1, n2))
+                D[row, col] = r
+                out.append(D)
+        return out

@@ -20,6 +20,8 @@ import ctypes
 from pathlib import Path
 
 import casadi as ca
+
+from axbeam.runtime.compiled import CFunction
 import numpy as np
 
 PARAMS = ("rho_A", "EI", "l0", "M_L", "J_L", "g", "kv")
@@ -177,65 +179,19 @@ class QuadratureModel:
 
 
 # --------------------------------------------------------------- the compiled C
-_INT = ctypes.c_longlong
-_DBL_P = ctypes.POINTER(ctypes.c_double)
-
-
-class CompiledFunction:
-    """Call the CasADi-generated C of `f` (exported as prefix + f.name()) from `library` via ctypes.
-
-    Inputs are taken dense (the generated functions have dense inputs); outputs
-    are scattered from their sparsity pattern into dense numpy arrays."""
-
-    _libs: dict = {}
+class CompiledFunction(CFunction):
+    """The runtime's ctypes binding, always returning 2-D arrays (as casadi.DM does)."""
 
     def __init__(self, library: Path, f: ca.Function, prefix: str = ""):
-        key = str(library)
-        if key not in self._libs:
-            self._libs[key] = ctypes.CDLL(key)
-        lib = self._libs[key]
+        lib = ctypes.CDLL(str(library))
         # exported as <prefix><name> (several models link together) or, older, as <name>
-        for name in dict.fromkeys((prefix + f.name(), f.name())):
-            if hasattr(lib, name):
-                break
-        else:
-            raise LookupError(f"neither {prefix + f.name()} nor {f.name()} is exported by {Path(key).name}")
-        self.name = name
-        self._fn = getattr(lib, name)
-        self._fn.restype = ctypes.c_int
-        sz = [_INT() for _ in range(4)]
-        if getattr(lib, name + "_work")(*[ctypes.byref(s) for s in sz]):
-            raise RuntimeError(f"{name}_work failed")
-        n_arg, n_res, n_iw, n_w = (int(s.value) for s in sz)
-        for i in range(f.n_in()):
-            if not f.sparsity_in(i).is_dense():
-                raise ValueError(f"{name}: input {i} is sparse")
-        self.inputs = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
-        self.outputs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
-        self._sp = []
-        for i in range(f.n_out()):
-            s = f.sparsity_out(i)
-            self._sp.append((s.size1(), s.size2(), np.array(s.row(), int), np.array(s.get_col(), int)))
-        self._arg = (_DBL_P * max(n_arg, 1))()
-        self._res = (_DBL_P * max(n_res, 1))()
-        for i, a in enumerate(self.inputs):
-            self._arg[i] = a.ctypes.data_as(_DBL_P) if a.size else None
-        for i, r in enumerate(self.outputs):
-            self._res[i] = r.ctypes.data_as(_DBL_P) if r.size else None
-        self._iw = (_INT * max(n_iw, 1))()
-        self._w = (ctypes.c_double * max(n_w, 1))()
+        symbol = next((s for s in dict.fromkeys((prefix + f.name(), f.name())) if hasattr(lib, s)), None)
+        if symbol is None:
+            raise LookupError(f"neither {prefix + f.name()} nor {f.name()} is exported by {Path(library).name}")
+        super().__init__(library, f, symbol)
 
     def __call__(self, *args) -> list[np.ndarray]:
-        for buf, a in zip(self.inputs, args):
-            buf[...] = np.asarray(a, float).ravel(order="F")
-        if self._fn(self._arg, self._res, self._iw, self._w, 0):
-            raise RuntimeError(f"{self.name} reported an error")
-        out = []
-        for r, (n1, n2, row, col) in zip(self.outputs, self._sp):
-            D = np.zeros((n1, n2))
-            D[row, col] = r
-            out.append(D)
-        return out
+        return [np.atleast_2d(o.T).T if o.ndim == 1 else o for o in super().__call__(*args)]
 
 
 def casadi_dense(f: ca.Function, *args) -> list[np.ndarray]:

@@ -30,6 +30,8 @@ from collections import OrderedDict
 
 import numpy as np
 
+from .quadrature import QuadratureBasis
+
 _EPS = np.finfo(float).eps
 
 
@@ -213,7 +215,7 @@ def _gauss01(nq, m=24):
     return ((e + 0.5 * (g + 1.0)) / P).ravel(), np.tile(0.5 * w / P, P)
 
 
-class EigenBasis:
+class EigenBasis(QuadratureBasis):
     """clamped-mass / clamped-free / frozen: psi_i = C_i phi_i, int psi_i^2 = 1,
     (-1)^(i+1) psi_i''(0) > 0."""
 
@@ -342,23 +344,14 @@ class EigenBasis:
         ps = Jet(C.v[:, None], C.d1[:, None], C.d2[:, None]) * self._phi(st["beta"], st["nu"], st["a"], eta, d_eta)
         return np.broadcast_to(ps[d_l], (self.n, eta.size)).copy()
 
-    def tip(self, l, d_eta=0, d_l=0):
-        return self.shapes(np.ones(1), l, d_eta, d_l)[:, 0]
 
     def nodal(self, l, d_eta=0, d_l=0):
         """Shapes at the quadrature nodes (cached), (n, nq)."""
         _check(d_eta, d_l)
         return np.broadcast_to(self._state(l)["nodal"][d_eta][d_l], (self.n, self.nq))
 
-    def integral(self, l, k, a, b):
-        Pa, Pb = self.nodal(l, *a), self.nodal(l, *b)
-        return (Pa * (self._w * self._x ** k)) @ Pb.T
 
-    def moment(self, l, k, a):
-        return self.nodal(l, *a) @ (self._w * self._x ** k)
 
-    def quadrature(self):
-        return self._x.copy(), self._w.copy()
 
     def __repr__(self):
         return f"<Basis {self.name} n={self.n}>"

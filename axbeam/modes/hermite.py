@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .quadrature import QuadratureBasis
+
 
 def _local(xi, k, h):
     """k-th eta-derivative of the 4 local Hermite cubics (w_L, w'_L, w_R, w'_R), (4, m)."""
@@ -20,7 +22,7 @@ def _local(xi, k, h):
     return (P @ V) / h ** k                 # d/deta = (1/h) d/dxi
 
 
-class HermiteBasis:
+class HermiteBasis(QuadratureBasis):
     is_eigen = False
     depends_on_l = False
 
@@ -53,22 +55,13 @@ class HermiteBasis:
         s = self._eval(eta, d_eta)
         return s if d_l == 0 else np.zeros_like(s)
 
-    def tip(self, l=None, d_eta=0, d_l=0):
-        return self.shapes(np.ones(1), l, d_eta, d_l)[:, 0]
 
     def nodal(self, l=None, d_eta=0, d_l=0):
         s = self._nodal[d_eta]
         return s if d_l == 0 else np.zeros_like(s)
 
-    def integral(self, l, k, a, b):
-        Pa, Pb = self.nodal(l, *a), self.nodal(l, *b)
-        return (Pa * (self._w * self._x ** k)) @ Pb.T
 
-    def moment(self, l, k, a):
-        return self.nodal(l, *a) @ (self._w * self._x ** k)
 
-    def quadrature(self):
-        return self._x.copy(), self._w.copy()
 
     def roots(self, l=None):
         return None

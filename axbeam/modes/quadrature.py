@@ -1,0 +1,24 @@
+"""What every basis derives from its shapes at the quadrature nodes: tip values and integrals."""
+from __future__ import annotations
+
+import numpy as np
+
+
+class QuadratureBasis:
+    """Needs `shapes(eta, l, d_eta, d_l)`, `nodal(l, d_eta, d_l)` (shapes at the nodes) and the
+    nodes and weights `_x`, `_w` on [0, 1], exact for the products of two shapes."""
+
+    def tip(self, l, d_eta=0, d_l=0):
+        return self.shapes(np.ones(1), l, d_eta, d_l)[:, 0]
+
+    def integral(self, l, k, a, b):
+        """(n, n): ∫ eta^k D_a psi_i D_b psi_j d eta, a = (d_eta, d_l), b = (d_eta, d_l)."""
+        Pa, Pb = self.nodal(l, *a), self.nodal(l, *b)
+        return (Pa * (self._w * self._x ** k)) @ Pb.T
+
+    def moment(self, l, k, a):
+        """(n,): ∫ eta^k D_a psi_i d eta."""
+        return self.nodal(l, *a) @ (self._w * self._x ** k)
+
+    def quadrature(self):
+        return self._x.copy(), self._w.copy()
