@@ -61,6 +61,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n", type=int, metavar="N", help="number of modes (default: the scene's modes.n)")
     p.add_argument("--json", action="store_true", help='print {"l": L, "beta": [...], "omega": [...], "f": [...]}')
     p.set_defaults(handler=_modes)
+
+    p = sub.add_parser("floquet", help="Floquet multipliers of the vibration along a periodic prescribed l(t)")
+    scene_args(p)
+    p.add_argument("--period", type=float, required=True, metavar="P", help="period of l(t) in s")
+    p.add_argument("--json", action="store_true", help='print {"period", "modulus", "multipliers", ...}')
+    p.set_defaults(handler=_floquet)
     return parser
 
 
@@ -107,13 +113,12 @@ def _modes(args) -> int:
     if not (math.isfinite(l) and 0 < l <= beam.l0):
         raise SceneError(f"`--l` must be in (0, l0] = (0, {beam.l0!r}] (got {l!r})")
 
-    from axbeam.modes import make_basis, modes_report
+    from axbeam.modes import modes_report
+    from axbeam.runtime.model import effective_tip, scene_basis
 
     # The basis of the system being modelled: a tip load switched off is not in it.
-    M_L = beam.M_L if scene.effects.tip_mass else 0.0
-    J_L = beam.J_L if scene.effects.rotary_inertia else 0.0
-    basis = make_basis(scene.modes.basis, scene.modes.n, rho_A=beam.rho_A, M_L=M_L, J_L=J_L,
-                       l_ref=scene.modes.l_ref)
+    M_L, J_L = effective_tip(scene)
+    basis = scene_basis(scene)
     report = modes_report(basis, l, beam.EI, beam.rho_A)
     out = {"l": float(report.get("l", l))}
     for key in ("beta", "omega", "f"):
@@ -126,4 +131,25 @@ def _modes(args) -> int:
     print(f"{'i':>3} {'beta_i':>16} {'omega_i [rad/s]':>18} {'f_i [Hz]':>16}")
     for i, (b, w, f) in enumerate(zip(out["beta"], out["omega"], out["f"]), start=1):
         print(f"{i:>3} {b:>16.10g} {w:>18.10g} {f:>16.10g}")
+    return EXIT_OK
+
+
+def _floquet(args) -> int:
+    from axbeam.runtime.stability import floquet
+    from axbeam.scene import load_scene
+
+    scene = load_scene(args.scene, args.set)
+    r = floquet(scene, args.period)
+    mu = r["multipliers"]
+    if args.json:
+        print(json.dumps({"period": r["period"], "modulus": [float(x) for x in r["modulus"]],
+                          "multipliers": [[float(z.real), float(z.imag)] for z in mu],
+                          "determinant": r["determinant"], "growth_rate": r["growth_rate"]}))
+        return EXIT_OK
+    verdict = "unstable" if r["modulus"][0] > 1 + 1e-6 else "stable (all |mu| = 1 to 1e-6)"
+    print(f"{scene.name}: Floquet multipliers over P = {r['period']:g} s (n = {scene.modes.n}): {verdict}")
+    print(f"max |mu| = {r['modulus'][0]:.10g}, growth rate ln(max|mu|)/P = {r['growth_rate']:.6g} 1/s, "
+          f"det = {r['determinant']:.10g}")
+    for z in mu:
+        print(f"  {z.real:+.10f} {z.imag:+.10f}i   |mu| = {abs(z):.10f}")
     return EXIT_OK

@@ -22,6 +22,7 @@ import axbeam
 from ..errors import SolverError
 from ..scene import load_scene
 from .outputs import _clean, _figure, staging
+from .stability import frozen_eigenvalues
 from .simulate import Problem, simulate
 
 __all__ = ["paper_figures", "paper_cli", "frozen_eigenvalues"]
@@ -42,24 +43,6 @@ def _reference(case: str):
         return None
     data = np.genfromtxt(path, delimiter=",", names=True)
     return {name: data[name] for name in data.dtype.names}
-
-
-def frozen_eigenvalues(problem: Problem, result) -> np.ndarray:
-    """Eigenvalues of [[0, I], [-A_p, -A_v]] at each output time: array (len(t), 2n)."""
-    n, N = problem.n, result.t.size
-    t = ca.SX.sym("t")
-    l = problem.scene.motion.l(t, ca)
-    l = l if isinstance(l, ca.SX) else ca.SX(l)
-    Udot = ca.Function("Udot", [t], [ca.jacobian(ca.jacobian(l, t), t)]).map(N)
-    coef = np.atleast_2d(problem.table(result.l))
-    coef = coef if coef.shape[0] == N else coef.T
-    A_p, A_v, _ = problem.model["linearized"].map(N)(result.l, result.U, Udot(result.t), coef.T, problem.p)
-    A_p = np.asarray(A_p).reshape(n, N, n).transpose(1, 0, 2)     # (N, n, n)
-    A_v = np.asarray(A_v).reshape(n, N, n).transpose(1, 0, 2)
-    S = np.zeros((N, 2 * n, 2 * n))
-    S[:, :n, n:] = np.eye(n)
-    S[:, n:, :n], S[:, n:, n:] = -A_p, -A_v
-    return np.linalg.eigvals(S)
 
 
 def mode1(lams: np.ndarray) -> np.ndarray:

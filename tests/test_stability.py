@@ -53,3 +53,47 @@ def test_more_modes_stay_stable():
     assert r8.energy_error < 1e-7, r8.energy_error
     diff = np.max(np.abs(r8.tip - r4.tip)) / np.max(np.abs(r4.tip))
     assert diff < 1e-3, diff
+
+
+# ---------------------------------------------------------------- Floquet multipliers
+from axbeam.runtime.simulate import Problem  # noqa: E402
+from axbeam.runtime.stability import floquet  # noqa: E402
+
+MATERIAL = ROOT / "scenes" / "paper-retraction-material.toml"
+L_MEAN = 1.5
+
+
+@pytest.fixture(scope="module")
+def omega():
+    basis = Problem(axbeam.load_scene(MATERIAL, [f"motion.l={L_MEAN}"])).basis
+    return basis.roots(L_MEAN) ** 2 * np.sqrt(100.0 / 0.5) / L_MEAN**2
+
+
+def test_floquet_at_fixed_length_is_the_free_vibration(omega):
+    """U = 0: multipliers exp(±i omega_i P), all on the unit circle."""
+    P = 0.37
+    r = floquet(axbeam.load_scene(MATERIAL, [f"motion.l={L_MEAN}"]), P)
+    assert np.max(np.abs(r["modulus"] - 1)) < 1e-6, r["modulus"]          # measured 8e-8
+    angles = np.sort(np.abs(np.angle(r["multipliers"])))[::2]
+    expected = np.sort(np.abs(np.angle(np.exp(1j * omega * P))))
+    assert np.max(np.abs(angles - expected)) < 1e-8, (angles, expected)
+
+
+@pytest.mark.parametrize("ratio,unstable", [(2.0, True), (3.0, False)])
+def test_parametric_resonance(omega, ratio, unstable):
+    """l = 1.5 + 0.05 sin(Omega t): Omega = 2 omega_1 pumps mode 1 (|mu| = 1.0987, measured),
+    Omega = 3 omega_1 is not a resonance (all |mu| = 1). The monodromy stays symplectic: det = 1,
+    and the multipliers pair as mu, 1/mu."""
+    P = float(2 * np.pi / (ratio * omega[0]))
+    r = floquet(axbeam.load_scene(MATERIAL, [f"motion.l={L_MEAN} + 0.05*sin(2*pi*t/{P!r})"]), P)
+    assert abs(r["determinant"] - 1) < 1e-6, r["determinant"]
+    assert abs(r["modulus"][0] * r["modulus"][-1] - 1) < 1e-6
+    if unstable:
+        assert r["modulus"][0] > 1.05, r["modulus"]
+    else:
+        assert np.max(np.abs(r["modulus"] - 1)) < 1e-6, r["modulus"]
+
+
+def test_floquet_rejects_a_motion_that_is_not_periodic():
+    with pytest.raises(axbeam.SceneError, match="not periodic"):
+        floquet(axbeam.load_scene(MATERIAL), 1.0)
