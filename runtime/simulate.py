@@ -84,6 +84,7 @@ class Problem:
                 beta0 = self.basis.roots(a)
                 self.beta_table = lambda ls, deriv=0: np.tile(beta0, (np.size(ls), 1))
         self.table_time = time.perf_counter() - t0
+        self.integrators: dict = {}
         self._build()
 
     def length_range(self) -> tuple[float, float]:
@@ -132,7 +133,7 @@ class Problem:
         self.ops = {"rhs": int(rhs.n_instructions()), "jacobian": int(jac.n_instructions()),
                     "table": self.table.operations}
         t0 = time.perf_counter()
-        self.library = build_library(name + "_" + _digest(self.dae, self.table), [self.dae, self.dae.jacobian(), rhs, jac])
+        self.library = build_library(name + "_" + _digest(self.dae), [self.dae, self.dae.jacobian(), rhs, jac])
         self.compile_time = time.perf_counter() - t0
         self.dae_c = ca.external(self.dae.name(), str(self.library))
         self.rhs_c = CFunction(self.library, rhs)
@@ -184,14 +185,12 @@ class Problem:
         return "cvodes-bdf" if rate * self.scene.time.t_end > 1e3 else "cvodes-adams"
 
 
-def _digest(f: ca.Function, table: CoefficientTable) -> str:
+def _digest(f: ca.Function) -> str:
     import hashlib
-    h = hashlib.sha256(f.serialize().encode() if isinstance(f.serialize(), str) else f.serialize())
-    return h.hexdigest()[:8]
+    return hashlib.sha256(f.serialize().encode()).hexdigest()[:8]
 
 
-def simulate(scene, method: str | None = None, problem: Problem | None = None, progress: bool | None = None,
-             log=None) -> Result:
+def simulate(scene, method: str | None = None, problem: Problem | None = None, log=None) -> Result:
     """Run a scene; returns a Result (never raises for a failed integration, only for bad input)."""
     problem = problem or Problem(scene, log=log)
     method = method or scene.solver.method
@@ -206,9 +205,9 @@ def simulate(scene, method: str | None = None, problem: Problem | None = None, p
     status, message, stats = 0, "integration finished", {}
     try:
         if method.startswith("cvodes"):
-            X, stats = _cvodes(problem, x0, method, rtol, atol, progress)
+            X, stats = _cvodes(problem, x0, method, rtol, atol, scene.solver.max_steps)
         else:
-            X, stats = _scipy(problem, x0, method, rtol, atol)
+            X, stats = _scipy(problem, x0, method, rtol, atol, scene.solver.max_steps)
     except _Failed as e:
         status, message, X = -1, str(e), None
     wall = time.perf_counter() - t0
@@ -225,13 +224,14 @@ class _Failed(Exception):
     pass
 
 
-def _cvodes(problem: Problem, x0, method, rtol, atol, progress):
-    opts = {"reltol": rtol, "abstol": atol, "max_num_steps": problem.scene.solver.max_steps,
-            "linear_multistep_method": "adams" if method == "cvodes-adams" else "bdf",
-            "disable_internal_warnings": True}     # failures come back as one message
-    if method == "cvodes-adams":
-        opts["max_multistep_order"] = 12
-    integ = ca.integrator("I", "cvodes", problem.dae_c, 0.0, problem.t_out[1:], opts)
+def _cvodes(problem: Problem, x0, method, rtol, atol, max_steps):
+    key = (method, rtol, atol, max_steps)
+    if key not in problem.integrators:          # built once per Problem and setting (PyBaMM's practice)
+        opts = {"reltol": rtol, "abstol": atol, "max_num_steps": max_steps,
+                "linear_multistep_method": "adams" if method == "cvodes-adams" else "bdf",
+                "disable_internal_warnings": True}     # failures come back as one message
+        problem.integrators[key] = ca.integrator("I", "cvodes", problem.dae_c, 0.0, problem.t_out[1:], opts)
+    integ = problem.integrators[key]
     try:
         res = integ(x0=x0)
     except RuntimeError as e:
@@ -242,13 +242,13 @@ def _cvodes(problem: Problem, x0, method, rtol, atol, progress):
     return X, {k: int(s[k]) for k in keep if k in s}
 
 
-def _scipy(problem: Problem, x0, method, rtol, atol):
+def _scipy(problem: Problem, x0, method, rtol, atol, max_steps):
     """scipy's OdeSolver stepped by hand: outputs from its dense output, and `solver.max_steps`
     bounds the steps between two output times as CVODES' max_num_steps does."""
     from scipy import integrate
     rhs, jac = problem.rhs_c, problem.jac_c
     kw = {"jac": lambda t, y: jac(t, y)[0].copy()} if method in _IMPLICIT else {}
-    t_out, max_steps = problem.t_out, problem.scene.solver.max_steps
+    t_out = problem.t_out
     solver = getattr(integrate, _SCIPY[method])(lambda t, y: rhs(t, y)[0].copy(), t_out[0], x0, t_out[-1],
                                                rtol=rtol, atol=atol, **kw)
     X, k, since_output, steps = [np.array(x0, float)], 1, 0, 0
