@@ -22,7 +22,7 @@ from pathlib import Path
 import casadi as ca
 
 from ..errors import BuildError
-from .spec import GENERATOR_VERSION, PARAMETERS, model_key, model_spec  # noqa: F401 (re-exported)
+from .spec import GENERATOR_VERSION, PARAMETERS, model_key, model_spec  # noqa: F401 (model_spec re-exported)
 
 GENERATED_DIR = Path(__file__).resolve().parent.parent / "generated"
 CC = os.environ.get("CC", "gcc")
@@ -49,15 +49,20 @@ class Generated:
 
 
 def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated:
-    """Derive, emit and write the model for `spec` (from model_spec)."""
+    """Derive, emit and write the model for `spec` (from model_spec).
+
+    progress(stage) is called as each stage starts (derive, emit, C code, compile)."""
+    progress = progress or (lambda stage: None)
     from . import emit, lagrangian
     import sympy
 
     key = model_key(spec)
     folder = Path(folder or GENERATED_DIR) / key
+    progress("sympy derivation")
     t0 = time.perf_counter()
     d = lagrangian.derive(spec["n"], spec["basis"], spec["l_dependent"], spec["effects"])
     t_derive = time.perf_counter() - t0
+    progress("CasADi functions")
     t0 = time.perf_counter()
     fns = emit.build_functions(d)
     t_emit = time.perf_counter() - t0
@@ -66,6 +71,7 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".gen-", dir=folder.parent))   # same filesystem: atomic rename
     try:
+        progress("C code")
         ser = ca.FileSerializer(str(tmp / "model.casadi"))
         ser.pack([fns[name] for name in sorted(fns)])
         del ser
@@ -105,6 +111,7 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
             "parameters": list(PARAMETERS),
             "timing": {"derive_s": round(t_derive, 3), "emit_s": round(t_emit, 3)},
         }
+        progress(f"{CC} {CFLAGS[0]}")
         t0 = time.perf_counter()
         compile_library(tmp / (prefix + "model.c"))
         manifest["timing"]["compile_s"] = round(time.perf_counter() - t0, 3)

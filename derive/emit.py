@@ -13,7 +13,7 @@ import operator
 import casadi as ca
 import sympy as sp
 
-from .expansion import SHAPE_CLASSES, l, shape_key
+from .expansion import SHAPE_CLASSES, shape_key
 from .lagrangian import PARAMETERS, Coefficient, Derivation
 
 

@@ -117,9 +117,6 @@ class Field:
     def map_coefficients(self, fn) -> "Field":
         return self._new({a: fn(c) for a, c in self.terms.items()})
 
-    def d_coefficients(self, fn) -> "Field":
-        return self.map_coefficients(fn)
-
     def at_tip(self) -> sp.Expr:
         """The field at eta = 1 (every eta^k is 1 there)."""
         arg = l if self.l_dependent else sp.Integer(0)

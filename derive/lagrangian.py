@@ -80,8 +80,7 @@ def derive(n: int, basis: str, l_dependent: bool, effects) -> Derivation:
 
     w = Field.expansion(xi, l_dependent)
     v = D_t(w) + w.d_eta().scale(U * c / l) + w.d_eta().times_eta().scale(-U / l)
-    # each kinetic field: (mass, velocity as a Field or a scalar in q')
-    transverse = [(P["rho_A"] * l, v)]
+    # kinetic energy: masses moving axially with U, the vibrating part with v(eta), tip bodies
     axial = [P["rho_A"] * (P["l0"] - l), P["rho_A"] * l]
     tip_velocity = []
     if "tip_mass" in on:

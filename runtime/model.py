@@ -17,7 +17,6 @@ import casadi as ca
 import numpy as np
 
 from ..derive.codegen import GENERATED_DIR, cache_dir, compile_library, model_key, model_spec
-from ..errors import BuildError
 from ..modes import ChebTable, make_basis
 
 TABLE_TOL = 1e-12      # relative to the size of each coefficient's terms
@@ -150,11 +149,19 @@ def ensure_model(spec: dict, force: bool = False, log=None, into: Path | None = 
             return Model(key, folder, manifest)
     reason = reason or "not generated yet"
     log(f"axbeam: generating model {key} ({reason}) ...")
+    from tqdm import tqdm
+
     from ..derive.codegen import generate
-    try:
-        gen = generate(spec, into or (folder.parent if folder else cache_dir() / "models"))
-    except BuildError:
-        raise
+    # a stage bar on a terminal, once generation has taken 2 s (large n takes a minute)
+    with tqdm(total=4, delay=2, disable=None, leave=False, file=sys.stderr,
+              bar_format="{desc:<28} {n}/{total} [{elapsed}]") as bar:
+        started = []
+
+        def stage(name):
+            bar.update(1 if started else 0)
+            started.append(name)
+            bar.set_description_str(f"model {key}: {name}")
+        gen = generate(spec, into or (folder.parent if folder else cache_dir() / "models"), progress=stage)
     return Model(gen.key, gen.folder, gen.manifest)
 
 

@@ -15,7 +15,6 @@ import sys
 import time
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 import axbeam

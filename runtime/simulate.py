@@ -140,7 +140,7 @@ class Problem:
         self.jac_c = CFunction(self.library, jac)
 
     def initial_state(self) -> np.ndarray:
-        s, n = self.scene, self.n
+        s = self.scene
         xi = np.array(s.initial.xi, float)
         xid = np.array(s.initial.xidot, float)
         l0 = float(np.asarray(s.motion.l(0.0))) if self.prescribed else s.motion.l_init

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from axbeam.modes import ChebTable, clamped_mass_roots, make_basis, modes_report
-from axbeam.modes.eigen import EigenBasis, freq_eq
+from axbeam.modes.eigen import EigenBasis
 
 CLAMPED_FREE = [1.8751040687, 4.6940911330, 7.8547574382, 10.9955407349, 14.1371683910]
 REF = {  # MODEL.md, rho_A = 0.5, M_L = 0.125, J_L = 0 (40-digit arithmetic)
