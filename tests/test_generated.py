@@ -15,10 +15,14 @@ SCENES = sorted((ROOT / "scenes").glob("*.toml"))
 
 
 def shipped_specs():
+    """The models of the shipped scenes, and the FEM model of `axbeam paper`'s Fig. 3."""
+    from axbeam.runtime.paper import FEM
     specs = {}
-    for path in SCENES:
-        spec = scene_spec(axbeam.load_scene(path))
-        specs.setdefault(model_key(spec), (spec, path.name))
+    fem = [f"{k}={v}" for k, v in FEM.items()]
+    for path, overrides in [(p, []) for p in SCENES] + [(ROOT / "scenes" / "paper-retraction.toml", fem)]:
+        spec = scene_spec(axbeam.load_scene(path, overrides))
+        name = path.name + "".join(f" --set {o}" for o in overrides)
+        specs.setdefault(model_key(spec), (spec, name))
     return sorted(specs.values(), key=lambda sp: model_key(sp[0]))
 
 
