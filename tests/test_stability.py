@@ -97,3 +97,17 @@ def test_parametric_resonance(omega, ratio, unstable):
 def test_floquet_rejects_a_motion_that_is_not_periodic():
     with pytest.raises(axbeam.SceneError, match="not periodic"):
         floquet(axbeam.load_scene(MATERIAL), 1.0)
+
+
+def test_floquet_command(capsys):
+    import json
+
+    from axbeam.cli import main
+    P = 0.37
+    assert main(["floquet", str(MATERIAL), "--period", str(P), "--set", f"motion.l={L_MEAN}", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["period"] == P and len(out["modulus"]) == 8
+    assert max(abs(m - 1) for m in out["modulus"]) < 1e-6
+    assert main(["floquet", str(MATERIAL), "--period", "1"]) == 2      # not periodic: one-line error
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not periodic" in err[0]
