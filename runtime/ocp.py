@@ -13,27 +13,48 @@ import numpy as np
 from .model import CoefficientTable, ensure_model, parameter_vector, scene_basis, scene_spec
 
 
+class ForceModel:
+    """The generated model of a scene with one coefficient table over l_range (default l0/20 to l0)."""
+
+    def __init__(self, scene, l_range: tuple[float, float] | None = None):
+        self.scene, self.n = scene, scene.modes.n
+        self.model = ensure_model(scene_spec(scene))
+        self.p = parameter_vector(scene)
+        self.l_range = l_range or (scene.beam.l0 / 20, scene.beam.l0)
+        self.table = CoefficientTable.build(self.model, scene_basis(scene), self.p, *self.l_range)
+
+    def _function(self, name, build):
+        x = ca.SX.sym("x", 2 * self.n + 2)
+        q, qd, coef = x[: self.n + 1], x[self.n + 1:], self.table.casadi(x[0])
+        return build(x, q, qd, coef)
+
+    def dynamics(self) -> ca.Function:
+        """xdot = f(x, F) for x = (l, xi, U, xidot)."""
+        F = ca.SX.sym("F")
+        return self._function("dynamics", lambda x, q, qd, coef: ca.Function(
+            "dynamics", [x, F], [self.model["rhs_force"](x, F, coef, self.p)[0]], ["x", "F"], ["xdot"]))
+
+    def energy(self) -> ca.Function:
+        """E(x) = T + V, for costs on the vibration."""
+        return self._function("energy", lambda x, q, qd, coef: ca.Function(
+            "energy", [x], [self.model["energy"](q, qd, coef, self.p)[0]], ["x"], ["E"]))
+
+    def static_state(self, l: float) -> np.ndarray:
+        """x at rest in static equilibrium at length l: xi solves k_f(l, xi) = 0 (k is affine in xi)."""
+        xi = ca.SX.sym("xi", self.n)
+        k = self.model["stiffness"](ca.vertcat(l, xi), self.table.casadi(l), self.p)[1:]
+        K, k0 = ca.Function("K", [xi], [ca.jacobian(k, xi), k])(np.zeros(self.n))
+        return np.r_[l, -np.linalg.solve(np.asarray(K), np.asarray(k0).ravel()), np.zeros(self.n + 1)]
+
+
 def dynamics(scene, l_range: tuple[float, float] | None = None) -> ca.Function:
     """xdot = f(x, F) for x = (l, xi, U, xidot); the table spans l_range (default: l0/20 to l0)."""
-    model = ensure_model(scene_spec(scene))
-    a, b = l_range or (scene.beam.l0 / 20, scene.beam.l0)
-    table = CoefficientTable.build(model, scene_basis(scene), parameter_vector(scene), a, b)
-    n = scene.modes.n
-    x = ca.SX.sym("x", 2 * n + 2)
-    F = ca.SX.sym("F")
-    ode = model["rhs_force"](x, F, table.casadi(x[0]), parameter_vector(scene))[0]
-    return ca.Function("dynamics", [x, F], [ode], ["x", "F"], ["xdot"])
+    return ForceModel(scene, l_range).dynamics()
 
 
 def energy(scene, l_range: tuple[float, float] | None = None) -> ca.Function:
-    """E(x) = T + V with the same table, for costs on the vibration."""
-    model = ensure_model(scene_spec(scene))
-    a, b = l_range or (scene.beam.l0 / 20, scene.beam.l0)
-    table = CoefficientTable.build(model, scene_basis(scene), parameter_vector(scene), a, b)
-    n = scene.modes.n
-    x = ca.SX.sym("x", 2 * n + 2)
-    E = model["energy"](x[: n + 1], x[n + 1:], table.casadi(x[0]), parameter_vector(scene))[0]
-    return ca.Function("energy", [x], [E], ["x"], ["E"])
+    """E(x) = T + V with the same kind of table, for costs on the vibration."""
+    return ForceModel(scene, l_range).energy()
 
 
 def rk4(f: ca.Function, h: float, steps: int = 1) -> ca.Function:
@@ -49,15 +70,6 @@ def rk4(f: ca.Function, h: float, steps: int = 1) -> ca.Function:
     return ca.Function("interval", [x, F], [y], ["x", "F"], ["x_next"])
 
 
-def static_state(scene, f_stiffness: ca.Function, l: float) -> np.ndarray:
-    """x at rest in static equilibrium at length l: xi solves k_f(l, xi) = 0 (k is affine in xi)."""
-    n = scene.modes.n
-    xi = ca.SX.sym("xi", n)
-    k = f_stiffness(ca.vertcat(l, xi))[1:]
-    K, k0 = ca.Function("K", [xi], [ca.jacobian(k, xi), k])(np.zeros(n))
-    return np.r_[l, -np.linalg.solve(np.asarray(K), np.asarray(k0).ravel()), np.zeros(n + 1)]
-
-
 def rest_to_rest(scene, l_target: float, T: float, intervals: int = 40, steps: int | None = None,
                  F_max: float | None = None) -> dict:
     """Move the beam from static equilibrium at l_init to static equilibrium at l_target, at rest
@@ -69,13 +81,9 @@ def rest_to_rest(scene, l_target: float, T: float, intervals: int = 40, steps: i
     RK4's stability limit of 2.8. Returns t, x, F, status."""
     n = scene.modes.n
     l_init = scene.motion.l_init
-    l_range = (min(l_init, l_target) / 2, scene.beam.l0)
-    f = dynamics(scene, l_range)
-    model = ensure_model(scene_spec(scene))
-    table = CoefficientTable.build(model, scene_basis(scene), parameter_vector(scene), *l_range)
-    q = ca.SX.sym("q", n + 1)
-    stiffness = ca.Function("k", [q], [model["stiffness"](q, table.casadi(q[0]), parameter_vector(scene))])
-    x0, xT = static_state(scene, stiffness, l_init), static_state(scene, stiffness, l_target)
+    fm = ForceModel(scene, (min(l_init, l_target) / 2, scene.beam.l0))
+    f, l_range = fm.dynamics(), fm.l_range
+    x0, xT = fm.static_state(l_init), fm.static_state(l_target)
     if steps is None:
         l_short = min(l_init, l_target)
         beta = scene_basis(scene).roots(l_short)
@@ -104,4 +112,4 @@ def rest_to_rest(scene, l_target: float, T: float, intervals: int = 40, steps: i
         status, Xv, Fv = f"failed: {e}", opti.debug.value(X), opti.debug.value(Fu)
     return {"t": np.linspace(0, T, intervals + 1), "x": np.asarray(Xv), "F": np.atleast_1d(Fv),
             "x0": x0, "xT": xT, "status": status, "dynamics": f, "steps": steps,
-            "static": lambda l: static_state(scene, stiffness, l)}
+            "static": fm.static_state, "energy": fm.energy()}

@@ -39,7 +39,7 @@ def test_optimal_force_leaves_far_less_vibration_than_a_rigid_body_plan(deployme
     """A force planned for a rigid beam (F = m l'' along a smooth step) sets the sagging boom
     ringing; the optimal force shapes the motion so that almost nothing is left."""
     scene, r = deployment
-    energy = ocp.energy(scene, (0.5, scene.beam.l0))
+    energy = r["energy"]
     mass = scene.beam.rho_A * scene.beam.l0 + scene.beam.M_L
     dl = L_TARGET - scene.motion.l_init
     rigid = _simulate(r["dynamics"], r["x0"], lambda t: mass * dl * (6 - 12 * t / T) / T**2)
