@@ -23,7 +23,8 @@ class ForceModel:
         self.l_range = l_range or (scene.beam.l0 / 20, scene.beam.l0)
         self.table = CoefficientTable.build(self.model, scene_basis(scene), self.p, *self.l_range)
 
-    def _function(self, name, build):
+    def _function(self, build):
+        """build(x, q, qd, coef) for a symbolic state x with the table evaluated at l = x[0]."""
         x = ca.SX.sym("x", 2 * self.n + 2)
         q, qd, coef = x[: self.n + 1], x[self.n + 1:], self.table.casadi(x[0])
         return build(x, q, qd, coef)
@@ -31,12 +32,12 @@ class ForceModel:
     def dynamics(self) -> ca.Function:
         """xdot = f(x, F) for x = (l, xi, U, xidot)."""
         F = ca.SX.sym("F")
-        return self._function("dynamics", lambda x, q, qd, coef: ca.Function(
+        return self._function(lambda x, q, qd, coef: ca.Function(
             "dynamics", [x, F], [self.model["rhs_force"](x, F, coef, self.p)[0]], ["x", "F"], ["xdot"]))
 
     def energy(self) -> ca.Function:
         """E(x) = T + V, for costs on the vibration."""
-        return self._function("energy", lambda x, q, qd, coef: ca.Function(
+        return self._function(lambda x, q, qd, coef: ca.Function(
             "energy", [x], [self.model["energy"](q, qd, coef, self.p)[0]], ["x"], ["E"]))
 
     def static_state(self, l: float) -> np.ndarray:
