@@ -94,8 +94,8 @@ class Problem:
             lo, hi = float(ls.min()), float(ls.max())
             pad = 1e-9 * hi
             return lo - pad if hi - lo > pad else lo, hi + pad if hi - lo > pad else lo
-        # force-driven: the length is free; tabulate from a fifth of l(0) to l0
-        return 0.2 * min(s.motion.l_init, s.beam.l0), s.beam.l0
+        # force-driven: the length is free; tabulate from min(l(0)/2, l0/20) to l0
+        return min(0.5 * s.motion.l_init, 0.05 * s.beam.l0), s.beam.l0
 
     def _build(self):
         n, m = self.n, self.model
@@ -114,22 +114,27 @@ class Problem:
         else:
             x = ca.SX.sym("x", 2 * n + 4)
             q, qd = x[: n + 1], x[n + 1: 2 * n + 2]
-            F = self.scene.motion.F(t, ca)
+            # CVODES runs a force-driven scene in chunks (to stop where l leaves the table),
+            # each from its own t = 0: the chunk's start time is the dae's parameter
+            t_start = ca.SX.sym("t_start")
+            F = self.scene.motion.F(t + t_start, ca)
             F = F if isinstance(F, ca.SX) else ca.SX(F)
             coef = self.table.casadi(q[0])
             ode, power, dis = m["rhs_force"](x[: 2 * n + 2], F, coef, self.p)
             l, U = q[0], qd[0]
         xdot = ca.vertcat(ode, power, dis)
-        z, p, u = ca.SX.sym("z", 0), ca.SX.sym("p", 0), ca.SX.sym("u", 0)
+        z, u = ca.SX.sym("z", 0), ca.SX.sym("u", 0)
+        p = ca.SX.sym("p", 0) if self.prescribed else t_start
+        absolute = (lambda e: e) if self.prescribed else (lambda e: ca.substitute(e, t_start, 0))
         empty = ca.SX(0, 1)
         tag = self.model.key.rsplit("-", 1)[-1]
         name = f"axb_{tag}_{'pre' if self.prescribed else 'frc'}"
         self.dae = ca.Function(name + "_dae", [t, x, z, p, u], [xdot, empty, empty, empty], ca.dyn_in(), ca.dyn_out())
-        rhs = ca.Function(name + "_rhs", [t, x], [xdot], ["t", "x"], ["xdot"])
-        jac = ca.Function(name + "_jac", [t, x], [ca.densify(ca.jacobian(xdot, x))], ["t", "x"], ["jac"])
+        rhs = ca.Function(name + "_rhs", [t, x], [absolute(xdot)], ["t", "x"], ["xdot"])
+        jac = ca.Function(name + "_jac", [t, x], [absolute(ca.densify(ca.jacobian(xdot, x)))], ["t", "x"], ["jac"])
         E = m["energy"](q, qd, coef, self.p)[0]
         tip = m["tip"](q, coef, self.p)
-        self.outputs = ca.Function(name + "_out", [t, x], [ca.vertcat(l, U, F, tip, E)])
+        self.outputs = ca.Function(name + "_out", [t, x], [absolute(ca.vertcat(l, U, F, tip, E))])
         self.ops = {"rhs": int(rhs.n_instructions()), "jacobian": int(jac.n_instructions()),
                     "table": self.table.operations}
         t0 = time.perf_counter()
@@ -225,21 +230,47 @@ class _Failed(Exception):
 
 
 def _cvodes(problem: Problem, x0, method, rtol, atol, max_steps):
-    key = (method, rtol, atol, max_steps)
-    if key not in problem.integrators:          # built once per Problem and setting (PyBaMM's practice)
-        opts = {"reltol": rtol, "abstol": atol, "max_num_steps": max_steps,
-                "linear_multistep_method": "adams" if method == "cvodes-adams" else "bdf",
-                "disable_internal_warnings": True}     # failures come back as one message
-        problem.integrators[key] = ca.integrator("I", "cvodes", problem.dae_c, 0.0, problem.t_out[1:], opts)
-    integ = problem.integrators[key]
-    try:
-        res = integ(x0=x0)
-    except RuntimeError as e:
-        raise _Failed(f"CVODES failed: {str(e).splitlines()[-1]}") from None
-    X = np.vstack([x0, np.asarray(res["xf"]).T])
-    s = integ.stats()
-    keep = ("nfevals", "nsteps", "njevals", "nlinsetups", "netfails", "nniters", "nncfails")
-    return X, {k: int(s[k]) for k in keep if k in s}
+    def integrator(grid):
+        key = (method, rtol, atol, max_steps, len(grid))
+        if key not in problem.integrators:      # built once per Problem and setting (PyBaMM's practice)
+            opts = {"reltol": rtol, "abstol": atol, "max_num_steps": max_steps,
+                    "linear_multistep_method": "adams" if method == "cvodes-adams" else "bdf",
+                    "disable_internal_warnings": True}     # failures come back as one message
+            problem.integrators[key] = ca.integrator("I", "cvodes", problem.dae_c, 0.0, grid, opts)
+        return problem.integrators[key]
+
+    t_out = problem.t_out
+    # prescribed: one call over the whole grid; force-driven: 20 chunks, stopping where l leaves the table
+    chunk = t_out.size - 1 if problem.prescribed else max(1, -(-(t_out.size - 1) // 20))
+    dt = t_out[1] - t_out[0]
+    X, stats, k = [np.asarray(x0, float)], {}, 0
+    while k < t_out.size - 1:
+        m = min(chunk, t_out.size - 1 - k)
+        integ = integrator(t_out[1:m + 1] if problem.prescribed else dt * np.arange(1, m + 1))
+        try:
+            res = integ(x0=X[-1], p=[] if problem.prescribed else t_out[k])
+        except RuntimeError as e:
+            raise _Failed(f"CVODES failed after t = {t_out[k]:.6g}: {str(e).splitlines()[-1]}") from None
+        X.extend(np.asarray(res["xf"]).T)
+        s = integ.stats()
+        for name in ("nfevals", "nsteps", "njevals", "nlinsetups", "netfails", "nniters", "nncfails"):
+            if name in s:
+                stats[name] = stats.get(name, 0) + int(s[name])
+        k += m
+        if not problem.prescribed:
+            _check_length(problem, t_out[: len(X)], np.array(X)[:, 0])
+    return np.array(X), stats
+
+
+def _check_length(problem: Problem, t, l):
+    """Stop a force-driven run where l leaves (0, l0] or the table (raises SolverError)."""
+    l0, a = problem.scene.beam.l0, problem.table.a
+    bad = (l <= 0) | (l > l0 * (1 + 1e-12)) | (l < a)
+    if bad.any():
+        i = int(np.argmax(bad))
+        where = (f"out of (0, l0] = (0, {l0}]" if l[i] > l0 or l[i] <= 0 else
+                 f"below the tabulated range (from min(l_init/2, l0/20) = {a:.4g} m)")
+        raise SolverError(f"`motion.F` drives l {where} at t = {t[i]:.4g} s (l = {l[i]:.6g} m)")
 
 
 def _scipy(problem: Problem, x0, method, rtol, atol, max_steps):
@@ -258,6 +289,8 @@ def _scipy(problem: Problem, x0, method, rtol, atol, max_steps):
         since_output += 1
         if solver.status == "failed":
             raise _Failed(f"scipy {method} failed at t = {solver.t:.6g}: {message}")
+        if not problem.prescribed:
+            _check_length(problem, np.array([solver.t]), np.array([solver.y[0]]))
         if k < t_out.size and t_out[k] <= solver.t:
             dense = solver.dense_output()
             while k < t_out.size and t_out[k] <= solver.t:
@@ -282,14 +315,6 @@ def _result(problem: Problem, X, status, message, method, stats) -> Result:
         xi, xid = X[:, :n], X[:, n:2 * n]
     else:
         xi, xid = X[:, 1:n + 1], X[:, n + 2:2 * n + 2]
-        inside = (l > 0) & (l <= problem.scene.beam.l0 * (1 + 1e-12))
-        if status == 0 and not np.all(inside[ok]):
-            i = int(np.argmin(inside))
-            raise SolverError(f"`motion.F` drives l out of (0, l0] = (0, {problem.scene.beam.l0}] "
-                              f"at t = {t[i]:.4g} s (l = {l[i]:.6g})")
-        if status == 0 and (np.nanmin(l) < problem.table.a or np.nanmax(l) > problem.table.b):
-            raise SolverError(f"l left the tabulated range [{problem.table.a:.4g}, {problem.table.b:.4g}] "
-                              f"(l(t) from {np.nanmin(l):.4g} to {np.nanmax(l):.4g})")
     beta = track_beta(problem, t, l, U) if problem.beta_table is not None and ok.all() else None
     return Result(t=t, l=l, U=U, F=F, tip=tip, E=E, W=X[:, -2], D=X[:, -1], xi=xi, xidot=xid, beta=beta,
                   status=status, message=message, method=method, stats=stats)
