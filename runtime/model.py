@@ -174,14 +174,13 @@ class CoefficientTable:
     1824 nonzero coefficients at tolerance 1e-12), and the table is most of the right-hand side.
     """
 
-    table: ChebTable       # in s = ln l
-    zero: np.ndarray       # columns that are zero to the table's tolerance
+    table: ChebTable       # in s = ln l; columns zero to the tolerance have all-zero coefficients
 
     @classmethod
     def build(cls, model: Model, basis, params, a: float, b: float, tol: float = TABLE_TOL):
         if b - a < 1e-9 * b:                      # fixed length: a constant table
             vals, _ = model.coefficient_values(basis, params, [a])
-            return cls(ChebTable(np.log(a), np.log(a) + 1.0, vals.T), np.zeros(vals.shape[1], bool))
+            return cls(ChebTable(np.log(a), np.log(a) + 1.0, vals.T))
         scale = {}
 
         def func(s):
@@ -196,7 +195,7 @@ class CoefficientTable:
         small = np.abs(coef) < 0.1 * floor
         keep = ~np.flip(np.cumprod(np.flip(small, axis=1), axis=1).astype(bool), axis=1)
         coef[~keep] = 0.0
-        return cls(ChebTable(t.a, t.b, coef), ~keep.any(axis=1))
+        return cls(ChebTable(t.a, t.b, coef))
 
     @property
     def a(self):
