@@ -34,7 +34,7 @@ def run(scene_or_path, out=None, set=None, method=None, plots=True, progress=Non
 
 def model(scene):
     """The generated model a scene uses (CasADi Functions M, h, k, ... by name), generated if needed."""
-    from .runtime.model import ensure_model, scene_spec
+    from .models import ensure_model, scene_spec
     if not hasattr(scene, "modes"):
         scene = load_scene(scene)
     return ensure_model(scene_spec(scene))

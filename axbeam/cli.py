@@ -94,7 +94,7 @@ def _run(args) -> int:
 
 
 def _derive(args) -> int:
-    from axbeam.derive.api import derive_scene_cli
+    from axbeam.generate import derive_scene_cli
     return derive_scene_cli(args)
 
 
@@ -114,7 +114,7 @@ def _modes(args) -> int:
         raise SceneError(f"`--l` must be in (0, l0] = (0, {beam.l0!r}] (got {l!r})")
 
     from axbeam.modes import modes_report
-    from axbeam.runtime.model import effective_tip, scene_basis
+    from axbeam.models import effective_tip, scene_basis
 
     # The basis of the system being modelled: a tip load switched off is not in it.
     M_L, J_L = effective_tip(scene)

@@ -8,12 +8,9 @@ Regeneration is byte-identical except the manifest's "timing" block.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
-import platform
 import shutil
-import subprocess
 import tempfile
 import time
 from dataclasses import dataclass
@@ -21,14 +18,12 @@ from pathlib import Path
 
 import casadi as ca
 
-from ..errors import BuildError
-from .spec import GENERATOR_VERSION, PARAMETERS, model_key, model_spec  # noqa: F401 (model_spec re-exported)
+from axbeam.build import CC, CFLAGS, compile_library
+from axbeam.spec import PARAMETERS, generator_version, model_key
 
 GENERATED_DIR = Path(__file__).resolve().parent.parent / "generated"
-CC = os.environ.get("CC", "gcc")
-CFLAGS = ["-O2", "-fPIC", "-shared"]
 # evaluated once per table node from Python (CasADi's VM), never per step: kept out of the C
-NOT_IN_C = ("coefficients",)
+NOT_IN_C = ("coefficients", "coefficient_scales")
 
 
 def c_prefix(key: str) -> str:
@@ -60,11 +55,11 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
     folder = Path(folder or GENERATED_DIR) / key
     progress("sympy derivation")
     t0 = time.perf_counter()
-    d = lagrangian.derive(spec["n"], spec["basis"], spec["l_dependent"], spec["effects"])
+    d = lagrangian.derive(spec["basis"], spec["l_dependent"], spec["effects"])
     t_derive = time.perf_counter() - t0
     progress("CasADi functions")
     t0 = time.perf_counter()
-    fns = emit.build_functions(d)
+    fns, layout = emit.build_functions(d, spec["n"])
     t_emit = time.perf_counter() - t0
     prefix = c_prefix(key)
 
@@ -79,11 +74,11 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
         for name in sorted(fns):
             if name not in NOT_IN_C:    # exported as <prefix><name>, so several models link together
                 f = fns[name]
-                cg.add(ca.Function(prefix + name, f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out()))
+                cg.add(ca.Function(prefix + name, f.mx_in(), f.call(f.mx_in()), f.name_in(), f.name_out()))
         cg.generate(str(tmp) + os.sep)
         banner = (f"/* axbeam generated model {key}: basis {spec['basis']}, n = {spec['n']}, "
                   f"effects {', '.join(spec['effects']) or 'none'}.\n"
-                  f"   Made by axbeam.derive (generator {GENERATOR_VERSION}) from MODEL.md's energies; "
+                  f"   Made by axbeam.derive (generator {generator_version()}) from MODEL.md's energies; "
                   f"regenerate with `axbeam derive SCENE.toml`. Do not edit. */\n")
         for suffix in (".c", ".h"):
             path = tmp / (prefix + "model" + suffix)
@@ -93,8 +88,8 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
                 P = prefix.upper()
                 sizes = (f"#define {P}N {spec['n']}              /* modes */\n"
                          f"#define {P}NQ {spec['n'] + 1}             /* q = (l, xi), qd = (U, xidot) */\n"
-                         f"#define {P}NCOEF {len(d.coefficients)}        /* coef: tabulated coefficients at l */\n"
-                         f"#define {P}NP {len(PARAMETERS)}              /* p = (rho_A, EI, l0, M_L, J_L, g, kv) */\n")
+                         f"#define {P}NCOEF {layout.size}        /* coef: nonzeros of the coefficients at l */\n"
+                         f"#define {P}NCOEF_DYNAMICS {layout.n_dynamics}  /* coef[:this]: what a right-hand side reads */\n")
                 body = f"#ifndef {guard}\n#define {guard}\n{sizes}{body}#endif /* {guard} */\n"
             path.write_text(banner + body)
         (tmp / "Makefile").write_text(MAKEFILE.format(prefix=prefix))
@@ -106,8 +101,9 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
             "c_prefix": prefix,
             "functions": {name: {"inputs": f.name_in(), "outputs": f.name_out(),
                                  "operations": int(f.n_instructions())} for name, f in sorted(fns.items())},
-            "coefficients": [[int(c.args[0]), int(c.args[1])] for c in d.coefficients],
-            "shapes": [list(shape_key_json(s)) for s in d.shapes],
+            "coefficients": layout.json(),
+            "coefficients_dynamics": layout.n_dynamics,
+            "atoms": d.atoms,
             "parameters": list(PARAMETERS),
             "timing": {"derive_s": round(t_derive, 3), "emit_s": round(t_emit, 3)},
         }
@@ -125,35 +121,6 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
     return Generated(key, folder, manifest)
 
 
-def shape_key_json(s):
-    from .expansion import shape_key
-    return shape_key(s)
-
-
-def cache_dir() -> Path:
-    root = os.environ.get("AXBEAM_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "axbeam")
-    return Path(root)
-
-
-def compile_library(c_file: Path) -> Path:
-    """Compile a C file into cache/<content hash>.so (atomic; a stale library is never loaded)."""
-    source = Path(c_file).read_bytes()
-    digest = hashlib.sha256(source + " ".join([CC, *CFLAGS, platform.machine()]).encode()).hexdigest()[:16]
-    out = cache_dir() / f"{Path(c_file).stem}-{digest}.so"
-    if out.exists():
-        return out
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(f".{os.getpid()}.tmp")
-    cmd = [CC, *CFLAGS, str(c_file), "-o", str(tmp), "-lm"]
-    res = subprocess.run(cmd, capture_output=True, text=True)
-    if res.returncode != 0:
-        tmp.unlink(missing_ok=True)
-        raise BuildError(f"compiling {c_file.name} failed: {' '.join(cmd)}\n{res.stderr.strip()}")
-    os.replace(tmp, out)
-    return out
-
-
 MAKEFILE = """# Build the model as a shared library and the example program (axbeam generated; do not edit).
 CC ?= gcc
 CFLAGS ?= -O2 -fPIC
@@ -166,29 +133,37 @@ clean:
 \trm -f lib{prefix}model.so example
 """
 
-EXAMPLE = """/* Evaluate the mass matrix and the tip deflection of model {key} at one state.
-   Reads the {P}NCOEF coefficients at l from stdin (e.g. written by
-   `python -c "import axbeam.runtime.simulate as s, axbeam; ..."`, see README) and prints M.
+EXAMPLE = """/* Evaluate the energy and the tip deflection of model {key} at one state.
+   Reads the {P}NCOEF coefficient nonzeros at l from stdin (see the README:
+   `axbeam coef SCENE --l 1.5` writes them) and prints E, T, V and the tip.
    Generated by axbeam; do not edit. */
 #include <stdio.h>
+#include <stdlib.h>
 #include "{prefix}model.h"
 
 int main(void) {{
-  double q[{P}NQ] = {{1.5}}, coef[{P}NCOEF], p[{P}NP] = {{0.5, 100.0, 3.0, 0.125, 0.0, 0.0, 0.0}};
-  double M[{P}NQ * {P}NQ], tip;
+  static double coef[{P}NCOEF];
+  double q[{P}NQ] = {{1.5}}, qd[{P}NQ] = {{0.0}}, E, T, V, tip;
+  casadi_int n_arg, n_res, n_iw, n_w;
   for (int i = 0; i < {P}NCOEF; ++i)
     if (scanf("%lf", &coef[i]) != 1) {{ fprintf(stderr, "need %d coefficients on stdin\\n", {P}NCOEF); return 2; }}
-  q[1] = 0.01;                                     /* xi_1 */
-  const double *arg[3] = {{q, coef, p}};
-  double *res[1] = {{M}};
-  if ({prefix}mass(arg, res, 0, 0, 0)) return 1;
-  res[0] = &tip;
-  if ({prefix}tip(arg, res, 0, 0, 0)) return 1;
-  for (int i = 0; i < {P}NQ; ++i) {{
-    for (int j = 0; j < {P}NQ; ++j) printf(" % .10e", M[i + {P}NQ * j]);
-    printf("\\n");
-  }}
-  printf("tip = %.10e\\n", tip);
+  q[1] = 0.01;                                     /* xi_1 [m] */
+  qd[{P}NQ / 2 + 1] = 0.0;
+  {prefix}energy_work(&n_arg, &n_res, &n_iw, &n_w);
+  casadi_int *iw = malloc(sizeof(casadi_int) * (n_iw + 1));
+  double *w = malloc(sizeof(double) * (n_w + 1));
+  const double *arg[3] = {{q, qd, coef}};
+  double *res[3] = {{&E, &T, &V}};
+  if ({prefix}energy(arg, res, iw, w, 0)) return 1;
+  free(iw); free(w);
+  {prefix}tip_work(&n_arg, &n_res, &n_iw, &n_w);
+  iw = malloc(sizeof(casadi_int) * (n_iw + 1));
+  w = malloc(sizeof(double) * (n_w + 1));
+  const double *arg_tip[2] = {{q, coef}};
+  double *res_tip[1] = {{&tip}};
+  if ({prefix}tip(arg_tip, res_tip, iw, w, 0)) return 1;
+  free(iw); free(w);
+  printf("E = %.12e\\nT = %.12e\\nV = %.12e\\ntip = %.12e\\n", E, T, V, tip);
   return 0;
 }}
 """

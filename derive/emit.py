@@ -1,153 +1,327 @@
-"""Turn a Derivation into named CasADi Functions (the same expressions feed the C code).
+"""Turn a matrix-form Derivation into CasADi MX Functions whose size does not grow with n.
 
-Every function takes the grouped coefficients `coef` (values at the current l,
-from the runtime's table or from `coefficients`) and the beam parameters `p`
-= (rho_A, EI, l0, M_L, J_L, g, kv). Linear systems are solved numerically in
-the generated code (casadi.solve), never inverted symbolically.
+Every mechanics function takes `coef`: the nonzeros of the model's coefficients
+(matrices, vectors and scalars of l, in `Layout` order) at the current length.
+The beam parameters are folded into the coefficients, so numbers never enter
+the compiled code. n is only an array size: the functions are matrix
+products and one sparse LDL solve, dense for the eigenfunction bases and
+banded for hermite-fe. Jacobians follow from the term structure
+(U^a Udot^b x^T X y): d/dl turns X into dX/dl (`dcoef`, from the table).
+
+`coefficients(l, p, atoms...)` assembles coef from the basis' shape atoms
+(evaluated only when a table is built: not exported to C).
 """
 from __future__ import annotations
 
-import functools
-import operator
+from dataclasses import dataclass
 
 import casadi as ca
 import sympy as sp
 
-from .expansion import SHAPE_CLASSES, shape_key
-from .lagrangian import PARAMETERS, Coefficient, Derivation
+from axbeam.spec import PARAMETERS
+
+from .fields import ATOMS, l as l_sym
+from .lagrangian import Derivation, Term
+
+BAND = 3      # hermite-fe: dofs of neighbouring nodes couple (2 per node): |i - j| <= 3
 
 
-class _ToCasadi:
-    """sympy -> casadi SX, memoised so shared subtrees stay shared."""
+def sparsity(basis: str, n: int, shape) -> ca.Sparsity:
+    rows, cols = (n if s == "n" else int(s) for s in shape)
+    if basis == "hermite-fe" and rows == cols == n:
+        return ca.Sparsity.banded(n, min(BAND, n - 1))
+    return ca.Sparsity.dense(rows, cols)
 
-    def __init__(self, symbols: dict, coefficients: dict, shapes: dict | None = None):
-        self.symbols = symbols
-        self.coefficients = coefficients
-        self.shapes = shapes or {}
-        self.memo: dict = {}
 
-    def __call__(self, e):
-        e = sp.sympify(e)
-        if e in self.memo:
-            return self.memo[e]
-        out = self._convert(e)
-        self.memo[e] = out
+@dataclass
+class Layout:
+    """Where each coefficient's nonzeros sit in coef; the dynamics' ones come first."""
+
+    names: list
+    sparsities: dict
+    offsets: dict
+    n_dynamics: int          # coef[:n_dynamics] is all a right-hand side needs
+
+    @classmethod
+    def of(cls, d: Derivation, n: int):
+        used = {t.coef.removesuffix(".T") for row in ("row_U", "row_xi", "D") for t in d.terms[row]}
+        names = sorted(used, key=_index) + sorted(set(d.coefficients) - used, key=_index)
+        sps = {c: sparsity(d.basis, n, d.shapes[c]) for c in names}
+        offsets, k = {}, 0
+        for c in names:
+            offsets[c] = k
+            k += sps[c].nnz()
+        n_dyn = sum(sps[c].nnz() for c in names if c in used)
+        return cls(names, sps, offsets, n_dyn)
+
+    @property
+    def size(self) -> int:
+        return sum(s.nnz() for s in self.sparsities.values())
+
+    def unpack(self, coef: ca.MX) -> dict:
+        """name -> MX matrix with the coefficient's sparsity."""
+        return {c: ca.MX(self.sparsities[c], coef[self.offsets[c]:self.offsets[c] + self.sparsities[c].nnz()])
+                for c in self.names}
+
+    def json(self) -> list:
+        return [{"name": c, "shape": list(self.sparsities[c].shape), "offset": self.offsets[c],
+                 "nnz": self.sparsities[c].nnz()} for c in self.names]
+
+
+def _index(name: str) -> int:
+    return int(name[1:])
+
+
+# ------------------------------------------------------------------------- sympy -> MX
+def scalar_to_mx(e, symbols: dict, absolute: bool = False):
+    e = sp.sympify(e)
+    if e.is_Symbol:
+        return symbols[e]
+    if e.is_Number:
+        return abs(float(e)) if absolute else float(e)
+    if e.is_Add:
+        parts = [scalar_to_mx(a, symbols, absolute) for a in e.args]
+        return sum(parts[1:], parts[0])
+    if e.is_Mul:
+        out = 1.0
+        for a in e.args:
+            out = out * scalar_to_mx(a, symbols, absolute)
+        return out
+    if e.is_Pow and e.args[1].is_Integer:
+        base, expo = scalar_to_mx(e.args[0], symbols, absolute), int(e.args[1])
+        return base ** expo if expo > 0 else 1 / base ** (-expo)
+    raise TypeError(f"cannot emit {e}")
+
+
+def matrix_to_mx(e, atoms: dict, symbols: dict, absolute: bool = False):
+    """A coefficient (sum of scalar x atom products) as MX; absolute=True bounds its size."""
+    if isinstance(e, sp.MatAdd):
+        parts = [matrix_to_mx(a, atoms, symbols, absolute) for a in e.args]
+        return sum(parts[1:], parts[0])
+    if isinstance(e, sp.MatMul):
+        c, mats = e.as_coeff_matrices()
+        out = matrix_to_mx(mats[0], atoms, symbols, absolute)
+        for m in mats[1:]:
+            out = ca.mtimes(out, matrix_to_mx(m, atoms, symbols, absolute))
+        s = scalar_to_mx(c, symbols)
+        return (ca.fabs(s) if absolute else s) * out
+    if isinstance(e, sp.Transpose):
+        return matrix_to_mx(e.arg, atoms, symbols, absolute).T
+    if isinstance(e, sp.MatrixSymbol):
+        return atoms[e.name]
+    if isinstance(e, sp.ImmutableMatrix):
+        s = scalar_to_mx(e[0, 0], symbols)
+        return ca.fabs(s) if absolute else s
+    raise TypeError(f"cannot emit {type(e).__name__}: {e}")
+
+
+# ------------------------------------------------------------------------- terms
+class Terms:
+    """Values and Jacobians of rows given as lists of Terms, at one state."""
+
+    def __init__(self, C: dict, vectors: dict, U, Udot, dC: dict | None = None):
+        self.C, self.v, self.U, self.Udot, self.dC = C, vectors, U, Udot, dC
+
+    def X(self, name, d=False):
+        C = self.dC if d else self.C
+        return C[name[:-2]].T if name.endswith(".T") else C[name]
+
+    def _s(self, t: Term, du: bool = False):
+        if du:
+            return t.u * self.U ** (t.u - 1) * self.Udot ** t.ud if t.u else 0
+        return self.U ** t.u * self.Udot ** t.ud
+
+    def value(self, terms, scalar_row: bool, skip=()):
+        out = 0
+        for t in terms:
+            if (t.left in skip or t.right in skip) or ("Udot" in skip and t.ud):
+                continue
+            X = self.X(t.coef)
+            if scalar_row and t.left is None and t.right is not None:
+                val = ca.mtimes(X.T, self.v[t.right])
+            elif scalar_row:
+                val = ca.mtimes(ca.mtimes(self.v[t.left].T, X), self.v[t.right]) if t.left else X
+            else:
+                val = ca.mtimes(X, self.v[t.right]) if t.right else X
+            out = out + self._s(t) * val
         return out
 
-    def _convert(self, e):
-        if e.is_Symbol:
-            return self.symbols[e]
-        if e.is_Number:
-            return ca.SX(float(e))
-        if isinstance(e, Coefficient):
-            return self.coefficients[(int(e.args[0]), int(e.args[1]))]
-        if isinstance(e, SHAPE_CLASSES):
-            return self.shapes[shape_key(e)]
-        if e.is_Add:
-            return functools.reduce(operator.add, [self(a) for a in e.args])
-        if e.is_Mul:
-            return functools.reduce(operator.mul, [self(a) for a in e.args])
-        if e.is_Pow:
-            base, expo = e.args
-            if expo.is_Integer and int(expo) < 0:
-                return 1 / self(base ** (-expo))
-            if expo == 2:
-                b = self(base)
-                return b * b
-            return self(base) ** float(expo)
-        raise TypeError(f"cannot emit {type(e).__name__}: {e}")
+    def jacobian(self, terms, scalar_row: bool, wrt: str, rows: int, skip=()):
+        """d row / d wrt, wrt in {"l", "U"} (a column) or a state vector name (a block)."""
+        n_cols = 1 if wrt in ("l", "U") else self.v[wrt].shape[0]
+        out = ca.MX(rows, n_cols)
+        for t in terms:
+            if (t.left in skip or t.right in skip) or ("Udot" in skip and t.ud):
+                continue
+            X = self.X(t.coef)
+            if wrt in ("l", "U"):
+                s = self._s(t, du=True) if wrt == "U" else self._s(t)
+                if isinstance(s, (int, float)) and s == 0:
+                    continue
+                Xw = self.X(t.coef, d=True) if wrt == "l" else X
+                if scalar_row and t.left is None and t.right is not None:
+                    val = ca.mtimes(Xw.T, self.v[t.right])
+                elif scalar_row:
+                    val = ca.mtimes(ca.mtimes(self.v[t.left].T, Xw), self.v[t.right]) if t.left else Xw
+                else:
+                    val = ca.mtimes(Xw, self.v[t.right]) if t.right else Xw
+                out = out + s * val
+                continue
+            s = self._s(t)
+            if scalar_row:
+                if t.left is None and t.right == wrt:
+                    out = out + s * X.T
+                else:
+                    if t.left == wrt:
+                        out = out + s * ca.mtimes(X, self.v[t.right]).T
+                    if t.right == wrt and t.left is not None:
+                        out = out + s * ca.mtimes(self.v[t.left].T, X)
+            elif t.right == wrt:
+                out = out + s * X
+        return out
 
 
 def spd_solve(A, B):
-    """A^-1 B for a symmetric positive definite A (a mass matrix): Cholesky, then two
-    triangular substitutions; about half the operations of casadi.solve's QR."""
-    R = ca.chol(A)
-    return ca.solve(R, ca.solve(R.T, B))
+    """A^-1 B for a symmetric (mass) matrix: sparse LDL^T, which keeps a band banded."""
+    return ca.solve(A, B, "ldl")
 
 
-def build_functions(d: Derivation) -> dict[str, ca.Function]:
-    """The model's CasADi Functions, keyed by name."""
-    n, nq = d.n, d.n + 1
-    q = ca.SX.sym("q", nq)
-    qd = ca.SX.sym("qd", nq)
-    coef = ca.SX.sym("coef", len(d.coefficients))
-    p = ca.SX.sym("p", len(PARAMETERS))
-    S = ca.SX.sym("S", len(d.shapes))
-    symbols = {s: q[i] for i, s in enumerate(d.q)}
-    symbols.update({s: qd[i] for i, s in enumerate(d.qd)})
-    symbols.update({sp.Symbol(name, positive=True): p[i] for i, name in enumerate(PARAMETERS)})
-    symbols[sp.Symbol("g")] = p[PARAMETERS.index("g")]
-    coef_of = {(int(c.args[0]), int(c.args[1])): coef[i] for i, c in enumerate(d.coefficients)}
-    shape_of = {shape_key(s): S[i] for i, s in enumerate(d.shapes)}
-    conv = _ToCasadi(symbols, coef_of, shape_of)
+def build_functions(d: Derivation, n: int) -> tuple[dict, Layout]:
+    """The model's CasADi Functions for n modes, keyed by name, and the coef layout."""
+    lay = Layout.of(d, n)
+    coef = ca.MX.sym("coef", lay.size)
+    dcoef = ca.MX.sym("dcoef", lay.size)
+    C, dC = lay.unpack(coef), lay.unpack(dcoef)
+    xi, xid, xidd_in = ca.MX.sym("xi", n), ca.MX.sym("xidot", n), ca.MX.sym("xiddot", n)
+    U, Udot, F = ca.MX.sym("U"), ca.MX.sym("Udot"), ca.MX.sym("F")
+    l = ca.MX.sym("l")
+    q, qd = ca.vertcat(l, xi), ca.vertcat(U, xid)
+    tr = d.terms
 
-    def mat(m):
-        return ca.reshape(ca.vertcat(*[conv(m[j, i]) for i in range(m.cols) for j in range(m.rows)]),
-                          m.rows, m.cols)
+    def terms_at(xidd, Ud, with_d=False):
+        return Terms(C, {"xi": xi, "xid": xid, "xidd": xidd}, U, Ud, dC if with_d else None)
 
-    M, h, k, dD, N = mat(d.M), mat(d.h), mat(d.k), mat(d.dD), mat(d.N)
-    T, V, Dis, tip = conv(d.T), conv(d.V), conv(d.dissipation), conv(d.tip)
-    definitions = ca.vertcat(*[conv(e) for e in d.definitions]) if d.definitions else ca.SX(0, 1)
-    # the size of each coefficient's terms before they cancel: the scale a table is accurate to
-    scales = ca.vertcat(*[sum((ca.fabs(conv(t)) for t in sp.Add.make_args(e)), ca.SX(0))
-                          for e in d.definitions]) if d.definitions else ca.SX(0, 1)
+    # mass matrix blocks from the terms in Udot and xidd (Lagrange's rows are linear in them)
+    at = terms_at(xidd_in, 1.0)
+    only = lambda rows, pred: [t for t in rows if pred(t)]
+    acc_U = lambda t: t.ud == 1 or t.right == "xidd"
+    G = at.jacobian(only(tr["row_xi"], lambda t: t.right == "xidd"), False, "xidd", n)
+    M_xU = at.value(only(tr["row_xi"], lambda t: t.ud == 1), False)
+    M_Ux = at.jacobian(only(tr["row_U"], lambda t: t.right == "xidd"), True, "xidd", 1)
+    M_UU = at.value(only(tr["row_U"], lambda t: t.ud == 1), True)
+    M = ca.blockcat([[M_UU, M_Ux], [M_xU, G]])
+    rest = terms_at(xidd_in, 0.0)
+    r_U = rest.value(only(tr["row_U"], lambda t: not acc_U(t)), True)
+    r_x = rest.value(only(tr["row_xi"], lambda t: not acc_U(t)), False)
+    k_U = rest.value(tr["k_U"], True)
+    k_x = rest.value(tr["k_xi"], False)
+    dD_x = rest.value(tr["dD_xi"], False)
+    Dis = rest.value(tr["D"], True)
+    k = ca.vertcat(k_U if not _zero(k_U) else ca.MX(1, 1), k_x if not _zero(k_x) else ca.MX(n, 1))
+    dD = ca.vertcat(ca.MX(1, 1), dD_x if not _zero(dD_x) else ca.MX(n, 1))
+    h = ca.vertcat(r_U, r_x) - k - dD
+    T, V = rest.value(tr["T"], True), rest.value(tr["V"], True)
+    tip = rest.value(tr["tip"], True)
+    Dis = Dis if not _zero(Dis) else ca.MX(1, 1)
 
-    # prescribed axial motion: l, U, U' given; the flexible rows are linear in (xi, xi')
-    Udot = ca.SX.sym("Udot")
-    xi, xid = q[1:], qd[1:]
-    f_flex = M[1:, 0] * Udot + h[1:] + k[1:] + dD[1:]
-    xidd = -spd_solve(M[1:, 1:], f_flex)
-    F = M[0, 0] * Udot + ca.mtimes(M[0, 1:], xidd) + h[0] + k[0] + dD[0]
-    qdd_prescribed = ca.vertcat(Udot, xidd)
+    # prescribed axial motion: xi'' = -G^-1 (M_xU Udot + r_x); F from the axial row
+    r_flex = M_xU * Udot + r_x
+    xidd = -spd_solve(G, r_flex)
+    F_pre = M_UU * Udot + ca.mtimes(M_Ux, xidd) + r_U
     ode_p = ca.vertcat(xid, xidd)
-    # the flexible rows are linear in (xi, xi'): xi'' = -A_p xi - A_v xi' - b  (eq. 35 with b = 0)
-    zero_state = ca.DM.zeros(2 * n)
-    A_p, A_v, b = ca.horzsplit(spd_solve(M[1:, 1:], ca.horzcat(
-        ca.jacobian(f_flex, xi), ca.jacobian(f_flex, xid),
-        ca.substitute(f_flex, ca.vertcat(xi, xid), zero_state))), [0, n, 2 * n, 2 * n + 1])
-    jac_p = ca.vertcat(ca.horzcat(ca.SX(n, n), ca.SX.eye(n)), ca.horzcat(-A_p, -A_v))
-    l_in, U_in = q[0], qd[0]
+    # its Jacobian: the flexible rows are linear in (xi, xid); dF/dx through xi'' as well
+    pre = terms_at(xidd, Udot)
+    flex = [t for t in tr["row_xi"] if t.right != "xidd"]       # at the given Udot
+    A_p = spd_solve(G, pre.jacobian(flex, False, "xi", n))
+    A_v = spd_solve(G, pre.jacobian(flex, False, "xid", n))
+    b = spd_solve(G, pre.value(only(tr["row_xi"], lambda t: t.right is None), False)) \
+        if any(t.right is None for t in tr["row_xi"]) else ca.MX(n, 1)
+    dxidd = -ca.horzcat(A_p, A_v)
+    dF = (ca.horzcat(pre.jacobian(tr["row_U"], True, "xi", 1), pre.jacobian(tr["row_U"], True, "xid", 1))
+          + ca.mtimes(pre.jacobian(tr["row_U"], True, "xidd", 1), dxidd))
+    dDis = ca.horzcat(ca.MX(1, n), pre.jacobian(tr["D"], True, "xid", 1))
+    jac_p = ca.vertcat(ca.horzcat(ca.MX(n, n), ca.MX.eye(n)), dxidd, U * dF, 2 * dDis)
 
-    # force-driven: the full state x = (l, xi, U, xi')
-    Fin = ca.SX.sym("F")
-    x = ca.vertcat(q, qd)
-    rhs_gen = ca.vertcat(Fin, ca.DM.zeros(n)) - h - k - dD
-    qdd = spd_solve(M, rhs_gen)
+    # force-driven: the full state x = (l, xi, U, xid); M q'' = (F, 0) - h - k - dD
+    x = ca.vertcat(l, xi, U, xid)
+    rhs_gen = ca.vertcat(F - r_U, -r_x)
+    qdd = spd_solve(_axial_last(M), _axial_last(rhs_gen))
+    qdd = ca.vertcat(qdd[n], qdd[:n])
     ode_f = ca.vertcat(qd, qdd)
-    dcoef = ca.SX.sym("dcoef", coef.numel())
-    # d qdd/dx = M^-1 (d rhs/dx - dM/dx qdd): one factorisation of M for all columns instead of
-    # differentiating through the solve (which grows like n^4); d/dl through the coefficients'
-    # l-dependence is supplied by the caller (dcoef = d coef/dl).
-    held = ca.SX.sym("held", nq)
-    residual = rhs_gen - ca.mtimes(M, held)
-    d_residual = ca.jacobian(residual, x)
-    d_residual[:, 0] += ca.jtimes(residual, coef, dcoef)
-    d_qdd = ca.substitute(spd_solve(M, d_residual), held, qdd)
-    jac_f = ca.vertcat(ca.horzcat(ca.SX(nq, nq), ca.SX.eye(nq)), d_qdd)
-    power, twice_dis = Fin * U_in, 2 * Dis
+    # d qdd/dx = -M^-1 dR/dx at fixed qdd, R = M q'' + h + k + dD - (F, 0), dl through dcoef
+    fixed = terms_at(qdd[1:], qdd[0], with_d=True)
+    cols = []
+    for wrt, width in (("l", 1), ("xi", n), ("U", 1), ("xid", n)):
+        cols.append(ca.vertcat(fixed.jacobian(tr["row_U"], True, wrt, 1),
+                               fixed.jacobian(tr["row_xi"], False, wrt, n)))
+    dR = ca.horzcat(*cols)
+    d_qdd = -spd_solve(_axial_last(M), _axial_last(dR))
+    d_qdd = ca.vertcat(d_qdd[n, :], d_qdd[:n, :])
+    eye = ca.horzcat(ca.MX(n + 1, n + 1), ca.MX.eye(n + 1))
+    power_f = F * U
+    d_power = ca.horzcat(ca.MX(1, n + 1), F, ca.MX(1, n))
+    d_dis = ca.horzcat(fixed.jacobian(tr["D"], True, "l", 1), ca.MX(1, n + 1),
+                       fixed.jacobian(tr["D"], True, "xid", 1))
+    jac_f = ca.vertcat(eye, d_qdd, d_power, 2 * d_dis)
 
-    inputs_p = [l_in, U_in, Udot, xi, xid, coef, p]
-    names_p = ["l", "U", "Udot", "xi", "xidot", "coef", "p"]
     fns = {
-        "mass": ([q, coef, p], ["q", "coef", "p"], [M], ["M"]),
-        "bias": ([q, qd, coef, p], ["q", "qd", "coef", "p"], [h], ["h"]),
-        "coriolis": ([q, qd, coef, p], ["q", "qd", "coef", "p"], [N], ["N"]),
-        "stiffness": ([q, coef, p], ["q", "coef", "p"], [k], ["k"]),
-        "damping": ([q, qd, coef, p], ["q", "qd", "coef", "p"], [dD, Dis], ["dD", "D"]),
-        "energy": ([q, qd, coef, p], ["q", "qd", "coef", "p"], [T + V, T, V], ["E", "T", "V"]),
-        "tip": ([q, coef, p], ["q", "coef", "p"], [tip], ["tip"]),
-        "coefficients": ([l_in, p, S], ["l", "p", "S"], [definitions, scales], ["coef", "scale"]),
-        "rhs_prescribed": (inputs_p, names_p, [ode_p, F, F * U_in, 2 * Dis], ["ode", "F", "power", "dissipation"]),
-        "jac_rhs_prescribed": (inputs_p, names_p, [jac_p], ["jac"]),
-        "force_prescribed": (inputs_p, names_p, [F, qdd_prescribed], ["F", "qdd"]),
-        "linearized": ([l_in, U_in, Udot, coef, p], ["l", "U", "Udot", "coef", "p"],
-                       [A_p, A_v, b], ["A_p", "A_v", "b"]),
-        "rhs_force": ([x, Fin, coef, p], ["x", "F", "coef", "p"], [ode_f, power, twice_dis],
+        "mass": ([q, coef], ["q", "coef"], [M], ["M"]),
+        "bias": ([q, qd, coef], ["q", "qd", "coef"], [h], ["h"]),
+        "stiffness": ([q, coef], ["q", "coef"], [k], ["k"]),
+        "damping": ([q, qd, coef], ["q", "qd", "coef"], [dD, Dis], ["dD", "D"]),
+        "energy": ([q, qd, coef], ["q", "qd", "coef"], [T + V, T, V], ["E", "T", "V"]),
+        "tip": ([q, coef], ["q", "coef"], [tip], ["tip"]),
+        "rhs_prescribed": ([U, Udot, xi, xid, coef], ["U", "Udot", "xi", "xidot", "coef"],
+                           [ode_p, F_pre, F_pre * U, 2 * Dis], ["ode", "F", "power", "dissipation"]),
+        "jac_rhs_prescribed": ([U, Udot, xi, xid, coef], ["U", "Udot", "xi", "xidot", "coef"],
+                               [jac_p], ["jac"]),
+        "force_prescribed": ([U, Udot, xi, xid, coef], ["U", "Udot", "xi", "xidot", "coef"],
+                             [F_pre, ca.vertcat(Udot, xidd)], ["F", "qdd"]),
+        "linearized": ([U, Udot, coef], ["U", "Udot", "coef"], [A_p, A_v, b], ["A_p", "A_v", "b"]),
+        "rhs_force": ([x, F, coef], ["x", "F", "coef"], [ode_f, power_f, 2 * Dis],
                       ["ode", "power", "dissipation"]),
-        "jac_rhs_force": ([x, Fin, coef, dcoef, p], ["x", "F", "coef", "dcoef", "p"], [jac_f], ["jac"]),
+        "jac_rhs_force": ([x, F, coef, dcoef], ["x", "F", "coef", "dcoef"], [jac_f], ["jac"]),
     }
     out = {}
     for name, (ins, in_names, outs, out_names) in fns.items():
-        outs = [ca.cse(o) if hasattr(ca, "cse") else o for o in outs]
+        outs = [ca.densify(ca.MX(o)) if ca.MX(o).shape[1] == 1 else o for o in outs]
         out[name] = ca.Function(name, ins, outs, in_names, out_names)
-    return out
+    out["coefficients"], out["coefficient_scales"] = coefficient_functions(d, n, lay)
+    return out, lay
+
+
+def _axial_last(A):
+    """Rows (and columns, for a square A) reordered (xi, l): LDL of a band with a border keeps it sparse."""
+    n1 = A.shape[0]
+    order = list(range(1, n1)) + [0]
+    return A[order, order] if A.shape[1] == n1 else A[order, :]
+
+
+def _zero(e) -> bool:
+    return isinstance(e, (int, float)) and e == 0 or isinstance(e, ca.MX) and e.nnz() == 0
+
+
+def coefficient_functions(d: Derivation, n: int, lay: Layout):
+    """coefficients(l, p, atoms) -> coef, and coefficient_scales(l, p, bounds) -> the size of each
+    entry's terms before they cancel (|scalar| x atom bounds): the scale a table is accurate to."""
+    names = d.atoms
+    l = ca.MX.sym("l")
+    p = ca.MX.sym("p", len(PARAMETERS))
+    symbols = {l_sym: l}
+    symbols.update({d.params[name]: p[i] for i, name in enumerate(PARAMETERS) if name in d.params})
+    ins = [ca.MX.sym(a, sparsity(d.basis, n, ("n", "n") if ATOMS[a].kind == "I" else ("n", 1))) for a in names]
+    atoms = dict(zip(names, ins))
+    fns = []
+    for fname, absolute in (("coefficients", False), ("coefficient_scales", True)):
+        parts = []
+        for c in lay.names:
+            X = matrix_to_mx(d.coefficients[c], atoms, symbols, absolute)
+            X = ca.MX(X) if not isinstance(X, ca.MX) else X
+            parts.append(ca.project(X, lay.sparsities[c]).nz[:] if X.shape == lay.sparsities[c].shape
+                         else _broadcast(X, lay.sparsities[c]))
+        fns.append(ca.Function(fname, [l, p, *ins], [ca.vertcat(*parts)], ["l", "p", *names], ["coef"]))
+    return fns
+
+
+def _broadcast(X, sp_):
+    raise ValueError(f"coefficient of shape {X.shape} does not fit {sp_.shape}")

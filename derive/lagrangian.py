@@ -1,14 +1,24 @@
-"""Derive T, V, the dissipation and the equations of motion from the mode expansion.
+"""Derive T, V, 𝒟 and Lagrange's equations in matrix form, once for every number of modes.
 
-Everything follows ../shared/MODEL.md: the velocity of a material point
+Everything follows MODEL.md: the velocity of a material point
 
-    v = D_t w + U (c - eta)/l  dw/deta,   D_t w = sum psi_i xidot_i + a U sum dpsi_i/dl xi_i
+    v = D_t w + U (c - eta)/l  dw/deta,   D_t w = psi^T xid + a U (d psi/dl)^T xi
 
-(c = 1 with `convection`, a = 1 with `shape_rate`), the energies T, V, 𝒟, and
-Lagrange's equations  M q'' + h + k + d𝒟/dq' = (F, 0, ..., 0).  M is the
-Hessian of T in q' (T is a sum of kinetic fields m * |dv/dq' q'|^2, so the
-Hessian is the sum of their Gram matrices), and h = Σ Γ_ijk q'_j q'_k with the
-Christoffel symbols of M. An effect the scene does not call for adds no term.
+(c = 1 with `convection`, a = 1 with `shape_rate`), the energies T, V, 𝒟 and
+Lagrange's equations with the Christoffel terms,
+
+    d/dt dT/dq' - dT/dq + dV/dq + d𝒟/dq' = (F, 0),   q = (l, xi), q' = (U, xid),
+
+all as sympy matrix expressions in the n-vectors xi, xid, xidd (n symbolic)
+and the shape atoms of fields.py. The product rule d/dt, d/dl and sympy's
+matrix calculus (d/dxi of a quadratic form) do the work; expanding the
+quadratic form M q'' + h + k + d𝒟/dq' is never needed, so h keeps O(1) terms
+for any n. An effect the scene does not call for adds no term.
+
+Each row and energy is then grouped into *terms* U^a Udot^b x^T X y (scalar
+rows) or U^a Udot^b X y (vector rows), x, y in {xi, xid, xidd} or absent: the
+coefficient X (a matrix, vector or scalar function of l alone: atoms, powers
+of l and beam parameters) is what the runtime tabulates in l.
 """
 from __future__ import annotations
 
@@ -16,197 +26,194 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-from .expansion import SHAPE_CLASSES, Field, l, shape_key
+from axbeam.spec import EFFECTS, PARAMETERS
 
-from .spec import EFFECTS, PARAMETERS
+from .fields import ATOMS, Field, U, Udot, d_dt, d_l, d_scalar, gradient, l, n, symmetric_form, xi, xid, xidd
 
 _EFFECT_PARAMETER = {"tip_mass": "M_L", "rotary_inertia": "J_L", "gravity": "g", "damping": "kv"}
+VECTORS = {"xi": xi, "xid": xid, "xidd": xidd}
+_ORDER = ("xi", "xid", "xidd")
+
+
+@dataclass(frozen=True)
+class Term:
+    """U^u Udot^ud x^T X y (scalar rows) or U^u Udot^ud X y (vector rows), X = coefficient[coef].
+
+    left/right name a state vector or are None; a vector row has left None; with
+    left None in a scalar row X is a column vector a and the term is a^T y."""
+
+    u: int
+    ud: int
+    left: str | None
+    right: str | None
+    coef: str
 
 
 @dataclass
 class Derivation:
-    """Equations of motion M(q) q'' + h(q, q') + k(q) + d𝒟/dq' = (F, 0, ...)."""
+    """The equations of motion in matrix form: rows and energies as lists of Terms."""
 
-    n: int
     basis: str
     l_dependent: bool
     effects: tuple[str, ...]
-    q: sp.Matrix            # (l, xi_1..xi_n)
-    qd: sp.Matrix           # (U, xidot_1..xidot_n)
-    params: tuple[sp.Symbol, ...]
-    T: sp.Expr
-    V: sp.Expr
-    dissipation: sp.Expr    # 𝒟
-    M: sp.Matrix
-    N: sp.Matrix            # h = N q', with dM/dt - 2N skew
-    h: sp.Matrix
-    k: sp.Matrix
-    dD: sp.Matrix           # d𝒟/dq'
-    tip: sp.Expr            # w(1, t)
-    coefficients: list = field(default_factory=list)  # Coefficient(index, order, l) in input order
-    definitions: list = field(default_factory=list)   # each coefficient in shape quantities and parameters
-    shapes: list = field(default_factory=list)        # shape quantities the definitions use
+    params: dict                     # name -> sympy Symbol
+    T: sp.MatrixExpr                 # 1x1 matrix expressions (rigid part included)
+    V: sp.MatrixExpr
+    dissipation: sp.MatrixExpr
+    row_U: sp.MatrixExpr             # d/dt dT/dU - dT/dl + dV/dl           (= F)
+    row_xi: sp.MatrixExpr            # d/dt dT/dxid - dT/dxi + dV/dxi + d𝒟/dxid   (= 0)
+    tip: sp.MatrixExpr
+    terms: dict = field(default_factory=dict)          # "row_U", "row_xi", "T", "V", "D", "tip", "k_U", ... -> [Term]
+    coefficients: dict = field(default_factory=dict)   # name -> sympy matrix expression in atoms and l
+    shapes: dict = field(default_factory=dict)         # name -> (rows, cols): "n" or 1
 
     @property
-    def E(self) -> sp.Expr:
-        return self.T + self.V
+    def atoms(self) -> list[str]:
+        """The shape atoms the coefficients use, sorted by name."""
+        found = set()
+        for e in self.coefficients.values():
+            found |= {s.name for s in e.atoms(sp.MatrixSymbol) if s.name in ATOMS}
+        return sorted(found)
 
 
-def derive(n: int, basis: str, l_dependent: bool, effects) -> Derivation:
-    """Derive the model for n modes of a basis; `effects` is any subset of EFFECTS."""
+def scalar(s) -> sp.ImmutableMatrix:
+    return sp.ImmutableMatrix([[s]])
+
+
+def derive(basis: str, l_dependent: bool, effects) -> Derivation:
+    """Derive the model of a basis for any n; `effects` is any subset of EFFECTS."""
     unknown = set(effects) - set(EFFECTS)
     if unknown:
         raise ValueError(f"unknown effects {sorted(unknown)}; allowed: {', '.join(EFFECTS)}")
     effects = tuple(e for e in EFFECTS if e in set(effects))
     on = set(effects)
-    xi = sp.symbols(f"xi1:{n + 1}")
-    xid = sp.symbols(f"xid1:{n + 1}")
-    U = sp.Symbol("U")
-    q = sp.Matrix([l, *xi])
-    qd = sp.Matrix([U, *xid])
     needed = ["rho_A", "EI", "l0"] + [p for e, p in _EFFECT_PARAMETER.items() if e in on]
     P = {name: sp.Symbol(name, positive=True) if name != "g" else sp.Symbol(name) for name in needed}
     c = 1 if "convection" in on else 0
     a = 1 if "shape_rate" in on else 0
-
-    def d_dt(expr):
-        """Time derivative of a coefficient (a function of l and xi)."""
-        return sum((sp.diff(expr, x) * y for x, y in zip(q, qd)), sp.Integer(0))
+    dt = lambda e: d_dt(e, l_dependent)
 
     def D_t(f: Field) -> Field:
         """Time derivative following eta: coefficients change, and with shape_rate the shapes."""
-        moving = f.map_coefficients(d_dt)
+        moving = f.map_coefficients(dt)
         return moving + f.d_l_shapes().scale(a * U) if a else moving
 
     w = Field.expansion(xi, l_dependent)
     v = D_t(w) + w.d_eta().scale(U * c / l) + w.d_eta().times_eta().scale(-U / l)
-    # kinetic energy: masses moving axially with U, the vibrating part with v(eta), tip bodies
-    axial = [P["rho_A"] * (P["l0"] - l), P["rho_A"] * l]
-    tip_velocity = []
+    # rigid axial motion: the part inside the hub, the vibrating part's U^2, the tip mass
+    m_axial = P["rho_A"] * (P["l0"] - l) + P["rho_A"] * l + (P["M_L"] if "tip_mass" in on else 0)
+    T = scalar(m_axial * U**2 / 2) + P["rho_A"] * l / 2 * v.inner(v)
     if "tip_mass" in on:
-        axial.append(P["M_L"])
-        tip_velocity.append((P["M_L"], v.at_tip()))
+        vt = v.at_tip()
+        T += P["M_L"] / 2 * vt.T * vt
     if "rotary_inertia" in on:
-        slope = w.d_eta().scale(1 / l)
-        tip_velocity.append((P["J_L"], D_t(slope).at_tip()))
-
-    m_axial = sp.Add(*axial)
-    nq = n + 1
-    # Gram matrices of the velocity fields give M = d^2 T / dq'^2 exactly (T is quadratic in q')
-    dv = [v.map_coefficients(lambda e, y=y: sp.diff(e, y)) for y in qd]
-    dtip = [[sp.diff(vel, y) for y in qd] for _, vel in tip_velocity]
-    M = sp.zeros(nq, nq)
-    for r in range(nq):
-        for s in range(r, nq):
-            entry = P["rho_A"] * l * dv[r].inner(dv[s])
-            for (mass, _), d in zip(tip_velocity, dtip):
-                entry += mass * d[r] * d[s]
-            if r == s == 0:
-                entry += m_axial
-            M[r, s] = M[s, r] = sp.expand(entry)
-
+        rate = D_t(w.d_eta().scale(1 / l)).at_tip()
+        T += P["J_L"] / 2 * rate.T * rate
     curvature = w.d_eta().d_eta()
     V = P["EI"] / (2 * l**3) * curvature.inner(curvature)
     if "gravity" in on:
-        V += P["g"] * (P["rho_A"] * l * w.integral())
+        V += P["g"] * P["rho_A"] * l * w.integral()
         if "tip_mass" in on:
             V += P["g"] * P["M_L"] * w.at_tip()
-    V = sp.expand(V)
-    dissipation = sp.Integer(0)
+    dissipation = sp.ZeroMatrix(1, 1)
     if "damping" in on:
         rate = Field.expansion(xid, l_dependent).d_eta().d_eta()
-        dissipation = sp.expand(P["kv"] * P["EI"] / (2 * l**3) * rate.inner(rate))
+        dissipation = P["kv"] * P["EI"] / (2 * l**3) * rate.inner(rate)
+    T, V, dissipation = (tidy(e) for e in (T, V, dissipation))
 
-    # Group each entry by its monomial in xi (or xidot): the coefficients are functions of l
-    # alone (shape integrals, parameters, powers of l) and become table entries at run time.
-    table = CoefficientTable()
-    M = M.applyfunc(lambda e: table.group(e, xi))
-    V = table.group(V, xi)
-    dissipation = table.group(dissipation, xid)
-    tip = table.group(w.at_tip(), xi)
-    T = sp.expand((qd.T * M * qd)[0] / 2)
+    # Lagrange's equations; the gradient of x^T A y is A y + A^T x, with n symbolic
+    p_xi = gradient(T, xid)
+    row_xi = dt(p_xi) - gradient(T, xi) + gradient(V, xi)
+    if "damping" in on:
+        row_xi += gradient(dissipation, xid)
+    row_U = dt(d_scalar(T, U)) - d_l(T, l_dependent) + d_l(V, l_dependent)
 
-    # Christoffel terms: N_ij = sum_k Γ_ijk q'_k with Γ_ijk = (M_ij,k + M_ik,j - M_jk,i)/2,
-    # i.e. N = (dM/dt + J - J^T)/2 with J_ij = d(M q')_i/dq_j.
-    Mqd = M * qd
-    J = Mqd.jacobian(q)
-    Mdot = sp.zeros(nq, nq)
-    for r in range(nq):
-        for s in range(r, nq):
-            Mdot[r, s] = Mdot[s, r] = d_dt(M[r, s])
-    N = (Mdot + J - J.T) / 2
-    h = (N * qd).applyfunc(sp.expand)
-    k = sp.Matrix([sp.diff(V, x) for x in q])
-    dD = sp.Matrix([sp.diff(dissipation, y) for y in qd])
-
-    d = Derivation(n=n, basis=basis, l_dependent=l_dependent, effects=effects, q=q, qd=qd,
-                   params=tuple(P[name] for name in PARAMETERS if name in P),
-                   T=T, V=V, dissipation=dissipation, M=M, N=N, h=h, k=k, dD=dD, tip=tip)
-    d.coefficients = collect_coefficients([d.M, d.h, d.k, d.dD, d.V, d.tip, d.N])
-    d.definitions = [table.definition(c) for c in d.coefficients]
-    d.shapes = collect_shapes(d.definitions)
+    d = Derivation(basis=basis, l_dependent=l_dependent, effects=effects, params=P, T=T, V=V,
+                   dissipation=dissipation, row_U=tidy(row_U), row_xi=tidy(row_xi), tip=tidy(w.at_tip()))
+    groups = Grouping()
+    parts = {"row_U": d.row_U, "row_xi": d.row_xi, "T": T, "V": V, "D": dissipation, "tip": d.tip,
+             # k = dV/dq and d𝒟/dxid on their own, for the mass/bias/stiffness functions
+             "k_U": tidy(d_l(V, l_dependent)), "k_xi": tidy(gradient(V, xi)),
+             "dD_xi": tidy(gradient(dissipation, xid)) if "damping" in on else sp.ZeroMatrix(n, 1)}
+    for name, expr in parts.items():
+        d.terms[name] = groups.terms(expr)
+    d.coefficients, d.shapes = groups.coefficients, groups.shapes
     return d
 
 
-def collect_shapes(exprs) -> list:
-    """Every shape quantity in the expressions, in a canonical order."""
-    found = set()
-    for e in exprs:
-        found |= set(sp.sympify(e).atoms(*SHAPE_CLASSES))
-    return sorted(found, key=shape_key)
+def tidy(expr):
+    """Expanded, with the zero terms gone and X^T = X for symmetric atoms."""
+    if isinstance(expr, sp.ZeroMatrix):
+        return expr
+    return symmetric_form(sp.expand(expr.doit()).doit())
 
 
-class Coefficient(sp.Function):
-    """Coefficient(index, order, l): the order-th l-derivative of a grouped coefficient of l."""
-
-    nargs = 3
-
-    def fdiff(self, argindex=3):
-        index, order, x = self.args
-        if argindex != 3:
-            raise sp.ArgumentIndexError(self, argindex)
-        return Coefficient(index, order + 1, x)
-
-
-class CoefficientTable:
-    """Deduplicated coefficient functions of l and their definitions."""
+class Grouping:
+    """Split expanded matrix expressions into Terms; one named coefficient per distinct X."""
 
     def __init__(self):
-        self.exprs: list[sp.Expr] = []
-        self.index: dict[sp.Expr, int] = {}
+        self.coefficients: dict[str, sp.MatrixExpr] = {}
+        self.shapes: dict[str, tuple] = {}
 
-    def group(self, expr, variables) -> sp.Expr:
-        """Rewrite a polynomial in `variables` with one Coefficient per monomial."""
-        variables = set(variables)
-        monomials: dict = {}
-        for term in sp.Add.make_args(sp.expand(expr)):
-            mono, rest = [], []
-            for f in sp.Mul.make_args(term):
-                base = f.base if f.is_Pow else f
-                (mono if base in variables else rest).append(f)
-            key = sp.Mul(*mono)
-            monomials[key] = monomials.get(key, 0) + sp.Mul(*rest)
+    def terms(self, expr) -> list[Term]:
+        if isinstance(expr, sp.ZeroMatrix):
+            return []
+        vector_row = expr.shape[0] != 1
+        groups: dict[tuple, list] = {}
+        for term in (expr.args if isinstance(expr, sp.MatAdd) else (expr,)):
+            if isinstance(term, sp.ImmutableMatrix):            # a scalar 1x1 part
+                c, mats = term[0, 0], []
+            else:
+                c, mats = term.as_coeff_matrices()
+            left = right = None
+            if mats and not vector_row and _vector_name(mats[0], transposed=True):
+                left, mats = _vector_name(mats[0], transposed=True), mats[1:]
+            if mats and _vector_name(mats[-1]):
+                right, mats = _vector_name(mats[-1]), mats[:-1]
+            for piece in sp.Add.make_args(sp.expand(c)):
+                u = int(sp.degree(piece, U))
+                ud = int(sp.degree(piece, Udot))
+                rest = sp.simplify(piece / (U**u * Udot**ud))
+                if rest.has(U) or rest.has(Udot):
+                    raise ValueError(f"not polynomial in U, Udot: {piece}")
+                X = rest * sp.MatMul(*mats) if mats else scalar(rest)
+                if left is None and right is not None and not vector_row:
+                    X = X.T                                     # a^T y: keep a as a column
+                lo, hi = left, right
+                if lo is not None and hi is not None and _ORDER.index(lo) > _ORDER.index(hi):
+                    lo, hi, X = hi, lo, X.T                     # x^T X y = y^T X^T x
+                groups.setdefault((u, ud, lo, hi), []).append(X)
         out = []
-        for mono, coeff in monomials.items():
-            coeff = sp.expand(coeff)
-            if coeff == 0:
+        for (u, ud, lo, hi), Xs in sorted(groups.items(), key=lambda kv: str(kv[0])):
+            X = tidy(sp.MatAdd(*Xs)) if len(Xs) > 1 else tidy(Xs[0])
+            if isinstance(X, sp.ZeroMatrix) or X == sp.ZeroMatrix(*X.shape):
                 continue
-            if not coeff.has(*SHAPE_CLASSES) and not coeff.has(l):
-                out.append(coeff * mono)       # a plain parameter product needs no table
-                continue
-            if coeff not in self.index:
-                self.index[coeff] = len(self.exprs)
-                self.exprs.append(coeff)
-            out.append(Coefficient(self.index[coeff], 0, l) * mono)
-        return sp.Add(*out)
+            out.append(Term(u, ud, lo, hi, self.name(X)))
+        return out
 
-    def definition(self, c: "Coefficient") -> sp.Expr:
-        index, order, _ = (int(a) if i < 2 else a for i, a in enumerate(c.args))
-        return sp.expand(sp.diff(self.exprs[index], l, order)) if order else self.exprs[index]
+    def name(self, X) -> str:
+        """The coefficient's name, shared with an equal earlier one (or its transpose)."""
+        XT = tidy(X.T)
+        for name, Y in self.coefficients.items():
+            if Y == X:
+                return name
+        for name, Y in self.coefficients.items():
+            if Y == XT and X.shape == Y.shape[::-1] and X.shape[0] == X.shape[1]:
+                return name + ".T"
+        name = f"c{len(self.coefficients)}"
+        self.coefficients[name] = X
+        self.shapes[name] = tuple("n" if s == n else int(s) for s in X.shape)
+        return name
 
 
-def collect_coefficients(exprs) -> list:
-    found = set()
-    for e in exprs:
-        found |= set(sp.sympify(e).atoms(Coefficient))
-    return sorted(found, key=lambda c: (int(c.args[0]), int(c.args[1])))
+def _vector_name(m, transposed=False):
+    """The state vector's name if m is xi, xid, xidd (or its transpose)."""
+    if transposed:
+        m = m.arg if isinstance(m, sp.Transpose) else None
+    for name, vec in VECTORS.items():
+        if m == vec:
+            return name
+    return None
+
+
+PARAMETER_ORDER = PARAMETERS

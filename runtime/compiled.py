@@ -16,21 +16,21 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..derive.codegen import compile_library
+from ..build import compile_library
 
 _INT = ctypes.c_longlong          # casadi_int in generated code
 _DBL_P = ctypes.POINTER(ctypes.c_double)
 
 
-def build_library(name: str, functions: list[ca.Function]) -> Path:
-    """C for the functions (and nothing else), compiled into the cache."""
+def build_library(name: str, functions: list[ca.Function], link=()) -> Path:
+    """C for the functions (and nothing else), compiled into the cache (linked against `link`)."""
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         for f in functions:
             cg.add(f)
         cg.generate(tmp + "/")
         src = Path(tmp) / f"{name}.c"
-        return compile_library(src)
+        return compile_library(src, link=tuple(link))
 
 
 class CFunction:

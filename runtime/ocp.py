@@ -10,7 +10,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .model import CoefficientTable, ensure_model, parameter_vector, scene_basis, scene_spec
+from ..models import ensure_model, parameter_vector, scene_basis, scene_spec
+from .table import CoefficientTable
 
 
 class ForceModel:
@@ -25,25 +26,25 @@ class ForceModel:
 
     def _function(self, build):
         """build(x, q, qd, coef) for a symbolic state x with the table evaluated at l = x[0]."""
-        x = ca.SX.sym("x", 2 * self.n + 2)
-        q, qd, coef = x[: self.n + 1], x[self.n + 1:], self.table.casadi(x[0])
+        x = ca.MX.sym("x", 2 * self.n + 2)
+        q, qd, coef = x[: self.n + 1], x[self.n + 1:], self.table.expression(x[0])
         return build(x, q, qd, coef)
 
     def dynamics(self) -> ca.Function:
         """xdot = f(x, F) for x = (l, xi, U, xidot)."""
-        F = ca.SX.sym("F")
+        F = ca.MX.sym("F")
         return self._function(lambda x, q, qd, coef: ca.Function(
-            "dynamics", [x, F], [self.model["rhs_force"](x, F, coef, self.p)[0]], ["x", "F"], ["xdot"]))
+            "dynamics", [x, F], [self.model["rhs_force"](x, F, coef)[0]], ["x", "F"], ["xdot"]))
 
     def energy(self) -> ca.Function:
         """E(x) = T + V, for costs on the vibration."""
         return self._function(lambda x, q, qd, coef: ca.Function(
-            "energy", [x], [self.model["energy"](q, qd, coef, self.p)[0]], ["x"], ["E"]))
+            "energy", [x], [self.model["energy"](q, qd, coef)[0]], ["x"], ["E"]))
 
     def static_state(self, l: float) -> np.ndarray:
         """x at rest in static equilibrium at length l: xi solves k_f(l, xi) = 0 (k is affine in xi)."""
-        xi = ca.SX.sym("xi", self.n)
-        k = self.model["stiffness"](ca.vertcat(l, xi), self.table.casadi(l), self.p)[1:]
+        xi = ca.MX.sym("xi", self.n)
+        k = self.model["stiffness"](ca.vertcat(l, xi), self.table(l))[1:]
         K, k0 = ca.Function("K", [xi], [ca.jacobian(k, xi), k])(np.zeros(self.n))
         return np.r_[l, -np.linalg.solve(np.asarray(K), np.asarray(k0).ravel()), np.zeros(self.n + 1)]
 

@@ -76,8 +76,8 @@ def summary(result, scene, extra: dict | None = None) -> dict:
 
 
 def _model_info(scene) -> dict:
-    from .model import scene_spec
-    from ..derive.codegen import model_key
+    from ..models import scene_spec
+    from ..spec import model_key
     spec = scene_spec(scene)
     return {"key": model_key(spec), "spec": spec}
 

@@ -14,8 +14,9 @@ import casadi as ca
 import numpy as np
 
 from ..errors import SceneError, SolverError
+from ..models import Model, ensure_model, parameter_vector, scene_basis, scene_spec
 from .compiled import CFunction, build_library
-from .model import CoefficientTable, Model, ensure_model, parameter_vector, scene_basis, scene_spec
+from .table import CoefficientTable
 
 METHODS = ("auto", "cvodes-adams", "cvodes-bdf", "lsoda", "radau", "bdf", "dop853")
 _SCIPY = {"lsoda": "LSODA", "radau": "Radau", "bdf": "BDF", "dop853": "DOP853"}
@@ -98,51 +99,90 @@ class Problem:
         return min(0.5 * s.motion.l_init, 0.05 * s.beam.l0), s.beam.l0
 
     def _build(self):
+        """The scene's right-hand side: motion and table evaluation glued to the compiled model.
+
+        The glue (l(t) or F(t), the Chebyshev recurrences of the table, calls into the model's
+        library) is small C compiled per motion expression and table degree; the numbers (table
+        data, range, chunk start) are its parameter vector, so a new beam compiles nothing."""
         n, m = self.n, self.model
-        t = ca.SX.sym("t")
+        rows, D = m.n_dynamics, self.table.padded_degree
+        pad = ca.MX(m.n_coef - rows, 1)
+        t = ca.MX.sym("t")
         if self.prescribed:
+            data = ca.MX.sym("p", 2 + rows * (D + 1))
             l = self.scene.motion.l(t, ca)
-            l = l if isinstance(l, ca.SX) else ca.SX(l)
+            l = l if isinstance(l, ca.MX) else ca.MX(l)
             U = ca.jacobian(l, t)
             Udot = ca.jacobian(U, t)
-            x = ca.SX.sym("x", 2 * n + 2)
-            xi, xid = x[:n], x[n:2 * n]
-            coef = self.table.casadi(l)
-            ode, F, power, dis = m["rhs_prescribed"](l, U, Udot, xi, xid, coef, self.p)
-            q = ca.vertcat(l, xi)
-            qd = ca.vertcat(U, xid)
+            x = ca.MX.sym("x", 2 * n + 2)
+            coef = ca.vertcat(CoefficientTable.casadi(l, data, rows, D), pad)
+            ode, _, power, dis = m.external("rhs_prescribed")(U, Udot, x[:n], x[n:2 * n], coef)
+            J = m.external("jac_rhs_prescribed")(U, Udot, x[:n], x[n:2 * n], coef)
+            p = data
         else:
-            x = ca.SX.sym("x", 2 * n + 4)
-            q, qd = x[: n + 1], x[n + 1: 2 * n + 2]
+            p = ca.MX.sym("p", 3 + rows * (D + 1))
+            data = p[1:]
             # CVODES runs a force-driven scene in chunks (to stop where l leaves the table),
-            # each from its own t = 0: the chunk's start time is the dae's parameter
-            t_start = ca.SX.sym("t_start")
-            F = self.scene.motion.F(t + t_start, ca)
-            F = F if isinstance(F, ca.SX) else ca.SX(F)
-            coef = self.table.casadi(q[0])
-            ode, power, dis = m["rhs_force"](x[: 2 * n + 2], F, coef, self.p)
-            l, U = q[0], qd[0]
+            # each from its own t = 0: the chunk's start time is p[0]
+            F = self.scene.motion.F(t + p[0], ca)
+            F = F if isinstance(F, ca.MX) else ca.MX(F)
+            x = ca.MX.sym("x", 2 * n + 4)
+            coef, dcoef = CoefficientTable.casadi(x[0], data, rows, D, d_l=True)
+            coef, dcoef = ca.vertcat(coef, pad), ca.vertcat(dcoef, pad)
+            ode, power, dis = m.external("rhs_force")(x[:2 * n + 2], F, coef)
+            J = m.external("jac_rhs_force")(x[:2 * n + 2], F, coef, dcoef)
         xdot = ca.vertcat(ode, power, dis)
-        z, u = ca.SX.sym("z", 0), ca.SX.sym("u", 0)
-        p = ca.SX.sym("p", 0) if self.prescribed else t_start
-        absolute = (lambda e: e) if self.prescribed else (lambda e: ca.substitute(e, t_start, 0))
-        empty = ca.SX(0, 1)
-        tag = self.model.key.rsplit("-", 1)[-1]
-        name = f"axb_{tag}_{'pre' if self.prescribed else 'frc'}"
-        self.dae = ca.Function(name + "_dae", [t, x, z, p, u], [xdot, empty, empty, empty], ca.dyn_in(), ca.dyn_out())
-        rhs = ca.Function(name + "_rhs", [t, x], [absolute(xdot)], ["t", "x"], ["xdot"])
-        jac = ca.Function(name + "_jac", [t, x], [absolute(ca.densify(ca.jacobian(xdot, x)))], ["t", "x"], ["jac"])
-        E = m["energy"](q, qd, coef, self.p)[0]
-        tip = m["tip"](q, coef, self.p)
-        self.outputs = ca.Function(name + "_out", [t, x], [absolute(ca.vertcat(l, U, F, tip, E))])
-        self.ops = {"rhs": int(rhs.n_instructions()), "jacobian": int(jac.n_instructions()),
-                    "table": self.table.operations}
+        jac = ca.densify(ca.horzcat(J, ca.MX(x.numel(), 2)))
+        z, u = ca.MX.sym("z", 0), ca.MX.sym("u", 0)
+        empty = ca.MX(0, 1)
+        tag = m.key.rsplit("-", 1)[-1]
+        base = f"axb_{tag}_{'pre' if self.prescribed else 'frc'}_d{D}"
+        probe = ca.Function("probe", [t, x, p], [xdot, jac])
+        name = base + "_" + _digest(probe)
+        self.dae = ca.Function(name + "_dae", [t, x, z, p, u], [xdot, empty, empty, empty],
+                               ca.dyn_in(), ca.dyn_out())
+        rhs = ca.Function(name + "_rhs", [t, x, p], [xdot], ["t", "x", "p"], ["xdot"])
+        jac_f = ca.Function(name + "_jac", [t, x, p], [jac], ["t", "x", "p"], ["jac"])
+        self.params = self.table.data(rows, D)
+        if not self.prescribed:
+            self.params = np.r_[0.0, self.params]
+        self.ops = {"rhs_glue": int(rhs.n_instructions()), "table_nonzeros": int(np.count_nonzero(
+            self.table.table.coefficients[:rows])), "table_degree": self.table.degree, "padded_degree": D}
         t0 = time.perf_counter()
-        self.library = build_library(name + "_" + _digest(self.dae), [self.dae, self.dae.jacobian(), rhs, jac])
+        self.library = build_library(name, [self.dae, _dae_jacobian(self.dae, [t, x, z, p, u], jac), rhs, jac_f],
+                                     link=(m.library(),))
         self.compile_time = time.perf_counter() - t0
         self.dae_c = ca.external(self.dae.name(), str(self.library))
         self.rhs_c = CFunction(self.library, rhs)
-        self.jac_c = CFunction(self.library, jac)
+        self.jac_c = CFunction(self.library, jac_f)
+
+    def outputs(self, t, X) -> np.ndarray:
+        """(l, U, F, tip, E) at the given times and states (rows), from the full table."""
+        n, m = self.n, self.model
+        if self.prescribed:
+            l, U, Udot = self.motion(t)
+            xi, xid = X[:, :n], X[:, n:2 * n]
+            coef = np.atleast_2d(self.table(l)).T
+            F = np.asarray(m["force_prescribed"].map(len(t))(U, Udot, xi.T, xid.T, coef)[0]).ravel()
+        else:
+            l, xi, U, xid = X[:, 0], X[:, 1:n + 1], X[:, n + 1], X[:, n + 2:2 * n + 2]
+            coef = np.atleast_2d(self.table(l)).T
+            F = np.asarray(self.scene.motion.F(t), float) * np.ones(len(t))
+        q, qd = np.vstack([l, xi.T]), np.vstack([U, xid.T])
+        tip = np.asarray(m["tip"].map(len(t))(q, coef)).ravel()
+        E = np.asarray(m["energy"].map(len(t))(q, qd, coef)[0]).ravel()
+        return np.column_stack([l, U, F, tip, E])
+
+    def motion(self, t):
+        """l, U, dU/dt of a prescribed motion at the times t (exact derivatives of the expression)."""
+        if not hasattr(self, "_motion"):
+            ts = ca.SX.sym("t")
+            l = self.scene.motion.l(ts, ca)
+            l = l if isinstance(l, ca.SX) else ca.SX(l)
+            U = ca.jacobian(l, ts)
+            self._motion = ca.Function("motion", [ts], [l, U, ca.jacobian(U, ts)])
+        t = np.atleast_1d(np.asarray(t, float))
+        return tuple(np.asarray(v).ravel() for v in self._motion.map(t.size)(t))
 
     def initial_state(self) -> np.ndarray:
         s = self.scene
@@ -166,13 +206,13 @@ class Problem:
             direction = np.eye(n)[0]
         else:
             from scipy.linalg import eigh
-            Mff = np.asarray(self.model["mass"](q(np.zeros(n)), coef, self.p))[1:, 1:]
-            k0 = np.asarray(self.model["stiffness"](q(np.zeros(n)), coef, self.p)).ravel()[1:]
-            K = np.column_stack([np.asarray(self.model["stiffness"](q(e), coef, self.p)).ravel()[1:] - k0
+            Mff = np.asarray(self.model["mass"](q(np.zeros(n)), coef))[1:, 1:]
+            k0 = np.asarray(self.model["stiffness"](q(np.zeros(n)), coef)).ravel()[1:]
+            K = np.column_stack([np.asarray(self.model["stiffness"](q(e), coef)).ravel()[1:] - k0
                                  for e in np.eye(n)])
             direction = eigh((K + K.T) / 2, Mff)[1][:, 0]
-            direction *= np.sign(float(self.model["tip"](q(direction), coef, self.p)))
-        V = lambda s: float(self.model["energy"](q(s * direction), np.zeros(n + 1), coef, self.p)[2])
+            direction *= np.sign(float(self.model["tip"](q(direction), coef)))
+        V = lambda s: float(self.model["energy"](q(s * direction), np.zeros(n + 1), coef)[2])
         c0 = V(0.0)
         a = (V(1.0) + V(-1.0)) / 2 - c0
         b = (V(1.0) - V(-1.0)) / 2
@@ -185,9 +225,23 @@ class Problem:
         if not self.scene.effects.damping:
             return "cvodes-adams"
         x0 = self.initial_state()
-        J = self.jac_c(0.0, x0)[0]
+        J = self.jac_c(0.0, x0, self.params)[0]
         rate = np.max(np.abs(np.linalg.eigvals(J).real))
         return "cvodes-bdf" if rate * self.scene.time.t_end > 1e3 else "cvodes-adams"
+
+
+def _dae_jacobian(dae: ca.Function, ins: list, jac) -> ca.Function:
+    """The Jacobian CasADi's CVODES interface looks up as jac_<dae> in the library: d ode/dx from
+    the model's structured Jacobian functions; the other blocks are structurally zero."""
+    outs = [ca.MX.sym(f"out_{nm}", dae.sparsity_out(i)) for i, nm in enumerate(dae.name_out())]
+    blocks, names = [], []
+    for i, o in enumerate(dae.name_out()):
+        for j, nm in enumerate(dae.name_in()):
+            names.append(f"jac_{o}_{nm}")
+            shape = (dae.numel_out(i), dae.numel_in(j))
+            blocks.append(jac if (o, nm) == ("ode", "x") else ca.MX(ca.Sparsity(*shape)))
+    return ca.Function("jac_" + dae.name(), ins + outs, blocks,
+                       dae.name_in() + [f"out_{nm}" for nm in dae.name_out()], names)
 
 
 def _digest(f: ca.Function) -> str:
@@ -248,7 +302,8 @@ def _cvodes(problem: Problem, x0, method, rtol, atol, max_steps):
         m = min(chunk, t_out.size - 1 - k)
         integ = integrator(t_out[1:m + 1] if problem.prescribed else dt * np.arange(1, m + 1))
         try:
-            res = integ(x0=X[-1], p=[] if problem.prescribed else t_out[k])
+            params = problem.params if problem.prescribed else np.r_[t_out[k], problem.params[1:]]
+            res = integ(x0=X[-1], p=params)
         except RuntimeError as e:
             raise _Failed(f"CVODES failed after t = {t_out[k]:.6g}: {str(e).splitlines()[-1]}") from None
         X.extend(np.asarray(res["xf"]).T)
@@ -278,9 +333,10 @@ def _scipy(problem: Problem, x0, method, rtol, atol, max_steps):
     bounds the steps between two output times as CVODES' max_num_steps does."""
     from scipy import integrate
     rhs, jac = problem.rhs_c, problem.jac_c
-    kw = {"jac": lambda t, y: jac(t, y)[0].copy()} if method in _IMPLICIT else {}
+    p = problem.params
+    kw = {"jac": lambda t, y: jac(t, y, p)[0].copy()} if method in _IMPLICIT else {}
     t_out = problem.t_out
-    solver = getattr(integrate, _SCIPY[method])(lambda t, y: rhs(t, y)[0].copy(), t_out[0], x0, t_out[-1],
+    solver = getattr(integrate, _SCIPY[method])(lambda t, y: rhs(t, y, p)[0].copy(), t_out[0], x0, t_out[-1],
                                                rtol=rtol, atol=atol, **kw)
     X, k, since_output, steps = [np.array(x0, float)], 1, 0, 0
     while k < t_out.size:
@@ -309,7 +365,7 @@ def _result(problem: Problem, X, status, message, method, stats) -> Result:
     ok = np.all(np.isfinite(X), axis=1)
     out = np.full((t.size, 5), np.nan)
     if ok.any():
-        out[ok] = np.asarray(problem.outputs.map(int(ok.sum()))(t[ok], X[ok].T)).T
+        out[ok] = problem.outputs(t[ok], X[ok])
     l, U, F, tip, E = out.T
     if problem.prescribed:
         xi, xid = X[:, :n], X[:, n:2 * n]

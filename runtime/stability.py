@@ -16,9 +16,9 @@ from .simulate import Problem
 
 
 def _kinematics(problem: Problem):
-    t = ca.SX.sym("t")
+    t = ca.MX.sym("t")
     l = problem.scene.motion.l(t, ca)
-    l = l if isinstance(l, ca.SX) else ca.SX(l)
+    l = l if isinstance(l, ca.MX) else ca.MX(l)
     U = ca.jacobian(l, t)
     return t, l, U, ca.jacobian(U, t)
 
@@ -29,8 +29,7 @@ def frozen_eigenvalues(problem: Problem, result) -> np.ndarray:
     t, _, _, Udot = _kinematics(problem)
     Udot = ca.Function("Udot", [t], [Udot]).map(N)
     coef = np.atleast_2d(problem.table(result.l))
-    coef = coef if coef.shape[0] == N else coef.T
-    A_p, A_v, _ = problem.model["linearized"].map(N)(result.l, result.U, Udot(result.t), coef.T, problem.p)
+    A_p, A_v, _ = problem.model["linearized"].map(N)(result.U, Udot(result.t), coef.T)
     A_p = np.asarray(A_p).reshape(n, N, n).transpose(1, 0, 2)     # (N, n, n)
     A_v = np.asarray(A_v).reshape(n, N, n).transpose(1, 0, 2)
     S = np.zeros((N, 2 * n, 2 * n))
@@ -53,9 +52,9 @@ def floquet(scene, period: float, problem: Problem | None = None, rtol: float = 
     if np.max(np.abs(end - start)) > 1e-9 * max(1.0, scene.beam.l0):
         raise SceneError(f"`motion.l` is not periodic with period {period}: (l, U) goes from "
                          f"({start[0]:.6g}, {start[1]:.6g}) to ({end[0]:.6g}, {end[1]:.6g})")
-    Phi = ca.SX.sym("Phi", 2 * n, 2 * n)
+    Phi = ca.MX.sym("Phi", 2 * n, 2 * n)
     zero = ca.DM.zeros(n)
-    J = problem.model["jac_rhs_prescribed"](l, U, Udot, zero, zero, problem.table.casadi(l), problem.p)
+    J = problem.model["jac_rhs_prescribed"](U, Udot, zero, zero, problem.table.expression(l))[:2 * n, :]
     dae = {"t": t, "x": ca.vec(Phi), "ode": ca.vec(ca.mtimes(J, Phi))}
     integ = ca.integrator("monodromy", "cvodes", dae, 0.0, [period],
                           {"reltol": rtol, "abstol": rtol * 1e-3, "max_num_steps": 10**7})

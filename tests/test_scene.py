@@ -336,7 +336,7 @@ def test_cli_bad_input_exits_2_with_one_line(argv, example, tmp_path, capsys, mo
     import types
 
     # Stand-ins for the runtime and derivation entry points: they validate the scene first.
-    for module, name in [("axbeam.runtime.api", "run_scene_cli"), ("axbeam.derive.api", "derive_scene_cli")]:
+    for module, name in [("axbeam.runtime.api", "run_scene_cli"), ("axbeam.generate", "derive_scene_cli")]:
         stub = types.ModuleType(module)
         setattr(stub, name, lambda args: load_scene(args.scene, args.set) and 0)
         monkeypatch.setitem(sys.modules, module, stub)

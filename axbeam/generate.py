@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 import time
 
-from ..scene import load_scene
+from .scene import load_scene
 
 __all__ = ["derive_scene", "derive_scene_cli"]
 
@@ -15,17 +15,15 @@ MAIN = ("rhs_prescribed", "rhs_force", "jac_rhs_prescribed", "jac_rhs_force", "m
 
 def derive_scene(scene_or_path, set=None, force: bool = False, log=None):
     """The (re)generated Model of a scene: `derive_scene("scenes/paper-retraction.toml").manifest`."""
-    from ..runtime.api import load
-    from ..runtime.model import ensure_model, scene_spec
+    from .models import GENERATED_DIR, ensure_model, scene_spec
+    from .runtime.api import load
     scene = load(scene_or_path, set)
-    from .codegen import GENERATED_DIR
     return ensure_model(scene_spec(scene), force=force, log=log, into=GENERATED_DIR)
 
 
 def derive_scene_cli(args) -> int:
     """`axbeam derive SCENE [--set K=V ...] [--force]`."""
-    from ..runtime.model import ensure_model, scene_spec
-    from .codegen import GENERATED_DIR
+    from .models import GENERATED_DIR, ensure_model, scene_spec
     scene = load_scene(args.scene, args.set)
     spec = scene_spec(scene)
     t0 = time.perf_counter()

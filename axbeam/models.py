@@ -1,0 +1,179 @@
+"""Find, load or (re)generate the model a scene needs (both stages use this; see README).
+
+A scene selects a model by what enters the equations' form: the basis, n, the
+effects and the generator (spec.model_key). Shipped models live in generated/,
+others are generated into the user cache. Nothing here imports sympy unless a
+model has to be (re)generated.
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .build import cache_dir, compile_library
+from .modes import make_basis
+from .spec import model_key, model_spec
+
+# generated/ is mapped to axbeam.generated (next to axbeam/ in a checkout, inside it when installed)
+GENERATED_DIR = Path(importlib.util.find_spec("axbeam.generated").submodule_search_locations[0])
+
+
+def effective_tip(scene) -> tuple[float, float]:
+    """Tip mass and inertia the model sees: zero when their effect is off."""
+    b, e = scene.beam, scene.effects
+    return (b.M_L if e.tip_mass else 0.0), (b.J_L if e.rotary_inertia else 0.0)
+
+
+def scene_basis(scene):
+    M_L, J_L = effective_tip(scene)
+    l_ref = scene.modes.l_ref if scene.modes.basis == "frozen" else None
+    return make_basis(scene.modes.basis, scene.modes.n, rho_A=scene.beam.rho_A, M_L=M_L, J_L=J_L, l_ref=l_ref)
+
+
+def scene_spec(scene) -> dict:
+    M_L, J_L = effective_tip(scene)
+    # clamped-mass modes without a tip body are the (l-independent) clamped-free ones
+    l_dependent = scene.modes.basis == "clamped-mass" and (M_L > 0 or J_L > 0)
+    return model_spec(scene.modes.basis, l_dependent, scene.modes.n, scene.effects.enabled())
+
+
+def parameter_vector(scene) -> np.ndarray:
+    b = scene.beam
+    return np.array([b.rho_A, b.EI, b.l0, b.M_L, b.J_L, b.g, b.kv], float)
+
+
+@dataclass
+class Model:
+    """A generated model: its manifest, CasADi Functions and compiled library."""
+
+    key: str
+    folder: Path
+    manifest: dict
+
+    @cached_property
+    def functions(self) -> dict[str, ca.Function]:
+        fns = ca.FileDeserializer(str(self.folder / "model.casadi")).unpack()
+        return {f.name(): f for f in fns}
+
+    def __getitem__(self, name) -> ca.Function:
+        return self.functions[name]
+
+    def __repr__(self) -> str:
+        s = self.manifest["spec"]
+        return f"Model({self.key!r}: {s['basis']}, n = {s['n']}, effects {s['effects']})"
+
+    @property
+    def n(self) -> int:
+        return self.manifest["spec"]["n"]
+
+    @property
+    def prefix(self) -> str:
+        return self.manifest["c_prefix"]
+
+    @property
+    def c_file(self) -> Path:
+        return self.folder / (self.prefix + "model.c")
+
+    def library(self) -> Path:
+        """The compiled C of the model (built into the cache on first use)."""
+        return compile_library(self.c_file)
+
+    def external(self, name: str) -> ca.Function:
+        """A generated function as compiled C, callable from CasADi graphs (and their C)."""
+        return ca.external(self.prefix + name, str(self.library()))
+
+    @property
+    def n_coef(self) -> int:
+        return sum(c["nnz"] for c in self.manifest["coefficients"])
+
+    @property
+    def n_dynamics(self) -> int:
+        return int(self.manifest["coefficients_dynamics"])
+
+    def atom_values(self, basis, l: float, bound: bool = False) -> list[np.ndarray]:
+        """The shape atoms at length l, in the coefficient function's input order.
+
+        bound=True gives each entry's natural size instead (Cauchy-Schwarz:
+        |∫ f g| <= ||f|| ||g||), so that a coefficient which cancels to zero, such
+        as an off-diagonal mass-weighted Gram entry, is judged against the size of
+        its parts and not against its own rounding noise."""
+        norms = {}
+
+        def norm(P):
+            if P not in norms:
+                norms[P] = np.sqrt(np.abs(np.diag(basis.integral(l, 0, P, P))))
+            return norms[P]
+
+        out = []
+        for name in self.manifest["atoms"]:
+            kind, P, R, k = _parse_atom(name)
+            if kind == "I":
+                out.append(np.outer(norm(P), norm(R)) if bound else basis.integral(l, k, P, R))
+            elif kind == "t":
+                t = basis.tip(l, *P)
+                out.append(np.maximum(np.abs(t), norm(P)) if bound else t)
+            else:
+                out.append(norm(P) if bound else basis.moment(l, k, P))
+        return out
+
+
+def _parse_atom(name: str):
+    """'I1_00_10' -> ("I", (0, 0), (1, 0), 1); 't01' -> ("t", (0, 1), None, 0); 'm0_01' -> ("m", ...)."""
+    kind = name[0]
+    if kind == "t":
+        return kind, (int(name[1]), int(name[2])), None, 0
+    k, *parts = name[1:].split("_")
+    P = (int(parts[0][0]), int(parts[0][1]))
+    R = (int(parts[1][0]), int(parts[1][1])) if kind == "I" else None
+    return kind, P, R, int(k)
+
+
+def _find(key: str) -> Path | None:
+    for root in (GENERATED_DIR, cache_dir() / "models"):
+        if (root / key / "manifest.json").exists():
+            return root / key
+    return None
+
+
+def ensure_model(spec: dict, force: bool = False, log=None, into: Path | None = None) -> Model:
+    """The generated model for spec: reused when current, regenerated (with a reason) when not.
+
+    Shipped models live in generated/ (`axbeam derive` writes there: into=GENERATED_DIR);
+    a model a run needs that is not shipped is generated into the user cache."""
+    log = log or (lambda msg: print(msg, file=sys.stderr))
+    key = model_key(spec)
+    folder = _find(key)
+    if folder and into is not None and folder.parent != Path(into):
+        folder = None                     # asked for it in `into`: a cached copy elsewhere does not count
+    reason = "forced" if force else None
+    if folder and not force:
+        manifest = json.loads((folder / "manifest.json").read_text())
+        if manifest.get("spec") != spec:
+            reason = f"manifest spec differs: {manifest.get('spec')} != {spec}"
+        elif manifest.get("versions", {}).get("casadi") != ca.__version__:
+            reason = f"casadi {manifest['versions'].get('casadi')} -> {ca.__version__}"
+        else:
+            return Model(key, folder, manifest)
+    reason = reason or "not generated yet"
+    log(f"axbeam: generating model {key} ({reason}) ...")
+    from tqdm import tqdm
+
+    from .derive.codegen import generate
+    # a stage bar on a terminal, once generation has taken 2 s
+    with tqdm(total=4, delay=2, disable=None, leave=False, file=sys.stderr,
+              bar_format="{desc:<28} {n}/{total} [{elapsed}]") as bar:
+        started = []
+
+        def stage(name):
+            bar.update(1 if started else 0)
+            started.append(name)
+            bar.set_description_str(f"model {key}: {name}")
+        gen = generate(spec, into or (folder.parent if folder else cache_dir() / "models"), progress=stage)
+    return Model(gen.key, gen.folder, gen.manifest)

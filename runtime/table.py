@@ -1,0 +1,110 @@
+"""Coefficient tables: a model's coefficients as Chebyshev interpolants in ln l, for one beam.
+
+The table is data: its Chebyshev coefficients (and the range) enter the compiled
+right-hand side as the integrator's parameter vector, so new beam numbers,
+length ranges or tolerances compile nothing. In s = ln l the singularity of
+M = M_L/(rho_A l) and of the powers 1/l^k at l = 0 moves to s = -inf, which
+keeps the degree low (17 on the paper's range at 1e-12).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..modes import ChebTable
+
+TABLE_TOL = 1e-12      # relative to the size of each coefficient entry's terms
+DEGREE_STEP = 8        # compiled right-hand sides exist per degree rounded up to this
+
+
+@dataclass
+class CoefficientTable:
+    """Chebyshev interpolant in s = ln l over [ln a, ln b] of every coefficient nonzero."""
+
+    table: ChebTable       # rows in the model's coef order; trailing coefficients below tol are zero
+
+    @classmethod
+    def build(cls, model, basis, params, a: float, b: float, tol: float = TABLE_TOL):
+        f, fs = model["coefficients"], model["coefficient_scales"]
+
+        def values(ls):
+            ls = np.atleast_1d(ls)
+            vals = [np.asarray(f(l, params, *model.atom_values(basis, float(l)))).ravel() for l in ls]
+            sizes = [np.asarray(fs(l, params, *model.atom_values(basis, float(l), bound=True))).ravel()
+                     for l in ls]
+            return np.array(vals), np.array(sizes)
+
+        if b - a < 1e-9 * b:                      # fixed length: a constant table
+            vals, _ = values([a])
+            return cls(ChebTable(np.log(a), np.log(a) + 1.0, vals.T))
+        scale = {}
+
+        def func(s):
+            v, size = values(np.exp(s))
+            scale["max"] = np.maximum(scale.get("max", 0), size.max(axis=0))
+            return v
+
+        t = ChebTable.fit(func, np.log(a), np.log(b), tol=tol, scale=lambda: scale["max"])
+        coef = t.coefficients.copy()
+        floor = tol * np.maximum(scale["max"], 1e-300)[:, None]
+        small = np.abs(coef) < 0.1 * floor
+        keep = ~np.flip(np.cumprod(np.flip(small, axis=1), axis=1).astype(bool), axis=1)
+        coef[~keep] = 0.0
+        return cls(ChebTable(t.a, t.b, coef))
+
+    @property
+    def a(self) -> float:
+        return float(np.exp(self.table.a))
+
+    @property
+    def b(self) -> float:
+        return float(np.exp(self.table.b))
+
+    @property
+    def degree(self) -> int:
+        return self.table.degree
+
+    def __call__(self, l) -> np.ndarray:
+        """Every coefficient nonzero at l (shape (n_coef,) or (n_coef, len(l)))."""
+        return self.table(np.log(l))
+
+    def d_l(self, l) -> np.ndarray:
+        """d coef / dl."""
+        return self.table(np.log(l), deriv=1) / np.asarray(l)
+
+    def data(self, rows: int, degree: int | None = None) -> np.ndarray:
+        """The parameter vector a compiled right-hand side reads: (ln a, ln b, first `rows`
+        coefficients' Chebyshev coefficients padded to `degree`, column-major)."""
+        degree = self.padded_degree if degree is None else degree
+        c = np.zeros((rows, degree + 1))
+        c[:, :self.degree + 1] = self.table.coefficients[:rows]
+        return np.concatenate([[self.table.a, self.table.b], c.ravel(order="F")])
+
+    @property
+    def padded_degree(self) -> int:
+        return -(-(self.degree + 1) // DEGREE_STEP) * DEGREE_STEP - 1
+
+    def expression(self, l):
+        """Every coefficient at l as a CasADi expression with the table's numbers as constants
+        (for optimal control and Floquet analysis, where the graph is built once per scene)."""
+        rows = self.table.coefficients.shape[0]
+        return self.casadi(l, ca.DM(self.data(rows, self.degree)), rows, self.degree)
+
+    @staticmethod
+    def casadi(l, data, rows: int, degree: int, d_l: bool = False):
+        """The table at l as a CasADi expression of the parameter vector `data` (see data()),
+        and with d_l=True also d coef/dl (Chebyshev recurrences for T_k and T_k')."""
+        sa, sb = data[0], data[1]
+        C = ca.reshape(data[2:], rows, degree + 1)
+        x = (2 * ca.log(l) - sa - sb) / (sb - sa)
+        T, dT = [1, x], [0, 1]
+        for _ in range(2, degree + 1):
+            T.append(2 * x * T[-1] - T[-2])
+            dT.append(2 * T[-2] + 2 * x * dT[-1] - dT[-2])
+        value = ca.mtimes(C, ca.vertcat(*T[:degree + 1]))
+        if not d_l:
+            return value
+        dx_dl = 2 / ((sb - sa) * l)
+        return value, ca.mtimes(C, ca.vertcat(*dT[:degree + 1])) * dx_dl

@@ -1,0 +1,212 @@
+"""Derive T, V, the dissipation and the equations of motion from the mode expansion.
+
+Everything follows ../shared/MODEL.md: the velocity of a material point
+
+    v = D_t w + U (c - eta)/l  dw/deta,   D_t w = sum psi_i xidot_i + a U sum dpsi_i/dl xi_i
+
+(c = 1 with `convection`, a = 1 with `shape_rate`), the energies T, V, 𝒟, and
+Lagrange's equations  M q'' + h + k + d𝒟/dq' = (F, 0, ..., 0).  M is the
+Hessian of T in q' (T is a sum of kinetic fields m * |dv/dq' q'|^2, so the
+Hessian is the sum of their Gram matrices), and h = Σ Γ_ijk q'_j q'_k with the
+Christoffel symbols of M. An effect the scene does not call for adds no term.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+from .expansion import SHAPE_CLASSES, Field, l, shape_key
+
+from axbeam.spec import EFFECTS, PARAMETERS
+
+_EFFECT_PARAMETER = {"tip_mass": "M_L", "rotary_inertia": "J_L", "gravity": "g", "damping": "kv"}
+
+
+@dataclass
+class Derivation:
+    """Equations of motion M(q) q'' + h(q, q') + k(q) + d𝒟/dq' = (F, 0, ...)."""
+
+    n: int
+    basis: str
+    l_dependent: bool
+    effects: tuple[str, ...]
+    q: sp.Matrix            # (l, xi_1..xi_n)
+    qd: sp.Matrix           # (U, xidot_1..xidot_n)
+    params: tuple[sp.Symbol, ...]
+    T: sp.Expr
+    V: sp.Expr
+    dissipation: sp.Expr    # 𝒟
+    M: sp.Matrix
+    N: sp.Matrix            # h = N q', with dM/dt - 2N skew
+    h: sp.Matrix
+    k: sp.Matrix
+    dD: sp.Matrix           # d𝒟/dq'
+    tip: sp.Expr            # w(1, t)
+    coefficients: list = field(default_factory=list)  # Coefficient(index, order, l) in input order
+    definitions: list = field(default_factory=list)   # each coefficient in shape quantities and parameters
+    shapes: list = field(default_factory=list)        # shape quantities the definitions use
+
+    @property
+    def E(self) -> sp.Expr:
+        return self.T + self.V
+
+
+def derive(n: int, basis: str, l_dependent: bool, effects) -> Derivation:
+    """Derive the model for n modes of a basis; `effects` is any subset of EFFECTS."""
+    unknown = set(effects) - set(EFFECTS)
+    if unknown:
+        raise ValueError(f"unknown effects {sorted(unknown)}; allowed: {', '.join(EFFECTS)}")
+    effects = tuple(e for e in EFFECTS if e in set(effects))
+    on = set(effects)
+    xi = sp.symbols(f"xi1:{n + 1}")
+    xid = sp.symbols(f"xid1:{n + 1}")
+    U = sp.Symbol("U")
+    q = sp.Matrix([l, *xi])
+    qd = sp.Matrix([U, *xid])
+    needed = ["rho_A", "EI", "l0"] + [p for e, p in _EFFECT_PARAMETER.items() if e in on]
+    P = {name: sp.Symbol(name, positive=True) if name != "g" else sp.Symbol(name) for name in needed}
+    c = 1 if "convection" in on else 0
+    a = 1 if "shape_rate" in on else 0
+
+    def d_dt(expr):
+        """Time derivative of a coefficient (a function of l and xi)."""
+        return sum((sp.diff(expr, x) * y for x, y in zip(q, qd)), sp.Integer(0))
+
+    def D_t(f: Field) -> Field:
+        """Time derivative following eta: coefficients change, and with shape_rate the shapes."""
+        moving = f.map_coefficients(d_dt)
+        return moving + f.d_l_shapes().scale(a * U) if a else moving
+
+    w = Field.expansion(xi, l_dependent)
+    v = D_t(w) + w.d_eta().scale(U * c / l) + w.d_eta().times_eta().scale(-U / l)
+    # kinetic energy: masses moving axially with U, the vibrating part with v(eta), tip bodies
+    axial = [P["rho_A"] * (P["l0"] - l), P["rho_A"] * l]
+    tip_velocity = []
+    if "tip_mass" in on:
+        axial.append(P["M_L"])
+        tip_velocity.append((P["M_L"], v.at_tip()))
+    if "rotary_inertia" in on:
+        slope = w.d_eta().scale(1 / l)
+        tip_velocity.append((P["J_L"], D_t(slope).at_tip()))
+
+    m_axial = sp.Add(*axial)
+    nq = n + 1
+    # Gram matrices of the velocity fields give M = d^2 T / dq'^2 exactly (T is quadratic in q')
+    dv = [v.map_coefficients(lambda e, y=y: sp.diff(e, y)) for y in qd]
+    dtip = [[sp.diff(vel, y) for y in qd] for _, vel in tip_velocity]
+    M = sp.zeros(nq, nq)
+    for r in range(nq):
+        for s in range(r, nq):
+            entry = P["rho_A"] * l * dv[r].inner(dv[s])
+            for (mass, _), d in zip(tip_velocity, dtip):
+                entry += mass * d[r] * d[s]
+            if r == s == 0:
+                entry += m_axial
+            M[r, s] = M[s, r] = sp.expand(entry)
+
+    curvature = w.d_eta().d_eta()
+    V = P["EI"] / (2 * l**3) * curvature.inner(curvature)
+    if "gravity" in on:
+        V += P["g"] * (P["rho_A"] * l * w.integral())
+        if "tip_mass" in on:
+            V += P["g"] * P["M_L"] * w.at_tip()
+    V = sp.expand(V)
+    dissipation = sp.Integer(0)
+    if "damping" in on:
+        rate = Field.expansion(xid, l_dependent).d_eta().d_eta()
+        dissipation = sp.expand(P["kv"] * P["EI"] / (2 * l**3) * rate.inner(rate))
+
+    # Group each entry by its monomial in xi (or xidot): the coefficients are functions of l
+    # alone (shape integrals, parameters, powers of l) and become table entries at run time.
+    table = CoefficientTable()
+    M = M.applyfunc(lambda e: table.group(e, xi))
+    V = table.group(V, xi)
+    dissipation = table.group(dissipation, xid)
+    tip = table.group(w.at_tip(), xi)
+    T = sp.expand((qd.T * M * qd)[0] / 2)
+
+    # Christoffel terms: N_ij = sum_k Γ_ijk q'_k with Γ_ijk = (M_ij,k + M_ik,j - M_jk,i)/2,
+    # i.e. N = (dM/dt + J - J^T)/2 with J_ij = d(M q')_i/dq_j.
+    Mqd = M * qd
+    J = Mqd.jacobian(q)
+    Mdot = sp.zeros(nq, nq)
+    for r in range(nq):
+        for s in range(r, nq):
+            Mdot[r, s] = Mdot[s, r] = d_dt(M[r, s])
+    N = (Mdot + J - J.T) / 2
+    h = (N * qd).applyfunc(sp.expand)
+    k = sp.Matrix([sp.diff(V, x) for x in q])
+    dD = sp.Matrix([sp.diff(dissipation, y) for y in qd])
+
+    d = Derivation(n=n, basis=basis, l_dependent=l_dependent, effects=effects, q=q, qd=qd,
+                   params=tuple(P[name] for name in PARAMETERS if name in P),
+                   T=T, V=V, dissipation=dissipation, M=M, N=N, h=h, k=k, dD=dD, tip=tip)
+    d.coefficients = collect_coefficients([d.M, d.h, d.k, d.dD, d.V, d.tip, d.N])
+    d.definitions = [table.definition(c) for c in d.coefficients]
+    d.shapes = collect_shapes(d.definitions)
+    return d
+
+
+def collect_shapes(exprs) -> list:
+    """Every shape quantity in the expressions, in a canonical order."""
+    found = set()
+    for e in exprs:
+        found |= set(sp.sympify(e).atoms(*SHAPE_CLASSES))
+    return sorted(found, key=shape_key)
+
+
+class Coefficient(sp.Function):
+    """Coefficient(index, order, l): the order-th l-derivative of a grouped coefficient of l."""
+
+    nargs = 3
+
+    def fdiff(self, argindex=3):
+        index, order, x = self.args
+        if argindex != 3:
+            raise sp.ArgumentIndexError(self, argindex)
+        return Coefficient(index, order + 1, x)
+
+
+class CoefficientTable:
+    """Deduplicated coefficient functions of l and their definitions."""
+
+    def __init__(self):
+        self.exprs: list[sp.Expr] = []
+        self.index: dict[sp.Expr, int] = {}
+
+    def group(self, expr, variables) -> sp.Expr:
+        """Rewrite a polynomial in `variables` with one Coefficient per monomial."""
+        variables = set(variables)
+        monomials: dict = {}
+        for term in sp.Add.make_args(sp.expand(expr)):
+            mono, rest = [], []
+            for f in sp.Mul.make_args(term):
+                base = f.base if f.is_Pow else f
+                (mono if base in variables else rest).append(f)
+            key = sp.Mul(*mono)
+            monomials[key] = monomials.get(key, 0) + sp.Mul(*rest)
+        out = []
+        for mono, coeff in monomials.items():
+            coeff = sp.expand(coeff)
+            if coeff == 0:
+                continue
+            if not coeff.has(*SHAPE_CLASSES) and not coeff.has(l):
+                out.append(coeff * mono)       # a plain parameter product needs no table
+                continue
+            if coeff not in self.index:
+                self.index[coeff] = len(self.exprs)
+                self.exprs.append(coeff)
+            out.append(Coefficient(self.index[coeff], 0, l) * mono)
+        return sp.Add(*out)
+
+    def definition(self, c: "Coefficient") -> sp.Expr:
+        index, order, _ = (int(a) if i < 2 else a for i, a in enumerate(c.args))
+        return sp.expand(sp.diff(self.exprs[index], l, order)) if order else self.exprs[index]
+
+
+def collect_coefficients(exprs) -> list:
+    found = set()
+    for e in exprs:
+        found |= set(sp.sympify(e).atoms(Coefficient))
+    return sorted(found, key=lambda c: (int(c.args[0]), int(c.args[1])))
