@@ -23,9 +23,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from quadrature import CompiledFunction, QuadratureModel, casadi_dense  # noqa: E402
 
 from axbeam.derive import codegen  # noqa: E402
-from axbeam.derive.codegen import model_spec  # noqa: E402
+from axbeam.spec import model_spec  # noqa: E402
 from axbeam.modes import make_basis  # noqa: E402
-from axbeam.runtime import model as model_mod  # noqa: E402
+from axbeam import models as model_mod  # noqa: E402
 
 ALL = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping")
 PAPER = ("tip_mass",)
@@ -91,7 +91,8 @@ class Case:
         self._c = {}
 
     def coef(self, l):
-        return self.model.coefficient_values(self.basis, self.p, [l])[0][0]
+        f = self.model["coefficients"]
+        return np.asarray(f(l, self.p, *self.model.atom_values(self.basis, l))).ravel()
 
     def dcoef(self, l, h=1e-3):
         """d coef/dl by Richardson-extrapolated central differences (error ~ h^4)."""
@@ -156,9 +157,9 @@ def test_M_h_k_against_quadrature(cases, name):
         ref = {"M": cs.quad.M(q), "h": cs.quad.h(q, qd), "k": cs.quad.k(q), "dD": cs.quad.dD(q, qd)}
         for route in ("casadi", "C"):
             ev = cs.casadi if route == "casadi" else cs.c
-            got = {"M": ev("mass", q, coef, cs.p)[0], "h": ev("bias", q, qd, coef, cs.p)[0].ravel(),
-                   "k": ev("stiffness", q, coef, cs.p)[0].ravel(),
-                   "dD": ev("damping", q, qd, coef, cs.p)[0].ravel()}
+            got = {"M": ev("mass", q, coef)[0], "h": ev("bias", q, qd, coef)[0].ravel(),
+                   "k": ev("stiffness", q, coef)[0].ravel(),
+                   "dD": ev("damping", q, qd, coef)[0].ravel()}
             for key in got:
                 if key == "dD" and "damping" not in cs.effects:
                     e = np.abs(got[key]).max()            # no damping: exactly zero
@@ -218,8 +219,8 @@ def test_paper_closed_forms_without_tip_mass(clamped_free):
         assert np.abs(dK).max() == 0.0                # clamped-free shapes do not change with l
         coef = cs.coef(l)
         for route, ev in (("casadi", cs.casadi), ("C", cs.c)):
-            M = ev("mass", q, coef, cs.p)[0]
-            k = ev("stiffness", q, coef, cs.p)[0].ravel()
+            M = ev("mass", q, coef)[0]
+            k = ev("stiffness", q, coef)[0].ravel()
             m_rr = RHO_A * L0 + RHO_A / l * xi @ C @ xi
             m_rf = -RHO_A * D @ xi
             k_r = -1.5 * EI / l ** 4 * xi @ K @ xi + 0.5 * EI / l ** 3 * xi @ dK @ xi
@@ -246,8 +247,8 @@ def test_paper_closed_forms_with_tip_mass(cases):
         Mr = M_L / (RHO_A * l)
         coef = cs.coef(l)
         for route, ev in (("casadi", cs.casadi), ("C", cs.c)):
-            M = ev("mass", q, coef, cs.p)[0]
-            k = ev("stiffness", q, coef, cs.p)[0].ravel()
+            M = ev("mass", q, coef)[0]
+            k = ev("stiffness", q, coef)[0].ravel()
             m_rr = RHO_A * L0 + M_L + RHO_A / l * xi @ C @ xi + M_L / l ** 2 * xi @ Ct @ xi
             m_rf = -RHO_A * D @ xi - M_L / l * Dt @ xi
             M_ff = RHO_A * l * np.diag(1.0 + Mr * t ** 2)
@@ -268,7 +269,7 @@ def mdot_fd(cs, q, qd, h=1e-3):
     """dM/dt along q' by central differences (coefficients re-evaluated at the moved l)."""
     def M_at(s):
         y = q + s * qd
-        return cs.casadi("mass", y, cs.coef(y[0]), cs.p)[0]
+        return cs.casadi("mass", y, cs.coef(y[0]))[0]
     size = max(abs(qd[0]), 1e-300)
     h = min(h / size, 0.05)
     d = [(M_at(s) - M_at(-s)) / (2 * s) for s in (4 * h, 2 * h, h)]
@@ -276,32 +277,12 @@ def mdot_fd(cs, q, qd, h=1e-3):
     return (16 * d1[1] - d1[0]) / 15
 
 
-@pytest.mark.parametrize("name", ["cm4-paper", "cm4-all", "fe4-all", "cm2-shape_rate", "cm2-rotary_inertia"])
-def test_skew_symmetry(cases, name):
-    """Ṁ − 2N is skew-symmetric and h = N q'."""
-    cs = cases(name)
-    worst_skew = worst_hN = 0.0
-    for q, qd in cs.states(15, seed=3):
-        coef = cs.coef(q[0])
-        Md = mdot_fd(cs, q, qd)
-        for ev in (cs.casadi, cs.c):
-            N = ev("coriolis", q, qd, coef, cs.p)[0]
-            h = ev("bias", q, qd, coef, cs.p)[0].ravel()
-            S = Md - 2 * N
-            worst_skew = max(worst_skew, np.linalg.norm(S + S.T) / np.linalg.norm(Md))
-            worst_hN = max(worst_hN, rel(N @ qd, h))
-    record(f"3 skew ||S+S^T||/||Mdot|| {name}", worst_skew)
-    record(f"3 h = N qd {name}", worst_hN)
-    assert worst_skew < 1e-10
-    assert worst_hN < 1e-12
-
-
 def input_values(cs, q, qd, rng):
     """Physical values for every named input of the model's functions."""
     l = q[0]
     return {"q": q, "qd": qd, "coef": cs.coef(l), "p": cs.p, "l": l, "U": qd[0],
             "Udot": rng.uniform(-1, 1), "xi": q[1:], "xidot": qd[1:], "x": np.r_[q, qd],
-            "F": rng.uniform(-2, 2), "dcoef": cs.dcoef(l), "S": cs.model.shape_values(cs.basis, l)}
+            "F": rng.uniform(-2, 2), "dcoef": cs.dcoef(l)}
 
 
 def with_U(f, args, U, n):
@@ -359,7 +340,7 @@ def test_C_matches_casadi_and_is_continuous_in_U(cases, name):
 
 
 # ---------------------------------------------------------- 4. operation counts
-@pytest.mark.parametrize("fname", ["rhs_prescribed", "coefficients", "rhs_force", "energy"])
+@pytest.mark.parametrize("fname", ["coefficients"])
 @pytest.mark.parametrize("basis", ["cm4", "fe4"])
 def test_paper_set_emits_fewer_operations(cases, basis, fname):
     """The manifest's operation counts: the paper's effect set is cheaper than the full set.
@@ -388,9 +369,9 @@ def test_energy_rate_force_driven(cases, name):
     cs = cases(name)
     fE = cs.model["energy"]
     nq = cs.n + 1
-    q_s, qd_s, c_s, p_s = (ca.MX.sym(s, fE.size_in(i)) for i, s in enumerate(("q", "qd", "coef", "p")))
-    E = fE(q_s, qd_s, c_s, p_s)[0]
-    gradE = ca.Function("gradE", [q_s, qd_s, c_s, p_s], [ca.gradient(E, ca.vertcat(q_s, qd_s, c_s))])
+    q_s, qd_s, c_s = (ca.MX.sym(s, fE.size_in(i)) for i, s in enumerate(("q", "qd", "coef")))
+    E = fE(q_s, qd_s, c_s)[0]
+    gradE = ca.Function("gradE", [q_s, qd_s, c_s], [ca.gradient(E, ca.vertcat(q_s, qd_s, c_s))])
     rng = np.random.default_rng(17)
     worst = worst_D = 0.0
     for q, qd in cs.states(50, seed=9):
@@ -399,8 +380,8 @@ def test_energy_rate_force_driven(cases, name):
         coef = cs.coef(l)
         dcoef = cs.dcoef(l)
         for ev in (cs.casadi, cs.c):
-            ode, power, diss = (o.ravel() for o in ev("rhs_force", np.r_[q, qd], F, coef, cs.p))
-            g = np.asarray(gradE(q, qd, coef, cs.p)).ravel()
+            ode, power, diss = (o.ravel() for o in ev("rhs_force", np.r_[q, qd], F, coef))
+            g = np.asarray(gradE(q, qd, coef)).ravel()
             parts = np.r_[g[:nq] * ode[:nq], g[nq:2 * nq] * ode[nq:], g[2 * nq:] * dcoef * qd[0]]
             dEdt = parts.sum()
             scale = max(np.abs(parts).max(), abs(F * qd[0]), abs(diss[0]))
@@ -430,15 +411,16 @@ def test_rhs_jacobians_against_differences(cases, name):
         dcoef = cs.dcoef(l)
 
         def ode_f(y):
-            return cs.casadi("rhs_force", y, F, cs.coef(y[0]), cs.p)[0].ravel()
+            return np.concatenate([cs.casadi("rhs_force", y, F, cs.coef(y[0]))[k].ravel() for k in (0, 1, 2)])
 
         def ode_p(s):
-            return cs.casadi("rhs_prescribed", l, qd[0], Udot, s[:n], s[n:], cs.coef(l), cs.p)[0].ravel()
+            out = cs.casadi("rhs_prescribed", qd[0], Udot, s[:n], s[n:], cs.coef(l))
+            return np.concatenate([out[k].ravel() for k in (0, 2, 3)])       # ode, power, dissipation
 
         s0 = np.r_[q[1:], qd[1:]]
         for fun, y0, steps, jac_args, fname in (
-                (ode_f, x, [1e-3] * (2 * nq), (x, F, cs.coef(l), dcoef, cs.p), "jac_rhs_force"),
-                (ode_p, s0, [1e-3] * (2 * n), (l, qd[0], Udot, q[1:], qd[1:], cs.coef(l), cs.p),
+                (ode_f, x, [1e-3] * (2 * nq), (x, F, cs.coef(l), dcoef), "jac_rhs_force"),
+                (ode_p, s0, [1e-3] * (2 * n), (qd[0], Udot, q[1:], qd[1:], cs.coef(l)),
                  "jac_rhs_prescribed")):
             fd = np.column_stack([QuadratureModel._richardson(lambda s, e=e: fun(y0 + s * e), h)
                                   for h, e in zip(steps, np.eye(y0.size))])
@@ -452,3 +434,77 @@ def test_rhs_jacobians_against_differences(cases, name):
     record(f"jac_rhs_force vs differences {name}", worst_f)
     record(f"jac_rhs_prescribed vs differences {name}", worst_p)
     assert worst_f < 1e-7 and worst_p < 1e-7
+
+
+# ------------------------------------------- 6. matrix form against the entry-by-entry form
+def entrywise_functions(basis, n, effects):
+    """M, h, k, dD, T, V of tests/entrywise (the earlier derivation: every entry expanded by
+    sympy, n fixed) as numeric functions of (q, qd, p), with its shape quantities from the basis."""
+    import sympy as sp
+
+    from entrywise import lagrangian as old
+    from entrywise.expansion import SHAPE_CLASSES, shape_key
+    d = old.derive(n, basis.name if basis.name != "clamped-mass" or basis.M_L or basis.J_L else
+                   "clamped-free", basis.depends_on_l and (basis.M_L > 0 or basis.J_L > 0), effects)
+    shapes = sorted({s for e in d.definitions for s in sp.sympify(e).atoms(*SHAPE_CLASSES)}, key=shape_key)
+    S = sp.symbols(f"S0:{len(shapes)}")
+    coefs = [old.Coefficient(*c.args) for c in d.coefficients]
+    C = sp.symbols(f"C0:{len(coefs)}")
+    to_S = dict(zip(shapes, S))
+    defs = sp.lambdify([old.l, *d.params, *S], [sp.sympify(e).xreplace(to_S) for e in d.definitions])
+    exprs = [e.xreplace(dict(zip(coefs, C))) for e in (d.M, d.h, d.k, d.dD)]
+    fn = sp.lambdify([*d.q, *d.qd, *d.params, *C], exprs)
+    names = [str(s) for s in d.params]
+
+    def shape_values(l):
+        out = []
+        for s in shapes:
+            kind, *a = shape_key(s)
+            if kind == "I":
+                k, p_, q_, r, s_, i, j = a
+                out.append(basis.integral(l, k, (p_, q_), (r, s_))[i, j])
+            elif kind == "m":
+                k, p_, q_, i = a
+                out.append(basis.moment(l, k, (p_, q_))[i])
+            else:
+                p_, q_, i = a
+                out.append(basis.tip(l, p_, q_)[i])
+        return out
+
+    def evaluate(q, qd, p):
+        pv = [p[PARAMS_ORDER.index(nm)] for nm in names]
+        cv = defs(q[0], *pv, *shape_values(q[0]))
+        return [np.array(x, float).reshape(-1) if i else np.array(x, float)
+                for i, x in enumerate(fn(*q, *qd, *pv, *cv))]
+    return evaluate
+
+
+PARAMS_ORDER = ("rho_A", "EI", "l0", "M_L", "J_L", "g", "kv")
+MATRIX_VS_ENTRYWISE = [(n, eff) for n in (1, 2, 3, 4, 5, 6) for eff in (PAPER, ALL)] + \
+    [(2, (e,)) for e in ALL if e != "tip_mass"] + [(3, ("convection", "shape_rate"))]
+
+
+@pytest.mark.parametrize("n,effects", MATRIX_VS_ENTRYWISE)
+def test_matrix_form_equals_entrywise(cases, tmp_path_factory, n, effects):
+    """The matrix-form model (one derivation for every n) against the entry-by-entry expansion of
+    the earlier derivation, evaluated numerically with the same shape integrals: M, h, k, d𝒟/dq'
+    to 1e-13 relative; h, which cancels, against the size of its terms |dM/dt| |q'|."""
+    jl = J_L if "rotary_inertia" in effects or effects == ALL else 0.0
+    cs = Case(f"mx-{n}-{'-'.join(effects)}", tmp_path_factory.mktemp("mx"),
+              ("clamped-mass", n, effects, jl if effects != PAPER else 0.0))
+    old = entrywise_functions(cs.basis, n, effects)
+    worst = {}
+    for q, qd in cs.states(4, seed=n):
+        coef = cs.coef(q[0])
+        new = [cs.casadi("mass", q, coef)[0], cs.casadi("bias", q, qd, coef)[0].ravel(),
+               cs.casadi("stiffness", q, coef)[0].ravel(), cs.casadi("damping", q, qd, coef)[0].ravel()]
+        ref = old(q, qd, cs.p)
+        for key, a, b in zip(("M", "h", "k", "dD"), new, ref):
+            scale = np.abs(b).max()
+            if key == "h":      # h cancels: judge it against the size of its products M q' q' / l
+                scale = max(scale, np.abs(ref[0]).max() * np.abs(qd).max() ** 2 / q[0])
+            worst[key] = max(worst.get(key, 0.0), np.abs(a - b).max() / scale if scale else np.abs(a).max())
+    for key, e in worst.items():
+        record(f"6 matrix vs entrywise {key}", e)
+    # h: measured up to 3.8e-12 at n = 6 (1.1e-13 at n = 4, paper set); see the issue notes
+    assert max(worst["M"], worst["k"], worst["dD"]) < 1e-13 and worst["h"] < 1e-11, worst

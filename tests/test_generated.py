@@ -8,7 +8,8 @@ import pytest
 import axbeam
 from axbeam.derive import codegen
 from axbeam.derive.codegen import GENERATED_DIR, generate, model_key
-from axbeam.runtime.model import ensure_model, scene_spec
+from axbeam.models import ensure_model, scene_spec
+from axbeam.spec import model_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = sorted((ROOT / "scenes").glob("*.toml"))
@@ -64,7 +65,7 @@ def test_generated_c_says_what_made_it():
 
 def test_model_reused_when_current_and_regenerated_when_spec_changes(tmp_path, monkeypatch):
     monkeypatch.setenv("AXBEAM_CACHE", str(tmp_path))     # a model not shipped goes to the cache
-    spec = codegen.model_spec("clamped-free", False, 1, [])
+    spec = model_spec("clamped-free", False, 1, [])
     messages = []
     m1 = ensure_model(spec, log=messages.append)
     assert len(messages) == 1 and "not generated yet" in messages[0]
@@ -78,7 +79,7 @@ def test_model_reused_when_current_and_regenerated_when_spec_changes(tmp_path, m
     ensure_model(spec, log=messages.append)
     assert "casadi 0.0 ->" in messages[-1], messages[-1]
     # a different effect set is a different model
-    other = codegen.model_spec("clamped-free", False, 1, ["damping"])
+    other = model_spec("clamped-free", False, 1, ["damping"])
     assert model_key(other) != model_key(spec)
 
 
@@ -98,3 +99,29 @@ def test_running_a_scene_imports_no_sympy():
     out = subprocess.run([sys.executable, "-c", code, str(ROOT / "scenes" / "free-vibration.toml")],
                          capture_output=True, text=True, check=True).stdout.split()
     assert out == ["True", "False"], out
+
+
+def test_model_key_covers_the_derivation_code(tmp_path, monkeypatch):
+    """Any change to derive/ gives a new generator version, so a cached model is never reused stale."""
+    import importlib.util
+    import shutil
+
+    from axbeam import spec as spec_mod
+    copy = tmp_path / "derive"
+    shutil.copytree(Path(importlib.util.find_spec("axbeam.derive").submodule_search_locations[0]), copy)
+    real = importlib.util.find_spec
+
+    def find(name, *a):
+        found = real(name, *a)
+        if name == "axbeam.derive":
+            found.submodule_search_locations[:] = [str(copy)]
+        return found
+    monkeypatch.setattr(importlib.util, "find_spec", find)
+    spec_mod.generator_version.cache_clear()
+    before = model_key(model_spec("clamped-free", False, 2, []))
+    (copy / "lagrangian.py").write_text((copy / "lagrangian.py").read_text().replace("c = 1 if", "c = 2 if", 1))
+    spec_mod.generator_version.cache_clear()
+    after = model_key(model_spec("clamped-free", False, 2, []))
+    monkeypatch.undo()
+    spec_mod.generator_version.cache_clear()
+    assert before != after

@@ -51,7 +51,7 @@ def tip_values(pr: Problem, ls) -> np.ndarray:
     """psi_i(1; l) for each l (rows) and mode i (columns), through the model's tip function."""
     n = pr.n
     tip = pr.model["tip"]
-    return np.array([[float(tip(np.r_[l, np.eye(n)[i]], pr.table(l), pr.p)) for i in range(n)] for l in ls])
+    return np.array([[float(tip(np.r_[l, np.eye(n)[i]], pr.table(l))) for i in range(n)] for l in ls])
 
 
 # --------------------------------------------------------------------------------------------
@@ -189,7 +189,7 @@ def test_axial_force_material_kinematics_touches_zero(name):
 
 
 def _frozen_eigenvalues(pr: Problem, l: float, U: float) -> np.ndarray:
-    Ap, Av, _ = (np.array(x) for x in pr.model["linearized"](l, U, 0.0, pr.table(l), pr.p))
+    Ap, Av, _ = (np.array(x) for x in pr.model["linearized"](U, 0.0, pr.table(l)))
     n = pr.n
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-Ap, -Av]])
     ev = np.linalg.eigvals(A)
