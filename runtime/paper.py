@@ -4,7 +4,7 @@ fig2 modal positions (extension), fig3 tip deflection (retraction, with a
 hermite-fe FEM run), fig4/fig5 mode-1 position/velocity, fig6 frozen-time mode-1
 eigenvalues of [[0, I], [-A_p, -A_v]] (eq. 35), fig7 F, fig8 beta_i; paper.json
 holds the numbers. Where the independent reference trajectories are found
-(AXBEAM_REFERENCE, default ../shared/reference next to the repository) they are
+(axbeam/data/reference, shipped with the package; AXBEAM_REFERENCE overrides) they are
 drawn dashed.
 """
 from __future__ import annotations
@@ -33,7 +33,10 @@ DT_OUT = 0.001        # denser than the scenes' 0.01 s: the 114 rad/s end of the
 
 
 def _reference_dir() -> Path:
-    return Path(os.environ.get("AXBEAM_REFERENCE") or REPO.parent / "shared" / "reference")
+    """The independent reference trajectories shipped with the package (AXBEAM_REFERENCE overrides)."""
+    import importlib.util
+    shipped = Path(importlib.util.find_spec("axbeam.data").submodule_search_locations[0]) / "reference"
+    return Path(os.environ.get("AXBEAM_REFERENCE") or shipped)
 
 
 def _reference(case: str):

@@ -22,7 +22,7 @@ from axbeam.runtime.simulate import Problem, simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "scenes"
-REFERENCE = Path(os.environ.get("AXBEAM_REFERENCE", "/work/shared/reference"))
+REFERENCE = Path(os.environ.get("AXBEAM_REFERENCE") or ROOT / "axbeam" / "data" / "reference")
 SHIPPED = sorted(p.stem for p in SCENES.glob("*.toml"))
 PAPER = ("paper-extension", "paper-retraction")
 PAPER_ALL = PAPER + ("paper-extension-material", "paper-retraction-material")
@@ -253,7 +253,7 @@ def test_vibration_energy_and_amplitude_trend(name):
 def _reference(name):
     path = REFERENCE / f"{name}.csv"
     if not path.exists():
-        pytest.skip(f"reference trajectory {path} not available (it lives outside the repository)")
+        pytest.fail(f"reference trajectory {path} is missing (it ships in axbeam/data/reference)")
     return np.genfromtxt(path, delimiter=",", names=True)
 
 
