@@ -114,6 +114,7 @@ def paper_figures(out_dir, scenes_dir=None, n: int | None = None, fem: bool = Tr
         k = np.rint(ref["t"] / DT_OUT).astype(int) if ref is not None else None
         if k is not None and k.max() < r.t.size and np.allclose(r.t[k], ref["t"], atol=1e-9):
             numbers["reference_dir"] = str(_reference_dir())     # compared at the reference's times
+            c["reference_file"] = f"paper-{case}.csv"
             for col in ("tip", "F", "xi_1"):
                 mine = r.columns()[col][k]
                 c[f"reference_{col}_error_rel"] = float(np.max(np.abs(mine - ref[col])) / np.max(np.abs(ref[col])))

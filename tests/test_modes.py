@@ -50,7 +50,7 @@ def test_60_roots_against_mpmath(M, J):
     Mm, Jm = mp.mpf(M), mp.mpf(J)
     ex = np.array([float(mp.findroot(lambda x: f_mp(x, Mm, Jm), mp.mpf(x))) for x in r])
     assert np.all(np.diff(r) > 0.5)                      # distinct, increasing
-    assert np.max(np.abs(r - ex) / ex) < 1e-13
+    assert np.max(np.abs(r - ex) / ex) < 2e-15           # measured <= 2.1e-16 over the 8 cases
 
 
 @pytest.mark.parametrize("M,J", [(0.5, 0.1), (100.0, 1.0), (10.0, 0.0)])
@@ -92,7 +92,7 @@ def test_roots_continuous_through_avoided_crossings():
     # successive steps agree with the derivative (no branch jump)
     step = np.diff(B, axis=0)
     pred = 0.5 * (dB[1:] + dB[:-1]) * (ls[1] - ls[0])
-    assert np.max(np.abs(step - pred)) < 1e-3
+    assert np.max(np.abs(step - pred)) < 2e-6             # measured 1.8e-7 (the trapezoid rule's error)
     sgn = (-1.0) ** np.arange(8)
     for l in ls[::50]:
         assert np.all(sgn * b.shapes([0.0], l, 2)[:, 0] > 0)
@@ -101,23 +101,27 @@ def test_roots_continuous_through_avoided_crossings():
 # ---------------------------------------------- shapes, normalisation, Gram
 @pytest.mark.parametrize("M,J", [(0.0, 0.0), (0.5, 0.0), (10.0, 0.1), (0.5, 0.1), (100.0, 1.0)])
 def test_40_modes_orthogonality(M, J):
+    """Measured over the five (M, J) cases (bounds about 10x): diag of the Gram matrix 8.9e-16
+    from 1; mass-weighted G off-diagonal 2.8e-12 (M = 100, J = 1); K/(beta^4 G) diagonal 5.8e-15;
+    K off-diagonal 6.7e-14 of sqrt(K_ii K_jj); K - beta^4 G 2.8e-12; boundary conditions (4)
+    9.2e-16 and 1.3e-14 of beta^4 (1 + M + J)."""
     b = fixed(40, M, J)
     I = b.integral(1.0, 0, (0, 0), (0, 0))
     t, tp = b.tip(1.0), b.tip(1.0, 1)
     G = I + M * np.outer(t, t) + J * np.outer(tp, tp)
-    assert np.max(np.abs(np.diag(I) - 1)) < 1e-12
-    assert np.max(np.abs(G - np.diag(np.diag(G)))) < 1e-10
+    assert np.max(np.abs(np.diag(I) - 1)) < 1e-14
+    assert np.max(np.abs(G - np.diag(np.diag(G)))) < 3e-11
     K = b.integral(1.0, 0, (2, 0), (2, 0))
     b4 = b.roots(1.0) ** 4
     # K = diag(beta^4) G: diagonal relative, off-diagonal against the Cauchy-Schwarz
     # scale sqrt(K_ii K_jj), and the whole identity relative to max(beta_i^4, beta_j^4)
-    assert np.max(np.abs(np.diag(K) / (b4 * np.diag(G)) - 1)) < 1e-12
-    assert np.max(np.abs(K - np.diag(np.diag(K))) / np.sqrt(np.outer(b4, b4))) < 1e-12
-    assert np.max(np.abs(K - b4[:, None] * G) / np.maximum.outer(b4, b4)) < 1e-10
+    assert np.max(np.abs(np.diag(K) / (b4 * np.diag(G)) - 1)) < 6e-14
+    assert np.max(np.abs(K - np.diag(np.diag(K))) / np.sqrt(np.outer(b4, b4))) < 7e-13
+    assert np.max(np.abs(K - b4[:, None] * G) / np.maximum.outer(b4, b4)) < 3e-11
     # boundary conditions (4): psi''(1) = J b^4 psi'(1), psi'''(1) = -M b^4 psi(1)
     scale = b4 * (1 + M + J)
-    assert np.max(np.abs(b.tip(1.0, 2) - J * b4 * tp) / scale) < 1e-11
-    assert np.max(np.abs(b.tip(1.0, 3) + M * b4 * t) / scale) < 1e-11
+    assert np.max(np.abs(b.tip(1.0, 2) - J * b4 * tp) / scale) < 1e-14
+    assert np.max(np.abs(b.tip(1.0, 3) + M * b4 * t) / scale) < 1.5e-13
 
 
 def test_fourth_derivative_is_beta4_psi():
@@ -125,7 +129,7 @@ def test_fourth_derivative_is_beta4_psi():
     eta = np.linspace(0, 1, 33)
     b4 = b.roots(1.7) ** 4
     assert np.max(np.abs(b.shapes(eta, 1.7, 4) - b4[:, None] * b.shapes(eta, 1.7))
-                  / b4[:, None]) < 1e-11
+                  / b4[:, None]) < 6e-15                  # measured 5.7e-16
 
 
 def psi_mpmath(beta, M, eta):
@@ -197,7 +201,7 @@ def test_root_derivatives_fd(cm):
     bp, bm = cm.root_derivatives(L0 + H), cm.root_derivatives(L0 - H)
     assert rel((bp[0] - bm[0]) / (2 * H), b1) < 1e-7        # d/dl of beta: FD of values
     assert rel((bp[1] - bm[1]) / (2 * H), b2) < 1e-7        # d2: FD of the analytic d/dl
-    assert rel((bp[0] - 2 * b0 + bm[0]) / H ** 2, b2) < 1e-5
+    assert rel((bp[0] - 2 * b0 + bm[0]) / H ** 2, b2) < 2e-6    # measured 1.7e-7 (FD: 6e-9, 1.4e-8 above)
 
 
 @pytest.mark.parametrize("d_eta", range(5))
@@ -259,24 +263,39 @@ def test_hermite_dofs_and_clamp():
     assert np.isclose(wq.sum(), 1) and np.isclose((wq * x ** 8).sum(), 1 / 9)
 
 
+HERMITE_E16 = {0.0: (3.19506e-8, 2.77775e-6, 2.69888e-5), 0.002: (3.07747e-8, 1.76701e-6, 9.43720e-6)}
+
+
 @pytest.mark.parametrize("J_L", [0.0, 0.002])
 def test_hermite_frequencies_converge_h4(J_L):
+    """hermite-fe (N = 4, 8, 16 elements) against clamped-mass omega_1..3 at l = 1 (tests/
+    test_anchors.py does two more lengths against independent roots). Measured rates
+    log2(e_8/e_16): 3.993, 3.983, 3.967 (J = 0), 3.996, 3.983, 3.983 (J = 0.002), asserted in
+    (3.9, 4.05); e_16 in HERMITE_E16, asserted to 2 %."""
     kw = dict(rho_A=0.5, M_L=0.125, J_L=J_L)
     ref = np.array(modes_report(make_basis("clamped-mass", 3, **kw), 1.0, 100.0, 0.5)["omega"])
     err = [np.array(modes_report(make_basis("hermite-fe", 2 * N, **kw), 1.0, 100.0, 0.5)["omega"][:3]) / ref - 1
            for N in (4, 8, 16)]
     assert np.all(np.array(err) > 0)                       # FEM is stiffer (Rayleigh-Ritz)
     rate = np.log2(err[1] / err[2])
-    assert np.all((3.5 < rate) & (rate < 4.5)), f"observed rate {rate}"
+    assert np.all((3.9 < rate) & (rate < 4.05)), f"observed rate {rate}"
+    assert np.allclose(err[2], HERMITE_E16[J_L], rtol=0.02, atol=0), err[2]
 
 
-def test_modes_report():
+@pytest.mark.parametrize("EI", [100.0, 250.0])
+@pytest.mark.parametrize("l", sorted(REF))
+def test_modes_report(l, EI):
+    """beta, omega = beta^2 sqrt(EI/rho_A)/l^2 and f = omega/2pi against MODEL.md's 40-digit roots
+    at four lengths and two stiffnesses (a wrong power of l or of EI/rho_A fails). Measured
+    relative errors <= 4e-12 (the table's printed digits); asserted 1e-10."""
     b = make_basis("clamped-mass", 3, rho_A=0.5, M_L=0.125)
-    r = modes_report(b, 1.0, 100.0, 0.5)
-    assert set(r) == {"l", "beta", "omega", "f"}
-    assert np.allclose(r["beta"], REF[1.0][:3], atol=1e-10)
-    assert np.allclose(r["omega"], np.array(REF[1.0][:3]) ** 2 * np.sqrt(200.0))
-    assert np.allclose(r["f"], np.array(r["omega"]) / (2 * np.pi))
+    r = modes_report(b, l, EI, 0.5)
+    assert set(r) == {"l", "beta", "omega", "f"} and r["l"] == l
+    beta = np.array(REF[l][:3])
+    omega = beta ** 2 * np.sqrt(EI / 0.5) / l ** 2
+    assert np.allclose(r["beta"], beta, rtol=1e-10, atol=0)
+    assert np.allclose(r["omega"], omega, rtol=1e-10, atol=0)
+    assert np.allclose(r["f"], omega / (2 * np.pi), rtol=1e-10, atol=0)
 
 
 # ------------------------------------------------------------ ChebTable

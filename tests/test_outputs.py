@@ -1,4 +1,5 @@
-"""End to end through `axbeam run`: the files of SCENES.md, atomic output, failures."""
+"""End to end through the command line: `axbeam run` (the files of SCENES.md, atomic output,
+failures), `axbeam modes` and `axbeam paper`."""
 import json
 from pathlib import Path
 
@@ -7,6 +8,8 @@ import pytest
 
 import axbeam
 from axbeam.cli import main
+from axbeam.data import REFERENCE_DIR
+from axbeam.modes import make_basis
 
 SCENES = Path(axbeam.__file__).resolve().parent.parent / "scenes"
 FREE = str(SCENES / "free-vibration.toml")
@@ -41,9 +44,18 @@ def test_run_writes_contract_files(tmp_path):
     assert s["scene"]["time"]["t_end"] == 0.05                     # resolved, with the override
     assert s["scene"]["solver"]["max_steps"] > 0                   # defaults filled in
     assert s["effects"] == ["convection", "shape_rate", "tip_mass"]
-    assert s["energy_balance_error"] < 1e-7
+    assert s["energy_balance_error"] < 1e-9                        # measured 8.4e-11 (0.05 s, rtol 1e-12)
     E, W, D = data[:, 5], data[:, 6], data[:, 7]
     assert np.max(np.abs(E - E[0] - W + D)) / np.max(E) == pytest.approx(s["energy_balance_error"], rel=1e-6)
+    # the columns a user reads agree with each other: tip = sum_i psi_i(1; l) xi_i (psi from
+    # axbeam.modes: measured 1.7e-18), xi_1 = 0.01 cos omega_1 t at fixed l (measured 2.9e-17 in
+    # 0.05 s at rtol 1e-12; bound 1e-14, i.e. 1e-12 of xi_1(0)), beta_i are the roots of the basis
+    basis = make_basis("clamped-mass", n, rho_A=0.5, M_L=0.125)
+    xi, beta = data[:, 8:8 + n], data[:, 8 + 2 * n:]
+    assert np.max(np.abs(xi @ basis.tip(2.0, 0, 0) - data[:, 4])) < 1e-14
+    np.testing.assert_allclose(beta, np.tile(basis.roots(2.0), (data.shape[0], 1)), rtol=1e-14)
+    omega1 = basis.roots(2.0)[0] ** 2 * np.sqrt(100.0 / 0.5) / 4.0
+    assert np.max(np.abs(xi[:, 0] - 0.01 * np.cos(omega1 * data[:, 0]))) < 1e-14
 
 
 def test_plots_are_written(tmp_path):
@@ -89,3 +101,60 @@ def test_python_api(tmp_path):
     r = run(FREE, set={"time.t_end": 0.02, "modes.n": 2}, out=tmp_path / "api", plots=False)
     assert r.success and r.xi.shape == (41, 2)
     assert (tmp_path / "api" / "trajectory.csv").is_file()
+
+
+MODEL_MD_BETA = {0.5: [1.41996442977, 4.11113338642, 7.19033524196], 2.5: [1.72274152059, 4.39952281616, 7.4510566733]}
+
+
+@pytest.mark.parametrize("l", sorted(MODEL_MD_BETA))
+def test_modes_command(capsys, l):
+    """`axbeam modes --json` at two lengths against MODEL.md's 40-digit roots (a wrong power of l
+    in omega fails at one of them). Measured <= 4e-12 relative; asserted 1e-10."""
+    assert main(["modes", FREE, "--l", str(l), "--n", "3", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    beta = np.array(MODEL_MD_BETA[l])
+    omega = beta ** 2 * np.sqrt(100.0 / 0.5) / l ** 2
+    assert out["l"] == l
+    np.testing.assert_allclose(out["beta"], beta, rtol=1e-10)
+    np.testing.assert_allclose(out["omega"], omega, rtol=1e-10)
+    np.testing.assert_allclose(out["f"], omega / (2 * np.pi), rtol=1e-10)
+
+
+def test_paper_command(tmp_path, monkeypatch, capsys):
+    """`axbeam paper` on the shipped scenes (takes ~6 s with the models built: two n = 4 runs at
+    dt_out 1 ms and the hermite-fe n = 8 run of Fig. 3). Figures 2-8 as PNG and paper.json, whose
+    numbers are asserted (measured when written; bounds ~10x on errors, 1e-4 on the values):
+    max|tip| 0.0168610 / 0.0716381 m; F in [-0.320096, -5.2347e-6] / [-5.63499, -7.1812e-5] N,
+    negative throughout; frozen Re lambda_1 in [-0.157880, -0.0706673] and its mirror image;
+    energy balance 9.3e-12 / 2.7e-11 (6.9e-12 / 8.3e-12 before the matrix-form rewrite; bound
+    1e-10); against the shipped reference trajectories (named in paper.json): tip 4.7e-10 /
+    1.9e-10 (1.3e-9 / 1.1e-10; bound 1e-8), F 9.3e-8 / 2.6e-7 (1.1e-7 / 1.6e-7; bound 1e-6),
+    xi_1 8.2e-12 / 4.1e-12 (bound 1e-9); the FEM tip differs from the assumed modes by 4.742e-4
+    of max|tip| (asserted to 2 %) and its energy balance is 4.0e-10 (bound 4e-9)."""
+    monkeypatch.delenv("AXBEAM_REFERENCE", raising=False)
+    out = tmp_path / "paper"
+    assert main(["paper", "--out", str(out), "--quiet"]) == 0
+    for k in range(2, 9):
+        png = out / f"fig{k}.png"
+        assert png.is_file() and png.stat().st_size > 10000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
+    d = json.loads((out / "paper.json").read_text())
+    assert Path(d["reference_dir"]).resolve() == REFERENCE_DIR.resolve()
+    expect = {"extension": (0.0168610, -0.320096, -5.2347e-6, -0.157880, -0.0706673),
+              "retraction": (0.0716381, -5.63499, -7.1812e-5, 0.0706673, 0.157880)}
+    for case, (tip, F_min, F_max, re_min, re_max) in expect.items():
+        c = d["cases"][case]
+        assert c["scene"] == f"paper-{case}" and c["n"] == 4
+        assert c["reference_file"] == f"paper-{case}.csv"
+        assert (REFERENCE_DIR / c["reference_file"]).is_file()
+        assert (c["max_abs_tip_m"], c["F_min_N"], c["F_max_N"]) == pytest.approx((tip, F_min, F_max), rel=1e-4)
+        assert (c["re_lambda1_min"], c["re_lambda1_max"]) == pytest.approx((re_min, re_max), rel=1e-4)
+        assert c["F_negative_throughout"] is True
+        assert c["re_lambda1_sign"] == ("negative throughout" if case == "extension" else "positive throughout")
+        assert c["energy_balance_error"] < 1e-10
+        assert c["reference_tip_error_rel"] < 1e-8
+        assert c["reference_F_error_rel"] < 1e-6
+        assert c["reference_xi_1_error_rel"] < 1e-9
+    fem = d["fem"]
+    assert fem["basis"] == "hermite-fe" and fem["n"] == 8
+    assert fem["max_tip_difference_rel"] == pytest.approx(4.742e-4, rel=0.02)
+    assert fem["energy_balance_error"] < 4e-9
