@@ -424,6 +424,45 @@ def test_radau_with_jacobian_agrees():
     assert b.stats["njevals"] > 0
 
 
+@pytest.mark.parametrize("name", ("force-deployment", "gravity-damping-inertia", "paper-retraction"))
+def test_integrator_jacobian_against_differences(name):
+    """The Jacobian the integrators are given (the compiled glue of `Problem`, the right-hand side
+    the runtime integrates: table, motion or force and the model's jac_rhs_*; force-driven, d coef/dl
+    from the table's Chebyshev derivative) against Richardson central differences of the same
+    compiled right-hand side, at five states along the shipped run. A wrong Jacobian only slows the
+    Newton iterations, so no trajectory test can see it (the mutation study planted d coef/dl
+    halved: every run and energy balance still passed). Measured per column, max|J - J_fd| /
+    max|J_fd|: 7.1e-10 (force-deployment), 2.0e-10 (gravity-damping-inertia), 7.3e-10
+    (paper-retraction); asserted 1e-8. The W and D columns are zero in both."""
+    from axbeam.runtime.simulate import Problem
+    scene, r = scene_of(name), run(name)
+    pb = Problem(scene, log=lambda msg: None)
+    p = pb.params
+    worst = 0.0
+    for k in np.linspace(0, r.t.size - 1, 6).astype(int)[1:]:
+        t = float(r.t[k])
+        if pb.prescribed:
+            x = np.r_[r.xi[k], r.xidot[k], r.W[k], r.D[k]]
+        else:
+            x = np.r_[r.l[k], r.xi[k], r.U[k], r.xidot[k], r.W[k], r.D[k]]
+        J = pb.jac_c(t, x, p)[0]
+
+        def f(y):
+            return pb.rhs_c(t, y, p)[0].ravel().copy()
+
+        cols = []
+        for j, h in enumerate(1e-4 * np.maximum(np.abs(x), 1e-2)):
+            e = np.eye(x.size)[j]
+            d2, d1 = ((f(x + s * e) - f(x - s * e)) / (2 * s) for s in (2 * h, h))
+            cols.append((4 * d1 - d2) / 3)
+        fd = np.column_stack(cols)
+        size = np.abs(fd).max(axis=0)
+        assert np.all(J[:, size == 0] == 0), (name, t)
+        worst = max(worst, float(np.max(np.abs(J - fd).max(axis=0)[size > 0] / size[size > 0])))
+    print(f"{name}: integrator Jacobian vs differences {worst:.1e}")
+    assert worst < 1e-8, (name, worst)
+
+
 # --------------------------------------------------------------------------------------------
 # 7. Force-driven runs
 
