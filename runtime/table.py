@@ -23,7 +23,7 @@ DEGREE_STEP = 8        # compiled right-hand sides exist per degree rounded up t
 class CoefficientTable:
     """Chebyshev interpolant in s = ln l over [ln a, ln b] of every coefficient nonzero."""
 
-    table: ChebTable       # rows in the model's coef order; trailing coefficients below tol are zero
+    table: ChebTable       # rows in the model's coef order, one common degree
 
     @classmethod
     def build(cls, model, basis, params, a: float, b: float, tol: float = TABLE_TOL):
@@ -46,13 +46,11 @@ class CoefficientTable:
             scale["max"] = np.maximum(scale.get("max", 0), size.max(axis=0))
             return v
 
-        t = ChebTable.fit(func, np.log(a), np.log(b), tol=tol, scale=lambda: scale["max"])
-        coef = t.coefficients.copy()
-        floor = tol * np.maximum(scale["max"], 1e-300)[:, None]
-        small = np.abs(coef) < 0.1 * floor
-        keep = ~np.flip(np.cumprod(np.flip(small, axis=1), axis=1).astype(bool), axis=1)
-        coef[~keep] = 0.0
-        return cls(ChebTable(t.a, t.b, coef))
+        # No per-entry chopping: interpolation at common nodes is linear, so every entry's
+        # polynomial is the same combination of its atoms' polynomials as the exact entry is.
+        # Entry-wise chopping broke that coherence, and for hermite-fe (large stiffness entries
+        # that cancel on smooth shapes) it cost 1.4e-8 of energy balance at n = 16.
+        return cls(ChebTable.fit(func, np.log(a), np.log(b), tol=tol, scale=lambda: scale["max"]))
 
     @property
     def a(self) -> float:
