@@ -219,7 +219,8 @@ def build_functions(d: Derivation, n: int) -> tuple[dict, Layout]:
     Dis = rest.value(tr["D"], True)
     k = ca.vertcat(k_U if not _zero(k_U) else ca.MX(1, 1), k_x if not _zero(k_x) else ca.MX(n, 1))
     dD = ca.vertcat(ca.MX(1, 1), dD_x if not _zero(dD_x) else ca.MX(n, 1))
-    h = ca.vertcat(r_U, r_x) - k - dD
+    h_U, h_x = rest.value(tr["h_U"], True), rest.value(tr["h_xi"], False)
+    h = ca.vertcat(h_U if not _zero(h_U) else ca.MX(1, 1), h_x if not _zero(h_x) else ca.MX(n, 1))
     T, V = rest.value(tr["T"], True), rest.value(tr["V"], True)
     tip = rest.value(tr["tip"], True)
     Dis = Dis if not _zero(Dis) else ca.MX(1, 1)

@@ -135,6 +135,11 @@ def derive(basis: str, l_dependent: bool, effects) -> Derivation:
              # k = dV/dq and d𝒟/dxid on their own, for the mass/bias/stiffness functions
              "k_U": tidy(d_l(V, l_dependent)), "k_xi": tidy(gradient(V, xi)),
              "dD_xi": tidy(gradient(dissipation, xid)) if "damping" in on else sp.ZeroMatrix(n, 1)}
+    # h on its own, cancelled in sympy: h = row - M q'' - k - d𝒟/dq' (in floating point the large
+    # elastic forces would cancel against k and cost digits)
+    still = {xidd: sp.ZeroMatrix(n, 1), Udot: 0}
+    parts["h_U"] = tidy(d.row_U.xreplace(still).doit() - parts["k_U"])
+    parts["h_xi"] = tidy(d.row_xi.xreplace(still).doit() - parts["k_xi"] - parts["dD_xi"])
     for name, expr in parts.items():
         d.terms[name] = groups.terms(expr)
     d.coefficients, d.shapes = groups.coefficients, groups.shapes
@@ -142,10 +147,30 @@ def derive(basis: str, l_dependent: bool, effects) -> Derivation:
 
 
 def tidy(expr):
-    """Expanded, with the zero terms gone and X^T = X for symmetric atoms."""
+    """Expanded, X^T = X for symmetric atoms, like terms collected (so that terms which cancel
+    exactly do so in sympy, not in floating point at run time) and zero terms gone."""
     if isinstance(expr, sp.ZeroMatrix):
         return expr
-    return symmetric_form(sp.expand(expr.doit()).doit())
+    expr = symmetric_form(sp.expand(expr.doit()).doit())
+    collected: dict = {}
+    for term in (expr.args if isinstance(expr, sp.MatAdd) else (expr,)):
+        if isinstance(term, sp.ImmutableMatrix):
+            key, c = "scalar", term
+        else:
+            c, mats = term.as_coeff_matrices() if isinstance(term, sp.MatMul) else (sp.Integer(1), [term])
+            key = sp.MatMul(*mats)
+        collected[key] = c if key not in collected else collected[key] + c
+    terms = []
+    for key, c in collected.items():
+        if key == "scalar":
+            c = c.applyfunc(sp.expand)
+            if any(x != 0 for x in c):
+                terms.append(c)
+        elif sp.expand(c) != 0:
+            terms.append(sp.expand(c) * key)
+    if not terms:
+        return sp.ZeroMatrix(*expr.shape)
+    return sp.MatAdd(*terms) if len(terms) > 1 else terms[0]
 
 
 class Grouping:

@@ -50,7 +50,9 @@ for _e in ALL:
 
 # functions evaluated only through CasADi (the coefficient definitions, once per table node)
 NOT_IN_C = tuple(getattr(codegen, "NOT_IN_C", ()))
-TOL = {"M": 1e-8, "k": 1e-7, "h": 1e-6, "dD": 1e-8}
+# within ~10x of what is measured (M 7.7e-16, k 5.0e-13, h 6.7e-10, dD 6.0e-15): M and dD are
+# exact polarizations, k and h Richardson-extrapolated differences of the quadrature route
+TOL = {"M": 1e-14, "k": 5e-12, "h": 5e-9, "dD": 1e-13}
 N_STATES = 100
 REPORT: dict = {}          # check -> max error, printed at the end (pytest -s)
 
@@ -488,7 +490,7 @@ MATRIX_VS_ENTRYWISE = [(n, eff) for n in (1, 2, 3, 4, 5, 6) for eff in (PAPER, A
 def test_matrix_form_equals_entrywise(cases, tmp_path_factory, n, effects):
     """The matrix-form model (one derivation for every n) against the entry-by-entry expansion of
     the earlier derivation, evaluated numerically with the same shape integrals: M, h, k, d𝒟/dq'
-    to 1e-13 relative; h, which cancels, against the size of its terms |dM/dt| |q'|."""
+    to 1e-13 relative to each one's largest entry."""
     jl = J_L if "rotary_inertia" in effects or effects == ALL else 0.0
     cs = Case(f"mx-{n}-{'-'.join(effects)}", tmp_path_factory.mktemp("mx"),
               ("clamped-mass", n, effects, jl if effects != PAPER else 0.0))
@@ -501,10 +503,9 @@ def test_matrix_form_equals_entrywise(cases, tmp_path_factory, n, effects):
         ref = old(q, qd, cs.p)
         for key, a, b in zip(("M", "h", "k", "dD"), new, ref):
             scale = np.abs(b).max()
-            if key == "h":      # h cancels: judge it against the size of its products M q' q' / l
-                scale = max(scale, np.abs(ref[0]).max() * np.abs(qd).max() ** 2 / q[0])
             worst[key] = max(worst.get(key, 0.0), np.abs(a - b).max() / scale if scale else np.abs(a).max())
     for key, e in worst.items():
         record(f"6 matrix vs entrywise {key}", e)
-    # h: measured up to 3.8e-12 at n = 6 (1.1e-13 at n = 4, paper set); see the issue notes
-    assert max(worst["M"], worst["k"], worst["dD"]) < 1e-13 and worst["h"] < 1e-11, worst
+    # measured ≤ 1e-15 for all four (h was 3.8e-12 at n = 6 while it was formed as row - k in
+    # floating point, where the elastic forces cancelled; it is now cancelled in sympy)
+    assert max(worst.values()) < 1e-13, worst
