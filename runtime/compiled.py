@@ -10,27 +10,56 @@ Python or CasADi evaluation sits in the per-step path beyond one C call.
 from __future__ import annotations
 
 import ctypes
+import hashlib
+import os
 import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from ..build import compile_library
+from ..build import CC, CFLAGS, cache_dir, compile_library
 
 _INT = ctypes.c_longlong          # casadi_int in generated code
 _DBL_P = ctypes.POINTER(ctypes.c_double)
 
 
+def _index(name: str, link) -> Path:
+    return cache_dir() / "index" / (name + "-" + hashlib.sha256(
+        " ".join([CC, *CFLAGS, *map(str, link)]).encode()).hexdigest()[:10])
+
+
+def cached_library(name: str, link=()) -> Path | None:
+    """The library built earlier under this name and link set, if it is still there."""
+    index = _index(name, link)
+    if index.exists():
+        built = Path(index.read_text())
+        if built.exists():
+            return built
+    return None
+
+
 def build_library(name: str, functions: list[ca.Function], link=()) -> Path:
-    """C for the functions (and nothing else), compiled into the cache (linked against `link`)."""
+    """C for the functions (and nothing else), compiled into the cache (linked against `link`).
+
+    `name` must identify the functions (the runtime puts a digest of their graph in it): a
+    library already built under that name and link set is reused without generating C."""
+    found = cached_library(name, link)
+    if found:
+        return found
+    index = _index(name, link)
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         for f in functions:
             cg.add(f)
         cg.generate(tmp + "/")
         src = Path(tmp) / f"{name}.c"
-        return compile_library(src, link=tuple(link))
+        built = compile_library(src, link=tuple(link))
+    index.parent.mkdir(parents=True, exist_ok=True)
+    tmp_index = index.with_suffix(f".{os.getpid()}.tmp")
+    tmp_index.write_text(str(built))
+    os.replace(tmp_index, index)
+    return built
 
 
 class CFunction:

@@ -15,8 +15,8 @@ import numpy as np
 
 from ..errors import SceneError, SolverError
 from ..models import Model, ensure_model, parameter_vector, scene_basis, scene_spec
-from .compiled import CFunction, build_library
-from .table import CoefficientTable
+from .compiled import CFunction, build_library, cached_library
+from .table import DEGREE_STEP, CoefficientTable
 
 METHODS = ("auto", "cvodes-adams", "cvodes-bdf", "lsoda", "radau", "bdf", "dop853")
 _SCIPY = {"lsoda": "LSODA", "radau": "Radau", "bdf": "BDF", "dop853": "DOP853"}
@@ -103,13 +103,40 @@ class Problem:
 
         The glue (l(t) or F(t), the Chebyshev recurrences of the table, calls into the model's
         library) is small C compiled per motion expression and table degree; the numbers (table
-        data, range, chunk start) are its parameter vector, so a new beam compiles nothing."""
+        data, range, chunk start) are its parameter vector, so a new beam compiles nothing. A
+        glue already built for a higher degree (up to twice the one needed) is reused, padded."""
+        need, link = self.table.padded_degree, (self.model.library(),)
+        D = next((d for d in range(need, 2 * need + 2, DEGREE_STEP) if cached_library(self._glue(d)[0], link)),
+                 need)
+        name, (t, x, z, p, u), xdot, jac = self._glue(D)
+        empty = ca.MX(0, 1)
+        self.dae = ca.Function(name + "_dae", [t, x, z, p, u], [xdot, empty, empty, empty],
+                               ca.dyn_in(), ca.dyn_out())
+        rhs = ca.Function(name + "_rhs", [t, x, p], [xdot], ["t", "x", "p"], ["xdot"])
+        jac_f = ca.Function(name + "_jac", [t, x, p], [jac], ["t", "x", "p"], ["jac"])
+        rows = self.model.n_dynamics
+        self.params = self.table.data(rows, D)
+        if not self.prescribed:
+            self.params = np.r_[0.0, self.params]
+        self.ops = {"rhs_glue": int(rhs.n_instructions()), "table_nonzeros": int(np.count_nonzero(
+            self.table.table.coefficients[:rows])), "table_degree": self.table.degree, "padded_degree": D}
+        t0 = time.perf_counter()
+        self.library = build_library(name, [self.dae, _dae_jacobian(self.dae, [t, x, z, p, u], jac), rhs, jac_f],
+                                     link=link)
+        self.compile_time = time.perf_counter() - t0
+        self.dae_c = ca.external(self.dae.name(), str(self.library))
+        self.rhs_c = CFunction(self.library, rhs)
+        self.jac_c = CFunction(self.library, jac_f)
+
+    def _glue(self, D: int):
+        """(name, dae inputs, xdot, d xdot/dx) of the glue for table degree D; the name ends in a
+        digest of the graph, so it identifies the C."""
         n, m = self.n, self.model
-        rows, D = m.n_dynamics, self.table.padded_degree
+        rows = m.n_dynamics
         pad = ca.MX(m.n_coef - rows, 1)
         t = ca.MX.sym("t")
         if self.prescribed:
-            data = ca.MX.sym("p", 2 + rows * (D + 1))
+            p = data = ca.MX.sym("p", 2 + rows * (D + 1))
             l = self.scene.motion.l(t, ca)
             l = l if isinstance(l, ca.MX) else ca.MX(l)
             U = ca.jacobian(l, t)
@@ -118,7 +145,6 @@ class Problem:
             coef = ca.vertcat(CoefficientTable.casadi(l, data, rows, D), pad)
             ode, _, power, dis = m.external("rhs_prescribed")(U, Udot, x[:n], x[n:2 * n], coef)
             J = m.external("jac_rhs_prescribed")(U, Udot, x[:n], x[n:2 * n], coef)
-            p = data
         else:
             p = ca.MX.sym("p", 3 + rows * (D + 1))
             data = p[1:]
@@ -134,27 +160,9 @@ class Problem:
         xdot = ca.vertcat(ode, power, dis)
         jac = ca.densify(ca.horzcat(J, ca.MX(x.numel(), 2)))
         z, u = ca.MX.sym("z", 0), ca.MX.sym("u", 0)
-        empty = ca.MX(0, 1)
         tag = m.key.rsplit("-", 1)[-1]
         base = f"axb_{tag}_{'pre' if self.prescribed else 'frc'}_d{D}"
-        probe = ca.Function("probe", [t, x, p], [xdot, jac])
-        name = base + "_" + _digest(probe)
-        self.dae = ca.Function(name + "_dae", [t, x, z, p, u], [xdot, empty, empty, empty],
-                               ca.dyn_in(), ca.dyn_out())
-        rhs = ca.Function(name + "_rhs", [t, x, p], [xdot], ["t", "x", "p"], ["xdot"])
-        jac_f = ca.Function(name + "_jac", [t, x, p], [jac], ["t", "x", "p"], ["jac"])
-        self.params = self.table.data(rows, D)
-        if not self.prescribed:
-            self.params = np.r_[0.0, self.params]
-        self.ops = {"rhs_glue": int(rhs.n_instructions()), "table_nonzeros": int(np.count_nonzero(
-            self.table.table.coefficients[:rows])), "table_degree": self.table.degree, "padded_degree": D}
-        t0 = time.perf_counter()
-        self.library = build_library(name, [self.dae, _dae_jacobian(self.dae, [t, x, z, p, u], jac), rhs, jac_f],
-                                     link=(m.library(),))
-        self.compile_time = time.perf_counter() - t0
-        self.dae_c = ca.external(self.dae.name(), str(self.library))
-        self.rhs_c = CFunction(self.library, rhs)
-        self.jac_c = CFunction(self.library, jac_f)
+        return base + "_" + _digest(ca.Function("probe", [t, x, p], [xdot, jac])), (t, x, z, p, u), xdot, jac
 
     def outputs(self, t, X) -> np.ndarray:
         """(l, U, F, tip, E) at the given times and states (rows), from the full table."""
@@ -221,12 +229,18 @@ class Problem:
         return direction * (-b + np.sqrt(b * b + 4 * a * V0)) / (2 * a)
 
     def choose_method(self) -> str:
-        """Adams for the undamped (oscillatory, non-stiff) beam; BDF when damping makes it stiff."""
+        """Adams for the undamped (oscillatory) beam; BDF when damping makes it stiff.
+
+        The rule: BDF when max |Re λ| t_end > 1e3 for the eigenvalues λ of the Jacobian at the
+        start, middle and end of a prescribed run (at the start of a force-driven one). Without
+        damping every Re λ is O(|U|/l), and a high-n spectrum (ω_n ~ n²) is imaginary: BDF then
+        resolves the same oscillations as Adams, at a higher cost per step (hermite-fe n = 16:
+        265k BDF steps against 159k Adams steps), so Adams stays the choice."""
         if not self.scene.effects.damping:
             return "cvodes-adams"
         x0 = self.initial_state()
-        J = self.jac_c(0.0, x0, self.params)[0]
-        rate = np.max(np.abs(np.linalg.eigvals(J).real))
+        times = [0.0] if not self.prescribed else [0.0, self.scene.time.t_end / 2, self.scene.time.t_end]
+        rate = max(np.max(np.abs(np.linalg.eigvals(self.jac_c(t, x0, self.params)[0]).real)) for t in times)
         return "cvodes-bdf" if rate * self.scene.time.t_end > 1e3 else "cvodes-adams"
 
 
