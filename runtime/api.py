@@ -75,11 +75,12 @@ def _stages(enabled: bool | None):
         bar.close()
 
 
-def _simulate(scene, method, progress):
+def _simulate(scene, method, progress, quiet: bool = False):
     t0 = time.perf_counter()
     with _stages(progress) as (stage, bar):
         stage("model and table")
-        log = (lambda msg: bar.write(msg, file=sys.stderr))
+        # --quiet: no "generating model" line either (errors still reach stderr)
+        log = (lambda msg: None) if quiet else (lambda msg: bar.write(msg, file=sys.stderr))
         problem = Problem(scene, log=log)
         stage("integrating")
         result = simulate(scene, method=method, problem=problem)
@@ -97,7 +98,7 @@ def run_scene_cli(args) -> int:
     """`axbeam run SCENE --out DIR [--set K=V ...] [--no-plots] [--quiet]`."""
     scene = load_scene(args.scene, args.set)          # bad input raises before DIR exists
     quiet = getattr(args, "quiet", False)
-    result, wall, problem = _simulate(scene, None, False if quiet else None)
+    result, wall, problem = _simulate(scene, None, False if quiet else None, quiet=quiet)
     if not result.success:
         message = " | ".join(s.strip() for s in str(result.message).splitlines() if s.strip())
         print(f"axbeam: error: {scene.name}: integration failed ({result.method}): {message}", file=sys.stderr)
