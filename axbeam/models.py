@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -50,8 +51,11 @@ def parameter_vector(scene) -> np.ndarray:
 
 
 @dataclass
-class Model:
-    """A generated model: its manifest, CasADi Functions and compiled library."""
+class Model(Mapping):      # dataclass __eq__ (key, folder, manifest), not Mapping's
+    """A generated model: its manifest, CasADi Functions and compiled library.
+
+    A read-only mapping from function name to CasADi Function: `model["mass"]`, `list(model)`,
+    `"energy" in model`, `model.items()`."""
 
     key: str
     folder: Path
@@ -64,6 +68,12 @@ class Model:
 
     def __getitem__(self, name) -> ca.Function:
         return self.functions[name]
+
+    def __iter__(self):
+        return iter(self.functions)
+
+    def __len__(self) -> int:
+        return len(self.functions)
 
     def __repr__(self) -> str:
         s = self.manifest["spec"]
@@ -98,30 +108,43 @@ class Model:
         return int(self.manifest["coefficients_dynamics"])
 
     def atom_values(self, basis, l: float, bound: bool = False) -> list[np.ndarray]:
-        """The shape atoms at length l, in the coefficient function's input order.
+        """The shape atoms at length l, in the coefficient function's input order (bound=True:
+        their natural sizes, see atoms_and_bounds)."""
+        return self.atoms_and_bounds(basis, l)[1 if bound else 0]
 
-        bound=True gives each entry's natural size instead (Cauchy-Schwarz:
-        |∫ f g| <= ||f|| ||g||), so that a coefficient which cancels to zero, such
-        as an off-diagonal mass-weighted Gram entry, is judged against the size of
-        its parts and not against its own rounding noise."""
-        norms = {}
+    def atoms_and_bounds(self, basis, l: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """The shape atoms at length l, and each entry's natural size (Cauchy-Schwarz:
+        |∫ f g| <= ||f|| ||g||), so that a coefficient which cancels to zero, such as an
+        off-diagonal mass-weighted Gram entry, is judged against the size of its parts and not
+        against its own rounding noise. The basis' shapes at the quadrature nodes are evaluated
+        once per derivative order and shared by every atom."""
+        x, w = basis.quadrature()
+        nodal, tips, norms = {}, {}, {}
+
+        def at_nodes(P):
+            if P not in nodal:
+                nodal[P] = basis.nodal(l, *P)
+            return nodal[P]
 
         def norm(P):
             if P not in norms:
-                norms[P] = np.sqrt(np.abs(np.diag(basis.integral(l, 0, P, P))))
+                norms[P] = np.sqrt(np.einsum("ij,j,ij->i", at_nodes(P), w, at_nodes(P)))
             return norms[P]
 
-        out = []
+        values, bounds = [], []
         for name in self.manifest["atoms"]:
             kind, P, R, k = _parse_atom(name)
             if kind == "I":
-                out.append(np.outer(norm(P), norm(R)) if bound else basis.integral(l, k, P, R))
+                values.append((at_nodes(P) * (w * x ** k)) @ at_nodes(R).T)
+                bounds.append(np.outer(norm(P), norm(R)))
             elif kind == "t":
-                t = basis.tip(l, *P)
-                out.append(np.maximum(np.abs(t), norm(P)) if bound else t)
+                t = tips[P] = tips.get(P, basis.tip(l, *P))
+                values.append(t)
+                bounds.append(np.maximum(np.abs(t), norm(P)))
             else:
-                out.append(norm(P) if bound else basis.moment(l, k, P))
-        return out
+                values.append(at_nodes(P) @ (w * x ** k))
+                bounds.append(norm(P))
+        return values, bounds
 
 
 def _parse_atom(name: str):

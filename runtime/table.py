@@ -19,6 +19,15 @@ TABLE_TOL = 1e-12      # relative to the size of each coefficient entry's terms
 DEGREE_STEP = 8        # compiled right-hand sides exist per degree rounded up to this
 
 
+def _columns(stacked: np.ndarray, N: int) -> np.ndarray:
+    """An atom at N lengths ((n, N) or (n, n, N)) as CasADi map() wants it: N column-major blocks
+    side by side."""
+    if stacked.ndim == 2:
+        return stacked
+    n1, n2, _ = stacked.shape
+    return stacked.transpose(0, 2, 1).reshape(n1, N * n2)
+
+
 @dataclass
 class CoefficientTable:
     """Chebyshev interpolant in s = ln l over [ln a, ln b] of every coefficient nonzero."""
@@ -30,11 +39,13 @@ class CoefficientTable:
         f, fs = model["coefficients"], model["coefficient_scales"]
 
         def values(ls):
-            ls = np.atleast_1d(ls)
-            vals = [np.asarray(f(l, params, *model.atom_values(basis, float(l)))).ravel() for l in ls]
-            sizes = [np.asarray(fs(l, params, *model.atom_values(basis, float(l), bound=True))).ravel()
-                     for l in ls]
-            return np.array(vals), np.array(sizes)
+            """Coefficients and their term sizes at the lengths ls: two arrays (len(ls), n_coef)."""
+            ls = np.atleast_1d(np.asarray(ls, float))
+            atoms = [model.atoms_and_bounds(basis, float(l)) for l in ls]
+            stack = lambda which: [np.stack([a[which][i] for a in atoms], axis=-1) for i in range(len(atoms[0][0]))]
+            N = ls.size                  # one mapped CasADi call per batch of nodes, not one per node
+            cols = lambda fn, which: np.asarray(fn.map(N)(ls, params, *[_columns(v, N) for v in stack(which)])).T
+            return cols(f, 0), cols(fs, 1)
 
         if b - a < 1e-9 * b:                      # fixed length: a constant table
             vals, _ = values([a])
@@ -64,13 +75,37 @@ class CoefficientTable:
     def degree(self) -> int:
         return self.table.degree
 
+    @property
+    def l_range(self) -> tuple[float, float]:
+        """The lengths the table is valid for: [a, b], or [a, a] for a fixed-length table (stored
+        as a constant over [ln a, ln a + 1])."""
+        fixed = self.table.degree == 0 and self.table.b - self.table.a == 1.0
+        return (self.a, self.a) if fixed else (self.a, self.b)
+
+    def _checked(self, l) -> np.ndarray:
+        """ln l, after checking that l lies in the table's range (a slack of 1e-9 of the range):
+        a Chebyshev interpolant extrapolates without a word (1.1e-4 relative error at l = 0.2 on
+        a table built for [0.5, 2.5]), so outside the range is an error, not a number."""
+        l = np.asarray(l, float)
+        lo, hi = self.l_range
+        slack = 1e-9 * max(hi - lo, hi)
+        outside = (l < lo - slack) | (l > hi + slack)          # NaN passes through as NaN
+        if np.any(outside):
+            bad = np.atleast_1d(l)[np.atleast_1d(outside)]
+            worst = bad[np.argmax(np.maximum(lo - bad, bad - hi))]
+            where = f"[{lo:.10g}, {hi:.10g}] m" if hi > lo else f"l = {lo:.10g} m only (a fixed-length table)"
+            raise ValueError(f"coefficient table asked for l = {worst:.10g} m, outside its range {where}; "
+                             f"build a table for the lengths you need (CoefficientTable.build(..., a, b))")
+        return np.log(l)
+
     def __call__(self, l) -> np.ndarray:
-        """Every coefficient nonzero at l (shape (n_coef,) or (n_coef, len(l)))."""
-        return self.table(np.log(l))
+        """Every coefficient nonzero at l (shape (n_coef,) or (n_coef, len(l))); ValueError outside
+        the table's range."""
+        return self.table(self._checked(l))
 
     def d_l(self, l) -> np.ndarray:
-        """d coef / dl."""
-        return self.table(np.log(l), deriv=1) / np.asarray(l)
+        """d coef / dl; ValueError outside the table's range."""
+        return self.table(self._checked(l), deriv=1) / np.asarray(l)
 
     def data(self, rows: int, degree: int | None = None) -> np.ndarray:
         """The parameter vector a compiled right-hand side reads: (ln a, ln b, first `rows`

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.polynomial import chebyshev as C
+from scipy.fft import dct
 
 
 class ChebTable:
@@ -50,7 +51,11 @@ class ChebTable:
                     if np.all(err.max(axis=0) <= tol * size + atol):
                         return prev
                 vals = v
-            coef = C.chebfit(x, vals, N).T          # (k, N+1), interpolation
+            # interpolation at the Lobatto points x_j = cos(pi j / N) is a DCT-I (exact, O(N log N))
+            coef = dct(vals, type=1, axis=0) / N
+            coef[0] /= 2
+            coef[N] /= 2
+            coef = coef.T                           # (k, N+1)
             size = np.maximum(np.abs(vals).max(axis=0), 1e-300)
             if scale is not None:
                 size = np.maximum(size, scale())
