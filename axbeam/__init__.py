@@ -5,35 +5,43 @@ Pipeline (one module per stage):
   -> generated CasADi functions and C (axbeam.generated) -> integration (axbeam.runtime)
 
     import axbeam
-    scene = axbeam.load_scene("scenes/paper-retraction.toml", ["modes.n=6"])
-    result = axbeam.simulate(scene)           # Result: t, l, F, tip, xi, ..., success, message
-    print(result.energy_error, result.tip.max())
-    axbeam.run("scenes/paper-extension.toml", out="out/ext", set={"modes.n": 6})   # + files
+    scene = axbeam.load_scene("scenes/paper-retraction.toml", {"modes.n": 6})   # or ["modes.n=6"]
+    result = axbeam.simulate(scene, rtol=1e-10, method="cvodes-bdf")   # Result: t, l, F, tip, xi, ...
+    print(result.success, result.energy_error, abs(result.tip).max())   # y, scene, to_csv(), plot()
+    axbeam.run("scenes/paper-extension.toml", out="out/ext", overrides={"modes.n": 6})   # + files
+    model = axbeam.model(scene)               # read-only mapping: name -> CasADi Function
+
+Scene keys, outputs and units: docs/scenes.md; the physics: docs/model.md.
 """
 from .errors import AxbeamError, BuildError, SceneError, SolverError
-from .scene import load_scene, scene_from_dict
+from .scene import apply_overrides, load_scene, scene_from_dict
 
 __version__ = "0.1.0"
 __all__ = ["load_scene", "scene_from_dict", "simulate", "run", "model", "AxbeamError", "SceneError",
            "BuildError", "SolverError"]
 
 
-def simulate(scene, method=None, **kw):
-    """Integrate a scene (a Scene or a path to a TOML file); returns a runtime Result."""
+def simulate(scene, method=None, *, rtol=None, atol=None, max_steps=None, overrides=None, **kw):
+    """Integrate a scene (a Scene or a path to a TOML file); returns a runtime Result.
+
+    method, rtol, atol, max_steps: the [solver] keys for this run; overrides: any scene keys, as
+    a dict {"modes.n": 8} or a list ["modes.n=8"] (as load_scene and run take them)."""
     from .runtime.simulate import simulate as _simulate
-    if not hasattr(scene, "modes"):
-        scene = load_scene(scene)
-    return _simulate(scene, method=method, **kw)
+    scene = load_scene(scene, overrides) if not hasattr(scene, "modes") else apply_overrides(scene, overrides)
+    return _simulate(scene, method=method, rtol=rtol, atol=atol, max_steps=max_steps, **kw)
 
 
-def run(scene_or_path, out=None, set=None, method=None, plots=True, progress=None):
-    """Load a scene (with dotted-key overrides in `set`), simulate, and write outputs into `out`."""
+def run(scene_or_path, out=None, overrides=None, method=None, plots=True, progress=None, set=None):
+    """Load a scene (with overrides: a dict or a "KEY=VALUE" list), simulate, and write the outputs
+    into `out` (trajectory.csv, summary.json, PNGs). `set` is the older name of `overrides`."""
     from .runtime.api import run as _run
-    return _run(scene_or_path, out=out, set=set, method=method, plots=plots, progress=progress)
+    return _run(scene_or_path, out=out, overrides=overrides if overrides is not None else set, method=method,
+                plots=plots, progress=progress)
 
 
 def model(scene):
-    """The generated model a scene uses (CasADi Functions M, h, k, ... by name), generated if needed."""
+    """The generated model a scene uses, generated if needed: a read-only mapping from function
+    name to CasADi Function (`model["mass"]`, `list(model)`)."""
     from .models import ensure_model, scene_spec
     if not hasattr(scene, "modes"):
         scene = load_scene(scene)

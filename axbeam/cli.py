@@ -29,21 +29,32 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="axbeam", description="Flexible beams sliding through a prismatic joint.")
+    parser = _Parser(prog="axbeam", description="Flexible beams sliding through a prismatic joint.",
+                     epilog="Scene keys, outputs and units: docs/scenes.md (or `axbeam keys`); "
+                            "the physics: docs/model.md.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def scene_args(p, overrides=True):
-        p.add_argument("scene", metavar="SCENE.toml", help="scene file (see SCENES.md)")
+        p.add_argument("scene", metavar="SCENE.toml", help="scene file (docs/scenes.md; `axbeam keys` lists the keys)")
         if overrides:
             p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                            help="override a scene key, e.g. --set modes.n=8 (repeatable)")
 
-    p = sub.add_parser("run", help="simulate one scene")
+    p = sub.add_parser("run", help="simulate one scene",
+                       description="Simulate one scene and write trajectory.csv, summary.json and PNG plots "
+                                   "into DIR.",
+                       epilog="Every scene key with its default, unit and allowed range, the expression "
+                              "grammar and the output columns with their units: docs/scenes.md in the "
+                              "repository, or `axbeam keys`. The physics and conventions: docs/model.md.")
     scene_args(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(handler=_run)
+
+    p = sub.add_parser("keys", help="list the scene keys: default, unit, allowed values (docs/scenes.md)")
+    p.add_argument("--markdown", action="store_true", help="the Markdown tables of docs/scenes.md")
+    p.set_defaults(handler=_keys)
 
     p = sub.add_parser("derive", help="derive and generate the model of a scene")
     scene_args(p)
@@ -91,6 +102,24 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _run(args) -> int:
     from axbeam.runtime.api import run_scene_cli
     return run_scene_cli(args)
+
+
+def _keys(args) -> int:
+    from axbeam.runtime.outputs import COLUMNS, column_reference
+    from axbeam.scene import KEY_DOCS, SCHEMA, _KIND_TEXT, key_reference
+    if args.markdown:
+        print(key_reference() + "\n" + column_reference(), end="")
+        return EXIT_OK
+    for section, keys in SCHEMA.items():
+        for name, kind in keys.items():
+            key = f"{section}.{name}" if section else name
+            d = KEY_DOCS[key]
+            unit = "" if d.unit == "-" else f" [{d.unit}]"
+            print(f"{key}{unit}: {d.allowed.replace(chr(92), '')}; default {d.default}. {d.meaning}")
+    print("\ntrajectory.csv columns (i = 1 … n):")
+    for name, unit, meaning in COLUMNS:
+        print(f"{name} [{unit}]: {meaning}")
+    return EXIT_OK
 
 
 def _derive(args) -> int:

@@ -2,7 +2,8 @@
 
 Every problem with the input is a `SceneError` whose one-line message names the
 key, the value received and what is allowed, e.g.
-"`beam.EI` must be > 0 (got -250.0) in h2.toml". The contract is SCENES.md.
+"`beam.EI` must be > 0 (got -250.0) in h2.toml". Every key, its default, unit and range:
+docs/scenes.md, generated from KEY_DOCS below (`axbeam keys` prints the table).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from axbeam.errors import SceneError
 from axbeam.expr import Expression, parse_expression
 
 __all__ = ["Beam", "Modes", "Effects", "Motion", "Initial", "Solver", "Time", "Scene",
-           "load_scene", "scene_from_dict", "BASES", "AXIAL", "METHODS", "TRACKING", "EFFECTS"]
+           "load_scene", "scene_from_dict", "apply_overrides", "key_reference", "KEY_DOCS", "BASES", "AXIAL", "METHODS", "TRACKING", "EFFECTS"]
 
 BASES = ("clamped-mass", "clamped-free", "frozen", "hermite-fe")
 AXIAL = ("prescribed", "force")
@@ -42,6 +43,90 @@ SCHEMA: dict[str, dict[str, str]] = {
     "solver": {"method": "str", "rtol": "float", "atol": "float", "max_steps": "int"},
     "time": {"t_end": "float", "dt_out": "float"},
 }
+
+@dataclass(frozen=True)
+class KeyDoc:
+    """One line of the scene reference (docs/scenes.md is generated from KEY_DOCS)."""
+    default: str        # "required", a value, or a rule
+    unit: str           # "-" for none
+    allowed: str
+    meaning: str
+
+
+_EFFECT_MEANING = {
+    "convection": "the velocity of a material point, with the convective U ∂w/∂s = (U/l) ∂w/∂η (c = 1); "
+                  "off: the velocity at a fixed point s, as the paper's eq. (15)",
+    "shape_rate": "material velocity includes U ∂ψ/∂l ξ, the modes' change with l (a = 1); off: the "
+                  "paper's eq. (15)",
+    "tip_mass": "the tip mass M_L in T (and in V under gravity)",
+    "rotary_inertia": "the tip's rotary inertia J_L in T",
+    "gravity": "the weight of beam and tip mass in V",
+    "damping": "Kelvin-Voigt damping through the Rayleigh function 𝒟",
+}
+
+# The scene reference: one entry per SCHEMA key (tests/test_docs.py checks both ways, and that
+# docs/scenes.md holds exactly `key_reference()`); write the entry when you add a key.
+KEY_DOCS: dict[str, KeyDoc] = {
+    "name": KeyDoc("the file's stem", "-", "any string", "the run's name (titles of plots and messages)"),
+    "description": KeyDoc('""', "-", "any string", "free text, copied to summary.json"),
+    "beam.rho_A": KeyDoc("required", "kg/m", "> 0", "mass per unit length ρA"),
+    "beam.EI": KeyDoc("required", "N m²", "> 0", "flexural rigidity EI"),
+    "beam.l0": KeyDoc("required", "m", "> 0", "total length l0 (outside plus inside the hub)"),
+    "beam.M_L": KeyDoc("0", "kg", ">= 0", "tip mass M_L"),
+    "beam.J_L": KeyDoc("0", "kg m²", ">= 0", "rotary inertia J_L of the tip body"),
+    "beam.kv": KeyDoc("0", "s", ">= 0", "Kelvin-Voigt damping time kv (𝒟 = ½ kv EI/l³ ξ̇ᵀKξ̇)"),
+    "beam.g": KeyDoc("0", "m/s²", "any number", "gravity along −X, i.e. transverse to the beam: "
+                     "g > 0 pulls w towards negative values"),
+    "modes.basis": KeyDoc("required", "-", " \\| ".join(BASES), "the mode basis ψ_i(η; l) (docs/model.md)"),
+    "modes.n": KeyDoc("required", "-", "integer >= 1; even for hermite-fe (n = 2 × elements)",
+                      "number of modes"),
+    "modes.l_ref": KeyDoc("l0", "m", "(0, l0]", "reference length of the frozen basis (checked, unused, "
+                          "for the others)"),
+    "modes.tracking": KeyDoc("table", "-", " \\| ".join(TRACKING), "how the beta_i output columns are "
+                             "computed: Chebyshev table of exact roots, Newton from the previous root, or "
+                             "the paper's dβ/dt (drifts); the equations always use exact roots"),
+    **{f"effects.{name}": KeyDoc("true" if name in ("convection", "shape_rate") else
+                                 f"true iff beam.{EFFECT_PARAMETER[name]} ≠ 0", "-",
+                                 "true \\| false" if name in ("convection", "shape_rate") else
+                                 f"true \\| false; true needs beam.{EFFECT_PARAMETER[name]} ≠ 0",
+                                 _EFFECT_MEANING[name]) for name in EFFECTS},
+    "motion.axial": KeyDoc("required", "-", " \\| ".join(AXIAL), "prescribed: l(t) given, F(t) computed; "
+                           "force: F(t) given, l(t) integrated"),
+    "motion.l": KeyDoc("required (prescribed)", "m", "expression in t, twice differentiable, in (0, l0] "
+                       "for t in [0, t_end]", "the length outside the hub, l(t)"),
+    "motion.F": KeyDoc("required (force)", "N", "expression in t, finite on [0, t_end]",
+                       "the axial force the joint applies, F(t) (positive pushes the beam out)"),
+    "motion.l_init": KeyDoc("required (force)", "m", "(0, l0]", "l(0) of a force-driven run"),
+    "motion.U_init": KeyDoc("0", "m/s", "any number", "U(0) = dl/dt at t = 0 of a force-driven run"),
+    "initial.xi": KeyDoc("zeros", "m", "list of at most n numbers (padded with zeros)",
+                         "modal coordinates ξ_i(0) (w = Σ ψ_i ξ_i, ∫ψ_i² dη = 1)"),
+    "initial.xidot": KeyDoc("zeros", "m/s", "list of at most n numbers (padded with zeros)",
+                            "modal velocities ξ̇_i(0)"),
+    "initial.V0": KeyDoc("not set", "J", ">= 0; not with a nonzero initial.xi",
+                         "instead of xi: mode 1 only, sized so that V(0) − V(ξ = 0) = V0"),
+    "solver.method": KeyDoc("auto", "-", " \\| ".join(METHODS), "integrator; auto: cvodes-adams, or "
+                            "cvodes-bdf when damping makes the problem stiff"),
+    "solver.rtol": KeyDoc("1e-8", "-", "> 0", "relative tolerance"),
+    "solver.atol": KeyDoc("1e-10", "state units (m, m/s, J)", "> 0", "absolute tolerance"),
+    "solver.max_steps": KeyDoc("100000", "-", "integer >= 1", "most internal steps between two output times"),
+    "time.t_end": KeyDoc("required", "s", "> 0", "end of the run (it starts at t = 0)"),
+    "time.dt_out": KeyDoc("t_end / 1000", "s", "(0, t_end]", "spacing of the output times (rows of "
+                          "trajectory.csv); a warning says when it under-samples the highest excited mode"),
+}
+
+
+def key_reference() -> str:
+    """The scene keys as a Markdown table (the block of docs/scenes.md between its `keys` markers;
+    `axbeam keys` prints it)."""
+    rows = ["| key | type | default | unit | allowed | meaning |", "|---|---|---|---|---|---|"]
+    for section, keys in SCHEMA.items():
+        for name, kind in keys.items():
+            key = f"{section}.{name}" if section else name
+            d = KEY_DOCS[key]
+            rows.append(f"| `{key}` | {_KIND_TEXT[kind]} | {d.default} | {d.unit} | {d.allowed} | {d.meaning} |")
+    return "\n".join(rows) + "\n"
+
+
 _KIND_TEXT = {"str": "a string", "float": "a number", "int": "an integer", "bool": "a boolean (true/false)",
               "expr": "an expression string in t", "floats": "a list of numbers"}
 _MISSING = object()
@@ -153,8 +238,48 @@ class Scene:
         return scene_from_dict(data, self.source)
 
 
-def load_scene(path, overrides: Sequence[str] = ()) -> Scene:
-    """Read a scene file and apply `KEY=VALUE` overrides (values coerced to the key's type)."""
+def _override_items(overrides) -> list[tuple[str, Any, str]]:
+    """(key, value, where) of overrides given as "KEY=VALUE" strings or as a {key: value} dict.
+
+    Strings (in either form) are read as the key's type, as on the command line; other dict
+    values are taken as they are (and type-checked by the validation)."""
+    if overrides is None:
+        return []
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    items = []
+    if isinstance(overrides, Mapping):
+        for key, value in overrides.items():
+            if isinstance(value, str):
+                key, value = _parse_override(f"{key}={value}")
+            else:
+                _split_key(str(key), f"overrides {{{key!r}: ...}}")
+            items.append((key, value, f"overrides {{{key!r}: {value!r}}}"))
+        return items
+    for item in overrides:
+        if not isinstance(item, str):
+            raise SceneError(f"overrides must be \"KEY=VALUE\" strings or a dict (got {item!r})")
+        key, value = _parse_override(item)
+        items.append((key, value, f"--set {item}"))
+    return items
+
+
+def apply_overrides(scene: Scene, overrides=None, extra: Mapping | None = None) -> Scene:
+    """scene with overrides (dict or "KEY=VALUE" list) and then `extra` {key: value} applied,
+    re-validated; the same scene when there are none."""
+    items = _override_items(overrides) + [(k, v, f"simulate({k.rpartition('.')[2]}={v!r})")
+                                         for k, v in (extra or {}).items()]
+    if not items:
+        return scene
+    data = copy.deepcopy(scene._data)
+    for key, value, where in items:
+        _set_dotted(data, key, value, where=where)
+    return _build(data, scene.source, {key: where for key, value, where in items})
+
+
+def load_scene(path, overrides: Sequence[str] | Mapping | None = ()) -> Scene:
+    """Read a scene file and apply overrides: a list of "KEY=VALUE" strings (as `--set`, values
+    read as the key's type) or a dict {"modes.n": 8, "solver.rtol": 1e-10}."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -167,10 +292,9 @@ def load_scene(path, overrides: Sequence[str] = ()) -> Scene:
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path.name} is not valid TOML: {exc}") from None
     set_from: dict[str, str] = {}
-    for item in overrides:
-        key, value = _parse_override(item)
-        _set_dotted(data, key, value, where=f"--set {item}")
-        set_from[key] = item
+    for key, value, where in _override_items(overrides):
+        _set_dotted(data, key, value, where=where)
+        set_from[key] = where
     return _build(data, str(path), set_from)
 
 
@@ -251,7 +375,7 @@ class _Reader:
         self.data = data
 
     def where(self, key: str) -> str:
-        return f"--set {self.set_from[key]}" if key in self.set_from else self.file
+        return self.set_from.get(key, self.file)       # "--set K=V", "overrides {...}" or the file
 
     def fail(self, key: str, message: str):
         raise SceneError(f"{message} in {self.where(key)}")

@@ -1,7 +1,7 @@
 """The Python API and the `axbeam run` handler.
 
     >>> from axbeam.runtime.api import run
-    >>> result = run("scenes/paper-retraction.toml", set={"modes.n": 8})
+    >>> result = run("scenes/paper-retraction.toml", overrides={"modes.n": 8})
     >>> result.t, result.tip, result.xi, result.energy_error
     >>> run("scenes/paper-retraction.toml", out="out/retraction")   # also writes the files
 """
@@ -10,45 +10,42 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
-from ..scene import Scene, load_scene
-from .outputs import write_outputs
+from ..scene import Scene, apply_overrides, load_scene
+from .outputs import sampling_warning, write_outputs
 from .simulate import Problem, Result, simulate
 
 __all__ = ["run", "load", "run_scene_cli"]
 
 
-def load(scene_or_path, set: Mapping | None = None) -> Scene:
-    """A Scene from a path (with dotted-key overrides) or a Scene (overrides via Scene.replace)."""
-    set = dict(set or {})
+def load(scene_or_path, overrides=None) -> Scene:
+    """A Scene from a path or a Scene, with overrides: a dict {"modes.n": 8} or a list ["modes.n=8"]."""
     if isinstance(scene_or_path, Scene):
-        return scene_or_path.replace(**set) if set else scene_or_path
-    return load_scene(scene_or_path, [f"{k}={_text(v)}" for k, v in set.items()])
+        return apply_overrides(scene_or_path, overrides)
+    return load_scene(scene_or_path, overrides)
 
 
-def _text(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(repr(float(v)) for v in value) + "]"
-    return str(value)
-
-
-def run(scene_or_path, out=None, set: Mapping | None = None, method: str | None = None,
-        plots: bool = True, progress: bool | None = None) -> Result:
-    """Load (with overrides), simulate and, given `out`, write the outputs; returns the Result.
+def run(scene_or_path, out=None, overrides=None, method: str | None = None, plots: bool = True,
+        progress: bool | None = None, set=None) -> Result:
+    """Load (with overrides: a dict or a "KEY=VALUE" list; `set` is their older name), simulate and,
+    given `out`, write the outputs; returns the Result (a sampling warning, see
+    outputs.sampling_warning, is issued as a Python warning and kept in summary.json).
 
     A failed integration is returned (result.success False), nothing is written for it.
     progress: None shows a stage bar on a terminal for runs over 2 s; True/False force it.
     """
-    scene = load(scene_or_path, set)
+    scene = load(scene_or_path, overrides if overrides is not None else set)
     result, wall, problem = _simulate(scene, method, progress)
     if out is not None and result.success:
         write_outputs(result, scene, out, plots=plots, extra=_extra(problem, wall))
+    warning = sampling_warning(result, scene) if result.success else None
+    if warning:
+        warnings.warn(f"{scene.name}: {warning}", stacklevel=2)
     return result
 
 
@@ -104,6 +101,9 @@ def run_scene_cli(args) -> int:
         print(f"axbeam: error: {scene.name}: integration failed ({result.method}): {message}", file=sys.stderr)
         return 1
     out = write_outputs(result, scene, args.out, plots=not args.no_plots, extra=_extra(problem, wall))
+    warning = sampling_warning(result, scene)
+    if warning:                 # also in summary.json's "warnings"; shown even with --quiet
+        print(f"axbeam: warning: {scene.name}: {warning}", file=sys.stderr)
     if not quiet:
         s = result.stats
         print(f"{scene.name}: {result.method}, {s.get('nsteps', s.get('nfevals', '?'))} "

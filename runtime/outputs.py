@@ -1,4 +1,4 @@
-"""Write a run's outputs (SCENES.md "Outputs of `axbeam run`"): trajectory.csv, summary.json, PNGs.
+"""Write a run's outputs (docs/scenes.md "Outputs"): trajectory.csv, summary.json, PNGs.
 
 Everything is written into a temporary sibling of DIR and moved into place at the
 end, so a run that fails part-way leaves nothing in DIR.
@@ -15,26 +15,83 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_outputs", "write_csv", "summary", "plot_result", "staging"]
+__all__ = ["write_outputs", "write_csv", "summary", "plot_result", "staging", "COLUMNS", "units",
+           "column_reference", "sampling_warning", "earlier_run_files", "RUN_FILES"]
+
+# The columns of trajectory.csv: (name, unit, meaning); `_i` stands for i = 1 … n. summary.json's
+# "units" and the column table of docs/scenes.md (tests/test_docs.py) come from here.
+COLUMNS = (
+    ("t", "s", "output time"),
+    ("l", "m", "length outside the hub"),
+    ("U", "m/s", "axial speed dl/dt"),
+    ("F", "N", "axial force on the beam (prescribed: what the joint must apply; force: the input)"),
+    ("tip", "m", "tip deflection w(1, t)"),
+    ("E", "J", "total energy T + V"),
+    ("W", "J", "work of F, ∫₀ᵗ F U dt"),
+    ("D", "J", "energy dissipated, ∫₀ᵗ 2𝒟 dt"),
+    ("xi_i", "m", "modal coordinate ξ_i (w = Σ ψ_i ξ_i with ∫ψ_i² dη = 1, so ξ is a length)"),
+    ("xidot_i", "m/s", "modal velocity dξ_i/dt"),
+    ("beta_i", "-", "root β_i(l) of the frequency equation (eigenfunction bases only)"),
+)
+
+
+def units(names) -> dict[str, str]:
+    """The unit of each output column name ("xi_3" -> "m")."""
+    table = {name: unit for name, unit, _ in COLUMNS}
+    return {c: table[c if c in table else c.rsplit("_", 1)[0] + "_i"] for c in names}
+
+
+def column_reference() -> str:
+    """The trajectory.csv columns as a Markdown table (a generated block of docs/scenes.md)."""
+    rows = ["| column | unit | meaning |", "|---|---|---|"]
+    rows += [f"| `{name}` | {unit} | {meaning} |" for name, unit, meaning in COLUMNS]
+    return "\n".join(rows) + "\n"
+
+
+# Every file `axbeam run` writes; an earlier run's files are recognised by these names (or by the
+# "outputs" list of its summary.json) and replaced as a whole, never anything else in the folder.
+RUN_FILES = ("trajectory.csv", "summary.json", "tip.png", "modes.png", "force.png", "energy.png", "beta.png")
 
 
 def write_outputs(result, scene, out_dir, plots: bool = True, extra: dict | None = None) -> Path:
-    """Write trajectory.csv, summary.json and (unless plots=False) the PNGs into out_dir."""
-    with staging(out_dir) as tmp:
+    """Write trajectory.csv, summary.json and (unless plots=False) the PNGs into out_dir.
+
+    An earlier run's outputs in out_dir (see earlier_run_files) are removed as a whole, so a
+    --no-plots run leaves no old PNGs; files the user put there are kept."""
+    with staging(out_dir, previous=earlier_run_files) as tmp:
         write_csv(result, tmp / "trajectory.csv")
-        text = json.dumps(_clean(summary(result, scene, extra)), indent=1) + "\n"
-        (tmp / "summary.json").write_text(text, encoding="utf-8")
         if plots:
             plot_result(result, tmp, title=scene.name)
+        info = summary(result, scene, extra)
+        info["outputs"] = sorted([p.name for p in tmp.iterdir()] + ["summary.json"])
+        text = json.dumps(_clean(info), indent=1) + "\n"
+        (tmp / "summary.json").write_text(text, encoding="utf-8")
     return Path(out_dir)
 
 
+def earlier_run_files(out: Path) -> list[Path]:
+    """The files an earlier `axbeam run` wrote into out: only if out holds a summary.json of ours
+    (a JSON object with "scene", "model" and "energy_balance_error"); then the names its "outputs"
+    lists, or (older summaries) the names in RUN_FILES. Plain file names only, never a folder."""
+    try:
+        info = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return []
+    if not (isinstance(info, dict) and {"scene", "model", "energy_balance_error"} <= set(info)):
+        return []
+    names = info.get("outputs")
+    names = names if isinstance(names, list) else list(RUN_FILES)
+    names = {n for n in names if isinstance(n, str) and n in RUN_FILES} | {"summary.json"}
+    return [out / n for n in sorted(names) if (out / n).is_file() and not (out / n).is_symlink()]
+
+
 @contextlib.contextmanager
-def staging(out_dir):
+def staging(out_dir, previous=None):
     """A temporary sibling folder of out_dir; its files go into out_dir only when the block succeeds.
 
     A missing or empty out_dir is replaced by the folder; a non-empty one receives
-    the files one by one (other files in it are kept)."""
+    the files one by one (other files in it are kept). previous(out_dir), if given, lists
+    an earlier run's files, removed (on success only) before the new ones move in."""
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         from ..errors import SceneError
@@ -46,6 +103,9 @@ def staging(out_dir):
         os.umask(umask)
         os.chmod(tmp, 0o777 & ~umask)           # mkdtemp makes it 0700
         yield tmp
+        if previous is not None and out.is_dir():
+            for path in previous(out):
+                path.unlink(missing_ok=True)
         _move_into_place(tmp, out)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -70,9 +130,53 @@ def summary(result, scene, extra: dict | None = None) -> dict:
         "energy_balance_error": result.energy_error if result.success else None,
         "max_abs_tip": float(np.nanmax(np.abs(result.tip))),
         "stats": result.stats,
+        "units": units(result.columns()),          # of the trajectory.csv columns
     }
+    warning = sampling_warning(result, scene) if result.success else None
+    out["warnings"] = [warning] if warning else []
     out.update(extra or {})
     return out
+
+
+# A mode counts as excited when its largest amplitude over the run is at least this share of the
+# largest modal amplitude: smaller ones stay below 0.1 % of every output (the retraction scene's
+# modes 2, 3, 4 are 3.7e-3, 4.4e-4, 1.2e-4 of mode 1).
+EXCITED = 1e-3
+
+
+def sampling_warning(result, scene) -> str | None:
+    """One line when dt_out under-samples the fastest excited mode (Nyquist: dt_out < 1/(2 f_max)),
+    else None. f_i = ω_i/2π, the fixed-length frequencies, at the shortest and longest l of the
+    run; the amplitudes are max |ξ_i| (hermite-fe: the coordinates of the l_min eigenvectors)."""
+    from ..models import scene_basis
+    from ..modes import modes_report
+    t, l = np.asarray(result.t, float), np.asarray(result.l, float)
+    ok = np.isfinite(l)
+    if t.size < 2 or not ok.any():
+        return None
+    dt = float(t[1] - t[0])
+    basis, b = scene_basis(scene), scene.beam
+    lengths = sorted({float(l[ok].min()), float(l[ok].max())})
+    reports = [modes_report(basis, x, b.EI, b.rho_A) for x in lengths]
+    f = np.array([r["f"] for r in reports])                 # (lengths, modes)
+    xi = np.asarray(result.xi, float)[ok]
+    if not basis.is_eigen:
+        from scipy.linalg import eigh
+        Mm, K = basis.matrices(lengths[0])
+        _, V = eigh(b.EI * K, Mm)                          # Vᵀ Mm V = I: ξ = V a, a = Vᵀ Mm ξ
+        xi = xi @ (Mm @ V)
+    amplitude = np.max(np.abs(xi), axis=0)
+    if not amplitude.max() > 0:
+        return None
+    excited = np.flatnonzero(amplitude >= EXCITED * amplitude.max())
+    f_exc = f[:, excited]
+    j, k = np.unravel_index(np.argmax(f_exc), f_exc.shape)
+    f_max, mode = float(f_exc[j, k]), int(excited[k]) + 1
+    if dt <= 1 / (2 * f_max):
+        return None
+    return (f"dt_out = {dt:g} s under-samples mode {mode} (f_{mode} = {f_max:.4g} Hz at l = {lengths[j]:.4g} m, "
+            f"amplitude {amplitude[excited[k]] / amplitude.max():.2g} of the largest): the output rows and "
+            f"plots alias it; time.dt_out < {1 / (2 * f_max):.3g} s resolves it")
 
 
 def _model_info(scene) -> dict:
@@ -124,16 +228,37 @@ def _figure(rows=1, height=3.2):
     return fig, axes
 
 
+def _envelope(y: np.ndarray) -> np.ndarray:
+    """The upper envelope of |y| >= 0: its local maxima joined linearly (held before the first
+    and after the last)."""
+    ok = np.isfinite(y)
+    if ok.sum() < 3:
+        return y
+    k = np.flatnonzero(ok)
+    v = y[k]
+    peak = np.r_[False, (v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:]), False]
+    if not peak.any():
+        return y
+    return np.interp(np.arange(y.size), k[peak], v[peak])
+
+
 def plot_result(result, folder, title: str = "") -> list[Path]:
     """tip.png, modes.png, force.png, energy.png and (eigen bases) beta.png in folder."""
-    folder = Path(folder)
+    folder, saved = Path(folder), []
+    for name, fig in figures(result, title).items():
+        fig.savefig(folder / name, dpi=110)
+        saved.append(folder / name)
+    return saved
+
+
+def figures(result, title: str = "") -> dict:
+    """The plots of a run as matplotlib Figures, by file name (tip.png, modes.png, ...)."""
     t, n = result.t, result.xi.shape[1]
-    saved = []
+    saved = {}
 
     def save(fig, name):
         fig.suptitle(title)
-        fig.savefig(folder / name, dpi=110)
-        saved.append(folder / name)
+        saved[name] = fig
 
     fig, (ax, axl) = _figure(2, 2.6)
     ax.plot(t, result.tip * 1e3)
@@ -144,12 +269,21 @@ def plot_result(result, folder, title: str = "") -> list[Path]:
     axl.legend()
     save(fig, "tip.png")
 
+    # |ξ_i| on a log scale: the higher modes are orders of magnitude below mode 1 (w = Σ ψ_i ξ_i
+    # with ∫ψ_i² dη = 1, so ξ is in metres and ξ̇ in m/s)
     fig, (ax, axd) = _figure(2, 2.8)
     for i in range(n):
-        ax.plot(t, result.xi[:, i], label=f"$\\xi_{{{i + 1}}}$")
-        axd.plot(t, result.xidot[:, i], label=f"$\\dot\\xi_{{{i + 1}}}$")
-    ax.set_ylabel("modal position [-]")
-    axd.set_ylabel("modal velocity [1/s]")
+        for a, data, name in ((ax, result.xi, "\\xi"), (axd, result.xidot, "\\dot\\xi")):
+            y = np.abs(data[:, i])
+            line, = a.plot(t, _envelope(y), lw=1.2, label=f"$|{name}_{{{i + 1}}}|$")
+            a.plot(t, y, lw=0.4, alpha=0.35, color=line.get_color())
+    for a, data in ((ax, result.xi), (axd, result.xidot)):
+        peak = np.nanmax(np.abs(data))
+        if peak > 0:
+            a.set_yscale("log")
+            a.set_ylim(peak * 1e-7, peak * 3)
+    ax.set_ylabel("|modal position ξ_i| [m]")
+    axd.set_ylabel("|modal velocity ξ̇_i| [m/s]")
     ax.legend(ncol=min(n, 6), fontsize="small")
     axd.legend(ncol=min(n, 6), fontsize="small")
     save(fig, "modes.png")

@@ -25,7 +25,12 @@ _IMPLICIT = {"radau", "bdf", "lsoda"}
 
 @dataclass
 class Result:
-    """What a run produced, in the manner of scipy's OdeResult."""
+    """What a run produced, in the manner of scipy's OdeResult.
+
+    Named arrays, one row per output time (units: docs/scenes.md): t [s], l [m], U [m/s], F [N],
+    tip [m], E, W, D [J], xi (len(t), n) [m], xidot [m/s], beta [-] (eigen bases, else None).
+    `y` is the integrator's state as solve_ivp gives it (one row per state, one column per
+    time); `scene` the scene that was run; `to_csv(path)`, `plot(folder)`, `to_dataframe()`."""
 
     t: np.ndarray
     l: np.ndarray
@@ -42,10 +47,41 @@ class Result:
     message: str
     method: str
     stats: dict = field(default_factory=dict)
+    scene: object = field(default=None, repr=False)
 
     @property
     def success(self) -> bool:
         return self.status == 0
+
+    @property
+    def y(self) -> np.ndarray:
+        """The state (rows) at the output times (columns), in the integrator's order:
+        prescribed (ξ, ξ̇, W, D), force-driven (l, ξ, U, ξ̇, W, D)."""
+        force = self.scene is not None and self.scene.motion.axial == "force"
+        rows = ([self.l], self.xi.T, [self.U], self.xidot.T) if force else (self.xi.T, self.xidot.T)
+        return np.vstack([*rows, [self.W], [self.D]])
+
+    def to_csv(self, path) -> None:
+        """trajectory.csv's format: a header line of column names, one row per output time."""
+        from .outputs import write_csv
+        write_csv(self, path)
+
+    def to_dataframe(self):
+        """The columns as a pandas DataFrame (pandas must be installed)."""
+        import pandas
+        return pandas.DataFrame(self.columns())
+
+    def plot(self, folder=None) -> dict:
+        """The run's plots as matplotlib Figures by file name; with a folder, also saved there."""
+        from pathlib import Path
+
+        from .outputs import figures
+        figs = figures(self, title=getattr(self.scene, "name", ""))
+        for name, fig in figs.items():
+            if folder is not None:
+                Path(folder).mkdir(parents=True, exist_ok=True)
+                fig.savefig(Path(folder) / name, dpi=110)
+        return figs
 
     @property
     def energy_error(self) -> float:
@@ -263,8 +299,17 @@ def _digest(f: ca.Function) -> str:
     return hashlib.sha256(f.serialize().encode()).hexdigest()[:8]
 
 
-def simulate(scene, method: str | None = None, problem: Problem | None = None, log=None) -> Result:
-    """Run a scene; returns a Result (never raises for a failed integration, only for bad input)."""
+def simulate(scene, method: str | None = None, problem: Problem | None = None, log=None, *,
+             rtol: float | None = None, atol: float | None = None, max_steps: int | None = None,
+             overrides=None) -> Result:
+    """Run a scene; returns a Result (never raises for a failed integration, only for bad input).
+
+    method, rtol, atol, max_steps override the scene's [solver] keys; overrides (a dict or a list
+    of "KEY=VALUE" strings) any key, re-validated."""
+    from ..scene import apply_overrides
+    options = {f"solver.{k}": v for k, v in (("rtol", rtol), ("atol", atol), ("max_steps", max_steps))
+               if v is not None}
+    scene = apply_overrides(scene, overrides, options)
     problem = problem or Problem(scene, log=log)
     method = method or scene.solver.method
     if method not in METHODS:
@@ -290,7 +335,9 @@ def simulate(scene, method: str | None = None, problem: Problem | None = None, l
     if X is None:
         X = np.full((t_out.size, x0.size), np.nan)
         X[0] = x0
-    return _result(problem, X, status, message, method, stats)
+    result = _result(problem, X, status, message, method, stats)
+    result.scene = scene
+    return result
 
 
 class _Failed(Exception):

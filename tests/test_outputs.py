@@ -158,3 +158,72 @@ def test_paper_command(tmp_path, monkeypatch, capsys):
     assert fem["basis"] == "hermite-fe" and fem["n"] == 8
     assert fem["max_tip_difference_rel"] == pytest.approx(4.742e-4, rel=0.02)
     assert fem["energy_balance_error"] < 4e-9
+
+
+# ----------------------------------------------------------------------------- issue 10: units, warnings, stale files
+
+def test_summary_has_the_units_of_every_column(tmp_path):
+    code, out = _run(tmp_path, "--no-plots")
+    assert code == 0
+    s = json.loads((out / "summary.json").read_text())
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert list(s["units"]) == header
+    assert s["units"]["xi_1"] == "m" and s["units"]["xidot_4"] == "m/s" and s["units"]["F"] == "N"
+    assert s["outputs"] == ["summary.json", "trajectory.csv"] and s["warnings"] == []
+
+
+@pytest.mark.parametrize("dt_out, fires", [(0.01, True), (0.001, False)])
+def test_aliasing_warning_on_the_shipped_retraction_scene(tmp_path, capsys, dt_out, fires):
+    """f_2 reaches 152 Hz at l = 0.5 m (ξ_2 is 3.7e-3 of ξ_1): dt_out = 0.01 s under-samples it,
+    0.001 s does not (mode 4 at 955 Hz is 1.2e-4 of ξ_1: not counted)."""
+    out = tmp_path / "r"
+    code = main(["run", str(SCENES / "paper-retraction.toml"), "--out", str(out), "--quiet", "--no-plots",
+                 "--set", f"time.dt_out={dt_out}"])
+    assert code == 0
+    err = capsys.readouterr().err
+    warnings = json.loads((out / "summary.json").read_text())["warnings"]
+    if fires:
+        assert len(err.strip().splitlines()) == 1 and "under-samples mode 2" in err and "152.2 Hz" in err
+        assert len(warnings) == 1 and "under-samples mode 2" in warnings[0]
+    else:
+        assert err == "" and warnings == []
+
+
+def test_a_rerun_replaces_the_earlier_run_as_a_whole(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    (out / "my-plot.png").write_text("mine too")
+    assert _run(tmp_path)[0] == 0
+    assert {"tip.png", "modes.png", "trajectory.csv"} <= {p.name for p in out.iterdir()}
+    assert _run(tmp_path, "--no-plots")[0] == 0                    # no old PNGs beside the new CSV
+    assert sorted(p.name for p in out.iterdir()) == ["my-plot.png", "notes.txt", "summary.json",
+                                                     "trajectory.csv"]
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_files_named_like_ours_without_our_summary_are_kept(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "tip.png").write_text("a user's file")                  # no summary.json of ours here
+    (out / "summary.json").write_text('{"mine": 1}')
+    assert _run(tmp_path, "--no-plots")[0] == 0
+    assert (out / "tip.png").read_text() == "a user's file"
+
+
+def test_modes_plot_is_logarithmic_in_metres():
+    from matplotlib.figure import Figure
+    from axbeam.runtime import outputs
+    r = axbeam.simulate(FREE, overrides={"time.t_end": 0.02})
+    seen = {}
+    real_savefig = Figure.savefig
+
+    def spy(fig, path, **kw):
+        seen[Path(path).name] = [(a.get_yscale(), a.get_ylabel()) for a in fig.axes]
+    Figure.savefig = spy
+    try:
+        outputs.plot_result(r, "/nonexistent")
+    finally:
+        Figure.savefig = real_savefig
+    (s1, y1), (s2, y2) = seen["modes.png"]
+    assert s1 == s2 == "log" and y1.endswith("[m]") and y2.endswith("[m/s]")

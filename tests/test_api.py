@@ -1,0 +1,90 @@
+"""The Python API as a user meets it: Model a read-only mapping, the coefficient table's range,
+solver options as keywords, one way to pass overrides, the Result object."""
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import axbeam
+from axbeam.runtime.simulate import Problem
+
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
+EXT = SCENES / "paper-extension.toml"
+
+
+def test_model_is_a_read_only_mapping_with_a_short_repr():
+    model = axbeam.model(axbeam.load_scene(EXT))
+    assert isinstance(model, Mapping)
+    names = list(model)
+    assert "mass" in names and "energy" in model and len(model) == len(names)
+    assert dict(model.items())["mass"].name() == "mass"
+    assert len(repr(model)) < 200 and "coefficients" not in repr(model)
+    with pytest.raises(TypeError):
+        model["mass"] = None
+
+
+def test_table_raises_outside_its_range():
+    problem = Problem(axbeam.load_scene(EXT))          # l = 0.5 + 0.5 t on [0, 4]: [0.5, 2.5]
+    table = problem.table
+    lo, hi = table.l_range
+    assert lo == pytest.approx(0.5, rel=1e-8) and hi == pytest.approx(2.5, rel=1e-8)
+    table(np.array([0.5, 1.0, 2.5]))                     # the ends and inside are fine
+    table.d_l(2.5)
+    table(hi + 0.5e-9 * (hi - lo))                       # within the slack
+    for l in (0.2, 2.6, np.array([1.0, 0.4999])):
+        with pytest.raises(ValueError, match="outside its range"):
+            table(l)
+        with pytest.raises(ValueError, match="outside its range"):
+            table.d_l(l)
+
+
+FREE = SCENES / "free-vibration.toml"
+SHORT = {"time.t_end": 0.02}
+
+
+def test_solver_options_as_keywords():
+    r = axbeam.simulate(FREE, rtol=1e-6, atol=1e-9, method="cvodes-bdf", max_steps=5000, overrides=SHORT)
+    assert r.success and r.method == "cvodes-bdf"
+    assert (r.scene.solver.rtol, r.scene.solver.atol, r.scene.solver.max_steps) == (1e-6, 1e-9, 5000)
+    with pytest.raises(axbeam.SceneError, match=r"solver.rtol.*simulate\(rtol=-1"):
+        axbeam.simulate(FREE, rtol=-1, overrides=SHORT)
+
+
+def test_one_way_to_pass_overrides_everywhere():
+    as_list = axbeam.load_scene(FREE, ["modes.n=2", "time.t_end=0.02"])
+    as_dict = axbeam.load_scene(FREE, {"modes.n": 2, "time.t_end": 0.02})
+    as_text = axbeam.load_scene(FREE, {"modes.n": "2", "time.t_end": "0.02"})
+    assert as_list.to_dict() == as_dict.to_dict() == as_text.to_dict()
+    r1 = axbeam.simulate(FREE, overrides=["modes.n=2", "time.t_end=0.02"])
+    r2 = axbeam.run(FREE, overrides={"modes.n": 2, "time.t_end": 0.02})
+    r3 = axbeam.run(FREE, set={"modes.n": 2, "time.t_end": 0.02})            # the older name
+    r4 = axbeam.simulate(as_dict.replace(**{"modes.n": 3}), overrides={"modes.n": 2})
+    for r in (r2, r3, r4):
+        np.testing.assert_array_equal(r.tip, r1.tip)
+    with pytest.raises(axbeam.SceneError, match=r"`modes.n` must be an integer.*overrides"):
+        axbeam.load_scene(FREE, {"modes.n": 2.5})
+    with pytest.raises(axbeam.SceneError, match="unknown key `modes.m`"):
+        axbeam.simulate(FREE, overrides={"modes.m": 2})
+
+
+def test_result_fits_the_ecosystem(tmp_path):
+    r = axbeam.simulate(FREE, overrides=SHORT)
+    n = r.scene.modes.n
+    assert r.scene.name == "free-vibration"
+    assert r.y.shape == (2 * n + 2, r.t.size)                      # prescribed: (xi, xidot, W, D)
+    np.testing.assert_array_equal(r.y[:n].T, r.xi)
+    np.testing.assert_array_equal(r.y[n:2 * n].T, r.xidot)
+    r.to_csv(tmp_path / "t.csv")
+    data = np.loadtxt(tmp_path / "t.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(data[:, 4], r.tip)
+    figs = r.plot(tmp_path / "plots")
+    assert {"tip.png", "modes.png", "force.png", "energy.png"} <= set(figs)
+    assert (tmp_path / "plots" / "modes.png").is_file()
+
+
+def test_force_driven_y_is_the_full_state():
+    r = axbeam.simulate(SCENES / "force-deployment.toml", overrides={"time.t_end": 0.05, "modes.n": 2})
+    assert r.success and r.y.shape == (2 * 2 + 4, r.t.size)
+    np.testing.assert_array_equal(r.y[0], r.l)
+    np.testing.assert_array_equal(r.y[3], r.U)
