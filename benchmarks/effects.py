@@ -1,7 +1,7 @@
 """What convection and shape_rate change in the paper's runs (issue 4, Report).
 
 Both paper scenes (extension l = 0.5 + 0.5 t, retraction l = 2.5 - 0.5 t, |U| = 0.5 m/s,
-U/U_g = 0.106) with four kinematics (MODEL.md, v = sum psi xi' + U sum chi xi):
+U/U_g = 0.106) with four kinematics (docs/model.md, v = sum psi xi' + U sum chi xi):
   paper      c = 0, a = 0  (eq. 15: the shipped paper-* scenes)
   convection c = 1, a = 0
   shape_rate c = 0, a = 1

@@ -1,4 +1,4 @@
-"""Stability of the vibration along a prescribed axial motion (MODEL.md "Stability").
+"""Stability of the vibration along a prescribed axial motion (docs/model.md "Stability").
 
 frozen_eigenvalues: the paper's frozen-time eigenvalues of [[0, I], [-A_p, -A_v]] (eq. 35),
 which do not decide the stability of a time-varying system. floquet: for a periodic l(t), the

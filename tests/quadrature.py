@@ -1,7 +1,7 @@
 """An independent numeric route to the equations of motion, for the derivation's tests.
 
 T(q, q'), V(q) and the dissipation 𝒟(q, q') are evaluated straight from
-MODEL.md's formulas by Gauss quadrature of the mode expansion: only the basis'
+docs/model.md's formulas by Gauss quadrature of the mode expansion: only the basis'
 pointwise shapes psi_i(eta; l) (and their eta- and l-derivatives) are used,
 never the derived expressions, the shape integrals or the coefficient table.
 The equations then come from finite differences:
@@ -35,7 +35,7 @@ def gauss01(panels: int = 12, points: int = 16):
 
 
 class QuadratureModel:
-    """T, V, 𝒟 of MODEL.md by quadrature; M, h, k, d𝒟/dq' by finite differences."""
+    """T, V, 𝒟 of docs/model.md by quadrature; M, h, k, d𝒟/dq' by finite differences."""
 
     def __init__(self, basis, effects, params, panels: int = 12, points: int = 16):
         self.basis = basis

@@ -1,11 +1,11 @@
-"""Anchors outside the code's own reading of MODEL.md (issue 14, items 1-3).
+"""Anchors outside the code's own reading of docs/model.md (issue 14, items 1-3).
 
 Each test compares a run (through the public API only: `axbeam.scene_from_dict`,
 `axbeam.load_scene`, `axbeam.simulate`, `axbeam.modes`) with something computed here
 without the project's derivation, tables or root finder:
 
 * closed forms of beam theory (static sag under gravity, Kelvin-Voigt modal damping);
-* the roots of MODEL.md's frequency equation (8), found here by scipy's brentq on the
+* the roots of docs/model.md's frequency equation (8), found here by scipy's brentq on the
   equation as written there (`_roots` below), not by `axbeam.modes`;
 * the independent quadrature route of tests/quadrature.py (T, V, 𝒟 by Gauss quadrature of
   the mode expansion, M, h, k, d𝒟/dq' by finite differences) for F, E, W and D;
@@ -42,10 +42,10 @@ C = np.sqrt(EI / RHO_A)
 
 
 # --------------------------------------------------------------------------------------------
-# Independent pieces: the frequency equation of MODEL.md, scenes, fits
+# Independent pieces: the frequency equation of docs/model.md, scenes, fits
 
 def _freq_eq(b, M, J):
-    """MODEL.md eq. (8) as written, times e^-b (the same zeros; no overflow for b < 700)."""
+    """docs/model.md eq. (8) as written, times e^-b (the same zeros; no overflow for b < 700)."""
     e = np.exp(-b)
     ch, sh, c, s = 0.5 * (1 + e * e), 0.5 * (1 - e * e), np.cos(b), np.sin(b)   # cosh b e^-b, sinh b e^-b
     return ((e + ch * c) - M * b * (ch * s - sh * c) - J * b ** 3 * (ch * s + sh * c)
@@ -62,7 +62,7 @@ def _roots(n, M, J, step=1e-3):
 
 
 def _omega(n, l, M_L=M_L, J_L=0.0):
-    """omega_i = beta_i^2 sqrt(EI/rho_A)/l^2 with beta_i from _roots (MODEL.md, U = 0)."""
+    """omega_i = beta_i^2 sqrt(EI/rho_A)/l^2 with beta_i from _roots (docs/model.md, U = 0)."""
     return _roots(n, M_L / (RHO_A * l), J_L / (RHO_A * l ** 3)) ** 2 * C / l ** 2
 
 
@@ -119,7 +119,7 @@ def _fit_undamped(t, y, omega):
 
 
 def test_independent_roots_match_model_md_table():
-    """The test's own root finder against MODEL.md's 40-digit table (l = 0.5, 2.5): measured
+    """The test's own root finder against docs/model.md's 40-digit table (l = 0.5, 2.5): measured
     max |error| 4.7e-11, the rounding of the table's printed digits (up to 5e-11 for the
     10-decimal entries); asserted 1e-10."""
     table = {0.5: [1.41996442977, 4.11113338642, 7.19033524196, 10.2984454428, 13.4210015533],

@@ -3,7 +3,7 @@
 Models are generated fresh (ensure_model(..., force=True)) into a temporary
 folder, so the tests check the current derivation and leave generated/ alone.
 The reference is tests/quadrature.py: T, V, 𝒟 by Gauss quadrature of the mode
-expansion straight from MODEL.md, then finite differences. Every check runs on
+expansion straight from docs/model.md, then finite differences. Every check runs on
 the CasADi Functions and on the compiled C.
 """
 from __future__ import annotations

@@ -94,17 +94,28 @@ def test_model_md_has_the_papers_numbers():
         assert fact in text, fact
 
 
-def test_nothing_points_at_the_shared_contracts():
-    """The repository explains itself: no file names SCENES.md or MODEL.md as its documentation."""
+def _naming_the_shared_contracts() -> list[str]:
     files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split()
     offenders = []
     for name in files:
         path = ROOT / name
-        if name.startswith("tests/test_docs.py") or not path.is_file() or path.suffix not in (
-                ".py", ".md", ".toml", ".c", ".h", ".txt", ".cfg", ""):
+        if name == "tests/test_docs.py" or not path.is_file() or path.suffix not in (".py", ".md", ".toml",
+                                                                                     ".c", ".h", ".txt"):
             continue
-        text = path.read_text(encoding="utf-8", errors="replace")
-        if re.search(r"(?<![/\w])(SCENES|MODEL)\.md", text):
+        if re.search(r"(?<![/\w])(SCENES|MODEL)\.md", path.read_text(encoding="utf-8", errors="replace")):
             offenders.append(name)
-    if offenders:
-        pytest.xfail(f"still naming SCENES.md / MODEL.md: {offenders}")
+    return offenders
+
+
+def test_nothing_points_at_the_shared_contracts():
+    """The repository explains itself: no file names SCENES.md or MODEL.md as its documentation
+    (derive/ and generated/ aside: derive/*.py is hashed into every model key, so their text
+    changes with the next regeneration of the shipped models)."""
+    offenders = [f for f in _naming_the_shared_contracts() if not f.startswith(("derive/", "generated/"))]
+    assert not offenders, f"still naming SCENES.md / MODEL.md: {offenders}"
+
+
+@pytest.mark.xfail(reason="derive/ and generated/ change with the next regeneration of the shipped models",
+                   strict=False)
+def test_derive_and_generated_point_at_the_docs():
+    assert not _naming_the_shared_contracts()

@@ -7,7 +7,7 @@ from axbeam.modes import ChebTable, clamped_mass_roots, make_basis, modes_report
 from axbeam.modes.eigen import EigenBasis
 
 CLAMPED_FREE = [1.8751040687, 4.6940911330, 7.8547574382, 10.9955407349, 14.1371683910]
-REF = {  # MODEL.md, rho_A = 0.5, M_L = 0.125, J_L = 0 (40-digit arithmetic)
+REF = {  # docs/model.md, rho_A = 0.5, M_L = 0.125, J_L = 0 (40-digit arithmetic)
     0.5: [1.41996442977, 4.11113338642, 7.19033524196, 10.2984454428, 13.4210015533],
     1.0: [1.57375130266, 4.22511285671, 7.28123637341, 10.370450581, 13.4802543986],
     2.5: [1.72274152059, 4.39952281616, 7.4510566733, 10.521784756, 13.6141876601],
@@ -84,7 +84,7 @@ def test_tip_mass_to_zero_is_continuous():
 
 
 def test_roots_continuous_through_avoided_crossings():
-    """J_L > 0 (MODEL.md example): beta_i(l) continuous, psi''(0) sign rule continuous."""
+    """J_L > 0 (docs/model.md example): beta_i(l) continuous, psi''(0) sign rule continuous."""
     b = make_basis("clamped-mass", 8, rho_A=0.5, M_L=0.125, J_L=0.002)
     ls = np.linspace(0.5, 3.0, 501)
     B = np.array([b.roots(l) for l in ls])
@@ -285,7 +285,7 @@ def test_hermite_frequencies_converge_h4(J_L):
 @pytest.mark.parametrize("EI", [100.0, 250.0])
 @pytest.mark.parametrize("l", sorted(REF))
 def test_modes_report(l, EI):
-    """beta, omega = beta^2 sqrt(EI/rho_A)/l^2 and f = omega/2pi against MODEL.md's 40-digit roots
+    """beta, omega = beta^2 sqrt(EI/rho_A)/l^2 and f = omega/2pi against docs/model.md's 40-digit roots
     at four lengths and two stiffnesses (a wrong power of l or of EI/rho_A fails). Measured
     relative errors <= 4e-12 (the table's printed digits); asserted 1e-10."""
     b = make_basis("clamped-mass", 3, rho_A=0.5, M_L=0.125)

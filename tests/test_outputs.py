@@ -1,4 +1,4 @@
-"""End to end through the command line: `axbeam run` (the files of SCENES.md, atomic output,
+"""End to end through the command line: `axbeam run` (the files of docs/scenes.md, atomic output,
 failures), `axbeam modes` and `axbeam paper`."""
 import json
 from pathlib import Path
@@ -108,7 +108,7 @@ MODEL_MD_BETA = {0.5: [1.41996442977, 4.11113338642, 7.19033524196], 2.5: [1.722
 
 @pytest.mark.parametrize("l", sorted(MODEL_MD_BETA))
 def test_modes_command(capsys, l):
-    """`axbeam modes --json` at two lengths against MODEL.md's 40-digit roots (a wrong power of l
+    """`axbeam modes --json` at two lengths against docs/model.md's 40-digit roots (a wrong power of l
     in omega fails at one of them). Measured <= 4e-12 relative; asserted 1e-10."""
     assert main(["modes", FREE, "--l", str(l), "--n", "3", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)

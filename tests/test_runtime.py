@@ -294,7 +294,7 @@ TREND = {   # measured E_vib(4)/E_vib(0), max|xi_1| over t <= 0.5 s and over t >
 
 @pytest.mark.parametrize("name", PAPER_ALL)
 def test_vibration_energy_and_amplitude_trend(name):
-    """MODEL.md's energy statement: the vibration energy falls monotonically while extending and
+    """docs/model.md's energy statement: the vibration energy falls monotonically while extending and
     rises while retracting (dE_vib/dt = F U at constant U, and F < 0), while |xi_1| grows while
     extending and shrinks while retracting -- the opposite of what the frozen eigenvalues suggest.
     Measured (TREND, asserted to 1e-4): E_vib(4)/E_vib(0) extension 0.05796 (paper) / 0.05985

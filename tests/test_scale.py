@@ -1,7 +1,7 @@
 """Large models from the matrix-form derivation (issue 7): n = 40 modes at fixed length.
 
 At U = 0 the clamped-mass modes decouple (mass-weighted orthogonality, tip inertia included), so
-each xi_i(t) = xi_i(0) cos(omega_i t) with omega_i = beta_i^2 sqrt(EI/rho_A)/l^2 (MODEL.md)."""
+each xi_i(t) = xi_i(0) cos(omega_i t) with omega_i = beta_i^2 sqrt(EI/rho_A)/l^2 (docs/model.md)."""
 import numpy as np
 
 import axbeam

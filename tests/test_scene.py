@@ -1,4 +1,4 @@
-"""Scenes (SCENES.md): loading, defaults, every class of bad input, overrides, expressions, CLI errors."""
+"""Scenes (docs/scenes.md): loading, defaults, every class of bad input, overrides, expressions, CLI errors."""
 
 from __future__ import annotations
 
@@ -16,7 +16,8 @@ from axbeam.scene import load_scene, scene_from_dict
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = sorted((ROOT / "scenes").glob("*.toml"))
 
-# The example of SCENES.md, verbatim in content: it must be accepted as written.
+# The example of the users' scene contract (shared with them), verbatim in content: it must be
+# accepted as written. docs/scenes.md documents every key.
 CONTRACT_EXAMPLE = '''
 name = "paper-retraction"
 description = "Section 5 of the paper: uniform retraction at 0.5 m/s"
@@ -363,7 +364,7 @@ def test_cli_modes_json(example, capsys):
     assert main(["modes", str(example), "--l", "1.0", "--n", "3", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["l"] == 1.0 and len(report["beta"]) == 3
-    # MODEL.md reference roots, rho_A = 0.5, M_L = 0.125, l = 1.0
+    # docs/model.md reference roots, rho_A = 0.5, M_L = 0.125, l = 1.0
     assert report["beta"] == pytest.approx([1.57375130266, 4.22511285671, 7.28123637341], rel=1e-9)
     omega = [b**2 * np.sqrt(100.0 / 0.5) / 1.0**2 for b in report["beta"]]
     assert report["omega"] == pytest.approx(omega, rel=1e-12)

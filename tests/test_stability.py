@@ -25,7 +25,7 @@ INERTIA = ("beam.g=0", "beam.kv=0", "effects.gravity=false", "effects.damping=fa
 
 
 def test_avoided_crossing_with_tip_inertia_conserves_energy():
-    """J_L = 0.002: mode 4's tip value passes through zero at l = 1.4962 (MODEL.md: ~1.50); the
+    """J_L = 0.002: mode 4's tip value passes through zero at l = 1.4962 (docs/model.md: ~1.50); the
     run (l = 1.3 + 0.1 t, 4 s) crosses it. Energy balance measured 2.5e-9 (2.2e-9 before the
     matrix-form rewrite, 1.6e-9 when first written) at rtol 1e-12 (at rtol 1e-10 it is 2.9e-7:
     integration error, the table is exact to 2e-13); bound 1e-8."""
@@ -40,7 +40,7 @@ def test_field_continuous_through_the_tip_zero_of_mode_4():
     (dt 1 ms) is at most max|dw/dt| dt (mean value theorem), with w and
     dw/dt = sum psi_i xi_i' + U sum dpsi_i/dl xi_i from axbeam.modes. Measured ratios 0.985
     and 1.001 (the sampled max of |dw/dt| may miss the true one by (omega_4 dt)^2/8 = 4 %),
-    asserted <= 1.1. A basis whose mode 4 flipped sign there (the "psi_i(1) > 0" rule MODEL.md
+    asserted <= 1.1. A basis whose mode 4 flipped sign there (the "psi_i(1) > 0" rule docs/model.md
     warns about) makes the ratio 2.94 at mid-span (at the tip, where psi_4 vanishes, it stays
     1.001: hence the mid-span point). Energy balance measured 1.2e-9 (2.0e-10 before the
     matrix-form rewrite; bound 1e-8)."""

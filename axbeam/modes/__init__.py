@@ -1,4 +1,4 @@
-"""Mode bases psi_i(eta; l) of the axially translating beam (MODEL.md "Mode bases").
+"""Mode bases psi_i(eta; l) of the axially translating beam (docs/model.md "Mode bases").
 
 make_basis(name, n, rho_A=..., M_L=..., J_L=..., l_ref=...) returns a Basis with
 shapes / tip / integral / moment (and their l-derivatives at fixed eta), roots

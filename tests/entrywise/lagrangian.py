@@ -1,6 +1,6 @@
 """Derive T, V, the dissipation and the equations of motion from the mode expansion.
 
-Everything follows ../shared/MODEL.md: the velocity of a material point
+Everything follows docs/model.md: the velocity of a material point
 
     v = D_t w + U (c - eta)/l  dw/deta,   D_t w = sum psi_i xidot_i + a U sum dpsi_i/dl xi_i
 
