@@ -29,7 +29,7 @@ def compile_library(c_file: Path, link: tuple[Path, ...] = ()) -> Path:
     extra = [str(p) for p in link] + [f"-Wl,-rpath,{Path(p).parent}" for p in link]
     digest = hashlib.sha256(source + " ".join([CC, *CFLAGS, *extra, platform.machine()]).encode()).hexdigest()[:16]
     out = cache_dir() / f"{Path(c_file).stem}-{digest}.so"
-    if out.exists():
+    if verified(out):
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(f".{os.getpid()}.tmp")
@@ -38,5 +38,31 @@ def compile_library(c_file: Path, link: tuple[Path, ...] = ()) -> Path:
     if res.returncode != 0:
         tmp.unlink(missing_ok=True)
         raise BuildError(f"compiling {Path(c_file).name} failed: {' '.join(cmd)}\n{res.stderr.strip()}")
-    os.replace(tmp, out)
+    seal(tmp, out)
     return out
+
+
+def file_hash(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def seal(tmp: Path, out: Path) -> None:
+    """Move a finished library into place with a record of its hash (written first, so a library
+    without a matching record is never trusted)."""
+    record = Path(f"{out}.sha256")
+    record_tmp = Path(f"{record}.{os.getpid()}.tmp")
+    record_tmp.write_text(file_hash(tmp))
+    os.replace(record_tmp, record)
+    os.replace(tmp, out)
+
+
+def verified(out: Path) -> bool:
+    """A cached library exists and matches its recorded hash (a truncated or altered library,
+    which would crash the process when loaded, is removed and rebuilt instead)."""
+    record = Path(f"{out}.sha256")
+    if not out.exists():
+        return False
+    if record.exists() and record.read_text().strip() == file_hash(out):
+        return True
+    out.unlink(missing_ok=True)
+    return False

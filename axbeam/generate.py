@@ -1,6 +1,7 @@
 """The `axbeam derive` handler: make sure a scene's generated model exists and is current."""
 from __future__ import annotations
 
+import json
 import sys
 import time
 
@@ -37,7 +38,9 @@ def derive_scene_cli(args) -> int:
     fns = man.get("functions", {})
     names = [f for f in MAIN if f in fns] + sorted(set(fns) - set(MAIN))
     print("operations: " + ", ".join(f"{f} {fns[f]['operations']}" for f in names))
-    timing = man.get("timing", {})
+    from .build import cache_dir
+    record = cache_dir() / "timings" / f"{model.key}.json"
+    timing = man.get("timing") or (json.loads(record.read_text()) if record.exists() else {})
     print("generation timings: " + (", ".join(f"{k} {v:g} s" for k, v in timing.items()) or "none recorded")
           + f"; this call {wall:.2f} s")
     return 0

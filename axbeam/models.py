@@ -7,6 +7,7 @@ model has to be (re)generated.
 """
 from __future__ import annotations
 
+import fcntl
 import importlib.util
 import json
 import sys
@@ -18,7 +19,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .build import cache_dir, compile_library
+from .build import cache_dir, compile_library, file_hash
+from .errors import BuildError
 from .modes import make_basis
 from .spec import model_key, model_spec
 
@@ -177,15 +179,45 @@ def ensure_model(spec: dict, force: bool = False, log=None, into: Path | None = 
         folder = None                     # asked for it in `into`: a cached copy elsewhere does not count
     reason = "forced" if force else None
     if folder and not force:
-        manifest = json.loads((folder / "manifest.json").read_text())
-        if manifest.get("spec") != spec:
-            reason = f"manifest spec differs: {manifest.get('spec')} != {spec}"
-        elif manifest.get("versions", {}).get("casadi") != ca.__version__:
-            reason = f"casadi {manifest['versions'].get('casadi')} -> {ca.__version__}"
-        else:
+        manifest, reason = _check(folder, spec)
+        if reason is None:
             return Model(key, folder, manifest)
+        if folder.parent == GENERATED_DIR and into is None:
+            if "damaged" in reason:
+                raise BuildError(f"generated/{key} {reason}: regenerate it with `axbeam derive SCENE.toml "
+                                 f"--force` (or restore it with git)")
+            folder = None              # a shipped model for other versions: build a current one in the cache
     reason = reason or "not generated yet"
-    log(f"axbeam: generating model {key} ({reason}) ...")
+    root = Path(into or (folder.parent if folder else cache_dir() / "models"))
+    root.mkdir(parents=True, exist_ok=True)
+    with open(root / f".{key}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)           # concurrent builders of one model: one builds
+        if not force and (root / key / "manifest.json").exists():
+            manifest, again = _check(root / key, spec)
+            if again is None:
+                return Model(key, root / key, manifest)
+        log(f"axbeam: generating model {key} ({reason}) ...")
+        return _generate(spec, key, root)
+
+
+def _check(folder: Path, spec: dict):
+    """(manifest, None) when the model in folder is current and intact, else (None, reason)."""
+    try:
+        manifest = json.loads((folder / "manifest.json").read_text())
+    except (OSError, ValueError) as e:
+        return None, f"has a damaged manifest.json ({type(e).__name__})"
+    if manifest.get("spec") != spec:
+        return None, f"manifest spec differs: {manifest.get('spec')} != {spec}"
+    if manifest.get("versions", {}).get("casadi") != ca.__version__:
+        return None, f"casadi {manifest['versions'].get('casadi')} -> {ca.__version__}"
+    for name, digest in manifest.get("files", {}).items():
+        path = folder / name
+        if not path.exists() or file_hash(path) != digest:
+            return None, f"has a damaged or altered {name} (hash differs from its manifest)"
+    return manifest, None
+
+
+def _generate(spec: dict, key: str, root: Path) -> Model:
     from tqdm import tqdm
 
     from .derive.codegen import generate
@@ -198,5 +230,5 @@ def ensure_model(spec: dict, force: bool = False, log=None, into: Path | None = 
             bar.update(1 if started else 0)
             started.append(name)
             bar.set_description_str(f"model {key}: {name}")
-        gen = generate(spec, into or (folder.parent if folder else cache_dir() / "models"), progress=stage)
+        gen = generate(spec, root, progress=stage)
     return Model(gen.key, gen.folder, gen.manifest)

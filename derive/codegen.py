@@ -3,8 +3,9 @@
 generated/<key>/ holds source, not binaries (SymForce's practice):
   model.casadi   the CasADi Functions (named inputs and outputs), loaded by the runtime
   <prefix>.c/.h  the same Functions as C, every symbol prefixed with the model name
-  manifest.json  what went in (basis, n, effects), versions, operation counts, timings
-Regeneration is byte-identical except the manifest's "timing" block.
+  manifest.json  what went in (basis, n, effects), versions, operation counts, file hashes
+Regeneration is byte-identical: the timings of a generation are returned (Generated.manifest
+["timing"]) and kept in the cache (timings/<key>.json), never written into the model folder.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from axbeam.build import CC, CFLAGS, compile_library
+from axbeam.build import CC, CFLAGS, cache_dir, compile_library, file_hash
 from axbeam.spec import PARAMETERS, generator_version, model_key
 
 GENERATED_DIR = Path(__file__).resolve().parent.parent / "generated"
@@ -78,7 +79,8 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
         cg.generate(str(tmp) + os.sep)
         banner = (f"/* axbeam generated model {key}: basis {spec['basis']}, n = {spec['n']}, "
                   f"effects {', '.join(spec['effects']) or 'none'}.\n"
-                  f"   Made by axbeam.derive (generator {generator_version()}) from MODEL.md's energies; "
+                  f"   Made by axbeam.derive (generator {generator_version()}) from the energies of "
+                  f"docs/model.md; "
                   f"regenerate with `axbeam derive SCENE.toml`. Do not edit. */\n")
         for suffix in (".c", ".h"):
             path = tmp / (prefix + "model" + suffix)
@@ -112,12 +114,19 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
         compile_library(tmp / (prefix + "model.c"))
         manifest["timing"]["compile_s"] = round(time.perf_counter() - t0, 3)
         manifest["compiler"] = {"cc": CC, "flags": CFLAGS}
+        # every file's hash, checked before the model is loaded (a damaged copy is never trusted)
+        manifest["files"] = {p.name: file_hash(p) for p in sorted(tmp.iterdir())}
+        timing = manifest.pop("timing")
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
+        manifest["timing"] = timing
         if folder.exists():
             shutil.rmtree(folder)
         os.replace(tmp, folder)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+    timings = cache_dir() / "timings"
+    timings.mkdir(parents=True, exist_ok=True)
+    (timings / f"{key}.json").write_text(json.dumps(manifest["timing"]) + "\n")
     return Generated(key, folder, manifest)
 
 

@@ -1,6 +1,6 @@
 """Derive T, V, 𝒟 and Lagrange's equations in matrix form, once for every number of modes.
 
-Everything follows MODEL.md: the velocity of a material point
+Everything follows docs/model.md: the velocity of a material point
 
     v = D_t w + U (c - eta)/l  dw/deta,   D_t w = psi^T xid + a U (d psi/dl)^T xi
 

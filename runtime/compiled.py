@@ -18,7 +18,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..build import CC, CFLAGS, cache_dir, compile_library
+from ..build import CC, CFLAGS, cache_dir, compile_library, verified
 
 _INT = ctypes.c_longlong          # casadi_int in generated code
 _DBL_P = ctypes.POINTER(ctypes.c_double)
@@ -34,7 +34,7 @@ def cached_library(name: str, link=()) -> Path | None:
     index = _index(name, link)
     if index.exists():
         built = Path(index.read_text())
-        if built.exists():
+        if verified(built):
             return built
     return None
 

@@ -125,12 +125,27 @@ class Problem:
         self._build()
 
     def length_range(self) -> tuple[float, float]:
+        """The lengths the run visits (prescribed) or may visit (force-driven). The motion is
+        evaluated here numerically, as the run will evaluate it, so that an expression which is
+        NaN or infinite somewhere (0*sqrt(-1-t), t/t at 0) is refused before any work."""
         s = self.scene
+        ts = np.linspace(0, s.time.t_end, 20001)
         if self.prescribed:
-            ls = np.asarray(s.motion.l(np.linspace(0, s.time.t_end, 20001)), float) * np.ones(20001)
+            with np.errstate(all="ignore"):
+                ls = np.asarray(s.motion.l(ts), float) * np.ones(ts.size)
+                _, U, Udot = self.motion(ts)
+            for name, v in (("l(t)", ls), ("its derivative U(t)", U), ("its second derivative", Udot)):
+                if not np.all(np.isfinite(v)):
+                    t_bad = ts[int(np.argmin(np.isfinite(v)))]
+                    raise SceneError(f"`motion.l`: {name} is not finite at t = {t_bad:.6g} s; the expression "
+                                     f"must be finite and twice differentiable over [0, t_end]")
             lo, hi = float(ls.min()), float(ls.max())
             pad = 1e-9 * hi
             return lo - pad if hi - lo > pad else lo, hi + pad if hi - lo > pad else lo
+        with np.errstate(all="ignore"):
+            F = np.asarray(s.motion.F(ts), float) * np.ones(ts.size)
+        if not np.all(np.isfinite(F)):
+            raise SceneError(f"`motion.F` is not finite at t = {ts[int(np.argmin(np.isfinite(F)))]:.6g} s")
         # force-driven: the length is free; tabulate from min(l(0)/2, l0/20) to l0
         return min(0.5 * s.motion.l_init, 0.05 * s.beam.l0), s.beam.l0
 
@@ -327,46 +342,90 @@ def simulate(scene, method: str | None = None, problem: Problem | None = None, l
         else:
             X, stats = _scipy(problem, x0, method, rtol, atol, scene.solver.max_steps)
     except _Failed as e:
-        status, message, X = -1, str(e), None
+        status, message, X = -1, str(e), e.partial
     wall = time.perf_counter() - t0
     stats.update(method=method, integration_s=wall, table_s=problem.table_time,
                  compile_s=problem.compile_time, ops=problem.ops,
                  table_range=[problem.table.a, problem.table.b])
-    if X is None:
-        X = np.full((t_out.size, x0.size), np.nan)
-        X[0] = x0
+    if X is None or len(X) < t_out.size:         # a failure: the trajectory up to it, then NaN
+        full = np.full((t_out.size, x0.size), np.nan)
+        part = np.atleast_2d(x0 if X is None else X)
+        full[:len(part)] = part
+        X = full
+    ok = np.all(np.isfinite(X), axis=1)
+    if status == 0 and not ok.all():
+        i = int(np.argmin(ok))
+        status, message = -1, (f"the state became non-finite at t = {t_out[i]:.6g} s (an initial state "
+                               f"or force too large for the model? see `initial`, `motion.F`)")
     result = _result(problem, X, status, message, method, stats)
     result.scene = scene
     return result
 
 
 class _Failed(Exception):
-    pass
+    """An integration that stopped early: its message and the states up to the failure."""
+
+    def __init__(self, message: str, partial=None):
+        super().__init__(message)
+        self.partial = partial
+
+
+_CVODES_MEANING = {
+    "CV_TOO_MUCH_WORK": "more than `solver.max_steps` = {max_steps} steps between two outputs: raise "
+                        "`solver.max_steps` or loosen `solver.rtol`/`solver.atol` (the fastest mode at the "
+                        "shortest length sets the step)",
+    "CV_TOO_MUCH_ACC": "`solver.rtol`/`solver.atol` are tighter than double precision allows",
+    "CV_ERR_FAILURE": "the error test failed repeatedly: the solution is not smooth here (a kink or pole "
+                      "in `motion.l`/`motion.F`?); try `solver.method = \"cvodes-bdf\"`",
+    "CV_CONV_FAILURE": "the corrector did not converge: the problem is stiff or not smooth here; try "
+                       "`solver.method = \"cvodes-bdf\"`",
+    "RHSFUNC": "the right-hand side is not finite here (an initial state or a force too large for the "
+               "model? see `initial` and `motion.F`)",
+}
+
+
+def _cvodes_message(error: RuntimeError, t: float, max_steps: int, state: str) -> str:
+    """One line in the scene's language for a CVODES failure after output time t."""
+    raw = str(error).strip().splitlines()[-1] if str(error).strip() else "unknown error"
+    for flag, meaning in _CVODES_MEANING.items():
+        if flag in raw:
+            return f"CVODES stopped after t = {t:.6g} s ({state}): {meaning.format(max_steps=max_steps)}"
+    return f"CVODES stopped after t = {t:.6g} s ({state}): {raw[-200:]}"
 
 
 def _cvodes(problem: Problem, x0, method, rtol, atol, max_steps):
-    def integrator(grid):
-        key = (method, rtol, atol, max_steps, len(grid))
+    def integrator(t0, grid):
+        key = (method, rtol, atol, max_steps, t0, len(grid))
         if key not in problem.integrators:      # built once per Problem and setting (PyBaMM's practice)
             opts = {"reltol": rtol, "abstol": atol, "max_num_steps": max_steps,
                     "linear_multistep_method": "adams" if method == "cvodes-adams" else "bdf",
-                    "disable_internal_warnings": True}     # failures come back as one message
-            problem.integrators[key] = ca.integrator("I", "cvodes", problem.dae_c, 0.0, grid, opts)
+                    "disable_internal_warnings": True,     # failures come back as one message
+                    "show_eval_warnings": False}
+            problem.integrators[key] = ca.integrator("I", "cvodes", problem.dae_c, t0, grid, opts)
         return problem.integrators[key]
 
     t_out = problem.t_out
-    # prescribed: one call over the whole grid; force-driven: 20 chunks, stopping where l leaves the table
+    # prescribed: one call over the whole grid (after a failure, again in 20 chunks to find where
+    # it failed and keep the trajectory up to there); force-driven: 20 chunks, each from its own
+    # t = 0, stopping where l leaves the table
     chunk = t_out.size - 1 if problem.prescribed else max(1, -(-(t_out.size - 1) // 20))
     dt = t_out[1] - t_out[0]
     X, stats, k = [np.asarray(x0, float)], {}, 0
     while k < t_out.size - 1:
         m = min(chunk, t_out.size - 1 - k)
-        integ = integrator(t_out[1:m + 1] if problem.prescribed else dt * np.arange(1, m + 1))
+        integ = (integrator(float(t_out[k]), t_out[k + 1:k + m + 1]) if problem.prescribed
+                 else integrator(0.0, dt * np.arange(1, m + 1)))
         try:
             params = problem.params if problem.prescribed else np.r_[t_out[k], problem.params[1:]]
             res = integ(x0=X[-1], p=params)
         except RuntimeError as e:
-            raise _Failed(f"CVODES failed after t = {t_out[k]:.6g}: {str(e).splitlines()[-1]}") from None
+            if problem.prescribed and chunk == t_out.size - 1 and t_out.size > 21:
+                chunk = max(1, -(-(t_out.size - 1) // 20))          # locate the failure
+                continue
+            n = problem.n
+            state = (f"l = {X[-1][0]:.6g} m, U = {X[-1][n + 1]:.4g} m/s" if not problem.prescribed
+                     else f"l = {float(problem.motion(t_out[k])[0][0]):.6g} m")
+            raise _Failed(_cvodes_message(e, t_out[k], max_steps, state), np.array(X)) from None
         X.extend(np.asarray(res["xf"]).T)
         s = integ.stats()
         for name in ("nfevals", "nsteps", "njevals", "nlinsetups", "netfails", "nniters", "nncfails"):
@@ -405,7 +464,7 @@ def _scipy(problem: Problem, x0, method, rtol, atol, max_steps):
         steps += 1
         since_output += 1
         if solver.status == "failed":
-            raise _Failed(f"scipy {method} failed at t = {solver.t:.6g}: {message}")
+            raise _Failed(f"scipy {method} failed at t = {solver.t:.6g}: {message}", np.array(X))
         if not problem.prescribed:
             _check_length(problem, np.array([solver.t]), np.array([solver.y[0]]))
         if k < t_out.size and t_out[k] <= solver.t:
@@ -415,8 +474,9 @@ def _scipy(problem: Problem, x0, method, rtol, atol, max_steps):
                 k += 1
             since_output = 0
         elif since_output >= max_steps:
-            raise _Failed(f"scipy {method}: more than solver.max_steps = {max_steps} steps before "
-                          f"t = {t_out[k]:.6g} (reached t = {solver.t:.6g})")
+            raise _Failed(f"scipy {method}: more than `solver.max_steps` = {max_steps} steps before "
+                          f"t = {t_out[k]:.6g} (reached t = {solver.t:.6g}): raise it or loosen `solver.rtol`",
+                          np.array(X))
     return np.array(X), {"nfevals": int(solver.nfev), "njevals": int(solver.njev), "nlu": int(solver.nlu),
                          "nsteps": steps}
 
