@@ -108,14 +108,6 @@ def _naming_the_shared_contracts() -> list[str]:
 
 
 def test_nothing_points_at_the_shared_contracts():
-    """The repository explains itself: no file names SCENES.md or MODEL.md as its documentation
-    (derive/ and generated/ aside: derive/*.py is hashed into every model key, so their text
-    changes with the next regeneration of the shipped models)."""
-    offenders = [f for f in _naming_the_shared_contracts() if not f.startswith(("derive/", "generated/"))]
+    """The repository explains itself: no file names SCENES.md or MODEL.md as its documentation."""
+    offenders = _naming_the_shared_contracts()
     assert not offenders, f"still naming SCENES.md / MODEL.md: {offenders}"
-
-
-@pytest.mark.xfail(reason="derive/ and generated/ change with the next regeneration of the shipped models",
-                   strict=False)
-def test_derive_and_generated_point_at_the_docs():
-    assert not _naming_the_shared_contracts()
