@@ -536,11 +536,12 @@ def test_force_driving_length_out_of_range_stops(F, where, t_rigid, method):
 
 @pytest.mark.parametrize("method", ("cvodes-adams", "cvodes-bdf"))
 def test_max_steps_failure_reported(method):
-    """solver.max_steps = 10: CVODES stops with CV_TOO_MUCH_WORK; status -1, the message says so,
-    the outputs after t = 0 are NaN and the energy error is NaN (not a number that looks good)."""
+    """solver.max_steps = 10: CVODES stops with CV_TOO_MUCH_WORK; status -1, the message names the
+    key to change and the time, the outputs after the failure (here t = 0) are NaN and the energy
+    error is NaN (not a number that looks good)."""
     r = axbeam.simulate(scene_of("paper-retraction", ("solver.max_steps=10", "time.t_end=1")), method=method)
     assert r.status != 0 and not r.success
-    assert "CVODES" in r.message and "TOO_MUCH_WORK" in r.message, r.message
+    assert "CVODES" in r.message and "`solver.max_steps` = 10" in r.message and "t = 0" in r.message, r.message
     assert np.all(np.isnan(r.tip[1:])) and np.isnan(r.energy_error)
 
 

@@ -12,6 +12,8 @@ class ChebTable:
     coefficients: (k, degree+1) so that column j is chebval(x, coefficients[j]).
     """
 
+    achieved = None     # the tolerance a fit reached (tol, or a noise floor above it)
+
     def __init__(self, a, b, coefficients, scalar=False):
         self.a, self.b = float(a), float(b)
         self.coefficients = np.atleast_2d(np.asarray(coefficients, float))
@@ -31,7 +33,7 @@ class ChebTable:
         numerically rounding noise). Common degree: the max over columns of the
         per-column chopped degree."""
         a, b = float(a), float(b)
-        vals, N, prev = None, 8, None
+        vals, N, prev, last = None, 8, None, None
         while True:
             x = np.cos(np.pi * np.arange(N + 1) / N)
             l = 0.5 * (a + b) + 0.5 * (b - a) * x
@@ -48,24 +50,39 @@ class ChebTable:
                     size = np.maximum(np.abs(v).max(axis=0), 1e-300)
                     if scale is not None:
                         size = np.maximum(size, scale())
-                    if np.all(err.max(axis=0) <= tol * size + atol):
+                    ratio = float(np.max(err.max(axis=0) / (tol * size + atol)))
+                    if ratio <= 1.0:
+                        prev.achieved = tol
                         return prev
+                    # a noise floor (the evaluations themselves scatter, e.g. shape integrals of
+                    # a very heavy tip): no progress from doubling, within 1000 x tol. Accept it,
+                    # chopped at the floor, and say how close it came (`achieved`).
+                    if last is not None and ratio > 0.5 * last and ratio < 1e3:
+                        out = cls._chopped(a, b, v, N, 2 * ratio * tol, atol, scale, scalar)
+                        out.achieved = ratio * tol
+                        return out
+                    last = ratio
                 vals = v
-            # interpolation at the Lobatto points x_j = cos(pi j / N) is a DCT-I (exact, O(N log N))
-            coef = dct(vals, type=1, axis=0) / N
-            coef[0] /= 2
-            coef[N] /= 2
-            coef = coef.T                           # (k, N+1)
-            size = np.maximum(np.abs(vals).max(axis=0), 1e-300)
-            if scale is not None:
-                size = np.maximum(size, scale())
-            # chop: drop trailing coefficients below tol/10 of the column scale
-            big = np.abs(coef) > 0.1 * (tol * size[:, None] + atol)
-            deg = max(int(np.nonzero(row)[0].max()) if row.any() else 0 for row in big)
-            prev = cls(a, b, coef[:, :deg + 1], scalar)
+            prev = cls._chopped(a, b, vals, N, tol, atol, scale, scalar)
             if N >= max_degree:
                 raise ValueError(f"ChebTable.fit: tol {tol} not reached with degree {N}")
             N *= 2
+
+    @classmethod
+    def _chopped(cls, a, b, vals, N, tol, atol, scale, scalar):
+        """The interpolant of vals at the N + 1 Lobatto points, trailing coefficients below tol/10
+        of each column's scale dropped (one common degree: the max over columns)."""
+        # interpolation at the Lobatto points x_j = cos(pi j / N) is a DCT-I (exact, O(N log N))
+        coef = dct(vals, type=1, axis=0) / N
+        coef[0] /= 2
+        coef[N] /= 2
+        coef = coef.T                           # (k, N+1)
+        size = np.maximum(np.abs(vals).max(axis=0), 1e-300)
+        if scale is not None:
+            size = np.maximum(size, scale())
+        big = np.abs(coef) > 0.1 * (tol * size[:, None] + atol)
+        deg = max(int(np.nonzero(row)[0].max()) if row.any() else 0 for row in big)
+        return cls(a, b, coef[:, :deg + 1], scalar)
 
     def x(self, l):
         return (2.0 * np.asarray(l, float) - self.a - self.b) / (self.b - self.a)

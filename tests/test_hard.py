@@ -1,0 +1,68 @@
+"""Hard physics that must stay numerically stable (issue 9): a very heavy tip, a heavy rotary
+inertia, repeated U = 0 crossings, and the continuity of M_L -> 0. Each asserts numbers measured
+when it was written (stated beside the tolerance)."""
+import numpy as np
+import pytest
+
+import axbeam
+from axbeam.modes import make_basis
+
+
+def scene(n=4, t_end=4.0, dt_out=0.005, **keys):
+    d = {"beam": {"rho_A": 0.5, "EI": 100.0, "l0": 3.0, "M_L": 0.125},
+         "modes": {"basis": "clamped-mass", "n": n}, "motion": {"axial": "prescribed", "l": "2.5 - 0.5*t"},
+         "initial": {"xi": [0.01]}, "solver": {"method": "auto", "rtol": 1e-10, "atol": 1e-12},
+         "time": {"t_end": t_end, "dt_out": dt_out}}
+    for k, v in keys.items():
+        table, key = k.split("__")
+        d.setdefault(table, {})[key] = v
+    return axbeam.scene_from_dict(d)
+
+
+@pytest.mark.parametrize("M,tol", [(10.0, 3e-5), (100.0, 3e-7), (1000.0, 3e-9)])
+def test_heavy_tip_root_approaches_the_lumped_mass_limit(M, tol):
+    """For M = M_L/(rho_A l) -> inf, beta_1 -> (3/M)^(1/4); with the beam's own mass (Rayleigh:
+    33/140 of it at the tip) beta_1^4 (M + 33/140) / 3 -> 1 like 1/M^2 (measured 1.5e-5, 1.6e-7,
+    1.6e-9 at M = 10, 100, 1000)."""
+    beta = make_basis("clamped-mass", 3, rho_A=0.5, M_L=M * 0.5).roots(1.0)[0]
+    assert abs(beta ** 4 * (M + 33 / 140) / 3 - 1) < tol
+    assert abs(beta / (3 / M) ** 0.25 - 1) < 0.6 / M
+
+
+def test_heavy_tip_run_holds_the_energy_balance():
+    """M = 100 at l = 0.5 (M_L = 25 kg on a 1.5 kg beam), l = 0.5 + 0.1 sin t: the table fit reaches
+    its noise floor and the run holds the balance (measured 2.6e-13)."""
+    r = axbeam.simulate(scene(beam__M_L=25.0, motion__l="0.5 + 0.1*sin(t)"))
+    assert r.success, r.message
+    assert r.energy_error < 1e-11
+
+
+def test_heavy_rotary_inertia_run_holds_the_energy_balance():
+    """J_L = 1 kg m^2 (J = J_L/(rho_A l^3) from 0.3 to 1.4 over the run): measured 3e-12."""
+    r = axbeam.simulate(scene(n=3, t_end=2.0, beam__J_L=1.0, motion__l="1.5 + 0.3*sin(t)"))
+    assert r.success, r.message
+    assert r.energy_error < 1e-10
+
+
+def test_repeated_axial_reversals_give_smooth_force_and_energy():
+    """l = 1.5 - 0.5 cos 2t crosses U = 0 four times: the balance holds (measured 6.4e-12) and F is
+    smooth: its second difference falls like dt^2 when dt_out halves (measured ratio 4.0), which a
+    jump at a reversal would not do."""
+    runs = [axbeam.simulate(scene(dt_out=dt, motion__l="1.5 - 0.5*cos(2*t)")) for dt in (0.005, 0.0025)]
+    assert all(r.success for r in runs)
+    assert max(r.energy_error for r in runs) < 1e-10
+    d2 = [np.abs(np.diff(r.F, 2)).max() / np.abs(r.F).max() for r in runs]
+    assert d2[0] < 0.02
+    assert 3.0 < d2[0] / d2[1] < 5.0, d2
+
+
+def test_tip_mass_to_zero_is_continuous():
+    """M_L -> 0 reaches the clamped-free model (a different, l-independent basis) linearly: the tip
+    differs by 3.24e-7 of max|tip| at M_L = 1e-9 and by 100x that at 1e-7 (a tip mass shifts the
+    frequency by ~M and the phase accumulates over the run)."""
+    base = dict(solver__method="cvodes-adams", solver__rtol=1e-12, solver__atol=1e-14)
+    r0 = axbeam.simulate(scene(beam__M_L=0.0, **base))
+    d = [np.abs(axbeam.simulate(scene(beam__M_L=m, **base)).tip - r0.tip).max() / np.abs(r0.tip).max()
+         for m in (1e-9, 1e-7)]
+    assert d[0] < 1e-6
+    assert abs(d[1] / d[0] / 100 - 1) < 0.02, d
