@@ -44,6 +44,32 @@ SCHEMA: dict[str, dict[str, str]] = {
     "time": {"t_end": "float", "dt_out": "float"},
 }
 
+# Resource limits: a scene beyond one is refused before any work (exit 2, one line naming the key,
+# the value and the limit). Each is stated, with its reason, in docs/scenes.md (LIMITS below).
+MAX_N = {"clamped-mass": 60, "clamped-free": 60, "frozen": 60, "hermite-fe": 512}
+MAX_ROWS = 1_000_000            # output rows, t_end / dt_out + 1
+MAX_VALUES = 50_000_000         # output rows × columns (3 n + 8)
+MAX_SCENE_BYTES = 1_000_000     # scene file size
+MAX_DEPTH = 8                   # nesting of tables and arrays in a scene
+MAX_INT = 2**63 - 1             # |integer literal|: TOML's 64-bit integers
+MAX_STEPS = 10**9               # solver.max_steps
+
+LIMITS = (
+    ("`modes.n`", "≤ 60 for clamped-mass, clamped-free and frozen; ≤ 512 for hermite-fe",
+     "generation time and memory grow with n (measured: clamped-mass n = 60 builds in ~3 s, hermite-fe "
+     "n = 512 in ~9 s and 0.3 GB); eigenfunctions beyond mode 60 (cosh β ≈ 1e81) are untested"),
+    ("output rows", "t_end / dt_out + 1 ≤ 10⁶, and rows × (3 n + 8) columns ≤ 5 × 10⁷",
+     "memory: the trajectory is held as float64 (≤ 0.4 GB) and written as CSV (a few GB at most)"),
+    ("scene file", "≤ 10⁶ bytes (1 MB)", "a scene is a few hundred bytes; a larger file is "
+     "not a scene (and would be read whole into memory)"),
+    ("nesting", f"tables and arrays ≤ {MAX_DEPTH} levels deep", "a scene needs 3 (section, key, list); deeper "
+     "input would exhaust the parser's recursion"),
+    ("numbers", f"integers within ±(2⁶³ − 1) (TOML's 64-bit range), floats finite; "
+     "`solver.max_steps` ≤ 10⁹", "a larger integer is not a TOML integer and has no float; "
+     "inf and nan are never a physical value"),
+)
+
+
 @dataclass(frozen=True)
 class KeyDoc:
     """One line of the scene reference (docs/scenes.md is generated from KEY_DOCS)."""
@@ -78,7 +104,8 @@ KEY_DOCS: dict[str, KeyDoc] = {
     "beam.g": KeyDoc("0", "m/s²", "any number", "gravity along −X, i.e. transverse to the beam: "
                      "g > 0 pulls w towards negative values"),
     "modes.basis": KeyDoc("required", "-", " \\| ".join(BASES), "the mode basis ψ_i(η; l) (docs/model.md)"),
-    "modes.n": KeyDoc("required", "-", "integer >= 1; even for hermite-fe (n = 2 × elements)",
+    "modes.n": KeyDoc("required", "-", "integer >= 1; even for hermite-fe (n = 2 × elements); "
+                      "≤ 60 (≤ 512 for hermite-fe): see Limits",
                       "number of modes"),
     "modes.l_ref": KeyDoc("l0", "m", "(0, l0]", "reference length of the frozen basis (checked, unused, "
                           "for the others)"),
@@ -108,9 +135,9 @@ KEY_DOCS: dict[str, KeyDoc] = {
                             "cvodes-bdf when damping makes the problem stiff"),
     "solver.rtol": KeyDoc("1e-8", "-", "> 0", "relative tolerance"),
     "solver.atol": KeyDoc("1e-10", "state units (m, m/s, J)", "> 0", "absolute tolerance"),
-    "solver.max_steps": KeyDoc("100000", "-", "integer >= 1", "most internal steps between two output times"),
+    "solver.max_steps": KeyDoc("100000", "-", "integer in [1, 1e9]", "most internal steps between two output times"),
     "time.t_end": KeyDoc("required", "s", "> 0", "end of the run (it starts at t = 0)"),
-    "time.dt_out": KeyDoc("t_end / 1000", "s", "(0, t_end]", "spacing of the output times (rows of "
+    "time.dt_out": KeyDoc("t_end / 1000", "s", "(0, t_end], at most 1e6 rows (see Limits)", "spacing of the output times (rows of "
                           "trajectory.csv); a warning says when it under-samples the highest excited mode"),
 }
 
@@ -124,6 +151,9 @@ def key_reference() -> str:
             key = f"{section}.{name}" if section else name
             d = KEY_DOCS[key]
             rows.append(f"| `{key}` | {_KIND_TEXT[kind]} | {d.default} | {d.unit} | {d.allowed} | {d.meaning} |")
+    rows += ["", "Limits (refused with exit status 2 and one line):", "",
+             "| limit | allowed | why |", "|---|---|---|"]
+    rows += [f"| {what} | {allowed} | {why} |" for what, allowed, why in LIMITS]
     return "\n".join(rows) + "\n"
 
 
@@ -282,7 +312,12 @@ def load_scene(path, overrides: Sequence[str] | Mapping | None = ()) -> Scene:
     read as the key's type) or a dict {"modes.n": 8, "solver.rtol": 1e-10}."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as f:
+            raw = f.read(MAX_SCENE_BYTES + 1)        # never more: /dev/zero or a huge file
+        if len(raw) > MAX_SCENE_BYTES:
+            raise SceneError(f"scene file {path} is larger than {MAX_SCENE_BYTES} bytes (1 MB), the most "
+                             f"a scene may be (see docs/scenes.md, Limits)")
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise SceneError(f"scene file not found: {path}") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -291,6 +326,13 @@ def load_scene(path, overrides: Sequence[str] | Mapping | None = ()) -> Scene:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path.name} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise SceneError(f"{path.name} nests tables or arrays too deeply; at most {MAX_DEPTH} levels are "
+                         f"allowed") from None
+    except ValueError as exc:          # an integer of more than 4300 digits
+        raise SceneError(f"{path.name}: a number is out of range ({exc}); integers must be within "
+                         f"±(2**63 - 1)") from None
+    _check_depth(data, path.name)
     set_from: dict[str, str] = {}
     for key, value, where in _override_items(overrides):
         _set_dotted(data, key, value, where=where)
@@ -303,9 +345,27 @@ def scene_from_dict(data: Mapping, source: str = "<dict>") -> Scene:
 
     A top-level "source" (as written by `Scene.to_dict`) is ignored.
     """
+    _check_depth(data, source)
     data = copy.deepcopy(dict(data))
     data.pop("source", None)
     return _build(data, source, {})
+
+
+def _check_depth(data, where: str) -> None:
+    """Refuse tables and arrays nested deeper than MAX_DEPTH (iteratively: no recursion to exhaust)."""
+    stack = [(data, 0, "")]
+    while stack:
+        value, depth, key = stack.pop()
+        if isinstance(value, Mapping):
+            children = [(v, f"{key}.{k}" if key else str(k)) for k, v in value.items()]
+        elif isinstance(value, (list, tuple)):
+            children = [(v, f"{key}[{i}]") for i, v in enumerate(value)]
+        else:
+            continue
+        if depth >= MAX_DEPTH:
+            raise SceneError(f"`{key.split('.')[0].split('[')[0]}` nests tables or arrays more than "
+                             f"{MAX_DEPTH} levels deep (at `{key[:80]}`); at most {MAX_DEPTH} are allowed in {where}")
+        stack.extend((v, depth + 1, k) for v, k in children)
 
 
 # ----------------------------------------------------------------------------- overrides
@@ -365,7 +425,7 @@ class _Reader:
             if key not in SCHEMA[""] and (key not in SCHEMA or not key):
                 self.fail(key, f"unknown key `{key}`; allowed: {', '.join(k for k in [*SCHEMA[''], *SCHEMA] if k)}")
             if key in SCHEMA and key and not isinstance(value, dict):
-                self.fail(key, f"`{key}` must be a table (got {value!r})")
+                self.fail(key, f"`{key}` must be a table (got {_short(value)})")
         for section, table in data.items():
             if section in SCHEMA and section:
                 for key in table:
@@ -398,7 +458,11 @@ class _Reader:
             return default
         section, _, name = key.rpartition(".")
         kind = SCHEMA[section][name]
-        bad = f"`{key}` must be {_KIND_TEXT[kind]} (got {value!r}"
+        for v in (value if isinstance(value, (list, tuple)) else [value]):
+            if isinstance(v, int) and not isinstance(v, bool) and abs(v) > MAX_INT:
+                digits = len(str(abs(v))) if abs(v) < 10**4000 else "over 4000"
+                self.fail(key, f"`{key}` must be within ±(2**63 - 1) (got an integer of {digits} digits)")
+        bad = f"`{key}` must be {_KIND_TEXT[kind]} (got {_short(value)}"
         if kind == "str" and not isinstance(value, str):
             self.fail(key, bad + ")")
         if kind == "bool" and not isinstance(value, bool):
@@ -451,6 +515,15 @@ class _Reader:
         return value
 
 
+def _short(value) -> str:
+    """repr of a value for a message, at most 80 characters."""
+    try:
+        text = repr(value)
+    except ValueError:                 # an integer of more than 4300 digits
+        return "an integer of over 4300 digits"
+    return text if len(text) <= 80 else text[:60] + f"... ({len(text)} characters)"
+
+
 def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
     r = _Reader(data, source, set_from)
 
@@ -464,6 +537,9 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
         r.fail("modes.n", f"`modes.n` must be >= 1 (got {n})")
     if basis == "hermite-fe" and n % 2:
         r.fail("modes.n", f"`modes.n` must be even for basis hermite-fe, n = 2 * elements (got {n})")
+    if n > MAX_N[basis]:
+        r.fail("modes.n", f"`modes.n` must be <= {MAX_N[basis]} for basis {basis} (got {n}; the limit: "
+                          f"generation time and accuracy, docs/scenes.md Limits)")
     # l_ref is read (and checked) whatever the basis, but only the frozen basis uses it.
     l_ref = r.in_length_range("modes.l_ref", beam.l0, default=beam.l0)
     modes = Modes(basis=basis, n=n, l_ref=l_ref if basis == "frozen" else None,
@@ -483,6 +559,12 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
     dt_out = r.positive("time.dt_out", t_end / 1000)
     if dt_out > t_end:
         r.fail("time.dt_out", f"`time.dt_out` must be <= time.t_end = {t_end!r} (got {dt_out!r})")
+    rows = t_end / dt_out + 1
+    if rows > MAX_ROWS or rows * (3 * n + 8) > MAX_VALUES:
+        most = min(MAX_ROWS, MAX_VALUES // (3 * n + 8))
+        r.fail("time.dt_out", f"`time.dt_out` = {dt_out!r} gives {rows:.3g} output rows over time.t_end = "
+                              f"{t_end!r}; at most {most} rows are allowed at n = {n} (memory: "
+                              f"dt_out >= {t_end / (most - 1):.3g})")
     time = Time(t_end=t_end, dt_out=dt_out)
 
     motion = _motion(r, beam.l0, time)
@@ -491,6 +573,8 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
                     atol=r.positive("solver.atol", 1e-10), max_steps=r.get("solver.max_steps", 100000))
     if solver.max_steps < 1:
         r.fail("solver.max_steps", f"`solver.max_steps` must be >= 1 (got {solver.max_steps})")
+    if solver.max_steps > MAX_STEPS:
+        r.fail("solver.max_steps", f"`solver.max_steps` must be <= 1e9 (got {solver.max_steps})")
 
     default_name = Path(source).stem if source != "<dict>" else "scene"
     return Scene(name=r.get("name", default_name), description=r.get("description", ""), beam=beam,
