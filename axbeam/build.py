@@ -9,6 +9,7 @@ import hashlib
 import os
 import platform
 import subprocess
+import tempfile
 from pathlib import Path
 
 from .errors import BuildError
@@ -34,7 +35,13 @@ def compile_library(c_file: Path, link: tuple[Path, ...] = ()) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(f".{os.getpid()}.tmp")
     cmd = [CC, *CFLAGS, str(c_file), "-o", str(tmp), *extra, "-lm"]
-    res = subprocess.run(cmd, capture_output=True, text=True)
+    # the compiler's temp files go into a folder of ours, removed whatever happens (SIGTERM included)
+    with tempfile.TemporaryDirectory(prefix=".cc-", dir=out.parent) as scratch:
+        try:
+            res = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "TMPDIR": scratch})
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
     if res.returncode != 0:
         tmp.unlink(missing_ok=True)
         raise BuildError(f"compiling {Path(c_file).name} failed: {' '.join(cmd)}\n{res.stderr.strip()}")

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
 from typing import Sequence
 
@@ -17,6 +18,15 @@ from axbeam.errors import AxbeamError, SceneError
 __all__ = ["main", "build_parser"]
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that every `finally` (staging folders, .gen-* folders,
+    compiler temp files) runs before the exit (status 143)."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
 
 
 class _UsageError(Exception):
@@ -83,6 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
+    try:                                # SIGTERM unwinds like Ctrl-C (main thread only)
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:
+        previous = None
     try:
         args = parser.parse_args(argv)
         return int(args.handler(args) or EXIT_OK)
@@ -92,9 +106,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except SystemExit as exc:          # --help
         return exc.code if isinstance(exc.code, int) else EXIT_OK
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:     # SIGINT 130, SIGTERM 143: nothing half-written is left
         print("axbeam: interrupted", file=sys.stderr)
-        return 130
+        return 143 if isinstance(exc, _Terminated) else 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 # ----------------------------------------------------------------------------- handlers

@@ -17,7 +17,7 @@ from typing import Mapping
 import numpy as np
 
 from ..scene import Scene, apply_overrides, load_scene
-from .outputs import sampling_warning, write_outputs
+from .outputs import check_out, sampling_warning, write_outputs
 from .simulate import Problem, Result, simulate
 
 __all__ = ["run", "load", "run_scene_cli"]
@@ -40,6 +40,8 @@ def run(scene_or_path, out=None, overrides=None, method: str | None = None, plot
     progress: None shows a stage bar on a terminal for runs over 2 s; True/False force it.
     """
     scene = load(scene_or_path, overrides if overrides is not None else set)
+    if out is not None:
+        check_out(out, plots)                 # before any work
     result, wall, problem = _simulate(scene, method, progress)
     if out is not None and result.success:
         write_outputs(result, scene, out, plots=plots, extra=_extra(problem, wall))
@@ -94,6 +96,7 @@ def _extra(problem: Problem, wall: float) -> dict:
 def run_scene_cli(args) -> int:
     """`axbeam run SCENE --out DIR [--set K=V ...] [--no-plots] [--quiet]`."""
     scene = load_scene(args.scene, args.set)          # bad input raises before DIR exists
+    check_out(args.out, not args.no_plots)            # and so does an unusable DIR, before any work
     quiet = getattr(args, "quiet", False)
     result, wall, problem = _simulate(scene, None, False if quiet else None, quiet=quiet)
     if not result.success:

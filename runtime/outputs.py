@@ -10,13 +10,14 @@ import json
 import math
 import os
 import shutil
+import stat
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
 __all__ = ["write_outputs", "write_csv", "summary", "plot_result", "staging", "COLUMNS", "units",
-           "column_reference", "sampling_warning", "earlier_run_files", "RUN_FILES"]
+           "column_reference", "sampling_warning", "earlier_run_files", "RUN_FILES", "check_out"]
 
 # The columns of trajectory.csv: (name, unit, meaning); `_i` stands for i = 1 … n. summary.json's
 # "units" and the column table of docs/scenes.md (tests/test_docs.py) come from here.
@@ -53,11 +54,73 @@ def column_reference() -> str:
 RUN_FILES = ("trajectory.csv", "summary.json", "tip.png", "modes.png", "force.png", "energy.png", "beta.png")
 
 
+def check_out(out_dir, plots: bool = True) -> Path:
+    """Refuse (SceneError, one line) an output folder the run could not write, or could only write
+    by touching what the user put there; called before any work, and again before writing.
+
+    Refused: an empty name or one too long, a symbolic link, something that is not a folder (or a
+    path under a file), a folder or its parent that cannot be written, and a folder holding an
+    entry named like an output (RUN_FILES) that an earlier run did not write: axbeam never
+    deletes or overwrites a user's file, it asks for another folder instead."""
+    from ..errors import SceneError
+    text = str(out_dir)
+    if not text.strip():
+        raise SceneError("`--out` must name a folder (got an empty path)")
+    out = Path(os.path.abspath(os.path.expanduser(text)))
+
+    def fail(why: str):
+        shown = text if len(text) <= 100 else text[:80] + f"... ({len(text)} characters)"
+        raise SceneError(f"`--out {shown}` {why}")
+
+    try:
+        name_max = os.pathconf(out.parent if out.parent.exists() else "/", "PC_NAME_MAX")
+    except (OSError, ValueError):
+        name_max = 255
+    long = [part for part in out.parts if len(os.fsencode(part)) > name_max - 24]   # room for staging
+    if long or len(os.fsencode(str(out))) > 4000:
+        fail(f"is too long: a name in it has {max(len(os.fsencode(p)) for p in out.parts)} bytes, "
+             f"at most {name_max - 24} are allowed (the file system's {name_max}, less room for staging)")
+    if out.is_symlink():
+        fail("is a symbolic link; give the folder it points to, or a new name")
+    # the nearest existing ancestor: a file there means the path is under a file
+    existing = out
+    while not os.path.lexists(existing):
+        existing = existing.parent
+    if existing != out and not existing.is_dir():
+        fail(f"is under {existing}, which is a file, not a folder")
+    if existing == out and not out.is_dir():
+        fail("exists and is not a folder")
+    parent = out.parent if out.exists() else existing
+    for folder in ([parent, out] if out.is_dir() else [parent]):
+        if not os.access(folder, os.W_OK | os.X_OK) or not _can_write(folder):
+            fail(f"cannot be written: no write permission in {folder}")
+    if out.is_dir():
+        ours = {p.name for p in earlier_run_files(out)}
+        names = RUN_FILES if plots else ("trajectory.csv", "summary.json")
+        clash = [name for name in names if os.path.lexists(out / name) and name not in ours]
+        if clash:
+            fail(f"holds {', '.join(clash)}, which axbeam did not write (no summary.json of an earlier "
+                 f"run lists it); axbeam never replaces a user's file: move it or choose another folder")
+    return out
+
+
+def _can_write(folder: Path) -> bool:
+    """A folder can be created in folder (and is removed again): root on a read-only file system,
+    /proc and the like fail here, where os.access says yes."""
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".axbeam-probe-", dir=folder))
+        return True
+    except OSError:
+        return False
+
+
 def write_outputs(result, scene, out_dir, plots: bool = True, extra: dict | None = None) -> Path:
     """Write trajectory.csv, summary.json and (unless plots=False) the PNGs into out_dir.
 
     An earlier run's outputs in out_dir (see earlier_run_files) are removed as a whole, so a
-    --no-plots run leaves no old PNGs; files the user put there are kept."""
+    --no-plots run leaves no old PNGs; files the user put there are kept, and a folder holding a
+    file named like an output that no earlier run wrote is refused (check_out)."""
+    check_out(out_dir, plots)
     with staging(out_dir, previous=earlier_run_files) as tmp:
         write_csv(result, tmp / "trajectory.csv")
         if plots:
@@ -206,13 +269,15 @@ def _move_into_place(tmp: Path, out: Path) -> None:
         os.replace(tmp, out)
         return
     if not any(out.iterdir()):
+        os.chmod(tmp, stat.S_IMODE(out.stat().st_mode))     # the replaced folder's permissions kept
         out.rmdir()
         os.replace(tmp, out)
         return
     for item in tmp.iterdir():              # a non-empty DIR: replace our files only
         target = out / item.name
-        if target.is_dir():
-            shutil.rmtree(target)
+        if target.is_dir() and not target.is_symlink():
+            from ..errors import SceneError     # never a user's folder (check_out refuses it first)
+            raise SceneError(f"`--out {out}` holds a folder {item.name}, which axbeam did not write")
         os.replace(item, target)
 
 

@@ -202,13 +202,16 @@ def test_a_rerun_replaces_the_earlier_run_as_a_whole(tmp_path):
     assert (out / "notes.txt").read_text() == "mine"
 
 
-def test_files_named_like_ours_without_our_summary_are_kept(tmp_path):
+def test_files_named_like_ours_without_our_summary_are_kept(tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()
     (out / "tip.png").write_text("a user's file")                  # no summary.json of ours here
     (out / "summary.json").write_text('{"mine": 1}')
-    assert _run(tmp_path, "--no-plots")[0] == 0
+    assert _run(tmp_path, "--no-plots")[0] == 2                      # refused before any work
+    assert "summary.json" in capsys.readouterr().err
     assert (out / "tip.png").read_text() == "a user's file"
+    assert (out / "summary.json").read_text() == '{"mine": 1}'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
 def test_modes_plot_is_logarithmic_in_metres():
