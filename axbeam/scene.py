@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,7 +40,7 @@ SCHEMA: dict[str, dict[str, str]] = {
     "modes": {"basis": "str", "n": "int", "l_ref": "float", "tracking": "str"},
     "effects": {name: "bool" for name in EFFECTS},
     "motion": {"axial": "str", "l": "expr", "F": "expr", "l_init": "float", "U_init": "float"},
-    "initial": {"xi": "floats", "xidot": "floats", "V0": "float"},
+    "initial": {"xi": "floats", "xidot": "floats", "V0": "float", "xi_basis": "str"},
     "solver": {"method": "str", "rtol": "float", "atol": "float", "max_steps": "int"},
     "time": {"t_end": "float", "dt_out": "float"},
 }
@@ -131,6 +132,11 @@ KEY_DOCS: dict[str, KeyDoc] = {
                             "modal velocities ξ̇_i(0)"),
     "initial.V0": KeyDoc("not set", "J", ">= 0; not with a nonzero initial.xi",
                          "instead of xi: mode 1 only, sized so that V(0) − V(ξ = 0) = V0"),
+    "initial.xi_basis": KeyDoc("modes.basis", "-", "clamped-mass \\| clamped-free \\| the run's basis (at l(0), the scene's tip)",
+                               "the basis in which initial.xi, initial.xidot and V0's mode 1 are given; "
+                               "another than modes.basis: projected onto the run's basis by the mass "
+                               "matrix (M a = ⟨ψ, w⟩ in T's inner product ρA l∫ψw dη + M_L ψ(1)w(1) "
+                               "+ J_L ψ'(1)w'(1)/l²), the same physical state for every basis"),
     "solver.method": KeyDoc("auto", "-", " \\| ".join(METHODS), "integrator; auto: cvodes-adams, or "
                             "cvodes-bdf when damping makes the problem stiff"),
     "solver.rtol": KeyDoc("1e-8", "-", "> 0", "relative tolerance"),
@@ -209,6 +215,7 @@ class Initial:
     xi: tuple[float, ...]
     xidot: tuple[float, ...]
     V0: float | None
+    xi_basis: str | None = None      # None: the run's own basis
 
 
 @dataclass(frozen=True)
@@ -254,7 +261,8 @@ class Scene:
             "effects": vars(self.effects).copy(),
             "motion": ({"axial": m.axial, "l": m.l.text} if m.axial == "prescribed" else
                        {"axial": m.axial, "F": m.F.text, "l_init": m.l_init, "U_init": m.U_init}),
-            "initial": {"xi": list(self.initial.xi), "xidot": list(self.initial.xidot), "V0": self.initial.V0},
+            "initial": {"xi": list(self.initial.xi), "xidot": list(self.initial.xidot), "V0": self.initial.V0,
+                        "xi_basis": self.initial.xi_basis},
             "solver": vars(self.solver).copy(),
             "time": vars(self.time).copy(),
             "source": self.source,
@@ -277,6 +285,9 @@ def _override_items(overrides) -> list[tuple[str, Any, str]]:
         return []
     if isinstance(overrides, str):
         overrides = [overrides]
+    if not isinstance(overrides, (Mapping, list, tuple)):
+        raise SceneError(f"overrides must be a dict {{key: value}} or a list of \"KEY=VALUE\" strings "
+                         f"(got {_short(overrides)} of type {type(overrides).__name__})")
     items = []
     if isinstance(overrides, Mapping):
         for key, value in overrides.items():
@@ -310,7 +321,9 @@ def apply_overrides(scene: Scene, overrides=None, extra: Mapping | None = None) 
 def load_scene(path, overrides: Sequence[str] | Mapping | None = ()) -> Scene:
     """Read a scene file and apply overrides: a list of "KEY=VALUE" strings (as `--set`, values
     read as the key's type) or a dict {"modes.n": 8, "solver.rtol": 1e-10}."""
-    path = Path(path)
+    if not isinstance(path, (str, bytes, os.PathLike)):
+        raise SceneError(f"a scene must be a path or a Scene (got {_short(path)} of type {type(path).__name__})")
+    path = Path(os.fsdecode(path))
     try:
         with open(path, "rb") as f:
             raw = f.read(MAX_SCENE_BYTES + 1)        # never more: /dev/zero or a huge file
@@ -569,6 +582,9 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
 
     motion = _motion(r, beam.l0, time)
     initial = _initial(r, n)
+    if r.has("initial.xi_basis"):
+        xi_basis = r.choice("initial.xi_basis", tuple(dict.fromkeys(("clamped-mass", "clamped-free", basis))))
+        initial = Initial(initial.xi, initial.xidot, initial.V0, None if xi_basis == basis else xi_basis)
     solver = Solver(method=r.choice("solver.method", METHODS, "auto"), rtol=r.positive("solver.rtol", 1e-8),
                     atol=r.positive("solver.atol", 1e-10), max_steps=r.get("solver.max_steps", 100000))
     if solver.max_steps < 1:

@@ -18,7 +18,7 @@ from ..models import Model, ensure_model, parameter_vector, scene_basis, scene_s
 from .compiled import CFunction, build_library, cached_library
 from .table import DEGREE_STEP, CoefficientTable
 
-METHODS = ("auto", "cvodes-adams", "cvodes-bdf", "lsoda", "radau", "bdf", "dop853")
+METHODS = ("auto", "exact", "cvodes-adams", "cvodes-bdf", "lsoda", "radau", "bdf", "dop853")
 _SCIPY = {"lsoda": "LSODA", "radau": "Radau", "bdf": "BDF", "dop853": "DOP853"}
 _IMPLICIT = {"radau", "bdf", "lsoda"}
 
@@ -109,7 +109,7 @@ class Problem:
         self.n = scene.modes.n
         self.prescribed = scene.motion.axial == "prescribed"
         self.t_out = np.linspace(0.0, scene.time.t_end, int(round(scene.time.t_end / scene.time.dt_out)) + 1)
-        a, b = self.length_range()
+        a, b = self.l_range = self.length_range()
         t0 = time.perf_counter()
         self.table = CoefficientTable.build(self.model, self.basis, self.p, a, b)
         self.beta_table = None
@@ -123,6 +123,12 @@ class Problem:
         self.table_time = time.perf_counter() - t0
         self.integrators: dict = {}
         self._build()
+
+    @property
+    def fixed_length(self) -> bool:
+        """A prescribed run at one length (U = 0 throughout): linear with constant coefficients."""
+        a, b = self.l_range
+        return self.prescribed and b - a < 1e-9 * b
 
     def length_range(self) -> tuple[float, float]:
         """The lengths the run visits (prescribed) or may visit (force-driven). The motion is
@@ -248,20 +254,27 @@ class Problem:
         xi = np.array(s.initial.xi, float)
         xid = np.array(s.initial.xidot, float)
         l0 = float(np.asarray(s.motion.l(0.0))) if self.prescribed else s.motion.l_init
-        if s.initial.V0 is not None:
+        if s.initial.xi_basis is not None:      # another basis's coordinates: runtime/projection.py
+            from .projection import project_initial
+            U0 = float(self.motion(0.0)[1][0]) if self.prescribed else s.motion.U_init
+            size = None if s.initial.V0 is None else (lambda d: self._mode1_for_energy(l0, s.initial.V0, d))
+            xi, xid = project_initial(s, self.basis, l0, U0, size)
+        elif s.initial.V0 is not None:
             xi = self._mode1_for_energy(l0, s.initial.V0)
         if self.prescribed:
             return np.concatenate([xi, xid, [0.0, 0.0]])
         return np.concatenate([[l0], xi, [s.motion.U_init], xid, [0.0, 0.0]])
 
-    def _mode1_for_energy(self, l0: float, V0: float) -> np.ndarray:
+    def _mode1_for_energy(self, l0: float, V0: float, direction=None) -> np.ndarray:
         """xi = s * mode 1 with V(xi) - V(0) = V0, s > 0 (V is quadratic, affine with gravity).
 
         For an eigen basis mode 1 is e_1; for hermite-fe it is the first eigenvector of the
         discretised (K, M) at l(0), signed so that its tip deflection is positive."""
         coef, n = self.table(l0), self.n
         q = lambda xi: np.r_[l0, xi]
-        if self.basis.is_eigen:
+        if direction is not None:
+            pass                    # mode 1 of initial.xi_basis, projected
+        elif self.basis.is_eigen:
             direction = np.eye(n)[0]
         else:
             from scipy.linalg import eigh
@@ -280,13 +293,16 @@ class Problem:
         return direction * (-b + np.sqrt(b * b + 4 * a * V0)) / (2 * a)
 
     def choose_method(self) -> str:
-        """Adams for the undamped (oscillatory) beam; BDF when damping makes it stiff.
+        """The exact flow at a fixed length; else Adams for the undamped (oscillatory) beam and BDF
+        when damping makes it stiff.
 
         The rule: BDF when max |Re λ| t_end > 1e3 for the eigenvalues λ of the Jacobian at the
         start, middle and end of a prescribed run (at the start of a force-driven one). Without
         damping every Re λ is O(|U|/l), and a high-n spectrum (ω_n ~ n²) is imaginary: BDF then
         resolves the same oscillations as Adams, at a higher cost per step (hermite-fe n = 16:
         265k BDF steps against 159k Adams steps), so Adams stays the choice."""
+        if self.fixed_length:
+            return "exact"
         if not self.scene.effects.damping:
             return "cvodes-adams"
         x0 = self.initial_state()
@@ -337,7 +353,13 @@ def simulate(scene, method: str | None = None, problem: Problem | None = None, l
     t0 = time.perf_counter()
     status, message, stats = 0, "integration finished", {}
     try:
-        if method.startswith("cvodes"):
+        if method == "exact":
+            if not problem.fixed_length:
+                raise SceneError("`solver.method` = \"exact\" needs a fixed length (a constant "
+                                 "`motion.l` with axial = \"prescribed\")")
+            from .exact import fixed_length_flow
+            X, stats = fixed_length_flow(problem, x0)
+        elif method.startswith("cvodes"):
             X, stats = _cvodes(problem, x0, method, rtol, atol, scene.solver.max_steps)
         else:
             X, stats = _scipy(problem, x0, method, rtol, atol, scene.solver.max_steps)
