@@ -458,7 +458,8 @@ def test_vibration_energy_follows_adiabatic_invariant(name):
 
 
 # --------------------------------------------------------------------------------------------
-# 7. `auto` picks Adams for the oscillatory beam and BDF when damping makes it stiff
+# 7. `auto` picks the exact flow at a fixed length, Adams for the oscillatory beam and BDF when
+#    damping makes it stiff
 
 def _stiffness(kv, l, t_end):
     """README's rule: BDF when max|Re λ| t_end > 1e3 at t = 0; here λ from s² + kv ω² s + ω² = 0
@@ -476,5 +477,12 @@ def test_auto_method_choice(kv, t_end, method):
     stiff = _stiffness(kv, 2.0, t_end)
     assert (stiff > 1e3) == (method == "cvodes-bdf"), stiff
     extra = {"kv": kv} if kv else {}
-    r = run(l=2.0, xi=(0.01, 0.002), t_end=t_end, dt_out=0.002 if t_end == 4.0 else 0.001, **extra)
+    # a barely moving beam (at a fixed length `auto` takes the exact flow, tested below)
+    r = run(l="2 + 1e-4*t", xi=(0.01, 0.002), t_end=t_end, dt_out=0.002 if t_end == 4.0 else 0.001, **extra)
     assert r.method == method, (kv, t_end, stiff, r.method)
+
+
+@pytest.mark.parametrize("kv", [0.0, 0.01])
+def test_auto_takes_the_exact_flow_at_a_fixed_length(kv):
+    extra = {"kv": kv} if kv else {}
+    assert run(l=2.0, xi=(0.01, 0.002), t_end=0.1, dt_out=0.001, **extra).method == "exact"

@@ -1,11 +1,15 @@
 """Hard physics that must stay numerically stable (issue 9): a very heavy tip, a heavy rotary
 inertia, repeated U = 0 crossings, and the continuity of M_L -> 0. Each asserts numbers measured
 when it was written (stated beside the tolerance)."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import axbeam
 from axbeam.modes import make_basis
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def scene(n=4, t_end=4.0, dt_out=0.005, **keys):
@@ -66,3 +70,23 @@ def test_tip_mass_to_zero_is_continuous():
          for m in (1e-9, 1e-7)]
     assert d[0] < 1e-6
     assert abs(d[1] / d[0] / 100 - 1) < 0.02, d
+
+
+def test_long_free_vibration_has_no_secular_drift():
+    """200 s at fixed length: `auto` takes the exact flow (matrix exponential per output step), whose
+    energy balance holds to rounding (measured 1.3e-13); CVODES Adams at rtol 1e-12 drifts 3.3e-7."""
+    r = axbeam.simulate(axbeam.load_scene(ROOT / "scenes" / "free-vibration.toml",
+                                          ["time.t_end=200", "time.dt_out=0.01"]))
+    assert r.success and r.method == "exact"
+    assert r.energy_error < 1e-11
+
+
+def test_exact_flow_agrees_with_cvodes_with_damping_and_gravity():
+    """The damped, gravity-loaded fixed-length beam: the exact flow against CVODES BDF at rtol 1e-10
+    (tip 5.8e-8 of max, D(end) 4.7e-8 relative: CVODES' own error), and its balance 2e-14."""
+    path = ROOT / "scenes" / "gravity-damping-inertia.toml"
+    exact = axbeam.simulate(axbeam.load_scene(path, ["motion.l=1.5"]))
+    bdf = axbeam.simulate(axbeam.load_scene(path, ["motion.l=1.5", "solver.method=cvodes-bdf"]))
+    assert exact.method == "exact" and exact.energy_error < 1e-12
+    assert np.abs(exact.tip - bdf.tip).max() / np.abs(bdf.tip).max() < 5e-7
+    assert abs(exact.D[-1] / bdf.D[-1] - 1) < 5e-7
