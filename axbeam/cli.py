@@ -62,6 +62,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(handler=_run)
 
+    p = sub.add_parser("accuracy", help="error against wall time over a grid of model knobs",
+                       description="Run the scene over a grid of knobs (basis, n, elements, effects, "
+                                   "method, rtol) from one physical initial state and write accuracy.csv, "
+                                   ".json, .md and .png into DIR (runtime/accuracy.py).")
+    scene_args(p)
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--grid", action="append", default=None, metavar="FAMILY[=VALUES]",
+                   help="clamped-mass[=1-8], hermite-fe[=2,4,...,64 elements], effects, method, rtol "
+                        "(repeatable; default: all)")
+    p.add_argument("--budget", type=float, default=300.0, metavar="SECONDS",
+                   help="stop starting runs after this many seconds (default 300)")
+    p.set_defaults(handler=_accuracy)
+
     p = sub.add_parser("keys", help="list the scene keys: default, unit, allowed values (docs/scenes.md)")
     p.add_argument("--markdown", action="store_true", help="the Markdown tables of docs/scenes.md")
     p.set_defaults(handler=_keys)
@@ -119,6 +132,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _run(args) -> int:
     from axbeam.runtime.api import run_scene_cli
     return run_scene_cli(args)
+
+
+def _accuracy(args) -> int:
+    from axbeam.runtime.accuracy import accuracy_cli
+    return accuracy_cli(args)
 
 
 def _keys(args) -> int:
