@@ -295,13 +295,13 @@ def _override_items(overrides) -> list[tuple[str, Any, str]]:
                 key, value = _parse_override(f"{key}={value}")
             else:
                 _split_key(str(key), f"overrides {{{key!r}: ...}}")
-            items.append((key, value, f"overrides {{{key!r}: {value!r}}}"))
+            items.append((key, value, f"overrides {{{key!r}: {_short(value)}}}"))
         return items
     for item in overrides:
         if not isinstance(item, str):
-            raise SceneError(f"overrides must be \"KEY=VALUE\" strings or a dict (got {item!r})")
+            raise SceneError(f"overrides must be \"KEY=VALUE\" strings or a dict (got {_clip(repr(item))})")
         key, value = _parse_override(item)
-        items.append((key, value, f"--set {item}"))
+        items.append((key, value, f"--set {_clip(item)}"))
     return items
 
 
@@ -395,8 +395,8 @@ def _parse_override(item: str) -> tuple[str, Any]:
     key, eq, raw = item.partition("=")
     key, raw = key.strip(), raw.strip()
     if not eq or not key:
-        raise SceneError(f"--set expects KEY=VALUE (got {item!r})")
-    section, name = _split_key(key, f"--set {item}")
+        raise SceneError(f"--set expects KEY=VALUE (got {_clip(repr(item))})")
+    section, name = _split_key(key, f"--set {_clip(item)}")
     kind = SCHEMA[section][name]
     if kind in ("str", "expr"):
         if len(raw) >= 2 and raw[0] == raw[-1] and raw[0] in "\"'":
@@ -407,7 +407,7 @@ def _parse_override(item: str) -> tuple[str, Any]:
     if kind == "floats":
         try:
             value = tomllib.loads(f"v = {raw if raw.startswith('[') else '[' + raw + ']'}")["v"]
-        except tomllib.TOMLDecodeError:
+        except (tomllib.TOMLDecodeError, ValueError, RecursionError):
             return key, raw        # reported as a wrong type by the validation
         return key, value
     try:                           # int / float
@@ -526,6 +526,11 @@ class _Reader:
         if value is not None and not 0 < value <= l0:
             self.fail(key, f"`{key}` must be in (0, l0] = (0, {l0!r}] (got {value!r})")
         return value
+
+
+def _clip(text: str, most: int = 100) -> str:
+    """text, cut to `most` characters for a message (saying how long it was)."""
+    return text if len(text) <= most else text[:most - 20] + f"... ({len(text)} characters)"
 
 
 def _short(value) -> str:

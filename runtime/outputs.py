@@ -63,7 +63,9 @@ def check_out(out_dir, plots: bool = True) -> Path:
     entry named like an output (RUN_FILES) that an earlier run did not write: axbeam never
     deletes or overwrites a user's file, it asks for another folder instead."""
     from ..errors import SceneError
-    text = str(out_dir)
+    if not isinstance(out_dir, (str, os.PathLike)):
+        raise SceneError(f"out must be a folder's path (got {out_dir!r:.60} of type {type(out_dir).__name__})")
+    text = os.fspath(out_dir)
     if not text.strip():
         raise SceneError("`--out` must name a folder (got an empty path)")
     out = Path(os.path.abspath(os.path.expanduser(text)))
