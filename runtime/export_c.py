@@ -1,0 +1,335 @@
+"""`axbeam export-c SCENE --out DIR`: a scene's model as C with no Python at run time.
+
+DIR receives a copy of the model's CasADi C (`<prefix>model.c/.h`), the scene's coefficient
+table as static data with a Clenshaw evaluator (`<prefix>table.c/.h`), the scene's motion as a
+small CasADi-generated function of t (`<prefix>motion.c/.h`: l, U, dU/dt for prescribed
+motion, F for force-driven), `simulate.c` (fixed-step RK4 of the scene, printing t and the tip
+at the scene's output times) and a `Makefile` (`-Wall -Wextra -O2`).
+"""
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..errors import AxbeamError
+
+RK4_H_OMEGA = 0.05      # default RK4 step: h * omega_max(l_min) <= this (error per period ~ 1e-7)
+
+
+def _refuse_out(out: Path) -> None:
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise AxbeamError(f"--out {out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()):
+        raise AxbeamError(f"--out {out}: folder exists and is not empty; give a new or empty folder")
+
+
+def _num(v: float) -> str:
+    return repr(float(v))
+
+
+def _table_files(prefix: str, P) -> tuple[str, str]:
+    M = prefix.upper()
+    tab = P.table
+    C = np.asarray(tab.table.coefficients, float)
+    rows, deg1 = C.shape
+    lo, hi = tab.l_range
+    slack = 1e-9 * max(hi - lo, hi)
+    layout = "\n".join(f"     {c['name']:>5}: coef[{c['offset']}..{c['offset'] + c['nnz'] - 1}], "
+                       f"{c['nnz']} nonzeros of a {c['shape'][0]}x{c['shape'][1]} matrix"
+                       for c in P.model.manifest["coefficients"])
+    h = f"""/* Coefficient table of scene {P.scene.name!r} for model {P.model.key} (axbeam export-c; do not edit).
+
+   int {prefix}coef(double l, double *coef, double *dcoef)
+     in   l      [m]  length outside the hub, {lo!r} <= l <= {hi!r} (slack {slack:.3g} m)
+     out  coef   the {M}NCOEF = {rows} nonzeros of the model's coefficients at l, the `coef`
+                 argument of every function in {prefix}model.h; coef[0 .. {M}NCOEF_DYNAMICS-1]
+                 is what the right-hand sides read. Layout (column-major nonzeros of each
+                 matrix, manifest.json "coefficients"):
+{layout}
+     out  dcoef  d coef / dl [coef units per m], or pass NULL
+     returns 0, or 1 (coef untouched) when l is outside the table's range or not a number:
+     a Chebyshev interpolant extrapolates silently, so outside is an error.
+   The table: Chebyshev series of degree {deg1 - 1} in x = (2 s - S_A - S_B)/(S_B - S_A), s = ln l,
+   evaluated by Clenshaw's recurrence (and its derivative). The beam's numbers (rho_A, EI, l0,
+   M_L, J_L, g, kv) are inside the table's values. */
+#ifndef {M}TABLE_H
+#define {M}TABLE_H
+#define {M}TABLE_DEGREE {deg1 - 1}
+#define {M}L_MIN {lo!r}      /* m */
+#define {M}L_MAX {hi!r}      /* m */
+#ifdef __cplusplus
+extern "C" {{
+#endif
+int {prefix}coef(double l, double *coef, double *dcoef);
+#ifdef __cplusplus
+}}
+#endif
+#endif
+"""
+    body = ",\n".join("  {" + ", ".join(_num(v) for v in row) + "}" for row in C)
+    c = f"""/* Coefficient table of scene {P.scene.name!r} for model {P.model.key} (axbeam export-c; do not edit).
+   See {prefix}table.h. */
+#include <math.h>
+#include <stddef.h>
+#include "{prefix}table.h"
+
+#define NROWS {rows}
+#define NC {deg1}
+static const double S_A = {_num(tab.table.a)}, S_B = {_num(tab.table.b)};   /* ln l range of x */
+static const double L_LO = {lo!r}, L_HI = {hi!r}, SLACK = {slack!r};
+static const double TABLE[NROWS][NC] = {{
+{body}
+}};
+
+int {prefix}coef(double l, double *coef, double *dcoef) {{
+  if (!(l >= L_LO - SLACK && l <= L_HI + SLACK)) return 1;       /* also NaN */
+  const double x = (2.0 * log(l) - S_A - S_B) / (S_B - S_A);
+  const double dx_dl = 2.0 / ((S_B - S_A) * l);
+  for (int i = 0; i < NROWS; ++i) {{
+    const double *c = TABLE[i];
+    double b1 = 0.0, b2 = 0.0, d1 = 0.0, d2 = 0.0;                   /* b_(k+1), b_(k+2), b' */
+    for (int k = NC - 1; k >= 1; --k) {{
+      const double b = c[k] + 2.0 * x * b1 - b2;
+      const double d = 2.0 * b1 + 2.0 * x * d1 - d2;
+      b2 = b1; b1 = b; d2 = d1; d1 = d;
+    }}
+    coef[i] = c[0] + x * b1 - b2;
+    if (dcoef != NULL) dcoef[i] = (b1 + x * d1 - d2) * dx_dl;
+  }}
+  return 0;
+}}
+"""
+    return h, c
+
+
+def _motion_function(prefix: str, scene) -> ca.Function:
+    t = ca.SX.sym("t")
+    if scene.motion.axial == "prescribed":
+        l = scene.motion.l(t, ca)
+        l = l if isinstance(l, ca.SX) else ca.SX(l)
+        U = ca.jacobian(l, t)
+        return ca.Function(prefix + "motion", [t], [l, U, ca.jacobian(U, t)], ["t"], ["l", "U", "Udot"])
+    F = scene.motion.F(t, ca)
+    F = F if isinstance(F, ca.SX) else ca.SX(F)
+    return ca.Function(prefix + "motion", [t], [F], ["t"], ["F"])
+
+
+def _default_substeps(P) -> int:
+    """RK4 steps per output interval so that h * omega_max <= RK4_H_OMEGA at the shortest length."""
+    try:
+        from ..modes import modes_report
+        b = P.scene.beam
+        omega = max(modes_report(P.basis, P.table.l_range[0], b.EI, b.rho_A)["omega"])
+    except Exception:        # a basis without a closed-form report: the mass and stiffness's eigenvalues
+        omega = None
+    dt = P.scene.time.t_end / max(1, len(P.t_out) - 1)
+    if omega is None or not math.isfinite(omega) or omega <= 0:
+        return 10
+    return max(1, math.ceil(dt * omega / RK4_H_OMEGA))
+
+
+def _simulate_c(prefix: str, P, substeps: int) -> str:
+    M = prefix.upper()
+    pre = P.prescribed
+    x0 = P.initial_state()
+    x0 = x0[:-2]                                  # without the W, D accumulators
+    n_out = len(P.t_out) - 1
+    t_end = float(P.t_out[-1])
+    x0s = ", ".join(_num(v) for v in x0)
+    if pre:
+        state = "x = (xi [m], xidot [m/s]), 2N entries; l(t), U(t), dU/dt(t) from " + prefix + "motion"
+        rhs = f"""  double mo[3];
+  if (call(&F_MOTION, (const double *[]){{&t}}, (double *[]){{&mo[0], &mo[1], &mo[2]}})) return 1;
+  if ({prefix}coef(mo[0], coef, NULL)) {{ fprintf(stderr, "simulate: l = %.17g m at t = %.17g s is outside the table\\n", mo[0], t); return 1; }}
+  return call(&F_RHS, (const double *[]){{&mo[1], &mo[2], x, x + N, coef}}, (double *[]){{dx, NULL, NULL, NULL}});"""
+        tip = f"""  double mo[3], q[NQ];
+  if (call(&F_MOTION, (const double *[]){{&t}}, (double *[]){{&mo[0], &mo[1], &mo[2]}})) return 1;
+  if ({prefix}coef(mo[0], coef, NULL)) return 1;
+  q[0] = mo[0];
+  for (int i = 0; i < N; ++i) q[1 + i] = x[i];
+  return call(&F_TIP, (const double *[]){{q, coef}}, (double *[]){{tip}});"""
+        rhs_name = "rhs_prescribed"
+    else:
+        state = "x = (l [m], xi [m], U [m/s], xidot [m/s]), 2N + 2 entries; F(t) [N] from " + prefix + "motion"
+        rhs = f"""  double F;
+  if (call(&F_MOTION, (const double *[]){{&t}}, (double *[]){{&F}})) return 1;
+  if ({prefix}coef(x[0], coef, NULL)) {{ fprintf(stderr, "simulate: l = %.17g m at t = %.17g s is outside the table\\n", x[0], t); return 1; }}
+  return call(&F_RHS, (const double *[]){{x, &F, coef}}, (double *[]){{dx, NULL, NULL}});"""
+        tip = f"""  (void)t;
+  if ({prefix}coef(x[0], coef, NULL)) return 1;
+  return call(&F_TIP, (const double *[]){{x, coef}}, (double *[]){{tip}});"""
+        rhs_name = "rhs_force"
+    inputs = ("rhs_prescribed(U [m/s], Udot [m/s^2], xi [m] (N), xidot [m/s] (N), coef) -> "
+              "(ode = d(xi, xidot)/dt (2N), F [N], power [W], dissipation [W])" if pre else
+              "rhs_force(x = (l [m], xi [m] (N), U [m/s], xidot [m/s] (N)), F [N], coef) -> "
+              "(ode = dx/dt (2N + 2), power [W], dissipation [W])")
+    motion_doc = ("motion(t [s]) -> (l [m], U [m/s], Udot [m/s^2]), the scene's motion.l and its exact derivatives"
+                  if pre else "motion(t [s]) -> (F [N]), the scene's motion.F")
+    return f"""/* Fixed-step RK4 integration of scene {P.scene.name!r} (model {P.model.key}), no Python needed.
+   Generated by `axbeam export-c`; do not edit.
+
+   Usage:  ./simulate [SUBSTEPS]   prints "t tip" (t [s], tip deflection [m]) at the scene's
+                                   {n_out + 1} output times t_k = k t_end / {n_out}, t_end = {t_end!r} s,
+                                   with SUBSTEPS RK4 steps per output interval (default {substeps})
+           ./simulate --coef L     prints coef and dcoef/dl at length L [m] ({prefix}coef)
+
+   State: {state}.
+   Initial state X0: the scene's `initial` section, as axbeam computes it (e.g. V0 into mode 1).
+   Functions used (all CasADi: arg/res pointer arrays, integer and real work iw, w sized by *_work):
+     {prefix}{inputs}
+     {prefix}tip(q = (l [m], xi [m] (N)), coef) -> (tip [m])
+     {prefix}{motion_doc}
+     {prefix}coef(l [m], coef, dcoef): see {prefix}table.h (coef layout there). */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "{prefix}model.h"
+#include "{prefix}table.h"
+#include "{prefix}motion.h"
+
+#define N {M}N
+#define NQ {M}NQ
+#define NCOEF {M}NCOEF
+#define NX {len(x0)}
+#define N_OUT {n_out}
+static const double T_END = {t_end!r};
+static const long SUBSTEPS = {substeps};
+static const double X0[NX] = {{{x0s}}};
+
+typedef int (*casadi_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+typedef int (*casadi_work_fn)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
+typedef struct {{ casadi_fn f; casadi_work_fn work; casadi_int *iw; double *w; }} fun_t;
+
+static fun_t F_RHS = {{{prefix}{rhs_name}, {prefix}{rhs_name}_work, NULL, NULL}};
+static fun_t F_TIP = {{{prefix}tip, {prefix}tip_work, NULL, NULL}};
+static fun_t F_MOTION = {{{prefix}motion, {prefix}motion_work, NULL, NULL}};
+static double coef[NCOEF];
+
+static int prepare(fun_t *fn) {{
+  casadi_int n_arg, n_res, n_iw, n_w;
+  if (fn->work(&n_arg, &n_res, &n_iw, &n_w)) return 1;
+  fn->iw = malloc(sizeof(casadi_int) * (size_t)(n_iw + 1));
+  fn->w = malloc(sizeof(double) * (size_t)(n_w + 1));
+  return fn->iw == NULL || fn->w == NULL;
+}}
+
+static int call(fun_t *fn, const double **arg, double **res) {{
+  return fn->f(arg, res, fn->iw, fn->w, 0);
+}}
+
+static int rhs(double t, const double *x, double *dx) {{
+{rhs}
+}}
+
+static int tip_at(double t, const double *x, double *tip) {{
+{tip}
+}}
+
+static int rk4(double t, double h, double *x) {{
+  double k1[NX], k2[NX], k3[NX], k4[NX], y[NX];
+  if (rhs(t, x, k1)) return 1;
+  for (int i = 0; i < NX; ++i) y[i] = x[i] + 0.5 * h * k1[i];
+  if (rhs(t + 0.5 * h, y, k2)) return 1;
+  for (int i = 0; i < NX; ++i) y[i] = x[i] + 0.5 * h * k2[i];
+  if (rhs(t + 0.5 * h, y, k3)) return 1;
+  for (int i = 0; i < NX; ++i) y[i] = x[i] + h * k3[i];
+  if (rhs(t + h, y, k4)) return 1;
+  for (int i = 0; i < NX; ++i) x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+  return 0;
+}}
+
+int main(int argc, char **argv) {{
+  if (prepare(&F_RHS) || prepare(&F_TIP) || prepare(&F_MOTION)) {{ fprintf(stderr, "simulate: out of memory\\n"); return 1; }}
+  if (argc == 3 && strcmp(argv[1], "--coef") == 0) {{
+    static double dcoef[NCOEF];
+    char *end;
+    double l = strtod(argv[2], &end);
+    if (*end != '\\0' || {prefix}coef(l, coef, dcoef)) {{
+      fprintf(stderr, "simulate: --coef needs a length in [%.17g, %.17g] m\\n", {M}L_MIN, {M}L_MAX);
+      return 2;
+    }}
+    for (int i = 0; i < NCOEF; ++i) printf("%.17e %.17e\\n", coef[i], dcoef[i]);
+    return 0;
+  }}
+  long substeps = SUBSTEPS;
+  if (argc == 2) {{
+    char *end;
+    substeps = strtol(argv[1], &end, 10);
+    if (*end != '\\0' || substeps < 1) {{ fprintf(stderr, "simulate: SUBSTEPS must be a positive integer\\n"); return 2; }}
+  }} else if (argc > 2) {{
+    fprintf(stderr, "usage: %s [SUBSTEPS] | --coef L\\n", argv[0]);
+    return 2;
+  }}
+  double x[NX], tip;
+  memcpy(x, X0, sizeof x);
+  printf("# t [s] tip [m]\\n");
+  for (long k = 0; k <= N_OUT; ++k) {{
+    const double t = T_END * (double)k / N_OUT;
+    if (tip_at(t, x, &tip)) return 1;
+    printf("%.17g %.17g\\n", t, tip);
+    if (k == N_OUT) break;
+    const double h = (T_END * (double)(k + 1) / N_OUT - t) / (double)substeps;
+    for (long j = 0; j < substeps; ++j)
+      if (rk4(t + (double)j * h, h, x)) return 1;
+  }}
+  return 0;
+}}
+"""
+
+
+def _makefile(prefix: str) -> str:
+    objs = f"simulate.o {prefix}table.o {prefix}motion.o {prefix}model.o"
+    return f"""# Build the scene's simulation in C (axbeam export-c; do not edit).
+CC ?= cc
+CFLAGS = -Wall -Wextra -O2
+all: simulate
+simulate: {objs}
+\t$(CC) $(CFLAGS) -o $@ {objs} -lm
+simulate.o: simulate.c {prefix}model.h {prefix}table.h {prefix}motion.h
+{prefix}table.o: {prefix}table.c {prefix}table.h
+{prefix}motion.o: {prefix}motion.c {prefix}motion.h
+{prefix}model.o: {prefix}model.c {prefix}model.h
+# CasADi's generated signatures carry (iw, w, mem) whether or not a function uses them: only
+# that warning is off for the two CasADi files; every file of ours builds warning-free.
+{prefix}motion.o {prefix}model.o: CFLAGS += -Wno-unused-parameter
+%.o: %.c
+\t$(CC) $(CFLAGS) -c $< -o $@
+clean:
+\trm -f simulate *.o
+.PHONY: all clean
+"""
+
+
+def export_c(scene, out, substeps: int | None = None, log=None) -> Path:
+    """Write the scene's C program into `out` (new or empty folder); returns the folder."""
+    from .simulate import Problem
+    out = Path(out)
+    _refuse_out(out)
+    P = Problem(scene, log=log)
+    prefix, model = P.model.prefix, P.model
+    out.mkdir(parents=True, exist_ok=True)
+    for name in (prefix + "model.c", prefix + "model.h"):
+        shutil.copyfile(model.folder / name, out / name)
+    h, c = _table_files(prefix, P)
+    (out / f"{prefix}table.h").write_text(h)
+    (out / f"{prefix}table.c").write_text(c)
+    gen = ca.CodeGenerator(f"{prefix}motion.c", {"with_header": True})
+    gen.add(_motion_function(prefix, P.scene))
+    gen.generate(str(out) + "/")
+    (out / "simulate.c").write_text(_simulate_c(prefix, P, substeps or _default_substeps(P)))
+    (out / "Makefile").write_text(_makefile(prefix))
+    return out
+
+
+def export_c_cli(args) -> int:
+    """`axbeam export-c SCENE [--set K=V ...] --out DIR`."""
+    from ..scene import load_scene
+    _refuse_out(Path(args.out))
+    scene = load_scene(args.scene, args.set)
+    out = export_c(scene, args.out)
+    print(f"wrote {out}: `make -C {out}` builds ./simulate (t, tip at the scene's output times)")
+    return 0
