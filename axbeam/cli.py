@@ -101,6 +101,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--period", type=float, required=True, metavar="P", help="period of l(t) in s")
     p.add_argument("--json", action="store_true", help='print {"period", "modulus", "multipliers", ...}')
     p.set_defaults(handler=_floquet)
+
+    p = sub.add_parser("export-c", help="the scene as C with no Python: model, table, motion, RK4 simulate.c",
+                       description="Write the model's C, the scene's coefficient table and motion as C, "
+                                   "simulate.c (fixed-step RK4, prints t and tip) and a Makefile into DIR.")
+    scene_args(p)
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (new or empty)")
+    p.set_defaults(handler=lambda args: __import__("axbeam.runtime.export_c", fromlist=["x"]).export_c_cli(args))
     return parser
 
 
