@@ -40,7 +40,7 @@ def test_run_writes_contract_files(tmp_path):
     for key in ("scene", "effects", "model", "stats", "wall_time_s", "energy_balance_error",
                 "status", "message", "method"):
         assert key in s, key
-    assert s["status"] == 0 and s["method"].startswith(("cvodes", "lsoda", "radau", "bdf", "dop853"))
+    assert s["status"] == 0 and s["method"].startswith(("exact", "cvodes", "lsoda", "radau", "bdf", "dop853"))
     assert s["scene"]["time"]["t_end"] == 0.05                     # resolved, with the override
     assert s["scene"]["solver"]["max_steps"] > 0                   # defaults filled in
     assert s["effects"] == ["convection", "shape_rate", "tip_mass"]
@@ -77,7 +77,7 @@ def test_bad_override_exits_2_and_leaves_no_folder(tmp_path, capsys):
 
 
 def test_solver_failure_exits_nonzero_without_outputs(tmp_path, capfd):
-    code, out = _run(tmp_path, "--set", "solver.max_steps=5")
+    code, out = _run(tmp_path, "--set", "solver.max_steps=5", "--set", "solver.method=cvodes-adams")
     assert code == 1
     err = capfd.readouterr().err.strip().splitlines()
     ours = [line for line in err if line.startswith("axbeam:")]
