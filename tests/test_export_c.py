@@ -1,0 +1,80 @@
+"""`axbeam export-c`: the scene as a C program with no Python, against axbeam.simulate."""
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import axbeam
+from axbeam.cli import main
+from axbeam.runtime.simulate import Problem
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENE = ROOT / "scenes" / "paper-retraction.toml"
+SET = ["--set", "time.t_end=0.5"]
+
+pytestmark = pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc") is None,
+                                reason="needs make and a C compiler")
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    out = tmp_path_factory.mktemp("export") / "c"
+    assert main(["export-c", str(SCENE), *SET, "--out", str(out)]) == 0
+    make = subprocess.run(["make", "-C", str(out)], capture_output=True, text=True)
+    assert make.returncode == 0, make.stderr
+    return out, make.stdout + make.stderr
+
+
+def test_no_warnings_from_our_files(built):
+    out, log = built
+    ours = ["simulate.c"] + [p.name for p in out.glob("*_table.c")] + [p.name for p in out.glob("*_motion.c")]
+    assert len(ours) == 3
+    for name in ours:
+        assert not re.search(re.escape(name) + r":\d+:\d+: (warning|error)", log), log
+    assert "warning" not in log, log
+    assert "-Wall -Wextra -O2" in log
+
+
+def test_tip_matches_axbeam_simulate(built):
+    out, _ = built
+    scene = axbeam.load_scene(SCENE, {"time.t_end": 0.5})
+    ref = axbeam.simulate(scene)
+    run = subprocess.run([str(out / "simulate"), "20"], capture_output=True, text=True, check=True)
+    t, tip = np.loadtxt(run.stdout.splitlines()).T
+    np.testing.assert_allclose(t, ref.t, rtol=0, atol=1e-15)
+    err = np.max(np.abs(tip - ref.tip)) / np.max(np.abs(ref.tip))
+    print(f"C RK4 (20 steps per output) vs axbeam.simulate: max|tip error| / max|tip| = {err:.3g}")
+    assert err < 1e-6
+    default = subprocess.run([str(out / "simulate")], capture_output=True, text=True, check=True)
+    tip_d = np.loadtxt(default.stdout.splitlines())[:, 1]
+    assert np.max(np.abs(tip_d - ref.tip)) / np.max(np.abs(ref.tip)) < 1e-6
+
+
+def test_coef_matches_table(built):
+    out, _ = built
+    prob = Problem(axbeam.load_scene(SCENE, {"time.t_end": 0.5}))
+    lo, hi = prob.table.l_range
+    worst = worst_d = 0.0
+    for l in np.linspace(lo, hi, 5)[::-1]:
+        run = subprocess.run([str(out / "simulate"), "--coef", repr(float(l))], capture_output=True, text=True,
+                             check=True)
+        c, dc = np.loadtxt(run.stdout.splitlines()).T
+        ref, dref = prob.table(l), prob.table.d_l(l)
+        big = np.abs(ref) > 1e-12 * np.max(np.abs(ref))        # entry-wise, but not of rounding noise
+        worst = max(worst, np.max(np.abs(c - ref)[big] / np.abs(ref)[big]))
+        worst_d = max(worst_d, np.max(np.abs(dc - dref)) / np.max(np.abs(dref)))
+    print(f"coef vs Problem.table: {worst:.3g}, dcoef vs d_l: {worst_d:.3g} (entry-wise relative; d: to the max entry)")
+    assert worst < 1e-14 and worst_d < 1e-12
+    bad = subprocess.run([str(out / "simulate"), "--coef", repr(hi * 1.01)], capture_output=True, text=True)
+    assert bad.returncode == 2
+
+
+def test_refuses_nonempty_out(tmp_path, capsys):
+    (tmp_path / "x").write_text("mine")
+    assert main(["export-c", str(SCENE), *SET, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not empty" in err[0]
+    assert (tmp_path / "x").read_text() == "mine" and len(list(tmp_path.iterdir())) == 1
