@@ -63,7 +63,8 @@ def default_grid(spec=None, n_mid: int = 6) -> list[tuple[str, list[str]]]:
     grid = [("clamped-mass", f"modes.basis=clamped-mass modes.n={n_ref}".split())]   # the reference, first
     if "clamped-mass" in chosen:
         grid += [("clamped-mass", f"modes.basis=clamped-mass modes.n={n}".split()) for n in sorted(cm)[:-1]]
-    grid += [("hermite-fe", f"modes.basis=hermite-fe modes.n={2 * e}".split()) for e in sorted(fe)]
+    fe_runs = [("hermite-fe", f"modes.basis=hermite-fe modes.n={2 * e}".split()) for e in sorted(fe)]
+    grid += fe_runs[:2]                           # the cheap meshes, then the other families, then the fine
     if "effects" in chosen:
         grid += [("no convection", mid + ["effects.convection=false"]),
                  ("no shape_rate", mid + ["effects.shape_rate=false"])]
@@ -71,6 +72,7 @@ def default_grid(spec=None, n_mid: int = 6) -> list[tuple[str, list[str]]]:
         grid += [("method", mid + [f"solver.method={m}"]) for m in ("cvodes-bdf", "lsoda")]
     if "rtol" in chosen:
         grid += [("rtol", mid + [f"solver.rtol={r:g}", f"solver.atol={r * 1e-2:g}"]) for r in (1e-4, 1e-6, 1e-12)]
+    grid += fe_runs[2:]
     if "hermite-fe" not in chosen:
         grid = [g for g in grid if g[0] != "hermite-fe"]
     return grid
@@ -99,10 +101,15 @@ def accuracy(path, set_=(), grid=None, budget: float = 300.0, progress=None) -> 
     from tqdm import tqdm
     runs, t_start = [], time.perf_counter()
     bar = tqdm(total=len(grid), file=sys.stderr, disable=progress is False, leave=False, unit="run")
-    ref = None
+    ref, skipped = None, []
     for family, ov in grid:
-        if ref is not None and time.perf_counter() - t_start > budget:
-            break
+        spent = time.perf_counter() - t_start
+        same = [r["wall_s"] for r in runs if r["family"] == family and r["success"]]
+        # a run's cost is predicted from its family's last two (hermite-fe: ~5x per doubling)
+        guess = same[-1] * max(1.0, same[-1] / same[-2]) if len(same) >= 2 else 0.0
+        if ref is not None and spent + guess > budget:
+            skipped.append(" ".join(ov))
+            continue
         settings = " ".join(BASE + ov + list(set_))
         bar.set_description_str(" ".join(o.split("=")[1] for o in ov)[:28])
         try:
@@ -147,7 +154,7 @@ def accuracy(path, set_=(), grid=None, budget: float = 300.0, progress=None) -> 
     estimate["note"] = ("the reference's tip error is at most about the smaller of its difference from the "
                         "independent converged route and from clamped-mass at n_max - 1 (both converge "
                         "towards it: the differences bound the error of the coarser of each pair)")
-    return {"scene": str(path), "budget_s": budget, "total_s": time.perf_counter() - t_start,
+    return {"scene": str(path), "budget_s": budget, "skipped": skipped, "total_s": time.perf_counter() - t_start,
             "runs": runs, "reference": estimate}
 
 
@@ -237,5 +244,7 @@ def accuracy_cli(args) -> int:
     print(f"{'tip error <=':>12} {'wall_s':>8} {'F_error':>9}  settings")
     for k, r in pareto(report["runs"]):
         print(f"{'1e-%d' % k:>12} {r['wall_s']:8.2f} {_fmt(r['F_error']):>9}  {r['settings']}")
+    if report["skipped"]:
+        print(f"skipped (predicted past the budget): {'; '.join(report['skipped'])}")
     print(f"files: {Path(args.out) / 'accuracy.csv'}, accuracy.json, accuracy.md, accuracy.png")
     return 0

@@ -1,0 +1,68 @@
+"""initial.xi_basis (the mass-matrix projection) and `axbeam accuracy` on a short retraction."""
+import json
+
+import numpy as np
+import pytest
+
+from axbeam.modes import make_basis
+from axbeam.runtime.projection import projection_matrix
+from axbeam.scene import load_scene
+
+SCENE = "scenes/paper-retraction-material.toml"       # clamped-mass tip mass M_L = 0.125 kg
+L = 2.5
+
+
+def test_clamped_mass_to_clamped_mass_is_the_identity():
+    scene = load_scene(SCENE, ["initial.xi_basis=clamped-mass"])
+    run = make_basis("clamped-mass", 8, rho_A=0.5, M_L=0.125)
+    assert np.abs(projection_matrix(scene, run, L, 8) - np.eye(8)).max() < 1e-12
+    assert np.abs(projection_matrix(scene, run, L, 3) - np.eye(8)[:, :3]).max() < 1e-12
+
+
+def test_projection_onto_hermite_fe_converges_like_h4():
+    scene = load_scene(SCENE, ["initial.xi_basis=clamped-mass", "modes.basis=hermite-fe"])
+    src = make_basis("clamped-mass", 2, rho_A=0.5, M_L=0.125)
+    eta = np.linspace(0, 1, 200)
+    w = src.shapes(eta, L)[1]                        # mode 2
+    errors = []
+    for N in (4, 8, 16, 32):
+        fe = make_basis("hermite-fe", 2 * N, rho_A=0.5, M_L=0.125)
+        a = projection_matrix(scene, fe, L, 2)[:, 1]
+        errors.append(np.sqrt(np.mean((a @ fe.shapes(eta, L) - w) ** 2) / np.mean(w ** 2)))
+    k = np.polyfit(np.log([1 / 4, 1 / 8, 1 / 16, 1 / 32]), np.log(errors), 1)[0]
+    assert 3.7 < k < 4.3, (k, errors)                # cubic elements: L2 error ~ h^4
+    assert errors[-1] < 1e-6
+
+
+def test_xi_basis_is_validated():
+    from axbeam.errors import SceneError
+    with pytest.raises(SceneError, match="initial.xi_basis"):
+        load_scene(SCENE, ["initial.xi_basis=frozen"])
+    assert load_scene(SCENE, ["initial.xi_basis=clamped-mass"]).initial.xi_basis is None   # its own basis
+
+
+def test_accuracy_run(tmp_path, capsys):
+    from axbeam.cli import main
+    out = tmp_path / "acc"
+    args = [SCENE, "--out", str(out), "--set", "time.t_end=0.3", "--set", "time.dt_out=0.003",
+            "--grid", "clamped-mass=1-5", "--grid", "hermite-fe=4,8", "--budget", "20"]
+    assert main(["accuracy", *args]) == 0
+    assert {p.name for p in out.iterdir()} == {"accuracy.csv", "accuracy.json", "accuracy.md", "accuracy.png"}
+    report = json.loads((out / "accuracy.json").read_text())
+    cm = [r["tip_error"] for r in report["runs"][1:] if r["family"] == "clamped-mass"]
+    assert all(b < a for a, b in zip(cm, cm[1:])), cm         # errors fall with n
+    assert cm[-1] < 1e-5
+    ref = report["reference"]
+    assert ref["route"] == "hermite-fe" and ref["route_tip_difference"] < 1e-3
+    assert 0 < ref["tip_error_estimate"] < 1e-5
+    assert "reference's tip error estimate" in capsys.readouterr().out
+
+
+def test_accuracy_bad_input_writes_nothing(tmp_path, capsys):
+    from axbeam.cli import main
+    out = tmp_path / "acc"
+    assert main(["accuracy", SCENE, "--out", str(out), "--grid", "bogus"]) == 2
+    assert main(["accuracy", SCENE, "--out", str(out), "--set", "beam.EI=-1"]) == 2
+    assert not out.exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(e.startswith("axbeam: error:") for e in err)
