@@ -377,10 +377,16 @@ def simulate(scene, method: str | None = None, problem: Problem | None = None, l
     ok = np.all(np.isfinite(X), axis=1)
     if status == 0 and not ok.all():
         i = int(np.argmin(ok))
-        status, message = -1, (f"the state became non-finite at t = {t_out[i]:.6g} s (an initial state "
-                               f"or force too large for the model? see `initial`, `motion.F`)")
+        status, message = -1, (f"the state is not finite from t = {t_out[i]:.6g} s (an initial state "
+                               f"or a force too large for the model? see `initial` and `motion.F`)")
     result = _result(problem, X, status, message, method, stats)
     result.scene = scene
+    outputs = np.column_stack([result.F, result.tip, result.E])
+    if result.status == 0 and not np.all(np.isfinite(outputs)):
+        i = int(np.argmin(np.all(np.isfinite(outputs), axis=1)))
+        result.status = -1
+        result.message = (f"the outputs are not finite from t = {t_out[i]:.6g} s (an initial state or a "
+                          f"force too large for the model? see `initial` and `motion.F`)")
     return result
 
 
