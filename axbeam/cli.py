@@ -148,7 +148,7 @@ def _accuracy(args) -> int:
 
 def _keys(args) -> int:
     from axbeam.runtime.outputs import COLUMNS, column_reference
-    from axbeam.scene import KEY_DOCS, SCHEMA, _KIND_TEXT, key_reference
+    from axbeam.scene import KEY_DOCS, SCHEMA, key_reference
     if args.markdown:
         print(key_reference() + "\n" + column_reference(), end="")
         return EXIT_OK

@@ -65,7 +65,7 @@ LIMITS = (
      "not a scene (and would be read whole into memory)"),
     ("nesting", f"tables and arrays ≤ {MAX_DEPTH} levels deep", "a scene needs 3 (section, key, list); deeper "
      "input would exhaust the parser's recursion"),
-    ("numbers", f"integers within ±(2⁶³ − 1) (TOML's 64-bit range), floats finite; "
+    ("numbers", "integers within ±(2⁶³ − 1) (TOML's 64-bit range), floats finite; "
      "`solver.max_steps` ≤ 10⁹", "a larger integer is not a TOML integer and has no float; "
      "inf and nan are never a physical value"),
 )

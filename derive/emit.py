@@ -318,11 +318,9 @@ def coefficient_functions(d: Derivation, n: int, lay: Layout):
         for c in lay.names:
             X = matrix_to_mx(d.coefficients[c], atoms, symbols, absolute)
             X = ca.MX(X) if not isinstance(X, ca.MX) else X
-            parts.append(ca.project(X, lay.sparsities[c]).nz[:] if X.shape == lay.sparsities[c].shape
-                         else _broadcast(X, lay.sparsities[c]))
+            if X.shape != lay.sparsities[c].shape:
+                raise ValueError(f"coefficient {c} of shape {X.shape} does not fit {lay.sparsities[c].shape}")
+            parts.append(ca.project(X, lay.sparsities[c]).nz[:])
         fns.append(ca.Function(fname, [l, p, *ins], [ca.vertcat(*parts)], ["l", "p", *names], ["coef"]))
     return fns
 
-
-def _broadcast(X, sp_):
-    raise ValueError(f"coefficient of shape {X.shape} does not fit {sp_.shape}")

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-from axbeam.spec import EFFECTS, PARAMETERS
+from axbeam.spec import EFFECTS
 
 from .fields import ATOMS, Field, U, Udot, d_dt, d_l, d_scalar, gradient, l, n, symmetric_form, xi, xid, xidd
 
@@ -240,5 +240,3 @@ def _vector_name(m, transposed=False):
             return name
     return None
 
-
-PARAMETER_ORDER = PARAMETERS

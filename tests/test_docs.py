@@ -7,7 +7,6 @@ import sys
 import tomllib
 from pathlib import Path
 
-import pytest
 
 from axbeam.cli import main
 from axbeam.runtime.outputs import COLUMNS, column_reference

@@ -1,7 +1,6 @@
 """Faults a user's machine hands the tool (issue 9): damaged caches, concurrent builds, values that
 go non-finite, expressions that are NaN somewhere, and solver failures that must speak the scene's
 language and keep the trajectory up to the failure."""
-import json
 import os
 import subprocess
 import sys

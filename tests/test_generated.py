@@ -6,7 +6,6 @@ from pathlib import Path
 import pytest
 
 import axbeam
-from axbeam.derive import codegen
 from axbeam.derive.codegen import GENERATED_DIR, generate, model_key
 from axbeam.models import ensure_model, scene_spec
 from axbeam.spec import model_spec
