@@ -40,7 +40,7 @@ SCHEMA: dict[str, dict[str, str]] = {
     "modes": {"basis": "str", "n": "int", "l_ref": "float", "tracking": "str"},
     "effects": {name: "bool" for name in EFFECTS},
     "motion": {"axial": "str", "l": "expr", "F": "expr", "l_init": "float", "U_init": "float"},
-    "initial": {"xi": "floats", "xidot": "floats", "V0": "float", "xi_basis": "str"},
+    "initial": {"xi": "floats", "xidot": "floats", "V0": "float", "xi_basis": "str", "static": "bool"},
     "solver": {"method": "str", "rtol": "float", "atol": "float", "max_steps": "int"},
     "time": {"t_end": "float", "dt_out": "float"},
 }
@@ -132,6 +132,9 @@ KEY_DOCS: dict[str, KeyDoc] = {
                             "modal velocities ξ̇_i(0)"),
     "initial.V0": KeyDoc("not set", "J", ">= 0; not with a nonzero initial.xi",
                          "instead of xi: mode 1 only, sized so that V(0) − V(ξ = 0) = V0"),
+    "initial.static": KeyDoc("false", "-", "true \\| false; not with xi, xidot or V0",
+                             "start at rest in static equilibrium at l(0) (gravity and the tip weight "
+                             "balanced by the beam's stiffness): no spurious drop transient"),
     "initial.xi_basis": KeyDoc("modes.basis", "-", "clamped-mass \\| clamped-free \\| the run's basis (at l(0), the scene's tip)",
                                "the basis in which initial.xi, initial.xidot and V0's mode 1 are given; "
                                "another than modes.basis: projected onto the run's basis by the mass "
@@ -216,6 +219,7 @@ class Initial:
     xidot: tuple[float, ...]
     V0: float | None
     xi_basis: str | None = None      # None: the run's own basis
+    static: bool = False             # start at rest in static equilibrium at l(0)
 
 
 @dataclass(frozen=True)
@@ -262,7 +266,7 @@ class Scene:
             "motion": ({"axial": m.axial, "l": m.l.text} if m.axial == "prescribed" else
                        {"axial": m.axial, "F": m.F.text, "l_init": m.l_init, "U_init": m.U_init}),
             "initial": {"xi": list(self.initial.xi), "xidot": list(self.initial.xidot), "V0": self.initial.V0,
-                        "xi_basis": self.initial.xi_basis},
+                        "xi_basis": self.initial.xi_basis, "static": self.initial.static},
             "solver": vars(self.solver).copy(),
             "time": vars(self.time).copy(),
             "source": self.source,
@@ -589,7 +593,8 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
     initial = _initial(r, n)
     if r.has("initial.xi_basis"):
         xi_basis = r.choice("initial.xi_basis", tuple(dict.fromkeys(("clamped-mass", "clamped-free", basis))))
-        initial = Initial(initial.xi, initial.xidot, initial.V0, None if xi_basis == basis else xi_basis)
+        initial = Initial(initial.xi, initial.xidot, initial.V0, None if xi_basis == basis else xi_basis,
+                          initial.static)
     solver = Solver(method=r.choice("solver.method", METHODS, "auto"), rtol=r.positive("solver.rtol", 1e-8),
                     atol=r.positive("solver.atol", 1e-10), max_steps=r.get("solver.max_steps", 100000))
     if solver.max_steps < 1:
@@ -661,4 +666,8 @@ def _initial(r: _Reader, n: int) -> Initial:
         if any(out["xi"]):
             r.fail("initial.V0", "`initial.V0` and a nonzero `initial.xi` are both given; "
                                  "use one of them (V0 sizes mode 1 to that potential energy)")
-    return Initial(xi=out["xi"], xidot=out["xidot"], V0=V0)
+    static = r.get("initial.static", False)
+    if static and (any(out["xi"]) or any(out["xidot"]) or V0 is not None):
+        r.fail("initial.static", "`initial.static = true` is a state of its own: it cannot be combined "
+                                 "with a nonzero `initial.xi`, `initial.xidot` or `initial.V0`")
+    return Initial(xi=out["xi"], xidot=out["xidot"], V0=V0, static=static)

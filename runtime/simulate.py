@@ -261,9 +261,19 @@ class Problem:
             xi, xid = project_initial(s, self.basis, l0, U0, size)
         elif s.initial.V0 is not None:
             xi = self._mode1_for_energy(l0, s.initial.V0)
+        elif s.initial.static:
+            xi = self.static_deflection(l0)
         if self.prescribed:
             return np.concatenate([xi, xid, [0.0, 0.0]])
         return np.concatenate([[l0], xi, [s.motion.U_init], xid, [0.0, 0.0]])
+
+    def static_deflection(self, l: float) -> np.ndarray:
+        """xi solving dV/dxi = 0 at length l (V is quadratic in xi, affine with gravity)."""
+        coef, n = self.table(l), self.n
+        k = lambda xi: np.asarray(self.model["stiffness"](np.r_[l, xi], coef)).ravel()[1:]
+        k0 = k(np.zeros(n))
+        K = np.column_stack([k(e) - k0 for e in np.eye(n)])
+        return -np.linalg.solve(K, k0)
 
     def _mode1_for_energy(self, l0: float, V0: float, direction=None) -> np.ndarray:
         """xi = s * mode 1 with V(xi) - V(0) = V0, s > 0 (V is quadratic, affine with gravity).

@@ -90,3 +90,23 @@ def test_exact_flow_agrees_with_cvodes_with_damping_and_gravity():
     assert exact.method == "exact" and exact.energy_error < 1e-12
     assert np.abs(exact.tip - bdf.tip).max() / np.abs(bdf.tip).max() < 5e-7
     assert abs(exact.D[-1] / bdf.D[-1] - 1) < 5e-7
+
+
+def test_static_initial_state_stays_put_and_removes_the_drop_transient():
+    """`initial.static = true` under gravity with a tip mass: at a fixed length the beam stays at
+    rest (max|xidot| measured 3e-18 m/s, the tip constant to rounding) at the sag of the closed
+    form ρA g l⁴/8EI + M_L g l³/3EI within the modes' truncation (n = 6: 9.6e-7); deploying from
+    it (U jumps to 0.25 m/s at t = 0, and the sag follows l), the largest modal velocity is 0.089
+    of an undeflected start's."""
+    g, l = 9.81, 1.5
+    fixed = axbeam.simulate(scene(n=6, t_end=0.5, dt_out=0.001, beam__g=g, motion__l=str(l),
+                                  initial__xi=[0.0], initial__static=True))
+    assert fixed.success and np.abs(fixed.xidot).max() < 1e-12
+    closed = 0.5 * g * l ** 4 / (8 * 100.0) + 0.125 * g * l ** 3 / (3 * 100.0)
+    assert abs(abs(fixed.tip[0]) / closed - 1) < 2e-6
+    assert np.ptp(fixed.tip) / abs(fixed.tip[0]) < 1e-12
+    moving = dict(n=4, t_end=2.0, beam__g=g, motion__l="1.0 + 0.25*t", initial__xi=[0.0])
+    calm = axbeam.simulate(scene(**moving, initial__static=True))
+    drop = axbeam.simulate(scene(**moving))
+    swing = lambda r: np.abs(r.xidot).max()
+    assert swing(calm) < 0.15 * swing(drop), (swing(calm), swing(drop))
