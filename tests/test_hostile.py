@@ -301,11 +301,19 @@ def test_out_unwritable_file_system(capsys, user, where):
     refused(capsys, ["run", user / "s.toml", "--out", where], user, needle="cannot be written")
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a 0555 folder")
 def test_out_unwritable_folder(capsys, user):
+    """A folder the user cannot write into: mode 0555, and for root (who writes through modes) the
+    immutable attribute, which stops root too."""
     (user / "s.toml").write_text(scene_text())
     (user / "ro").mkdir(mode=0o555)
-    refused(capsys, ["run", user / "s.toml", "--out", user / "ro" / "out"], user, needle="cannot be written")
+    root = os.geteuid() == 0
+    if root:
+        subprocess.run(["chattr", "+i", str(user / "ro")], check=True)
+    try:
+        refused(capsys, ["run", user / "s.toml", "--out", user / "ro" / "out"], user, needle="cannot be written")
+    finally:
+        if root:
+            subprocess.run(["chattr", "-i", str(user / "ro")], check=True)
 
 
 @pytest.mark.parametrize("entry", ["tip.png/", "summary.json", "trajectory.csv", "modes.png->", "energy.png/"])

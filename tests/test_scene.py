@@ -351,15 +351,6 @@ def test_cli_bad_input_exits_2_with_one_line(argv, example, tmp_path, capsys, mo
     assert not out.exists()
 
 
-def _modes_available() -> bool:
-    try:
-        from axbeam.modes import make_basis, modes_report  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-@pytest.mark.skipif(not _modes_available(), reason="axbeam.modes not written yet")
 def test_cli_modes_json(example, capsys):
     assert main(["modes", str(example), "--l", "1.0", "--n", "3", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
