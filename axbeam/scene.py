@@ -618,7 +618,11 @@ def _motion(r: _Reader, l0: float, time: Time) -> Motion:
     if axial == "prescribed":
         l = r.get("motion.l")
         values = _on_grid(l, grid)
-        for name, v in zip(("l", "dl/dt", "d2l/dt2"), values):
+        # the run evaluates l both through casadi (the right-hand side) and numpy (the length range):
+        # a simplification that folds 0*sqrt(-1-t) to 0 in one route must not hide a NaN in the other
+        with numpy.errstate(all="ignore"):
+            direct = numpy.broadcast_to(numpy.asarray(l(grid, numpy), float), grid.shape)
+        for name, v in zip(("l", "l", "dl/dt", "d2l/dt2"), [direct, *values]):
             bad = ~numpy.isfinite(v)
             if bad.any():
                 r.fail("motion.l", f"`motion.l` = {l.text!r} must be twice differentiable on [0, t_end]: "

@@ -131,41 +131,30 @@ class Terms:
             return t.u * self.U ** (t.u - 1) * self.Udot ** t.ud if t.u else 0
         return self.U ** t.u * self.Udot ** t.ud
 
-    def value(self, terms, scalar_row: bool, skip=()):
+    def _form(self, t: Term, X, scalar_row: bool):
+        """The term's state part around X: x^T X y or a^T y (scalar rows), X y (vector rows)."""
+        if scalar_row and t.left is None and t.right is not None:
+            return ca.mtimes(X.T, self.v[t.right])
+        if scalar_row:
+            return ca.mtimes(ca.mtimes(self.v[t.left].T, X), self.v[t.right]) if t.left else X
+        return ca.mtimes(X, self.v[t.right]) if t.right else X
+
+    def value(self, terms, scalar_row: bool):
         out = 0
         for t in terms:
-            if (t.left in skip or t.right in skip) or ("Udot" in skip and t.ud):
-                continue
-            X = self.X(t.coef)
-            if scalar_row and t.left is None and t.right is not None:
-                val = ca.mtimes(X.T, self.v[t.right])
-            elif scalar_row:
-                val = ca.mtimes(ca.mtimes(self.v[t.left].T, X), self.v[t.right]) if t.left else X
-            else:
-                val = ca.mtimes(X, self.v[t.right]) if t.right else X
-            out = out + self._s(t) * val
+            out = out + self._s(t) * self._form(t, self.X(t.coef), scalar_row)
         return out
 
-    def jacobian(self, terms, scalar_row: bool, wrt: str, rows: int, skip=()):
+    def jacobian(self, terms, scalar_row: bool, wrt: str, rows: int):
         """d row / d wrt, wrt in {"l", "U"} (a column) or a state vector name (a block)."""
         n_cols = 1 if wrt in ("l", "U") else self.v[wrt].shape[0]
         out = ca.MX(rows, n_cols)
         for t in terms:
-            if (t.left in skip or t.right in skip) or ("Udot" in skip and t.ud):
-                continue
             X = self.X(t.coef)
-            if wrt in ("l", "U"):
+            if wrt in ("l", "U"):        # through the scalar U^a (U) or the coefficient dX/dl (l)
                 s = self._s(t, du=True) if wrt == "U" else self._s(t)
-                if isinstance(s, (int, float)) and s == 0:
-                    continue
-                Xw = self.X(t.coef, d=True) if wrt == "l" else X
-                if scalar_row and t.left is None and t.right is not None:
-                    val = ca.mtimes(Xw.T, self.v[t.right])
-                elif scalar_row:
-                    val = ca.mtimes(ca.mtimes(self.v[t.left].T, Xw), self.v[t.right]) if t.left else Xw
-                else:
-                    val = ca.mtimes(Xw, self.v[t.right]) if t.right else Xw
-                out = out + s * val
+                if not (isinstance(s, (int, float)) and s == 0):
+                    out = out + s * self._form(t, self.X(t.coef, d=True) if wrt == "l" else X, scalar_row)
                 continue
             s = self._s(t)
             if scalar_row:

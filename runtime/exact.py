@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
+from ..modes.quadrature import gauss_panels
+
 
 def fixed_length_flow(problem, x0: np.ndarray) -> tuple[np.ndarray, dict]:
     """States (xi, xi', W, D) at problem.t_out from x0, exactly (up to rounding)."""
@@ -35,12 +37,9 @@ def fixed_length_flow(problem, x0: np.ndarray) -> tuple[np.ndarray, dict]:
         Q[n:, n:] = D
         # composite Gauss-Legendre, one panel per radian of the fastest mode
         panels = int(min(256, max(1, np.ceil(np.max(np.abs(np.linalg.eigvals(A))) * dt))))
-        g, wq = np.polynomial.legendre.leggauss(8)
-        h = dt / panels
-        for j in range(panels):
-            for gi, wi in zip(g, wq):
-                P = expm(A * (h * (j + 0.5 * (gi + 1))))
-                S += 0.5 * h * wi * (P.T @ Q @ P)
+        for s, w in zip(*gauss_panels(panels, 8, 0.0, dt)):
+            P = expm(A * s)
+            S += w * (P.T @ Q @ P)
     X = np.empty((t.size, m + 2))
     static = np.r_[xi_static, np.zeros(n)]
     y, W, Dis = x0[:m] - static, float(x0[-2]), float(x0[-1])

@@ -7,8 +7,8 @@ scene's tip) are carried to the run's basis ψ_r by the mass-matrix (Galerkin) p
 
 i.e. the best approximation of w = ψ_sᵀξ_s in the norm of the kinetic energy T (the run's own
 mass matrix). Between eigen bases of the same tip it is the identity (mass-orthogonal modes); for
-hermite-fe its error falls like h⁴ (tests/test_accuracy.py). ξ̇ is projected in the same way, as
-the field Σ ψ_i ξ̇_i (the shape-rate part U ∂ψ/∂l ξ of the velocity is not matched).
+hermite-fe its error falls like h⁴ (tests/test_accuracy.py). ξ̇ is projected in the same way;
+with shape_rate the whole velocity field at fixed η, ψᵀξ̇ + U (∂ψ/∂l)ᵀξ, is matched.
 """
 from __future__ import annotations
 
@@ -16,14 +16,9 @@ import numpy as np
 
 from ..models import effective_tip
 from ..modes import make_basis
+from ..modes.quadrature import gauss_panels
 
 __all__ = ["mass_product", "projection_matrix", "project_initial", "source_basis"]
-
-
-def _grid(panels: int, points: int = 8):
-    g, w = np.polynomial.legendre.leggauss(points)
-    e = np.arange(panels)[:, None]
-    return ((e + 0.5 * (g + 1.0)) / panels).ravel(), np.tile(0.5 * w / panels, panels)
 
 
 def _panels(*bases) -> int:
@@ -32,7 +27,7 @@ def _panels(*bases) -> int:
 
 def mass_product(a, b, l: float, rho_A: float, M_L: float, J_L: float, d_l=(0, 0)) -> np.ndarray:
     """(n_a, n_b): the mass inner products of the two bases' shapes (∂_l^d_l of them) at length l."""
-    x, w = _grid(_panels(a, b))
+    x, w = gauss_panels(_panels(a, b), 8)
     A, B = a.shapes(x, l, 0, d_l[0]), b.shapes(x, l, 0, d_l[1])
     out = rho_A * l * (A * w) @ B.T
     if M_L:

@@ -131,27 +131,14 @@ class Problem:
         return self.prescribed and b - a < 1e-9 * b
 
     def length_range(self) -> tuple[float, float]:
-        """The lengths the run visits (prescribed) or may visit (force-driven). The motion is
-        evaluated here numerically, as the run will evaluate it, so that an expression which is
-        NaN or infinite somewhere (0*sqrt(-1-t), t/t at 0) is refused before any work."""
+        """The lengths the run visits (prescribed) or may visit (force-driven); the validator has
+        checked the motion finite on [0, t_end] through both the numpy and casadi routes."""
         s = self.scene
-        ts = np.linspace(0, s.time.t_end, 20001)
         if self.prescribed:
-            with np.errstate(all="ignore"):
-                ls = np.asarray(s.motion.l(ts), float) * np.ones(ts.size)
-                _, U, Udot = self.motion(ts)
-            for name, v in (("l(t)", ls), ("its derivative U(t)", U), ("its second derivative", Udot)):
-                if not np.all(np.isfinite(v)):
-                    t_bad = ts[int(np.argmin(np.isfinite(v)))]
-                    raise SceneError(f"`motion.l`: {name} is not finite at t = {t_bad:.6g} s; the expression "
-                                     f"must be finite and twice differentiable over [0, t_end]")
+            ls = np.asarray(s.motion.l(np.linspace(0, s.time.t_end, 20001)), float) * np.ones(20001)
             lo, hi = float(ls.min()), float(ls.max())
             pad = 1e-9 * hi
             return lo - pad if hi - lo > pad else lo, hi + pad if hi - lo > pad else lo
-        with np.errstate(all="ignore"):
-            F = np.asarray(s.motion.F(ts), float) * np.ones(ts.size)
-        if not np.all(np.isfinite(F)):
-            raise SceneError(f"`motion.F` is not finite at t = {ts[int(np.argmin(np.isfinite(F)))]:.6g} s")
         # force-driven: the length is free; tabulate from min(l(0)/2, l0/20) to l0
         return min(0.5 * s.motion.l_init, 0.05 * s.beam.l0), s.beam.l0
 

@@ -30,7 +30,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from .quadrature import QuadratureBasis
+from .quadrature import QuadratureBasis, gauss_panels
 
 _EPS = np.finfo(float).eps
 
@@ -209,10 +209,7 @@ def _gauss01(nq, m=24):
 
     numpy's single high-order rules (leggauss(n), n >~ 90) carry ~1e-14 errors in
     nodes/weights; 24-point panels are exact to rounding."""
-    g, w = np.polynomial.legendre.leggauss(m)
-    P = max(2, -(-int(nq) // m))
-    e = np.arange(P)[:, None]
-    return ((e + 0.5 * (g + 1.0)) / P).ravel(), np.tile(0.5 * w / P, P)
+    return gauss_panels(max(2, -(-int(nq) // m)), m)
 
 
 class EigenBasis(QuadratureBasis):

@@ -4,6 +4,14 @@ from __future__ import annotations
 import numpy as np
 
 
+def gauss_panels(panels: int, points: int, a: float = 0.0, b: float = 1.0):
+    """Composite Gauss-Legendre on [a, b]: `panels` equal panels of `points` nodes (nodes, weights)."""
+    g, w = np.polynomial.legendre.leggauss(points)
+    e = np.arange(panels)[:, None]
+    h = (b - a) / panels
+    return (a + h * (e + 0.5 * (g + 1.0))).ravel(), np.tile(0.5 * h * w, panels)
+
+
 class QuadratureBasis:
     """Needs `shapes(eta, l, d_eta, d_l)`, `nodal(l, d_eta, d_l)` (shapes at the nodes) and the
     nodes and weights `_x`, `_w` on [0, 1], exact for the products of two shapes."""
