@@ -109,11 +109,6 @@ class Model(Mapping):      # dataclass __eq__ (key, folder, manifest), not Mappi
     def n_dynamics(self) -> int:
         return int(self.manifest["coefficients_dynamics"])
 
-    def atom_values(self, basis, l: float, bound: bool = False) -> list[np.ndarray]:
-        """The shape atoms at length l, in the coefficient function's input order (bound=True:
-        their natural sizes, see atoms_and_bounds)."""
-        return self.atoms_and_bounds(basis, l)[1 if bound else 0]
-
     def atoms_and_bounds(self, basis, l: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """The shape atoms at length l, and each entry's natural size (Cauchy-Schwarz:
         |∫ f g| <= ||f|| ||g||), so that a coefficient which cancels to zero, such as an

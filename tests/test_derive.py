@@ -94,7 +94,7 @@ class Case:
 
     def coef(self, l):
         f = self.model["coefficients"]
-        return np.asarray(f(l, self.p, *self.model.atom_values(self.basis, l))).ravel()
+        return np.asarray(f(l, self.p, *self.model.atoms_and_bounds(self.basis, l)[0])).ravel()
 
     def dcoef(self, l, h=1e-3):
         """d coef/dl by Richardson-extrapolated central differences (error ~ h^4)."""
