@@ -35,14 +35,14 @@ def test_heavy_tip_root_approaches_the_lumped_mass_limit(M, tol):
 
 def test_heavy_tip_run_holds_the_energy_balance():
     """M = 100 at l = 0.5 (M_L = 25 kg on a 1.5 kg beam), l = 0.5 + 0.1 sin t: the table fit reaches
-    its noise floor and the run holds the balance (measured 2.6e-13)."""
+    its noise floor and the run holds the balance (measured 5.8e-14)."""
     r = axbeam.simulate(scene(beam__M_L=25.0, motion__l="0.5 + 0.1*sin(t)"))
     assert r.success, r.message
     assert r.energy_error < 1e-11
 
 
 def test_heavy_rotary_inertia_run_holds_the_energy_balance():
-    """J_L = 1 kg m^2 (J = J_L/(rho_A l^3) from 0.3 to 1.4 over the run): measured 3e-12."""
+    """J_L = 1 kg m^2 (J = J_L/(rho_A l^3) from 0.3 to 1.4 over the run): measured 7.8e-13."""
     r = axbeam.simulate(scene(n=3, t_end=2.0, beam__J_L=1.0, motion__l="1.5 + 0.3*sin(t)"))
     assert r.success, r.message
     assert r.energy_error < 1e-10
