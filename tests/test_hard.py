@@ -1,6 +1,8 @@
 """Hard physics that must stay numerically stable (issue 9): a very heavy tip, a heavy rotary
-inertia, repeated U = 0 crossings, and the continuity of M_L -> 0. Each asserts numbers measured
-when it was written (stated beside the tolerance)."""
+inertia, repeated U = 0 crossings, a retraction to 1 % of l0, n = 40 on a moving beam, a mode's
+tip value passing zero, and the continuity of M_L -> 0 and J_L -> 0. Each asserts numbers
+measured when it was written (stated beside the tolerance)."""
+import copy
 from pathlib import Path
 
 import numpy as np
@@ -8,6 +10,7 @@ import pytest
 
 import axbeam
 from axbeam.modes import make_basis
+from test_scale import SCENE as N40_FIXED
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -110,3 +113,58 @@ def test_static_initial_state_stays_put_and_removes_the_drop_transient():
     drop = axbeam.simulate(scene(**moving))
     swing = lambda r: np.abs(r.xidot).max()
     assert swing(calm) < 0.15 * swing(drop), (swing(calm), swing(drop))
+
+
+def test_damped_retraction_to_one_percent_goes_implicit():
+    """l = 0.025 + 2.475 (1 - t/2)^2: 2.5 m to 1 % of it, so EI/l^3 spans 1e6 and mode 4 reaches
+    ~2e6 rad/s. With Kelvin-Voigt damping the fast modes are overdamped (zeta_i = kv omega_i / 2)
+    and `auto` must go implicit: BDF (measured 6 967 steps, 0.06 s; Adams at the same tolerance
+    runs ~2e6 steps) holds the balance to 1e-6 (measured 1.9e-7). Undamped, `auto` keeps Adams, which
+    is right: BDF then needs 2x Adams' steps and holds the balance 5x worse (benchmarks, n = 2)."""
+    r = axbeam.simulate(scene(t_end=2.0, dt_out=0.001, beam__kv=1e-4, motion__l="0.025 + 2.475*(1 - t/2)**2",
+                              solver__rtol=1e-8, solver__atol=1e-10))
+    assert r.success, r.message
+    assert r.method == "cvodes-bdf"
+    assert r.stats["nsteps"] < 20000
+    assert abs(r.l[-1] / 0.025 - 1) < 1e-12
+    assert r.energy_error < 1e-6
+
+
+def test_n40_moving_beam_holds_the_energy_balance():
+    """n = 40 clamped-mass, every effect of the kinematics (convection, shape_rate, tip body),
+    deploying at 0.5 m/s for 0.01 s: the balance (issue 9 asks 1e-7) measured 2.5e-10 at rtol 1e-10
+    (9 163 steps; mode 40 at ~3.6e4 rad/s sets the step)."""
+    d = copy.deepcopy(N40_FIXED)
+    d["motion"]["l"] = "1.5 + 0.5*t"
+    d["solver"].update(rtol=1e-10, atol=1e-16)
+    d["time"]["t_end"] = 0.01
+    r = axbeam.simulate(axbeam.scene_from_dict(d))
+    assert r.success, r.message
+    assert r.energy_error < 2e-9
+
+
+def test_rotary_inertia_to_zero_is_continuous():
+    """J_L -> 0 reaches the J_L = 0 model (other effects, other basis) linearly, as M_L -> 0 does:
+    the tip moves by 1.25e-8 of max|tip| at J_L = 1e-9 and 100.0x that at 1e-7 (measured)."""
+    base = dict(solver__method="cvodes-adams", solver__rtol=1e-12, solver__atol=1e-14, t_end=2.0)
+    r0 = axbeam.simulate(scene(**base))
+    d = [np.abs(axbeam.simulate(scene(beam__J_L=j, **base)).tip - r0.tip).max() / np.abs(r0.tip).max()
+         for j in (1e-9, 1e-7)]
+    assert d[0] < 1e-7
+    assert abs(d[1] / d[0] / 100 - 1) < 0.02, d
+
+
+def test_tip_inertia_through_a_zero_of_a_mode_tip_value():
+    """With J_L = 0.05, mode 2's tip value psi_2(1; l) changes sign at l = 1.50 m (and mode 3's at
+    2.89 m): l = 1.2 + 0.8 t passes the first. The basis stays smooth there (no sign flip of the
+    mode: the tip values pass zero linearly), the balance holds (measured 4.4e-12) and the tip is
+    smooth: its second difference falls like dt^2 (ratio 3.99 measured) when dt_out halves."""
+    basis = make_basis("clamped-mass", 4, rho_A=0.5, M_L=0.125, J_L=0.05)
+    tips = np.array([basis.tip(l)[1] for l in (1.45, 1.5, 1.55)])
+    assert tips[0] < 0 < tips[2] and abs(tips[0] + tips[2] - 2 * tips[1]) < 0.02 * abs(tips[2] - tips[0])
+    runs = [axbeam.simulate(scene(t_end=2.0, dt_out=dt, beam__J_L=0.05, motion__l="1.2 + 0.8*t"))
+            for dt in (0.002, 0.001)]
+    assert all(r.success for r in runs)
+    assert max(r.energy_error for r in runs) < 5e-11
+    d2 = [np.abs(np.diff(r.tip, 2)).max() / np.abs(r.tip).max() for r in runs]
+    assert 3.6 < d2[0] / d2[1] < 4.4, d2
