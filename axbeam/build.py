@@ -31,6 +31,7 @@ def compile_library(c_file: Path, link: tuple[Path, ...] = ()) -> Path:
     digest = hashlib.sha256(source + " ".join([CC, *CFLAGS, *extra, platform.machine()]).encode()).hexdigest()[:16]
     out = cache_dir() / f"{Path(c_file).stem}-{digest}.so"
     if verified(out):
+        os.utime(out)                    # marks it used, for `axbeam cache --older-than`
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(f".{os.getpid()}.tmp")
@@ -73,3 +74,41 @@ def verified(out: Path) -> bool:
         return True
     out.unlink(missing_ok=True)
     return False
+
+
+# What axbeam writes into the cache (and all that `axbeam cache --clear` may remove): compiled
+# libraries with their hash records, model folders, the glue index, timings, staging leftovers.
+CACHE_ENTRIES = ("*.so", "*.so.sha256", "*.tmp", ".cc-*", "models/*", "index/*", "timings/*")
+
+
+def cache_entries() -> list[Path]:
+    root = cache_dir()
+    return sorted({p for pattern in CACHE_ENTRIES for p in root.glob(pattern)})
+
+
+def entry_size(path: Path) -> int:
+    if path.is_dir() and not path.is_symlink():
+        return sum(f.stat().st_size for f in path.rglob("*") if f.is_file() and not f.is_symlink())
+    return path.lstat().st_size
+
+
+def prune_cache(older_than_days: float | None = None) -> tuple[int, int]:
+    """Remove axbeam's cache entries (all, or those unused for `older_than_days`); returns
+    (entries removed, bytes freed). Files in the cache folder that axbeam did not write stay."""
+    import shutil
+    import time
+    cutoff = None if older_than_days is None else time.time() - 86400.0 * older_than_days
+    removed = freed = 0
+    for path in cache_entries():
+        try:
+            if cutoff is not None and path.lstat().st_mtime > cutoff:
+                continue
+            size = entry_size(path)
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+        except FileNotFoundError:          # another process removed or replaced it meanwhile
+            continue
+        removed, freed = removed + 1, freed + size
+    return removed, freed

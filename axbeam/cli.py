@@ -102,6 +102,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help='print {"period", "modulus", "multipliers", ...}')
     p.set_defaults(handler=_floquet)
 
+    p = sub.add_parser("cache", help="where the compile cache is and how big; --clear or --older-than DAYS prunes it",
+                       description="The compile cache ($AXBEAM_CACHE, default ~/.cache/axbeam) holds compiled "
+                                   "libraries and models that are rebuilt when missing; it only grows unless pruned.")
+    p.add_argument("--clear", action="store_true", help="remove every entry axbeam wrote")
+    p.add_argument("--older-than", type=float, metavar="DAYS", help="remove entries unused for DAYS days")
+    p.set_defaults(handler=_cache)
+
     p = sub.add_parser("export-c", help="the scene as C with no Python: model, table, motion, RK4 simulate.c",
                        description="Write the model's C, the scene's coefficient table and motion as C, "
                                    "simulate.c (fixed-step RK4, prints t and tip) and a Makefile into DIR.")
@@ -161,6 +168,20 @@ def _keys(args) -> int:
     print("\ntrajectory.csv columns (i = 1 … n):")
     for name, unit, meaning in COLUMNS:
         print(f"{name} [{unit}]: {meaning}")
+    return EXIT_OK
+
+
+def _cache(args) -> int:
+    from axbeam.build import entry_size, cache_dir, cache_entries, prune_cache
+    if args.older_than is not None and not (math.isfinite(args.older_than) and args.older_than >= 0):
+        raise SceneError(f"`--older-than` must be a number of days >= 0 (got {args.older_than!r})")
+    if args.clear or args.older_than is not None:
+        removed, freed = prune_cache(None if args.clear else args.older_than)
+        print(f"{cache_dir()}: removed {removed} entries, {freed / 1e6:.1f} MB")
+        return EXIT_OK
+    entries = cache_entries()
+    print(f"{cache_dir()}: {len(entries)} entries, {sum(map(entry_size, entries)) / 1e6:.1f} MB "
+          f"(`axbeam cache --clear` or `--older-than DAYS` prunes it; everything is rebuilt on demand)")
     return EXIT_OK
 
 

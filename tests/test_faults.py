@@ -98,3 +98,25 @@ def test_step_limit_names_the_key_and_keeps_the_trajectory():
     good = np.isfinite(r.tip)
     assert good[0] and good.sum() > 10 and not good[-1]
     assert np.all(good[:good.sum()])             # finite up to the failure, NaN after
+
+
+def test_cache_pruning_removes_only_what_axbeam_wrote(tmp_path):
+    """`axbeam cache --older-than 1` keeps today's entries, `--clear` removes them all (a user's
+    file in the cache folder stays), and the next run rebuilds what it needs."""
+    code = f"import axbeam; r = axbeam.simulate({str(RETRACTION)!r}); print(r.success)"
+    assert _run(code, tmp_path).stdout.split() == ["True"]
+    mine = tmp_path / "notes.txt"
+    mine.write_text("not axbeam's")
+    cli = lambda *a: subprocess.run([sys.executable, "-m", "axbeam", "cache", *a], capture_output=True, text=True,
+                                    env=dict(os.environ, AXBEAM_CACHE=str(tmp_path)), timeout=60)
+    before = len(list(tmp_path.glob("*.so")))
+    assert before >= 2
+    kept = cli("--older-than", "1")
+    assert kept.returncode == 0 and "removed 0 entries" in kept.stdout, kept.stdout + kept.stderr
+    cleared = cli("--clear")
+    assert cleared.returncode == 0 and "removed 0" not in cleared.stdout
+    assert not list(tmp_path.glob("*.so")) and not list((tmp_path / "models").glob("*"))
+    assert mine.read_text() == "not axbeam's"
+    bad = cli("--older-than", "-3")
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+    assert _run(code, tmp_path).stdout.split() == ["True"]
