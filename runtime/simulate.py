@@ -30,7 +30,8 @@ class Result:
     Named arrays, one row per output time (units: docs/scenes.md): t [s], l [m], U [m/s], F [N],
     tip [m], E, W, D [J], xi (len(t), n) [m], xidot [m/s], beta [-] (eigen bases, else None).
     `y` is the integrator's state as solve_ivp gives it (one row per state, one column per
-    time); `scene` the scene that was run; `to_csv(path)`, `plot(folder)`, `to_dataframe()`."""
+    time), `sol(t)` the state at any time; `scene` the scene that was run; `to_csv(path)`,
+    `plot(folder)`, `to_dataframe()`."""
 
     t: np.ndarray
     l: np.ndarray
@@ -48,6 +49,7 @@ class Result:
     method: str
     stats: dict = field(default_factory=dict)
     scene: object = field(default=None, repr=False)
+    problem: object = field(default=None, repr=False)     # the compiled system, for sol(t)
 
     @property
     def success(self) -> bool:
@@ -82,6 +84,32 @@ class Result:
                 Path(folder).mkdir(parents=True, exist_ok=True)
                 fig.savefig(Path(folder) / name, dpi=110)
         return figs
+
+    def sol(self, t) -> np.ndarray:
+        """Dense output, as solve_ivp's `sol`: the state y at any t in [0, t_end] (a column, or one
+        column per time), integrated from the output time before it by the run's compiled
+        right-hand side at the run's rtol/atol (DOP853; Radau for runs an implicit method made)."""
+        from scipy.integrate import solve_ivp
+        ts = np.atleast_1d(np.asarray(t, float))
+        finite = np.all(np.isfinite(self.y), axis=0)
+        last = self.t[finite][-1] if finite.any() else -np.inf
+        if self.problem is None or ts.ndim != 1 or not np.all((ts >= self.t[0]) & (ts <= last)):
+            raise ValueError(f"sol(t): t must lie in the computed range [{self.t[0]:g}, {last:g}] s")
+        p, rhs, jac = self.problem.params, self.problem.rhs_c, self.problem.jac_c
+        solver = self.problem.scene.solver
+        implicit = self.method in ("cvodes-bdf", "bdf", "radau", "lsoda")
+        kw = {"method": "Radau", "jac": lambda s, y: jac(s, y, p)[0].copy()} if implicit else {"method": "DOP853"}
+        Y, start = np.empty((self.y.shape[0], ts.size)), np.searchsorted(self.t, ts, side="right") - 1
+        for k in np.unique(start):
+            pick = np.flatnonzero(start == k)
+            times = np.sort(np.unique(ts[pick]))
+            if times[-1] == self.t[k]:
+                Y[:, pick] = self.y[:, [k]]
+                continue
+            run = solve_ivp(lambda s, y: rhs(s, y, p)[0].copy(), (self.t[k], times[-1]), self.y[:, k],
+                            t_eval=times, rtol=solver.rtol, atol=solver.atol, **kw)
+            Y[:, pick] = run.y[:, np.searchsorted(times, ts[pick])]
+        return Y[:, 0] if np.ndim(t) == 0 else Y
 
     @property
     def energy_error(self) -> float:
@@ -377,7 +405,7 @@ def simulate(scene, method: str | None = None, problem: Problem | None = None, l
         status, message = -1, (f"the state is not finite from t = {t_out[i]:.6g} s (an initial state "
                                f"or a force too large for the model? see `initial` and `motion.F`)")
     result = _result(problem, X, status, message, method, stats)
-    result.scene = scene
+    result.scene, result.problem = scene, problem
     outputs = np.column_stack([result.F, result.tip, result.E])
     if result.status == 0 and not np.all(np.isfinite(outputs)):
         i = int(np.argmin(np.all(np.isfinite(outputs), axis=1)))

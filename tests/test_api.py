@@ -88,3 +88,21 @@ def test_force_driven_y_is_the_full_state():
     assert r.success and r.y.shape == (2 * 2 + 4, r.t.size)
     np.testing.assert_array_equal(r.y[0], r.l)
     np.testing.assert_array_equal(r.y[3], r.U)
+
+
+@pytest.mark.parametrize("name,tol", [("paper-retraction", 7e-8), ("force-deployment", 8e-8),
+                                      ("gravity-damping-inertia", 1.2e-8), ("free-vibration", 2e-12)])
+def test_dense_output_between_output_times(name, tol):
+    """sol(t) is y at the output times, and between them agrees with a run sampled twice as
+    finely (ξ and ξ̇ relative to their largest values; measured 1.9e-10 / 7.4e-9 retraction,
+    2.0e-10 / 8.0e-9 force-driven, 1.1e-9 / 1.2e-9 gravity-damping-inertia, 2.7e-13 exact)."""
+    s = axbeam.load_scene(SCENES / f"{name}.toml", ["time.t_end=1"])
+    r = axbeam.simulate(s)
+    fine = axbeam.simulate(s, overrides={"time.dt_out": s.time.dt_out / 2})
+    assert np.array_equal(r.sol(r.t[3]), r.y[:, 3])
+    Y, ref = r.sol(fine.t[1::2]), fine.y[:, 1::2]
+    n, off = s.modes.n, int(s.motion.axial == "force")
+    for rows in (slice(off, off + n), slice(2 * off + n, 2 * off + 2 * n)):
+        assert np.abs(Y[rows] - ref[rows]).max() / np.abs(ref[rows]).max() < tol
+    with pytest.raises(ValueError, match="computed range"):
+        r.sol(1.5)
