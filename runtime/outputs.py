@@ -126,7 +126,7 @@ def write_outputs(result, scene, out_dir, plots: bool = True, extra: dict | None
     with staging(out_dir, previous=earlier_run_files) as tmp:
         write_csv(result, tmp / "trajectory.csv")
         if plots:
-            plot_result(result, tmp, title=scene.name)
+            plot_result(plot_sampling(result, scene), tmp, title=scene.name)
         info = summary(result, scene, extra)
         info["outputs"] = sorted([p.name for p in tmp.iterdir()] + ["summary.json"])
         text = json.dumps(_clean(info), indent=1) + "\n"
@@ -211,15 +211,48 @@ EXCITED = 1e-3
 
 def sampling_warning(result, scene) -> str | None:
     """One line when dt_out under-samples the fastest excited mode (Nyquist: dt_out < 1/(2 f_max)),
-    else None. f_i = ω_i/2π, the fixed-length frequencies, at the shortest and longest l of the
-    run; the amplitudes are max |ξ_i| (hermite-fe: the coordinates of the l_min eigenvectors)."""
+    else None."""
+    fastest = fastest_excited_mode(result, scene)
+    if fastest is None:
+        return None
+    f_max, mode, length, share = fastest
+    dt = float(result.t[1] - result.t[0])
+    if dt <= 1 / (2 * f_max):
+        return None
+    return (f"dt_out = {dt:g} s under-samples mode {mode} (f_{mode} = {f_max:.4g} Hz at l = {length:.4g} m, "
+            f"amplitude {share:.2g} of the largest): the output rows alias it (the plots are drawn "
+            f"from a finer grid); time.dt_out < {1 / (2 * f_max):.3g} s resolves it")
+
+
+PLOT_POINTS_PER_PERIOD, PLOT_MAX_POINTS = 8, 200_000
+
+
+def plot_sampling(result, scene):
+    """The run to plot: itself, or, when dt_out under-samples the fastest excited mode, the run
+    integrated again on a refinement of its output grid with at least PLOT_POINTS_PER_PERIOD
+    points per period of that mode (the output times among them)."""
+    fastest = fastest_excited_mode(result, scene) if result.success and result.problem is not None else None
+    dt = result.t[1] - result.t[0]
+    if fastest is None or dt * fastest[0] <= 0.5:
+        return result
+    per_output = int(np.ceil(dt * fastest[0] * PLOT_POINTS_PER_PERIOD))
+    per_output = max(1, min(per_output, PLOT_MAX_POINTS // (result.t.size - 1)))
+    t = result.t
+    fine = t[:-1, None] + np.diff(t)[:, None] * (np.arange(per_output) / per_output)    # holds t exactly
+    return result.resampled(np.r_[fine.ravel(), t[-1]])
+
+
+def fastest_excited_mode(result, scene):
+    """(f_max [Hz], mode, l [m], amplitude share) of the fastest mode with an amplitude of at least
+    EXCITED of the largest, or None. f_i = ω_i/2π, the fixed-length frequencies, at the shortest
+    and longest l of the run; the amplitudes are max |ξ_i| (hermite-fe: the coordinates of the
+    l_min eigenvectors)."""
     from ..models import scene_basis
     from ..modes import modes_report
     t, l = np.asarray(result.t, float), np.asarray(result.l, float)
     ok = np.isfinite(l)
     if t.size < 2 or not ok.any():
         return None
-    dt = float(t[1] - t[0])
     basis, b = scene_basis(scene), scene.beam
     lengths = sorted({float(l[ok].min()), float(l[ok].max())})
     reports = [modes_report(basis, x, b.EI, b.rho_A) for x in lengths]
@@ -236,12 +269,7 @@ def sampling_warning(result, scene) -> str | None:
     excited = np.flatnonzero(amplitude >= EXCITED * amplitude.max())
     f_exc = f[:, excited]
     j, k = np.unravel_index(np.argmax(f_exc), f_exc.shape)
-    f_max, mode = float(f_exc[j, k]), int(excited[k]) + 1
-    if dt <= 1 / (2 * f_max):
-        return None
-    return (f"dt_out = {dt:g} s under-samples mode {mode} (f_{mode} = {f_max:.4g} Hz at l = {lengths[j]:.4g} m, "
-            f"amplitude {amplitude[excited[k]] / amplitude.max():.2g} of the largest): the output rows and "
-            f"plots alias it; time.dt_out < {1 / (2 * f_max):.3g} s resolves it")
+    return float(f_exc[j, k]), int(excited[k]) + 1, lengths[j], float(amplitude[excited[k]] / amplitude.max())
 
 
 def _model_info(scene) -> dict:

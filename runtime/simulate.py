@@ -111,6 +111,20 @@ class Result:
             Y[:, pick] = run.y[:, np.searchsorted(times, ts[pick])]
         return Y[:, 0] if np.ndim(t) == 0 else Y
 
+    def resampled(self, t) -> "Result":
+        """This run with other output times t (increasing, from 0 to at most t_end): integrated
+        again by the same method and compiled system, which costs one integration (for a few
+        scattered times sol(t) is cheaper)."""
+        t = np.asarray(t, float)
+        if not (t.ndim == 1 and t.size >= 2 and t[0] == 0 and np.all(np.diff(t) > 0) and t[-1] <= self.t[-1]):
+            raise ValueError(f"resampled(t): t must increase from 0 to at most {self.t[-1]:g} s")
+        saved = self.problem.t_out
+        try:
+            self.problem.t_out = t
+            return simulate(self.scene, method=self.method, problem=self.problem)
+        finally:
+            self.problem.t_out = saved
+
     @property
     def energy_error(self) -> float:
         """max |E - E(0) - W + D| / max E."""

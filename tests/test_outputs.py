@@ -230,3 +230,20 @@ def test_modes_plot_is_logarithmic_in_metres():
         Figure.savefig = real_savefig
     (s1, y1), (s2, y2) = seen["modes.png"]
     assert s1 == s2 == "log" and y1.endswith("[m]") and y2.endswith("[m/s]")
+
+
+def test_plots_of_an_under_sampled_run_come_from_a_finer_grid():
+    """dt_out = 0.01 s under-samples f_2 = 152.2 Hz: the plotted run is integrated again on a
+    refinement of the output grid with >= 8 points per period (13 per output interval), and at
+    the output times it agrees with the run to its tolerance (rtol 1e-10; measured 1.8e-10 of
+    max|tip|: CVODES' steps shift slightly with the output times)."""
+    from axbeam.runtime.outputs import plot_sampling
+    s = axbeam.load_scene(SCENES / "paper-retraction.toml", ["time.dt_out=0.01"])
+    r = axbeam.simulate(s)
+    p = plot_sampling(r, s)
+    assert (p.t[1] - p.t[0]) * 152.2 <= 1 / 8 and p.t[-1] == r.t[-1]
+    k = (p.t.size - 1) // (r.t.size - 1)
+    assert k == 13 and np.array_equal(p.t[::k], r.t)
+    assert np.abs(p.tip[::k] - r.tip).max() / np.abs(r.tip).max() < 2e-9
+    fine = axbeam.simulate(s, overrides={"time.dt_out": 0.001})
+    assert plot_sampling(fine, s) is fine
