@@ -8,6 +8,7 @@ model has to be (re)generated.
 from __future__ import annotations
 
 import fcntl
+import os
 import importlib.util
 import json
 import sys
@@ -171,7 +172,13 @@ def ensure_model(spec: dict, force: bool = False, log=None, into: Path | None = 
     key = model_key(spec)
     folder = _find(key)
     if folder and into is not None and folder.parent != Path(into):
-        folder = None                     # asked for it in `into`: a cached copy elsewhere does not count
+        # asked for it in `into` (`axbeam derive`): a current copy elsewhere (a run built it into the
+        # cache) is copied over rather than derived again; generation is deterministic (a test
+        # regenerates the shipped models byte for byte)
+        current = not force and _check(folder, spec)[1] is None
+        folder = _copy_model(folder, Path(into), log) if current else None
+        if folder is not None:
+            return Model(key, folder, _check(folder, spec)[0])
     reason = "forced" if force else None
     if folder and not force:
         manifest, reason = _check(folder, spec)
@@ -193,6 +200,25 @@ def ensure_model(spec: dict, force: bool = False, log=None, into: Path | None = 
                 return Model(key, root / key, manifest)
         log(f"axbeam: generating model {key} ({reason}) ...")
         return _generate(spec, key, root)
+
+
+def _copy_model(folder: Path, root: Path, log) -> Path | None:
+    """Copy a model folder into root atomically (None if another process got there first with a
+    different result: then the caller generates)."""
+    import shutil
+    root.mkdir(parents=True, exist_ok=True)
+    target = root / folder.name
+    if target.exists():
+        return None
+    tmp = root / f".gen-{folder.name}-{os.getpid()}"
+    try:
+        shutil.copytree(folder, tmp)
+        os.rename(tmp, target)
+    except OSError:
+        shutil.rmtree(tmp, ignore_errors=True)
+        return None
+    log(f"axbeam: model {folder.name} copied from {folder.parent} (already generated there)")
+    return target
 
 
 def _check(folder: Path, spec: dict):

@@ -82,6 +82,25 @@ def test_model_reused_when_current_and_regenerated_when_spec_changes(tmp_path, m
     assert model_key(other) != model_key(spec)
 
 
+def test_derive_after_a_run_copies_the_model_it_built(tmp_path, monkeypatch):
+    """One place for models whichever command built them: `derive` (into=...) after a run built the
+    model into the cache copies it (same bytes) instead of deriving again; --force derives."""
+    monkeypatch.setenv("AXBEAM_CACHE", str(tmp_path / "cache"))
+    spec = model_spec("clamped-free", False, 1, [])
+    messages = []
+    built = ensure_model(spec, log=messages.append)
+    shipped = tmp_path / "generated"
+    copied = ensure_model(spec, log=messages.append, into=shipped)
+    assert copied.folder == shipped / built.key and "copied from" in messages[-1], messages
+    files = sorted(p.name for p in built.folder.iterdir())
+    assert files == sorted(p.name for p in copied.folder.iterdir())
+    assert all((built.folder / f).read_bytes() == (copied.folder / f).read_bytes() for f in files)
+    ensure_model(spec, log=messages.append, into=shipped)
+    assert len(messages) == 2, "the copy is current: nothing more to do"
+    ensure_model(spec, log=messages.append, into=shipped, force=True)
+    assert "generating model" in messages[-1] and "forced" in messages[-1]
+
+
 def test_effects_change_the_emitted_operations():
     paper = ensure_model(scene_spec(axbeam.load_scene(ROOT / "scenes/paper-retraction.toml")))
     full = ensure_model(scene_spec(axbeam.load_scene(ROOT / "scenes/gravity-damping-inertia.toml")))
