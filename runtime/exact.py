@@ -1,17 +1,21 @@
 """Fixed length: the flexible rows are linear with constant coefficients, so the flow is exact.
 
-With U = 0 the prescribed-motion equations are xi'' = -A_p xi - A_v xi' - b with constant
-A_p, A_v, b (the model's `linearized` function at the run's one length). About the static
-equilibrium xi* = -A_p^-1 b the state y = (xi - xi*, xi') obeys y' = A y, so over each output
-interval y moves by Phi = expm(A dt); the dissipated work ∫2𝒟 = ∫ xi'^T D xi' over the interval
-is y^T S y, S = ∫ Phi(s)^T Q Phi(s) ds by Gauss quadrature of the exact Phi(s) (Van Loan's block
-exponential would overflow for strongly damped modes). No step-size control and no secular
-drift: a 200 s free vibration keeps its energy to rounding.
+With U = 0 the prescribed-motion equations are M xi'' + C xi' + K xi + f = 0 with constant
+symmetric M, K (from the model's `mass` and `linearized` A_p = M^-1 K, A_v = M^-1 C, b = M^-1 f
+at the run's one length). About the static equilibrium xi* = -A_p^-1 b, in the modal
+coordinates q = V^T M (xi - xi*) of the generalized eigenproblem K V = M V Omega^2 (V^T M V = I),
+the scaled state z = (Omega q, q') obeys z' = B z with B = [[0, Omega], [-Omega, -V^T C V]]: its
+norm is the largest omega (not omega^2, as in the state (xi, xi')), so expm(B dt) stays accurate
+at n = 128 (hermite-fe), where ||A dt|| would be ~1e11. Over each output interval z moves by
+Phi = expm(B dt); the dissipated work ∫2𝒟 = ∫ xi'^T D xi' is z^T S z, S = ∫ Phi(s)^T Q Phi(s) ds
+by Gauss quadrature of the exact Phi(s) (Van Loan's block exponential would overflow for strongly
+damped modes). No step-size control and no secular drift: a 200 s free vibration keeps its
+energy to rounding.
 """
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import expm
+from scipy.linalg import eigh, expm
 
 from ..modes.quadrature import gauss_panels
 
@@ -23,29 +27,36 @@ def fixed_length_flow(problem, x0: np.ndarray) -> tuple[np.ndarray, dict]:
     l = float(problem.motion(0.0)[0][0])
     coef = problem.table(l)
     A_p, A_v, b = (np.asarray(v, float) for v in problem.model["linearized"](0.0, 0.0, coef))
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-A_p, -A_v]])
+    q = np.r_[l, np.zeros(n)]
+    M = np.asarray(problem.model["mass"](q, coef), float)[1:, 1:]
+    K = M @ A_p
+    omega2, V = eigh(0.5 * (K + K.T), M)                     # V^T M V = I, V^T K V = Omega^2
+    if omega2.min() <= 0:
+        raise ValueError(f"exact flow: the stiffness at l = {l:g} m is not positive definite")
+    omega = np.sqrt(omega2)
+    to_modal = V.T @ M                                        # q = V^T M xi;  xi = V q
     xi_static = -np.linalg.solve(A_p, b.ravel())
     # 2𝒟 = xi'^T D xi': D from the model's d𝒟/dxi' = D xi' (zero without damping)
-    q = np.r_[l, np.zeros(n)]
     damping = problem.model["damping"]
     D = np.column_stack([np.asarray(damping(q, np.r_[0.0, e], coef)[0]).ravel()[1:] for e in np.eye(n)])
+    B = np.block([[np.zeros((n, n)), np.diag(omega)], [-np.diag(omega), -V.T @ M @ A_v @ V]])
     dt = float(t[1] - t[0])
-    Phi = expm(A * dt)
+    Phi = expm(B * dt)
     S = np.zeros((m, m))
     if np.any(D):
         Q = np.zeros((m, m))
-        Q[n:, n:] = D
+        Q[n:, n:] = V.T @ D @ V
         # composite Gauss-Legendre, one panel per radian of the fastest mode
-        panels = int(min(256, max(1, np.ceil(np.max(np.abs(np.linalg.eigvals(A))) * dt))))
+        panels = int(min(256, max(1, np.ceil(np.max(np.abs(np.linalg.eigvals(B))) * dt))))
         for s, w in zip(*gauss_panels(panels, 8, 0.0, dt)):
-            P = expm(A * s)
+            P = expm(B * s)
             S += w * (P.T @ Q @ P)
     X = np.empty((t.size, m + 2))
-    static = np.r_[xi_static, np.zeros(n)]
-    y, W, Dis = x0[:m] - static, float(x0[-2]), float(x0[-1])
+    z = np.r_[omega * (to_modal @ (x0[:n] - xi_static)), to_modal @ x0[n:m]]
+    W, Dis = float(x0[-2]), float(x0[-1])
     X[0] = x0
     for k in range(1, t.size):
-        Dis += float(y @ S @ y)
-        y = Phi @ y
-        X[k] = np.r_[static + y, W, Dis]
+        Dis += float(z @ S @ z)
+        z = Phi @ z
+        X[k] = np.r_[xi_static + V @ (z[:n] / omega), V @ z[n:], W, Dis]
     return X, {"nsteps": t.size - 1, "nfevals": 0}

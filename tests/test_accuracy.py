@@ -45,7 +45,7 @@ def test_accuracy_run(tmp_path, capsys):
     from axbeam.cli import main
     out = tmp_path / "acc"
     args = [SCENE, "--out", str(out), "--set", "time.t_end=0.3", "--set", "time.dt_out=0.003",
-            "--grid", "clamped-mass=1-5", "--grid", "hermite-fe=4,8", "--budget", "20"]
+            "--grid", "clamped-mass=1-5", "--grid", "hermite-fe=2,4,8", "--budget", "600"]
     assert main(["accuracy", *args]) == 0
     assert {p.name for p in out.iterdir()} == {"accuracy.csv", "accuracy.json", "accuracy.md", "accuracy.png"}
     report = json.loads((out / "accuracy.json").read_text())
@@ -56,6 +56,18 @@ def test_accuracy_run(tmp_path, capsys):
     assert ref["route"] == "hermite-fe" and ref["route_tip_difference"] < 1e-3
     assert 0 < ref["tip_error_estimate"] < 1e-5
     assert "reference's tip error estimate" in capsys.readouterr().out
+    # hermite-fe converges in the tip of a moving beam at its h^4 rate (measured 3.95 and 4.29: the
+    # last against a reference, clamped-mass n = 5, whose own error starts to show)
+    fe = [r["tip_error"] for r in report["runs"] if r["family"] == "hermite-fe"]
+    rates = np.log2(np.array(fe[:-1]) / fe[1:])
+    assert len(fe) == 3 and all(3.5 < k < 4.7 for k in rates), (fe, rates)
+    # a row's settings reproduce its error with `axbeam run SCENE --set ...` (here: the API)
+    import axbeam
+    tip_of = lambda settings: axbeam.simulate(load_scene(SCENE, settings.split())).tip
+    ref_tip = tip_of(report["runs"][0]["settings"])
+    for row in (report["runs"][2], report["runs"][-1]):
+        tip = tip_of(row["settings"])
+        assert abs(np.abs(tip - ref_tip).max() / np.abs(ref_tip).max() - row["tip_error"]) < 1e-12
 
 
 def test_accuracy_bad_input_writes_nothing(tmp_path, capsys):
@@ -66,3 +78,20 @@ def test_accuracy_bad_input_writes_nothing(tmp_path, capsys):
     assert not out.exists()
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(e.startswith("axbeam: error:") for e in err)
+
+
+def test_hermite_fe_64_elements_from_clamped_mass_modes():
+    """initial.xi_basis = "clamped-mass" carried to 64 cubic elements (n = 128) gives the
+    clamped-mass n = 8 tip on the tip-mass scene (measured 6.7e-8 of max|tip| over 1 s; 4.6e-7 at
+    32 elements, 7.4e-6 at 16). At a fixed length, where the exact flow runs 64 elements in seconds
+    (a moving run is bounded by the fastest element mode, ~1e7 rad/s: 0.02 s took 321 000 Adams
+    steps, 12 min, tip within 3.1e-9). The balance is limited by rounding in E = ξᵀKξ/2 + ... whose
+    entries reach ω_max² (measured 1.9e-8)."""
+    import axbeam
+    base = ["initial.xi_basis=clamped-mass", "motion.l=2.5", "time.t_end=1", "time.dt_out=0.002",
+            "initial.xidot=[0.0, 0.05, 0.01]"]
+    cm = axbeam.simulate(load_scene(SCENE, base + ["modes.n=8"]))
+    fe = axbeam.simulate(load_scene(SCENE, base + ["modes.basis=hermite-fe", "modes.n=128"]))
+    assert fe.method == "exact" and cm.method == "exact"
+    assert np.abs(fe.tip - cm.tip).max() / np.abs(cm.tip).max() < 5e-7
+    assert fe.energy_error < 2e-7

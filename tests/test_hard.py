@@ -77,7 +77,7 @@ def test_tip_mass_to_zero_is_continuous():
 
 def test_long_free_vibration_has_no_secular_drift():
     """200 s at fixed length: `auto` takes the exact flow (matrix exponential per output step), whose
-    energy balance holds to rounding (measured 1.3e-13); CVODES Adams at rtol 1e-12 drifts 3.3e-7."""
+    energy balance holds to rounding (measured 9.0e-13); CVODES Adams at rtol 1e-12 drifts 3.3e-7."""
     r = axbeam.simulate(axbeam.load_scene(ROOT / "scenes" / "free-vibration.toml",
                                           ["time.t_end=200", "time.dt_out=0.01"]))
     assert r.success and r.method == "exact"
@@ -86,7 +86,7 @@ def test_long_free_vibration_has_no_secular_drift():
 
 def test_exact_flow_agrees_with_cvodes_with_damping_and_gravity():
     """The damped, gravity-loaded fixed-length beam: the exact flow against CVODES BDF at rtol 1e-10
-    (tip 5.8e-8 of max, D(end) 4.7e-8 relative: CVODES' own error), and its balance 2e-14."""
+    (tip 5.9e-8 of max, D(end) 5.4e-8 relative: CVODES' own error), and its balance 5.7e-15."""
     path = ROOT / "scenes" / "gravity-damping-inertia.toml"
     exact = axbeam.simulate(axbeam.load_scene(path, ["motion.l=1.5"]))
     bdf = axbeam.simulate(axbeam.load_scene(path, ["motion.l=1.5", "solver.method=cvodes-bdf"]))
