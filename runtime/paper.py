@@ -75,9 +75,8 @@ def _fem_scene(scene, problem, result):
                           "initial.xidot": [0.0] * FEM["modes.n"]})
 
 
-def _last_crossing(r) -> float:
-    """Time of the last downward zero crossing of the tip (earlier = higher frequency)."""
-    w, t = r.tip, r.t
+def _last_crossing(t, w) -> float:
+    """Time of the last downward zero crossing of the tip w(t) (earlier = higher frequency)."""
     i = np.flatnonzero((w[:-1] > 0) & (w[1:] <= 0))[-1]
     return float(t[i] + (t[i + 1] - t[i]) * w[i] / (w[i] - w[i + 1]))
 
@@ -132,19 +131,51 @@ def paper_figures(out_dir, scenes_dir=None, n: int | None = None, fem: bool = Tr
                               "E0_J": float(fr.E[0]), "E0_assumed_modes_J": float(r.E[0]),
                               "max_abs_tip_m": float(np.max(np.abs(fr.tip))),
                               "max_tip_difference_rel": float(np.max(np.abs(fr.tip - r.tip)) / np.max(np.abs(r.tip))),
-                              "last_zero_crossing_s": {"fem": _last_crossing(fr), "assumed_modes": _last_crossing(r)},
+                              "last_zero_crossing_s": {"fem": _last_crossing(fr.t, fr.tip),
+                                                      "assumed_modes": _last_crossing(r.t, r.tip)},
                               "energy_balance_error": fr.energy_error}
         except Exception as exc:                 # an optional overlay: report and go on
             numbers["fem"] = {"skipped": f"{type(exc).__name__}: {exc}"}
             log(f"axbeam paper: FEM overlay skipped: {exc}")
 
+    converged = _converged_fem()
+    if converged is not None:
+        r = runs["retraction"][2]
+        k = np.rint(converged["t"] / DT_OUT).astype(int)
+        finest = converged["tips"][max(converged["tips"])]
+        numbers["fem_converged"] = {
+            "source": converged["source"], "elements": max(converged["tips"]),
+            "mesh_error_estimate_rel": converged["error"]["finest_error_estimate"],
+            "successive_differences_rel": converged["error"]["differences"],
+            "max_tip_difference_rel": float(np.max(np.abs(finest - r.tip[k])) / np.max(np.abs(r.tip))),
+            # both sampled at the stored run's times (the interpolated crossing depends on them)
+            "last_zero_crossing_s": {"fem": _last_crossing(converged["t"], finest),
+                                     "assumed_modes": _last_crossing(converged["t"], r.tip[k])}}
+
     with staging(out_dir) as tmp:
-        _figures(runs, fem_run, tmp)
+        _figures(runs, fem_run, converged, tmp)
         (tmp / "paper.json").write_text(json.dumps(_clean(numbers), indent=1) + "\n", encoding="utf-8")
     return numbers
 
 
-def _figures(runs, fem_run, folder: Path) -> None:
+def _converged_fem():
+    """The stored hermite-fe runs of the retraction (benchmarks/fem_fig3.py), or None."""
+    import importlib.util
+    path = Path(importlib.util.find_spec("axbeam.data").submodule_search_locations[0]) / "fem" / \
+        "paper-retraction-hermite-fe.csv"
+    if not path.exists():
+        return None
+    data = np.genfromtxt(path, delimiter=",", names=True)
+    tips = {int(name[6:]): data[name] for name in data.dtype.names if name.startswith("tip_fe")}
+    els = sorted(tips)
+    scale = np.abs(tips[els[-1]]).max()
+    diffs = {f"{a}-{b}": float(np.abs(tips[a] - tips[b]).max() / scale) for a, b in zip(els, els[1:])}
+    limit = tips[els[-1]] + (tips[els[-1]] - tips[els[-2]]) / 15.0        # Richardson at h^4
+    error = {"differences": diffs, "finest_error_estimate": float(np.abs(tips[els[-1]] - limit).max() / scale)}
+    return {"t": data["t"], "tips": tips, "error": error, "source": f"axbeam/data/fem/{path.name}"}
+
+
+def _figures(runs, fem_run, converged, folder: Path) -> None:
     ext, ret = runs["extension"], runs["retraction"]
     REF = dict(ls="--", color="k", lw=0.9, label="reference")
 
@@ -163,7 +194,7 @@ def _figures(runs, fem_run, folder: Path) -> None:
     for i, ax in enumerate(axes):
         ax.plot(r.t, r.xi[:, i], label="axbeam")
         overlay(ax, ref, f"xi_{i + 1}")
-        ax.set_ylabel(f"$\\xi_{{{i + 1}}}$ [-]")
+        ax.set_ylabel(f"$\\xi_{{{i + 1}}}$ [m]")
     axes[0].legend(loc="upper right")
     save(fig, "fig2.png", f"Fig. 2: modal positions, extension l = {scene.motion.l.text} m")
 
@@ -174,6 +205,13 @@ def _figures(runs, fem_run, folder: Path) -> None:
     if fem_run is not None:
         ax.plot(fem_run.t, fem_run.tip * 1e3, ":", lw=1.6, label=f"FEM (hermite-fe, n = {FEM['modes.n']})")
         axd.plot(r.t, (fem_run.tip - r.tip) * 1e3, color="C1", label="FEM − assumed modes")
+    if converged is not None:
+        el = max(converged["tips"])
+        k = np.rint(converged["t"] / DT_OUT).astype(int)
+        tip = converged["tips"][el]
+        label = f"FEM converged ({el} elements, mesh error {converged['error']['finest_error_estimate']:.1e})"
+        ax.plot(converged["t"], tip * 1e3, "-.", color="C2", lw=1.2, label=label)
+        axd.plot(converged["t"], (tip - r.tip[k]) * 1e3, color="C2", label=f"FEM {el} elements − assumed modes")
     overlay(ax, ref, "tip", 1e3)
     if ref is not None:
         k = np.rint(ref["t"] / DT_OUT).astype(int)
@@ -185,8 +223,8 @@ def _figures(runs, fem_run, folder: Path) -> None:
     save(fig, "fig3.png", f"Fig. 3: tip deflection, retraction l = {scene.motion.l.text} m")
 
     # Figs. 4-5: mode-1 position and velocity, both cases
-    for name, col, attr, label in (("fig4.png", "xi_1", "xi", "$\\xi_1$ [-]"),
-                                   ("fig5.png", "xidot_1", "xidot", "$\\dot\\xi_1$ [1/s]")):
+    for name, col, attr, label in (("fig4.png", "xi_1", "xi", "$\\xi_1$ [m]"),
+                                   ("fig5.png", "xidot_1", "xidot", "$\\dot\\xi_1$ [m/s]")):
         fig, axes = _figure(2, 2.6)
         for ax, (scene, _, r, _, ref) in zip(axes, (ext, ret)):
             ax.plot(r.t, getattr(r, attr)[:, 0], label="axbeam")
