@@ -26,7 +26,7 @@ __all__ = ["Beam", "Modes", "Effects", "Motion", "Initial", "Solver", "Time", "S
 
 BASES = ("clamped-mass", "clamped-free", "frozen", "hermite-fe")
 AXIAL = ("prescribed", "force")
-METHODS = ("auto", "exact", "cvodes-bdf", "cvodes-adams", "lsoda", "radau", "bdf", "dop853")
+METHODS = ("auto", "exact", "cvodes-bdf", "cvodes-adams", "lsoda", "radau", "bdf", "dop853", "adiabatic")
 TRACKING = ("table", "newton", "ode")
 EFFECTS = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping")
 # Effects that need a nonzero beam parameter, and their default (on iff the parameter != 0).
@@ -141,7 +141,8 @@ KEY_DOCS: dict[str, KeyDoc] = {
                                "matrix (M a = ⟨ψ, w⟩ in T's inner product ρA l∫ψw dη + M_L ψ(1)w(1) "
                                "+ J_L ψ'(1)w'(1)/l²), the same physical state for every basis"),
     "solver.method": KeyDoc("auto", "-", " \\| ".join(METHODS), "integrator; auto: exact at a fixed length, "
-                            "else cvodes-adams, or cvodes-bdf when damping makes the problem stiff"),
+                            "else cvodes-adams, or cvodes-bdf when damping makes the problem stiff; adiabatic: "
+                            "prescribed motion only, steps not limited by the fastest mode (runtime/adiabatic.py)"),
     "solver.rtol": KeyDoc("1e-8", "-", "> 0", "relative tolerance"),
     "solver.atol": KeyDoc("1e-10", "state units (m, m/s, J)", "> 0", "absolute tolerance"),
     "solver.max_steps": KeyDoc("100000", "-", "integer in [1, 1e9]", "most internal steps between two output times"),

@@ -18,7 +18,7 @@ from ..models import Model, ensure_model, parameter_vector, scene_basis, scene_s
 from .compiled import CFunction, build_library, cached_library
 from .table import DEGREE_STEP, CoefficientTable
 
-METHODS = ("auto", "exact", "cvodes-adams", "cvodes-bdf", "lsoda", "radau", "bdf", "dop853")
+METHODS = ("auto", "exact", "cvodes-adams", "cvodes-bdf", "lsoda", "radau", "bdf", "dop853", "adiabatic")
 _SCIPY = {"lsoda": "LSODA", "radau": "Radau", "bdf": "BDF", "dop853": "DOP853"}
 _IMPLICIT = {"radau", "bdf", "lsoda"}
 
@@ -356,6 +356,15 @@ def simulate(scene, method: str | None = None, problem: Problem | None = None, l
                                  "`motion.l` with axial = \"prescribed\")")
             from .exact import fixed_length_flow
             X, stats = fixed_length_flow(problem, x0)
+        elif method == "adiabatic":
+            if not problem.prescribed:
+                raise SceneError("`solver.method` = \"adiabatic\" needs a prescribed motion "
+                                 "(`motion.axial` = \"prescribed\")")
+            from .adiabatic import adiabatic_flow
+            try:
+                X, stats = adiabatic_flow(problem, x0, rtol, scene.solver.max_steps)
+            except SolverError as e:
+                raise _Failed(str(e)) from None
         elif method.startswith("cvodes"):
             X, stats = _cvodes(problem, x0, method, rtol, atol, scene.solver.max_steps)
         else:

@@ -1,0 +1,380 @@
+"""Prescribed motion without a step per oscillation: a Magnus-Filon integrator in the adiabatic frame.
+
+With l(t) given the flexible rows are y' = A(t) y + g(t), y = (xi, xi'), A = [[0, I], [-A_p, -A_v]],
+g = (0, -b) (the model's `linearized`), with coefficients that vary slowly through l, U, U'.
+Frozen eigen-decomposition A V = V Lambda (V gauged so that one fixed component of each
+eigenvector is 1; conjugate pairs for the real system), modal amplitudes y = V w, and the phases
+Phi' = d = diag(Lambda) - diag(C), C = V^-1 V' (C_jk = (V^-1 A' V)_jk / (lambda_k - lambda_j) off the
+diagonal, the gauge fixes the diagonal). With w = exp(Phi) z the slow amplitudes obey
+
+    z' = B(t) z,   B_jk = -C_jk exp(Phi_k - Phi_j)   (plus a column for g, with phase -Phi_j)
+
+whose entries are slowly varying amplitudes times fast exponentials (Lorenz, Jahnke & Lubich, BIT
+45 (2005); Iserles' modified Magnus and Filon quadrature). A step is the fourth-order Magnus
+expansion exp(Omega_1 + Omega_2) of that system, where the oscillatory integrals are computed
+exactly for amplitudes that are polynomials in time (cubic for Omega_1, linear for the double
+integral Omega_2) and phases linear over the step (the rest of the phase goes into the amplitude):
+the step is limited by how fast the amplitudes change (U/l), not by the frequencies.
+
+W = ∫F U dt and D = ∫2𝒟 dt are quadratic forms of the state: they are integrated by the same
+Magnus-Filon step applied to the lifted system (z z^T, W), which is exact to the same order,
+so the energy balance E - E(0) = W - D checks the step as it does every other method.
+
+Error control: the whole run with N and with 2N steps (N a multiple of the output intervals);
+the estimate |y_N - y_2N| / 15 (fourth order) must be below rtol max|xi|, else N grows by the
+measured ratio. Everything but the 9x9 recurrence is vectorised over the steps.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from ..errors import SolverError
+from .compiled import build_library
+
+K_NODES = 4                      # Gauss-Legendre nodes per step (cubic amplitudes)
+SMALL = 1.0                      # |kappa h| below which the exponentials are treated as smooth
+_gs, _gw = np.polynomial.legendre.leggauss(K_NODES)
+S_NODES, S_WEIGHTS = _gs / 2, _gw / 2                         # on [-1/2, 1/2]
+_VAND_INV = np.linalg.inv(np.vander(S_NODES, K_NODES, increasing=True))   # values -> monomials
+
+
+def _lagrange_integrals(nodes, lo, his):
+    """M[i, r] = ∫_lo^{his[i]} L_r(s) ds for the Lagrange basis on `nodes`."""
+    Vinv = np.linalg.inv(np.vander(nodes, len(nodes), increasing=True))
+    p = np.arange(len(nodes)) + 1
+    his = np.asarray(his, float)
+    return ((his[:, None] ** p - lo ** p) / p) @ Vinv
+
+
+_PHASE_NODES = _lagrange_integrals(S_NODES, 0.0, S_NODES)     # midpoint -> nodes
+_PHASE_HALF = _lagrange_integrals(S_NODES, -0.5, [0.0])[0]    # start -> midpoint
+_MID = _VAND_INV[0]                                           # value at s = 0
+_cs, _cw = np.polynomial.legendre.leggauss(8)
+C_NODES, C_WEIGHTS = _cs / 2, _cw / 2
+C_INT = _lagrange_integrals(C_NODES, -0.5, C_NODES)           # spectral integration matrix
+
+
+def _moments(k: int) -> float:
+    """∫_{-1/2}^{1/2} s^k ds."""
+    return 0.0 if k % 2 else 1.0 / (2.0 ** k * (k + 1))
+
+
+class Freq:
+    """A matrix of scaled frequencies kappa_jk = u_j + w_k (arrays (N, m)): its exponentials are
+    outer products of per-mode ones (complex exp is the costly operation here)."""
+
+    def __init__(self, u, w):
+        self.u, self.w = u, w
+        self.k = u[:, :, None] + w[:, None, :]
+
+    def exp(self, s):
+        return np.exp(self.u * s)[:, :, None] * np.exp(self.w * s)[:, None, :]
+
+    @property
+    def T(self):
+        return Freq(self.w, self.u)
+
+
+def mu(f: Freq, P: int) -> np.ndarray:
+    """mu_p(kappa) = ∫_{-1/2}^{1/2} s^p exp(kappa s) ds for p = 0..P: shape kappa.shape + (P+1,).
+
+    Taylor series for |kappa| < SMALL, the upward recursion (stable for |kappa| >= p) otherwise."""
+    kappa = f.k
+    small = np.abs(kappa) < SMALL
+    k = np.where(small, 1.0, kappa)
+    ep, em = f.exp(0.5), f.exp(-0.5)
+    out = np.empty(kappa.shape + (P + 1,), complex)
+    out[..., 0] = (ep - em) / k
+    for p in range(1, P + 1):
+        out[..., p] = (0.5 ** p * ep - (-0.5) ** p * em - p * out[..., p - 1]) / k
+    ks = kappa[small]
+    if ks.size:
+        series = np.zeros(ks.shape + (P + 1,), complex)
+        powers, fact = np.ones_like(ks), 1.0
+        for j in range(24):
+            series += powers[:, None] * (np.array([_moments(p + j) for p in range(P + 1)]) / fact)
+            powers = powers * ks
+            fact *= j + 1
+        out[small] = series
+    return out
+
+
+def triple(L0, L1, fL, R0, R1, fR):
+    """Σ_k Σ_pq L_jk,p R_kl,q T_pq(kL_jk, kR_kl): the double integrals of Omega_2 for
+    L_jk(s) = (L0 + L1 s) exp(kL s), R_kl(s) = (R0 + R1 s) exp(kR s) (arrays (N, m, m)),
+    T = 2 E - mu mu, E_pq = ∫∫_{s2<s1} s1^p e^{kL s1} s2^q e^{kR s2}; kL_jk + kR_kl = sigma_jl.
+
+    Closed forms (separable in k, so each is a batched matrix product) where the inner or the
+    outer exponential is fast, 8-point spectral integration where both are smooth."""
+    L, R = (L0, L1), (R0, R1)
+    kL, kR = fL.k, fR.k
+    fS = Freq(fL.u, fR.w)
+    muL, muR, muS = mu(fL, 1), mu(fR, 1), mu(fS, 2)
+    bigL, bigR = np.abs(kL) >= SMALL, np.abs(kR) >= SMALL
+    kL1, kR1 = np.where(bigL, kL, 1.0), np.where(bigR, kR, 1.0)
+    # -mu mu: separable in p and q
+    total = -((L[0] * muL[..., 0] + L[1] * muL[..., 1]) @ (R[0] * muR[..., 0] + R[1] * muR[..., 1]))
+    # 2E, case A: the inner (R) exponential fast
+    RA0, RA1 = R[0] * bigR / kR1, R[1] * bigR / kR1
+    eR = np.where(bigR, fR.exp(-0.5), 0.0)
+    tail = RA0 * eR - RA1 * eR * (0.5 + 1 / kR1)
+    for p in range(2):
+        total += 2 * (muS[..., p] * (L[p] @ (RA0 - RA1 / kR1)) + muS[..., p + 1] * (L[p] @ RA1)
+                      - (L[p] * muL[..., p]) @ tail)
+    # case B: inner smooth, outer (L) fast
+    RB = [R[q] * ~bigR for q in range(2)]
+    if np.any(~bigR):
+        LB0, LB1 = L[0] * bigL / kL1, L[1] * bigL / kL1
+        eL = np.where(bigL, fL.exp(0.5), 0.0)
+        head = LB0 * eL + LB1 * eL * (0.5 - 1 / kL1)
+        total += 2 * (head @ (RB[0] * muR[..., 0] + RB[1] * muR[..., 1]))
+        for q in range(2):
+            total -= 2 * (muS[..., q] * ((LB0 - LB1 / kL1) @ RB[q]) + muS[..., q + 1] * (LB1 @ RB[q]))
+    # case C: both smooth: E = Σ_a w_a f(x_a) Σ_b S_ab g(x_b)
+    if not (np.any(~bigL) and np.any(~bigR)):
+        return total
+    N, m = kL.shape[0], kL.shape[1]
+    f = np.stack([(L[0] + L[1] * x) * ~bigL * fL.exp(x) * w for x, w in zip(C_NODES, C_WEIGHTS)])
+    g = np.stack([(RB[0] + RB[1] * x) * fR.exp(x) for x in C_NODES])
+    g = (C_INT @ g.reshape(len(C_NODES), -1)).reshape(g.shape)
+    return total + 2 * (f @ g).sum(axis=0)
+
+
+def _frame_function(problem) -> ca.Function:
+    """t -> A_p, A_v, b, dA_p/dt, dA_v/dt and the quadratic forms of F U and 2𝒟 in (xi, xi')."""
+    n, m = problem.n, problem.model
+    t = ca.MX.sym("t")
+    l = problem.scene.motion.l(t, ca)
+    l = l if isinstance(l, ca.MX) else ca.MX(l)
+    U = ca.jacobian(l, t)
+    Ud = ca.jacobian(U, t)
+    coef = problem.table.expression(l)
+    A_p, A_v, b = m["linearized"](U, Ud, coef)
+    x = ca.MX.sym("x", 2 * n)
+    out = m["rhs_prescribed"](U, Ud, x[:n], x[n:], coef)
+    power, dis = out[2], out[3]
+    forms = []
+    for f in (power, dis):
+        H, g = ca.hessian(f, x)
+        forms += [H, g, f]
+    probe = ca.Function("probe", [t, x], forms)
+    forms = probe(t, ca.DM.zeros(2 * n))
+    # the quasi-static deflection xs = -A_p^-1 b and its rates: the frame carries y - (xs, xs')
+    xs = -ca.solve(A_p, b)
+    dxs = ca.jacobian(xs, t)
+    ddxs = ca.jacobian(dxs, t)
+    f = ca.Function("frame", [t], [A_p, A_v, b, ca.jacobian(A_p, t), ca.jacobian(A_v, t), *forms,
+                                   xs, dxs, ddxs])
+    # compiled once per scene's numbers (the table is in the graph) and cached like the glue
+    import hashlib
+    name = f"axb_adiabatic_{hashlib.sha256(f.serialize().encode()).hexdigest()[:12]}"
+    f = ca.Function(name, [t], f.call([t]))
+    library = build_library(name, [f])
+    return ca.external(name, str(library))
+
+
+def _quadratic(H, g, c):
+    """(P, m+1, m+1) symmetric Q with [y, 1]^T Q [y, 1] = y^T H y / 2 + g^T y + c."""
+    P, m = H.shape[0], H.shape[1]
+    Q = np.zeros((P, m + 1, m + 1))
+    Q[:, :m, :m] = H / 2
+    Q[:, :m, m] = Q[:, m, :m] = g / 2
+    Q[:, m, m] = c
+    return Q
+
+
+class Frame:
+    """The frozen eigen-decomposition and its couplings at any set of times."""
+
+    def __init__(self, problem):
+        self.n = problem.n
+        self.f = _frame_function(problem)
+        self.component = None
+
+    def __call__(self, t: np.ndarray) -> dict:
+        n, P = self.n, t.size
+        out = self.f.map(P)(t)
+        A_p, A_v, b, dA_p, dA_v = (np.asarray(o) for o in out[:5])
+        sq = lambda M: M.reshape(n, P, n).transpose(1, 0, 2) if M.shape == (n, n * P) else \
+            M.reshape(n, n, P).transpose(2, 0, 1)
+        A_p, A_v = sq(A_p), sq(A_v)
+        dA_p = dA_p.reshape(n, n, P, order="F").transpose(2, 0, 1)   # jacobian of an (n, n): column-major
+        dA_v = dA_v.reshape(n, n, P, order="F").transpose(2, 0, 1)
+        b = b.reshape(n, P).T
+        xs, dxs, ddxs = (np.asarray(o).reshape(n, P).T for o in out[11:14])
+        ys = np.concatenate([xs, dxs], axis=1)                   # quasi-static state
+        forms = []
+        for H, g, c in (out[5:8], out[8:11]):
+            H = np.asarray(H).reshape(2 * n, P, 2 * n).transpose(1, 0, 2)
+            g = np.asarray(g).reshape(2 * n, P).T
+            c = np.asarray(c).ravel()
+            # the form in y - ys: H, g + H ys, c + g.ys + ys H ys / 2
+            Hy = np.einsum("pij,pj->pi", H, ys)
+            forms.append(_quadratic(H, g + Hy, c + np.einsum("pi,pi->p", g + Hy / 2, ys)))
+        m = 2 * n
+        A = np.zeros((P, m, m))
+        A[:, :n, n:] = np.eye(n)
+        A[:, n:, :n], A[:, n:, n:] = -A_p, -A_v
+        dA = np.zeros((P, m, m))
+        dA[:, n:, :n], dA[:, n:, n:] = -dA_p, -dA_v
+        lam, V = np.linalg.eig(A)
+        if np.min(np.abs(lam.imag)) < 1e-12 * np.max(np.abs(lam)):
+            raise SolverError("`solver.method` = \"adiabatic\" needs oscillatory modes (an eigenvalue of "
+                              "the flexible rows is real here): use \"auto\"")
+        order = np.argsort(lam.imag, axis=1)
+        order = np.concatenate([order[:, n:], order[:, :n][:, ::-1]], axis=1)   # +w_1..+w_n, -w_1..-w_n
+        lam = np.take_along_axis(lam, order, 1)
+        V = np.take_along_axis(V, order[:, None, :], 2)
+        if self.component is None:
+            self.component = np.argmax(np.abs(V[0]), axis=0)
+        c = self.component
+        pivot = V[:, c, np.arange(m)]
+        if np.min(np.abs(pivot) / np.max(np.abs(V), axis=1)) < 1e-3:
+            raise SolverError("adiabatic: the modal frame lost its gauge component (a mode shape changed "
+                              "too much over the run): use \"auto\"")
+        V = V / pivot[:, None, :]
+        W = np.linalg.inv(V)
+        G = W @ dA @ V
+        gap = lam[:, None, :] - lam[:, :, None]                   # lambda_k - lambda_j
+        np.einsum("pjj->pj", gap)[:] = 1.0
+        C = G / gap
+        np.einsum("pjj->pj", C)[:] = 0.0
+        # gauge: d/dt V[c_j, j] = 0  =>  C_jj = -Σ_{k≠j} V[c_j, k] C_kj
+        diagC = -np.einsum("pjk,pkj->pj", V[:, c, :], C)
+        d = lam - diagC
+        g = np.zeros((P, m))
+        g[:, n:] = -np.einsum("pij,pj->pi", A_v, dxs) - ddxs     # what the quasi-static state leaves
+        h = np.einsum("pjk,pk->pj", W, g)
+        Bamp = np.zeros((P, m + 1, m + 1), complex)
+        Bamp[:, :m, :m] = -C
+        Bamp[:, :m, m] = h
+        Va = np.zeros((P, m + 1, m + 1), complex)
+        Va[:, :m, :m], Va[:, m, m] = V, 1.0
+        Wa = np.zeros_like(Va)
+        Wa[:, :m, :m], Wa[:, m, m] = W, 1.0
+        G_pow = np.swapaxes(Va, 1, 2) @ forms[0] @ Va
+        G_dis = np.swapaxes(Va, 1, 2) @ forms[1] @ Va
+        return {"d": np.concatenate([d, np.zeros((P, 1))], axis=1), "B": Bamp, "V": Va, "W": Wa, "ys": ys,
+                "power": G_pow, "dissipation": G_dis}
+
+
+def expm(X: np.ndarray) -> np.ndarray:
+    """exp of a stack of small matrices (norms ~ U h / l): Taylor after scaling, then squaring
+    (scipy's expm is slow on stacks of complex 9x9 here: 16 ms each)."""
+    norm = np.max(np.sum(np.abs(X), axis=1))
+    k = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
+    Y = X / 2.0 ** k
+    E = np.eye(X.shape[1]) + Y
+    T = Y
+    for j in range(2, 13):
+        T = T @ Y / j
+        E = E + T
+    for _ in range(k):
+        E = E @ E
+    return E
+
+
+def _series_S(Oz, Ow, terms=5):
+    """S with ∫ (lifted flow) = z0^T S z0: Σ_k (K^T)^k Ow / (k+1)!, K^T(M) = Oz^T M + M Oz."""
+    S, M, fact = Ow.copy(), Ow, 1.0
+    OzT = np.swapaxes(Oz, 1, 2)
+    for k in range(1, terms):
+        M = OzT @ M + M @ Oz
+        fact *= k + 1
+        S = S + M / fact
+    return S
+
+
+def step_maps(frame: Frame, t_edges: np.ndarray):
+    """Per step the real (m+1) matrices P (y_{n+1} = P y_n, y augmented with 1) and the quadratic
+    forms S_W, S_D of the work and dissipation over the step."""
+    N = t_edges.size - 1
+    h = np.diff(t_edges)
+    nodes = (t_edges[:-1, None] + h[:, None] * (0.5 + S_NODES)).ravel()
+    fr_e = frame(t_edges)
+    fr = frame(nodes)
+    K = K_NODES
+    d = fr["d"].reshape(N, K, -1)                                  # (N, K, m)
+    e = np.einsum("q,nqj->nj", _MID, d) * h[:, None]               # kappa h at the midpoint
+    phi = np.einsum("iq,nqj->nij", _PHASE_NODES, d) * h[:, None, None]   # Phi(node) - Phi(mid)
+    half = np.einsum("q,nqj->nj", _PHASE_HALF, d) * h[:, None]     # Phi(mid) - Phi(start)
+    total = np.einsum("q,nqj->nj", S_WEIGHTS, d) * h[:, None]      # Phi(end) - Phi(start)
+    psi = phi - e[:, None, :] * S_NODES[None, :, None]             # non-linear rest of the phase
+    # amplitudes at the nodes (N, K, m, m), as monomials in s
+    ePsi = np.exp(psi)
+    Bq = fr["B"].reshape(N, K, *fr["B"].shape[1:]) * ePsi[:, :, None, :] / ePsi[:, :, :, None]
+    fB = Freq(-e, e)                                               # kappa_jk = e_k - e_j
+    aB = np.einsum("pq,nqjk->pnjk", _VAND_INV, Bq)
+    muB = mu(fB, K - 1)
+    O1 = h[:, None, None] * np.einsum("pnjk,njkp->njk", aB, muB)
+    O2 = 0.5 * h[:, None, None] ** 2 * triple(aB[0], aB[1], fB, aB[0], aB[1], fB)
+    Oz = O1 + O2
+    Pz = expm(Oz)
+    m1 = Oz.shape[1]
+    Dstart, Dend = np.exp(half), np.exp(total - half)
+    Va_e, Wa_e = fr_e["V"], fr_e["W"]
+    step = (Va_e[1:] * Dend[:, None, :]) @ Pz @ (Wa_e[:-1] * Dstart[:, :, None])
+    P = step.real
+    fW = Freq(e, e)
+    muW = mu(fW, K - 1)
+    forms = []
+    BT = [np.swapaxes(a, 1, 2) for a in aB[:2]]
+    ePsi = np.exp(psi)
+    for name in ("power", "dissipation"):
+        if not np.any(fr[name]):               # no damping: D stays 0
+            forms.append(np.zeros((N, m1, m1)))
+            continue
+        Gq = fr[name].reshape(N, K, m1, m1) * ePsi[:, :, None, :] * ePsi[:, :, :, None]
+        aG = np.einsum("pq,nqjk->pnjk", _VAND_INV, Gq)
+        W1 = h[:, None, None] * np.einsum("pnjk,njkp->njk", aG, muW)
+        W2 = 0.5 * h[:, None, None] ** 2 * (triple(aG[0], aG[1], fW, aB[0], aB[1], fB)
+                                            - triple(BT[0], BT[1], fB.T, aG[0], aG[1], fW))
+        S = _series_S(Oz, W1 + W2)
+        S = 0.5 * (S + np.swapaxes(S, 1, 2))
+        Sy = np.swapaxes(Wa_e[:-1] * Dstart[:, :, None], 1, 2) @ S @ (Wa_e[:-1] * Dstart[:, :, None])
+        forms.append(Sy.real)
+    return P, forms[0], forms[1], fr_e["ys"]
+
+
+def run(problem, x0: np.ndarray, frame: Frame, steps_per_output: int) -> np.ndarray:
+    """States (xi, xi', W, D) at problem.t_out with `steps_per_output` steps per output interval."""
+    t = problem.t_out
+    edges = np.linspace(t[0], t[-1], (t.size - 1) * steps_per_output + 1)
+    P, SW, SD, ys = step_maps(frame, edges)
+    m = 2 * problem.n
+    y = np.r_[x0[:m] - ys[0], 1.0]
+    W, D = float(x0[m]), float(x0[m + 1])
+    X = np.empty((t.size, m + 2))
+    X[0] = x0
+    for k in range(P.shape[0]):
+        W += y @ SW[k] @ y
+        D += y @ SD[k] @ y
+        y = P[k] @ y
+        if (k + 1) % steps_per_output == 0:
+            X[(k + 1) // steps_per_output] = np.r_[y[:m] + ys[k + 1], W, D]
+    return X
+
+
+def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tuple[np.ndarray, dict]:
+    """States at problem.t_out, the steps per output interval doubled until the estimated error
+    max|xi_s - xi_2s| / 15 (fourth order) is at most rtol max|xi| of the run (the 2s run is kept).
+    `max_steps` bounds the steps per output interval, as CVODES' max_num_steps does."""
+    frame = Frame(problem)
+    n, intervals = problem.n, problem.t_out.size - 1
+    s = 1
+    X = run(problem, x0, frame, s)
+    while True:
+        X2 = run(problem, x0, frame, 2 * s)
+        scale = max(float(np.max(np.abs(X2[:, :n]))), 1e-300)
+        err = float(np.max(np.abs(X2[:, :n] - X[:, :n]))) / 15 / scale
+        if err <= rtol and np.all(np.isfinite(X2)):
+            return X2, {"nsteps": 2 * s * intervals, "steps_per_output": 2 * s, "error_estimate": err,
+                        "nsteps_total": (4 * s - 1) * intervals}
+        if 4 * s > max_steps:
+            raise SolverError(f"adiabatic: error estimate {err:.3g} > rtol = {rtol:g} with {2 * s} steps per "
+                              f"output interval; more would exceed `solver.max_steps` = {max_steps}: raise it, "
+                              f"loosen `solver.rtol` or use \"auto\"")
+        s, X = 2 * s, X2
