@@ -102,7 +102,7 @@ def mu(f: Freq, P: int) -> np.ndarray:
     return out
 
 
-def triple(L0, L1, fL, R0, R1, fR):
+def triple(L0, L1, fL, muL, R0, R1, fR, muR, muS):
     """Σ_k Σ_pq L_jk,p R_kl,q T_pq(kL_jk, kR_kl): the double integrals of Omega_2 for
     L_jk(s) = (L0 + L1 s) exp(kL s), R_kl(s) = (R0 + R1 s) exp(kR s) (arrays (N, m, m)),
     T = 2 E - mu mu, E_pq = ∫∫_{s2<s1} s1^p e^{kL s1} s2^q e^{kR s2}; kL_jk + kR_kl = sigma_jl.
@@ -111,8 +111,7 @@ def triple(L0, L1, fL, R0, R1, fR):
     outer exponential is fast, 8-point spectral integration where both are smooth."""
     L, R = (L0, L1), (R0, R1)
     kL, kR = fL.k, fR.k
-    fS = Freq(fL.u, fR.w)
-    muL, muR, muS = mu(fL, 1), mu(fR, 1), mu(fS, 2)
+    # muL, muR, muS: mu(., p) of kL, kR and sigma = kL + kR (p <= 1, 1, 2), shared by the callers
     bigL, bigR = np.abs(kL) >= SMALL, np.abs(kR) >= SMALL
     kL1, kR1 = np.where(bigL, kL, 1.0), np.where(bigR, kR, 1.0)
     # -mu mu: separable in p and q
@@ -193,24 +192,65 @@ class Frame:
         self.n = problem.n
         self.f = _frame_function(problem)
         self.component = None
+        self.span = (float(problem.t_out[0]), float(problem.t_out[-1]))
+        self.cheb = None
+
+    def raw(self, t: np.ndarray) -> np.ndarray:
+        """The frame function's outputs at the times t, one row per time (fixed column layout)."""
+        n, P = self.n, t.size
+        out = [np.asarray(o) for o in self.f.map(P)(t)]
+        sq = lambda M, k: M.reshape(k, P, k).transpose(1, 0, 2).reshape(P, k * k)
+        vec = lambda M, k: M.reshape(k, k, P, order="F").transpose(2, 0, 1).reshape(P, k * k)
+        cols = [sq(out[0], n), sq(out[1], n), out[2].reshape(n, P).T, vec(out[3], n), vec(out[4], n)]
+        for H, g, c in (out[5:8], out[8:11]):
+            cols += [sq(H, 2 * n), g.reshape(2 * n, P).T, c.reshape(1, P).T]
+        cols += [o.reshape(n, P).T for o in out[11:14]]
+        return np.concatenate(cols, axis=1)
+
+    def _fit(self, degree=32, tol=1e-11):
+        """Piecewise Chebyshev interpolants of raw() on the run (panels doubled until the
+        interpolant matches raw() to tol of each column's size at points between the nodes)."""
+        a, b = self.span
+        x = np.cos(np.pi * (np.arange(degree) + 0.5) / degree)        # Chebyshev points, 1st kind
+        inv = np.linalg.inv(np.polynomial.chebyshev.chebvander(x, degree - 1))
+        probe = np.linspace(-1, 1, 2 * degree + 1)[1::2] * 0.999
+        for panels in (1, 2, 4, 8, 16, 32, 64):
+            edges = np.linspace(a, b, panels + 1)
+            mid, half = (edges[1:] + edges[:-1]) / 2, np.diff(edges) / 2
+            values = self.raw((mid[:, None] + half[:, None] * x).ravel()).reshape(panels, degree, -1)
+            coef = np.einsum("ij,pjk->pik", inv, values)
+            check = self.raw((mid[:, None] + half[:, None] * probe[::7]).ravel())
+            fit = np.einsum("qi,pik->pqk", np.polynomial.chebyshev.chebvander(probe[::7], degree - 1), coef)
+            size = np.max(np.abs(values), axis=(0, 1)) + 1e-300
+            if np.max(np.abs(fit.reshape(check.shape) - check) / size) < tol:
+                break
+        self.cheb = (edges, coef)
+
+    def interp(self, t: np.ndarray) -> np.ndarray:
+        if self.cheb is None:
+            self._fit()
+        edges, coef = self.cheb
+        k = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(edges) - 2)
+        x = (2 * t - edges[k] - edges[k + 1]) / (edges[k + 1] - edges[k])
+        T = np.polynomial.chebyshev.chebvander(x, coef.shape[1] - 1)
+        out = np.empty((t.size, coef.shape[2]))
+        for p in np.unique(k):
+            sel = k == p
+            out[sel] = T[sel] @ coef[p]
+        return out
 
     def __call__(self, t: np.ndarray) -> dict:
         n, P = self.n, t.size
-        out = self.f.map(P)(t)
-        A_p, A_v, b, dA_p, dA_v = (np.asarray(o) for o in out[:5])
-        sq = lambda M: M.reshape(n, P, n).transpose(1, 0, 2) if M.shape == (n, n * P) else \
-            M.reshape(n, n, P).transpose(2, 0, 1)
-        A_p, A_v = sq(A_p), sq(A_v)
-        dA_p = dA_p.reshape(n, n, P, order="F").transpose(2, 0, 1)   # jacobian of an (n, n): column-major
-        dA_v = dA_v.reshape(n, n, P, order="F").transpose(2, 0, 1)
-        b = b.reshape(n, P).T
-        xs, dxs, ddxs = (np.asarray(o).reshape(n, P).T for o in out[11:14])
+        r = self.interp(t) if self.span[1] > self.span[0] else self.raw(t)
+        sizes = [n * n, n * n, n, n * n, n * n] + [4 * n * n, 2 * n, 1] * 2 + [n, n, n]
+        parts = np.split(r, np.cumsum(sizes)[:-1], axis=1)
+        A_p, A_v, dA_p, dA_v = (parts[i].reshape(P, n, n) for i in (0, 1, 3, 4))
+        xs, dxs, ddxs = parts[-3:]
         ys = np.concatenate([xs, dxs], axis=1)                   # quasi-static state
         forms = []
-        for H, g, c in (out[5:8], out[8:11]):
-            H = np.asarray(H).reshape(2 * n, P, 2 * n).transpose(1, 0, 2)
-            g = np.asarray(g).reshape(2 * n, P).T
-            c = np.asarray(c).ravel()
+        for H, g, c in (parts[5:8], parts[8:11]):
+            H = H.reshape(P, 2 * n, 2 * n)
+            c = c.ravel()
             # the form in y - ys: H, g + H ys, c + g.ys + ys H ys / 2
             Hy = np.einsum("pij,pj->pi", H, ys)
             forms.append(_quadratic(H, g + Hy, c + np.einsum("pi,pi->p", g + Hy / 2, ys)))
@@ -310,7 +350,7 @@ def step_maps(frame: Frame, t_edges: np.ndarray):
     aB = np.einsum("pq,nqjk->pnjk", _VAND_INV, Bq)
     muB = mu(fB, K - 1)
     O1 = h[:, None, None] * np.einsum("pnjk,njkp->njk", aB, muB)
-    O2 = 0.5 * h[:, None, None] ** 2 * triple(aB[0], aB[1], fB, aB[0], aB[1], fB)
+    O2 = 0.5 * h[:, None, None] ** 2 * triple(aB[0], aB[1], fB, muB, aB[0], aB[1], fB, muB, muB)
     Oz = O1 + O2
     Pz = expm(Oz)
     m1 = Oz.shape[1]
@@ -322,6 +362,7 @@ def step_maps(frame: Frame, t_edges: np.ndarray):
     muW = mu(fW, K - 1)
     forms = []
     BT = [np.swapaxes(a, 1, 2) for a in aB[:2]]
+    muBT = np.swapaxes(muB, 1, 2)
     ePsi = np.exp(psi)
     for name in ("power", "dissipation"):
         if not np.any(fr[name]):               # no damping: D stays 0
@@ -330,8 +371,8 @@ def step_maps(frame: Frame, t_edges: np.ndarray):
         Gq = fr[name].reshape(N, K, m1, m1) * ePsi[:, :, None, :] * ePsi[:, :, :, None]
         aG = np.einsum("pq,nqjk->pnjk", _VAND_INV, Gq)
         W1 = h[:, None, None] * np.einsum("pnjk,njkp->njk", aG, muW)
-        W2 = 0.5 * h[:, None, None] ** 2 * (triple(aG[0], aG[1], fW, aB[0], aB[1], fB)
-                                            - triple(BT[0], BT[1], fB.T, aG[0], aG[1], fW))
+        W2 = 0.5 * h[:, None, None] ** 2 * (triple(aG[0], aG[1], fW, muW, aB[0], aB[1], fB, muB, muW)
+                                            - triple(BT[0], BT[1], fB.T, muBT, aG[0], aG[1], fW, muW, muW))
         S = _series_S(Oz, W1 + W2)
         S = 0.5 * (S + np.swapaxes(S, 1, 2))
         Sy = np.swapaxes(Wa_e[:-1] * Dstart[:, :, None], 1, 2) @ S @ (Wa_e[:-1] * Dstart[:, :, None])
@@ -354,7 +395,9 @@ def run(problem, x0: np.ndarray, frame: Frame, steps_per_output: int) -> np.ndar
         D += y @ SD[k] @ y
         y = P[k] @ y
         if (k + 1) % steps_per_output == 0:
-            X[(k + 1) // steps_per_output] = np.r_[y[:m] + ys[k + 1], W, D]
+            row = X[(k + 1) // steps_per_output]
+            row[:m] = y[:m] + ys[k + 1]
+            row[m], row[m + 1] = W, D
     return X
 
 
