@@ -33,6 +33,7 @@ import numpy as np
 
 from ..errors import SolverError
 from .compiled import build_library
+from .table import CoefficientTable
 
 K_NODES = 4                      # Gauss-Legendre nodes per step (cubic amplitudes)
 SMALL = 1.0                      # |kappa h| below which the exponentials are treated as smooth
@@ -143,14 +144,18 @@ def triple(L0, L1, fL, muL, R0, R1, fR, muR, muS):
 
 
 def _frame_function(problem) -> ca.Function:
-    """t -> A_p, A_v, b, dA_p/dt, dA_v/dt and the quadratic forms of F U and 2𝒟 in (xi, xi')."""
+    """(t, p) -> A_p, A_v, b, dA_p/dt, dA_v/dt, the quadratic forms of F U and 2𝒟 in (xi, xi') and
+    the quasi-static deflection with its rates; p is the glue's parameter vector (the table's
+    numbers), so like the glue the C depends on the model, motion and table degree only."""
     n, m = problem.n, problem.model
+    rows, D = m.n_dynamics, problem.ops["padded_degree"]
     t = ca.MX.sym("t")
+    p = ca.MX.sym("p", 2 + rows * (D + 1))
     l = problem.scene.motion.l(t, ca)
     l = l if isinstance(l, ca.MX) else ca.MX(l)
     U = ca.jacobian(l, t)
     Ud = ca.jacobian(U, t)
-    coef = problem.table.expression(l)
+    coef = ca.vertcat(CoefficientTable.casadi(l, p, rows, D), ca.MX(m.n_coef - rows, 1))
     A_p, A_v, b = m["linearized"](U, Ud, coef)
     x = ca.MX.sym("x", 2 * n)
     out = m["rhs_prescribed"](U, Ud, x[:n], x[n:], coef)
@@ -159,18 +164,17 @@ def _frame_function(problem) -> ca.Function:
     for f in (power, dis):
         H, g = ca.hessian(f, x)
         forms += [H, g, f]
-    probe = ca.Function("probe", [t, x], forms)
-    forms = probe(t, ca.DM.zeros(2 * n))
+    probe = ca.Function("probe", [t, p, x], forms)
+    forms = probe(t, p, ca.DM.zeros(2 * n))
     # the quasi-static deflection xs = -A_p^-1 b and its rates: the frame carries y - (xs, xs')
     xs = -ca.solve(A_p, b)
     dxs = ca.jacobian(xs, t)
     ddxs = ca.jacobian(dxs, t)
-    f = ca.Function("frame", [t], [A_p, A_v, b, ca.jacobian(A_p, t), ca.jacobian(A_v, t), *forms,
-                                   xs, dxs, ddxs])
-    # compiled once per scene's numbers (the table is in the graph) and cached like the glue
+    f = ca.Function("frame", [t, p], [A_p, A_v, b, ca.jacobian(A_p, t), ca.jacobian(A_v, t), *forms,
+                                      xs, dxs, ddxs])
     import hashlib
     name = f"axb_adiabatic_{hashlib.sha256(f.serialize().encode()).hexdigest()[:12]}"
-    f = ca.Function(name, [t], f.call([t]))
+    f = ca.Function(name, [t, p], f.call([t, p]))
     library = build_library(name, [f])
     return ca.external(name, str(library))
 
@@ -191,6 +195,7 @@ class Frame:
     def __init__(self, problem):
         self.n = problem.n
         self.f = _frame_function(problem)
+        self.p = problem.params
         self.component = None
         self.span = (float(problem.t_out[0]), float(problem.t_out[-1]))
         self.cheb = None
@@ -198,7 +203,7 @@ class Frame:
     def raw(self, t: np.ndarray) -> np.ndarray:
         """The frame function's outputs at the times t, one row per time (fixed column layout)."""
         n, P = self.n, t.size
-        out = [np.asarray(o) for o in self.f.map(P)(t)]
+        out = [np.asarray(o) for o in self.f.map(P)(t, self.p)]
         sq = lambda M, k: M.reshape(k, P, k).transpose(1, 0, 2).reshape(P, k * k)
         vec = lambda M, k: M.reshape(k, k, P, order="F").transpose(2, 0, 1).reshape(P, k * k)
         cols = [sq(out[0], n), sq(out[1], n), out[2].reshape(n, P).T, vec(out[3], n), vec(out[4], n)]
@@ -223,12 +228,11 @@ class Frame:
             fit = np.einsum("qi,pik->pqk", np.polynomial.chebyshev.chebvander(probe[::7], degree - 1), coef)
             size = np.max(np.abs(values), axis=(0, 1)) + 1e-300
             if np.max(np.abs(fit.reshape(check.shape) - check) / size) < tol:
-                break
-        self.cheb = (edges, coef)
+                self.cheb = (edges, coef)
+                return
+        self.cheb = False               # not smooth enough at 64 panels: evaluate at every node
 
     def interp(self, t: np.ndarray) -> np.ndarray:
-        if self.cheb is None:
-            self._fit()
         edges, coef = self.cheb
         k = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(edges) - 2)
         x = (2 * t - edges[k] - edges[k + 1]) / (edges[k + 1] - edges[k])
@@ -241,7 +245,9 @@ class Frame:
 
     def __call__(self, t: np.ndarray) -> dict:
         n, P = self.n, t.size
-        r = self.interp(t) if self.span[1] > self.span[0] else self.raw(t)
+        if self.cheb is None and self.span[1] > self.span[0]:
+            self._fit()
+        r = self.interp(t) if self.cheb else self.raw(t)
         sizes = [n * n, n * n, n, n * n, n * n] + [4 * n * n, 2 * n, 1] * 2 + [n, n, n]
         parts = np.split(r, np.cumsum(sizes)[:-1], axis=1)
         A_p, A_v, dA_p, dA_v = (parts[i].reshape(P, n, n) for i in (0, 1, 3, 4))

@@ -1,0 +1,124 @@
+"""The adiabatic integrator (runtime/adiabatic.py) against CVODES, its order, its energy balance.
+
+Independent route: cvodes-adams (cvodes-bdf for the damped scene) at rtol 1e-12, atol 1e-14,
+sharing only the model and its table. Bounds are ~10x the values measured when the test was
+written (in the docstrings)."""
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import axbeam
+from axbeam.errors import SceneError
+from axbeam.runtime import adiabatic as ad
+from axbeam.runtime.simulate import Problem, simulate
+
+SCENES = Path(__file__).resolve().parent.parent / "scenes"
+# measured at rtol 1e-8 (tip error / energy-balance error): extension 8.8e-10 / 2.4e-8,
+# retraction 1.0e-9 / 9.5e-8, extension-material 1.1e-9 / 2.6e-8, retraction-material
+# 1.0e-9 / 9.3e-8, gravity-damping-inertia 3.8e-10 / 1.3e-9, free-vibration (t_end 0.5) 1.3e-10 / 3e-13
+MOVING = {"paper-extension": {}, "paper-retraction": {}, "paper-extension-material": {},
+          "paper-retraction-material": {}, "gravity-damping-inertia": {},
+          "free-vibration": {"time.t_end": 0.5, "time.dt_out": 0.005}}
+BALANCE = {"paper-extension": 3e-7, "paper-retraction": 1e-6, "paper-extension-material": 3e-7,
+           "paper-retraction-material": 1e-6, "gravity-damping-inertia": 2e-8, "free-vibration": 1e-11}
+
+
+@functools.lru_cache(maxsize=None)
+def problem(name):
+    return Problem(axbeam.load_scene(SCENES / f"{name}.toml", MOVING[name]))
+
+
+@functools.lru_cache(maxsize=None)
+def reference(name):
+    pb = problem(name)
+    method = "cvodes-bdf" if pb.scene.effects.damping else "cvodes-adams"
+    return simulate(pb.scene, problem=pb, method=method, rtol=1e-12, atol=1e-14)
+
+
+def rel(a, b):
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+@pytest.mark.parametrize("name", sorted(MOVING))
+def test_adiabatic_matches_cvodes_on_shipped_prescribed_scenes(name):
+    """Tip and F to 1e-8 of their maxima at rtol 1e-8 (the error estimate is conservative: the
+    run kept is the finer of the two compared), the balance E - E(0) = W - D, and D itself."""
+    pb, ref = problem(name), reference(name)
+    r = simulate(pb.scene, problem=pb, method="adiabatic", rtol=1e-8)
+    assert r.success and r.method == "adiabatic", r.message
+    assert rel(r.tip, ref.tip) < 1e-8, rel(r.tip, ref.tip)
+    assert rel(r.F, ref.F) < 1e-7, rel(r.F, ref.F)
+    assert r.energy_error < BALANCE[name], r.energy_error
+    assert np.max(np.abs(r.W - ref.W)) < BALANCE[name] * np.max(np.abs(ref.E))
+    if pb.scene.effects.damping:
+        assert r.D[-1] > 0 and np.max(np.abs(r.D - ref.D)) < 1e-8 * np.max(np.abs(ref.E))
+    # far fewer steps than the fastest mode asks of Adams
+    assert r.stats["nsteps"] <= (pb.t_out.size - 1) * 2
+    assert r.stats["error_estimate"] <= 1e-8
+
+
+def test_adiabatic_error_falls_at_fourth_order():
+    """Fixed steps per output interval 1, 2, 4 on the retraction's first 2 s: the tip error falls
+    with slope ~4 in log-log (measured 3.7 and 4.1 over the full run; fitted here in [3.4, 4.8])."""
+    scene = axbeam.load_scene(SCENES / "paper-retraction.toml", {"time.t_end": 2.0})
+    pb = Problem(scene)
+    ref = simulate(scene, problem=pb, method="cvodes-adams", rtol=1e-13, atol=1e-15)
+    frame, x0 = ad.Frame(pb), pb.initial_state()
+    steps, errs = [], []
+    for s in (1, 2, 4):
+        X = ad.run(pb, x0, frame, s)
+        steps.append(s)
+        errs.append(rel(pb.outputs(pb.t_out, X)[:, 3], ref.tip))
+    slope = -np.polyfit(np.log(steps), np.log(errs), 1)[0]
+    assert 3.4 < slope < 4.8, (errs, slope)
+    assert errs[-1] < 1e-9
+
+
+def test_adiabatic_tolerance_tightens_the_error():
+    """rtol 1e-6 -> 1e-10 on the extension: the estimated and the actual error both fall."""
+    pb, ref = problem("paper-extension"), reference("paper-extension")
+    loose = simulate(pb.scene, problem=pb, method="adiabatic", rtol=1e-6)
+    tight = simulate(pb.scene, problem=pb, method="adiabatic", rtol=1e-10)
+    assert tight.stats["nsteps"] > loose.stats["nsteps"]
+    assert rel(tight.tip, ref.tip) < rel(loose.tip, ref.tip) / 10
+    assert rel(tight.tip, ref.tip) < 1e-9
+
+
+def test_adiabatic_filon_moments_and_double_integrals():
+    """mu_p and the double-integral weights of triple() against brute-force quadrature, for
+    frequencies on both sides of the switch between closed forms and series."""
+    rng = np.random.default_rng(1)
+    u = (rng.normal(size=(1, 3)) + 1j * rng.normal(size=(1, 3))) * np.array([0.05, 0.7, 30.0])
+    w = (rng.normal(size=(1, 3)) + 1j * rng.normal(size=(1, 3))) * np.array([0.3, 2.0, 50.0])
+    f = ad.Freq(u, w)
+    s, ws = np.polynomial.legendre.leggauss(400)
+    s, ws = s / 2, ws / 2
+    brute = np.einsum("q,qp,qjk->jkp", ws, s[:, None] ** np.arange(4), np.exp(f.k[0][None] * s[:, None, None]))
+    assert np.max(np.abs(ad.mu(f, 3)[0] - brute) / np.abs(brute)) < 1e-11
+    # double integral: L = a exp(kL s), R = b exp(kR s) with kL_jk + kR_kl additive
+    fL, fR = ad.Freq(u, w), ad.Freq(-w, u)
+    L0, L1, R0, R1 = (rng.normal(size=(1, 3, 3)) + 0j for _ in range(4))
+    got = ad.triple(L0, L1, fL, ad.mu(fL, 3), R0, R1, fR, ad.mu(fR, 3), ad.mu(ad.Freq(u, u), 3))
+    # brute force: T = 2 ∫∫_{s2<s1} L(s1) R(s2) - ∫L ∫R by nested Gauss-Legendre (300 x 300)
+    x, wx = np.polynomial.legendre.leggauss(300)
+    s1, w1 = x / 2, wx / 2
+    s2 = -0.5 + (s1[:, None] + 0.5) * (x[None] + 1) / 2                 # inner nodes on [-1/2, s1]
+    w2 = (s1[:, None] + 0.5) / 2 * wx[None]
+    val = lambda A0, A1, k, t: (A0[0] + A1[0] * t[..., None, None]) * np.exp(k[0] * t[..., None, None])
+    Lv, Rv = val(L0, L1, fL.k, s1), val(R0, R1, fR.k, s2)
+    inner = np.einsum("qr,qrkl->qkl", w2, Rv)
+    E = np.einsum("q,qjk,qkl->jl", w1, Lv, inner)
+    total = 2 * E - np.einsum("q,qjk->jk", w1, Lv) @ np.einsum("q,qkl->kl", w1, val(R0, R1, fR.k, s1))
+    assert np.max(np.abs(got[0] - total)) < 1e-6 * np.max(np.abs(total))
+
+
+def test_adiabatic_needs_a_prescribed_motion():
+    scene = axbeam.load_scene(SCENES / "force-deployment.toml")
+    with pytest.raises(SceneError, match="prescribed"):
+        simulate(scene, method="adiabatic")
+    assert axbeam.load_scene(SCENES / "paper-extension.toml", {"solver.method": "adiabatic"}).solver.method \
+        == "adiabatic"
