@@ -133,14 +133,23 @@ def triple(L0, L1, fL, muL, R0, R1, fR, muR, muS):
         total += 2 * (head @ (RB[0] * muR[..., 0] + RB[1] * muR[..., 1]))
         for q in range(2):
             total -= 2 * (muS[..., q] * ((LB0 - LB1 / kL1) @ RB[q]) + muS[..., q + 1] * (LB1 @ RB[q]))
-    # case C: both smooth: E = Σ_a w_a f(x_a) Σ_b S_ab g(x_b)
-    if not (np.any(~bigL) and np.any(~bigR)):
+    # case C: both smooth: E = Σ_a w_a f(x_a) Σ_b S_ab g(x_b), on the few indices it concerns
+    actL = np.any(~bigL & ((L[0] != 0) | (L[1] != 0)), axis=0)
+    actR = np.any(~bigR & ((R[0] != 0) | (R[1] != 0)), axis=0)
+    ks = np.flatnonzero(actL.any(axis=0) & actR.any(axis=1))
+    if not ks.size:
         return total
-    N, m = kL.shape[0], kL.shape[1]
-    f = np.stack([(L[0] + L[1] * x) * ~bigL * fL.exp(x) * w for x, w in zip(C_NODES, C_WEIGHTS)])
-    g = np.stack([(RB[0] + RB[1] * x) * fR.exp(x) for x in C_NODES])
+    js, ls = np.flatnonzero(actL[:, ks].any(axis=1)), np.flatnonzero(actR[ks, :].any(axis=0))
+    jk, kl = np.ix_(js, ks), np.ix_(ks, ls)
+    sub = lambda A, ix: A[:, ix[0], ix[1]]
+    fjk, fkl = Freq(fL.u[:, js], fL.w[:, ks]), Freq(fR.u[:, ks], fR.w[:, ls])
+    Lc = [sub(L[p] * ~bigL, jk) for p in range(2)]
+    Rc = [sub(R[q] * ~bigR, kl) for q in range(2)]
+    f = np.stack([(Lc[0] + Lc[1] * x) * fjk.exp(x) * w for x, w in zip(C_NODES, C_WEIGHTS)])
+    g = np.stack([(Rc[0] + Rc[1] * x) * fkl.exp(x) for x in C_NODES])
     g = (C_INT @ g.reshape(len(C_NODES), -1)).reshape(g.shape)
-    return total + 2 * (f @ g).sum(axis=0)
+    total[:, js[:, None], ls[None, :]] += 2 * (f @ g).sum(axis=0)
+    return total
 
 
 def _frame_function(problem) -> ca.Function:
@@ -367,8 +376,6 @@ def step_maps(frame: Frame, t_edges: np.ndarray):
     fW = Freq(e, e)
     muW = mu(fW, K - 1)
     forms = []
-    BT = [np.swapaxes(a, 1, 2) for a in aB[:2]]
-    muBT = np.swapaxes(muB, 1, 2)
     ePsi = np.exp(psi)
     for name in ("power", "dissipation"):
         if not np.any(fr[name]):               # no damping: D stays 0
@@ -377,8 +384,9 @@ def step_maps(frame: Frame, t_edges: np.ndarray):
         Gq = fr[name].reshape(N, K, m1, m1) * ePsi[:, :, None, :] * ePsi[:, :, :, None]
         aG = np.einsum("pq,nqjk->pnjk", _VAND_INV, Gq)
         W1 = h[:, None, None] * np.einsum("pnjk,njkp->njk", aG, muW)
-        W2 = 0.5 * h[:, None, None] ** 2 * (triple(aG[0], aG[1], fW, muW, aB[0], aB[1], fB, muB, muW)
-                                            - triple(BT[0], BT[1], fB.T, muBT, aG[0], aG[1], fW, muW, muW))
+        # the second term, -triple(B^T, Gw), is X^T: T_qp(b, a) = -T_pq(a, b) and Gw is symmetric
+        X = triple(aG[0], aG[1], fW, muW, aB[0], aB[1], fB, muB, muW)
+        W2 = 0.5 * h[:, None, None] ** 2 * (X + np.swapaxes(X, 1, 2))
         S = _series_S(Oz, W1 + W2)
         S = 0.5 * (S + np.swapaxes(S, 1, 2))
         Sy = np.swapaxes(Wa_e[:-1] * Dstart[:, :, None], 1, 2) @ S @ (Wa_e[:-1] * Dstart[:, :, None])
