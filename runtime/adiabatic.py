@@ -201,9 +201,12 @@ def _quadratic(H, g, c):
 class Frame:
     """The frozen eigen-decomposition and its couplings at any set of times."""
 
+    CHUNK = 256
+
     def __init__(self, problem):
         self.n = problem.n
         self.f = _frame_function(problem)
+        self.maps = {}
         self.p = problem.params
         self.component = None
         self.span = (float(problem.t_out[0]), float(problem.t_out[-1]))
@@ -212,7 +215,11 @@ class Frame:
     def raw(self, t: np.ndarray) -> np.ndarray:
         """The frame function's outputs at the times t, one row per time (fixed column layout)."""
         n, P = self.n, t.size
-        out = [np.asarray(o) for o in self.f.map(P)(t, self.p)]
+        if P > self.CHUNK:
+            return np.concatenate([self.raw(t[i:i + self.CHUNK]) for i in range(0, P, self.CHUNK)])
+        if P not in self.maps:               # building a map costs ~0.1-0.5 s: few sizes, kept
+            self.maps[P] = self.f.map(P)
+        out = [np.asarray(o) for o in self.maps[P](t, self.p)]
         sq = lambda M, k: M.reshape(k, P, k).transpose(1, 0, 2).reshape(P, k * k)
         vec = lambda M, k: M.reshape(k, k, P, order="F").transpose(2, 0, 1).reshape(P, k * k)
         cols = [sq(out[0], n), sq(out[1], n), out[2].reshape(n, P).T, vec(out[3], n), vec(out[4], n)]
@@ -220,6 +227,11 @@ class Frame:
             cols += [sq(H, 2 * n), g.reshape(2 * n, P).T, c.reshape(1, P).T]
         cols += [o.reshape(n, P).T for o in out[11:14]]
         return np.concatenate(cols, axis=1)
+
+    def sizes(self) -> list[int]:
+        """Columns of raw(): A_p, A_v, b, dA_p, dA_v, (H, g, c) of F U and of 2𝒟, xs, xs', xs''."""
+        n = self.n
+        return [n * n, n * n, n, n * n, n * n] + [4 * n * n, 2 * n, 1] * 2 + [n, n, n]
 
     def _fit(self, degree=32, tol=1e-11):
         """Piecewise Chebyshev interpolants of raw() on the run (panels doubled until the
@@ -235,8 +247,11 @@ class Frame:
             coef = np.einsum("ij,pjk->pik", inv, values)
             check = self.raw((mid[:, None] + half[:, None] * probe[::7]).ravel())
             fit = np.einsum("qi,pik->pqk", np.polynomial.chebyshev.chebvander(probe[::7], degree - 1), coef)
-            size = np.max(np.abs(values), axis=(0, 1)) + 1e-300
-            if np.max(np.abs(fit.reshape(check.shape) - check) / size) < tol:
+            # error relative to the size of each quantity (a block of columns: A_p, A_v, ...)
+            err, size = np.abs(fit.reshape(check.shape) - check), np.abs(values).max(axis=(0, 1))
+            blocks = np.cumsum([0] + self.sizes())
+            worst = max(err[:, a:b].max() / (size[a:b].max() or 1.0) for a, b in zip(blocks[:-1], blocks[1:]))
+            if worst < tol:
                 self.cheb = (edges, coef)
                 return
         self.cheb = False               # not smooth enough at 64 panels: evaluate at every node
@@ -257,8 +272,7 @@ class Frame:
         if self.cheb is None and self.span[1] > self.span[0]:
             self._fit()
         r = self.interp(t) if self.cheb else self.raw(t)
-        sizes = [n * n, n * n, n, n * n, n * n] + [4 * n * n, 2 * n, 1] * 2 + [n, n, n]
-        parts = np.split(r, np.cumsum(sizes)[:-1], axis=1)
+        parts = np.split(r, np.cumsum(self.sizes())[:-1], axis=1)
         A_p, A_v, dA_p, dA_v = (parts[i].reshape(P, n, n) for i in (0, 1, 3, 4))
         xs, dxs, ddxs = parts[-3:]
         ys = np.concatenate([xs, dxs], axis=1)                   # quasi-static state
