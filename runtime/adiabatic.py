@@ -408,44 +408,57 @@ def step_maps(frame: Frame, t_edges: np.ndarray):
     return P, forms[0], forms[1], fr_e["ys"]
 
 
-def run(problem, x0: np.ndarray, frame: Frame, steps_per_output: int) -> np.ndarray:
-    """States (xi, xi', W, D) at problem.t_out with `steps_per_output` steps per output interval."""
+def run(problem, x0: np.ndarray, frame: Frame, steps_per_output: int, stride: int = 1) -> np.ndarray:
+    """States (xi, xi', W, D) at problem.t_out with `steps_per_output` steps per output interval;
+    with stride 2 one step per two output intervals, the rows in between left NaN."""
     t = problem.t_out
-    edges = np.linspace(t[0], t[-1], (t.size - 1) * steps_per_output + 1)
+    edges = np.linspace(t[0], t[-1], (t.size - 1) * steps_per_output // stride + 1)
     P, SW, SD, ys = step_maps(frame, edges)
     m = 2 * problem.n
     y = np.r_[x0[:m] - ys[0], 1.0]
     W, D = float(x0[m]), float(x0[m + 1])
-    X = np.empty((t.size, m + 2))
+    X = np.full((t.size, m + 2), np.nan)
     X[0] = x0
     for k in range(P.shape[0]):
         W += y @ SW[k] @ y
         D += y @ SD[k] @ y
         y = P[k] @ y
         if (k + 1) % steps_per_output == 0:
-            row = X[(k + 1) // steps_per_output]
+            row = X[(k + 1) // steps_per_output * stride]
             row[:m] = y[:m] + ys[k + 1]
             row[m], row[m + 1] = W, D
     return X
 
 
 def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tuple[np.ndarray, dict]:
-    """States at problem.t_out, the steps per output interval doubled until the estimated error
-    max|xi_s - xi_2s| / 15 (fourth order) is at most rtol max|xi| of the run (the 2s run is kept).
-    `max_steps` bounds the steps per output interval, as CVODES' max_num_steps does."""
+    """States at problem.t_out with the estimated global error at most rtol max|xi| of the run.
+
+    Fourth order: from a coarse and a fine run with step ratio r, err(fine) ~ max|xi_f - xi_c| /
+    (r^4 - 1) at their common output times. It starts with one step per two output intervals
+    against one per interval, then jumps to the step count that the estimate predicts (a power of
+    2 per output interval) and compares with the previous fine run. `max_steps` bounds the steps
+    per output interval, as CVODES' max_num_steps does."""
     frame = Frame(problem)
     n, intervals = problem.n, problem.t_out.size - 1
-    s = 1
-    X = run(problem, x0, frame, s)
+    if intervals % 2 == 0:
+        coarse, s, r, total = run(problem, x0, frame, 1, stride=2), 1, 2, intervals // 2
+    else:
+        coarse, s, r, total = run(problem, x0, frame, 1), 2, 2, intervals
     while True:
-        X2 = run(problem, x0, frame, 2 * s)
-        scale = max(float(np.max(np.abs(X2[:, :n]))), 1e-300)
-        err = float(np.max(np.abs(X2[:, :n] - X[:, :n]))) / 15 / scale
-        if err <= rtol and np.all(np.isfinite(X2)):
-            return X2, {"nsteps": 2 * s * intervals, "steps_per_output": 2 * s, "error_estimate": err,
-                        "nsteps_total": (4 * s - 1) * intervals}
-        if 4 * s > max_steps:
-            raise SolverError(f"adiabatic: error estimate {err:.3g} > rtol = {rtol:g} with {2 * s} steps per "
-                              f"output interval; more would exceed `solver.max_steps` = {max_steps}: raise it, "
-                              f"loosen `solver.rtol` or use \"auto\"")
-        s, X = 2 * s, X2
+        fine = run(problem, x0, frame, s)
+        total += s * intervals
+        both = np.all(np.isfinite(coarse), axis=1)
+        ok = np.all(np.isfinite(fine))
+        # on xi against max|xi| (W and D converge at the same order with a larger constant: their
+        # balance is reported, as for every method, not controlled; README "adiabatic")
+        scale = max(float(np.max(np.abs(fine[:, :n]))), 1e-300)
+        err = float(np.max(np.abs(fine[both, :n] - coarse[both, :n]))) / scale / (r ** 4 - 1)
+        if err <= rtol and ok:
+            return fine, {"nsteps": s * intervals, "steps_per_output": s, "error_estimate": err,
+                          "nsteps_total": total}
+        grow = 2 ** max(1, math.ceil(math.log2(1.2 * (err / rtol) ** 0.25))) if np.isfinite(err) else 2
+        if s * grow > max_steps:
+            raise SolverError(f"adiabatic: error estimate {err:.3g} > rtol = {rtol:g} with {s} steps per "
+                              f"output interval; {s * grow} would exceed `solver.max_steps` = {max_steps}: "
+                              f"raise it, loosen `solver.rtol` or use \"auto\"")
+        coarse, s, r = fine, s * grow, grow
