@@ -32,7 +32,6 @@ import casadi as ca
 import numpy as np
 
 from ..errors import SolverError
-from .compiled import build_library
 from .table import CoefficientTable
 
 K_NODES = 4                      # Gauss-Legendre nodes per step (cubic amplitudes)
@@ -181,11 +180,9 @@ def _frame_function(problem) -> ca.Function:
     ddxs = ca.jacobian(dxs, t)
     f = ca.Function("frame", [t, p], [A_p, A_v, b, ca.jacobian(A_p, t), ca.jacobian(A_v, t), *forms,
                                       xs, dxs, ddxs])
-    import hashlib
-    name = f"axb_adiabatic_{hashlib.sha256(f.serialize().encode()).hexdigest()[:12]}"
-    f = ca.Function(name, [t, p], f.call([t, p]))
-    library = build_library(name, [f])
-    return ca.external(name, str(library))
+    # evaluated as a CasADi graph, not compiled: the run needs it only at the ~100 Chebyshev
+    # points of Frame._fit (compiling its C took 14 s, the whole evaluation takes ~50 ms)
+    return ca.Function("adiabatic_frame", [t, p], f.call([t, p]))
 
 
 def _quadratic(H, g, c):
