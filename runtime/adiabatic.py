@@ -208,6 +208,7 @@ class Frame:
         self.component = None
         self.span = (float(problem.t_out[0]), float(problem.t_out[-1]))
         self.cheb = None
+        self.shapes = None
 
     def raw(self, t: np.ndarray) -> np.ndarray:
         """The frame function's outputs at the times t, one row per time (fixed column layout)."""
@@ -230,9 +231,20 @@ class Frame:
         n = self.n
         return [n * n, n * n, n, n * n, n * n] + [4 * n * n, 2 * n, 1] * 2 + [n, n, n]
 
-    def _fit(self, degree=32, tol=1e-11):
-        """Piecewise Chebyshev interpolants of raw() on the run (panels doubled until the
-        interpolant matches raw() to tol of each column's size at points between the nodes)."""
+    def evaluate(self, t: np.ndarray) -> np.ndarray:
+        """process(raw(t)) packed into one complex row per time."""
+        q = self.process(self.raw(t))
+        self.shapes = {k: v.shape[1:] for k, v in q.items()}
+        return np.concatenate([v.reshape(t.size, -1) for v in q.values()], axis=1)
+
+    def unpack(self, r: np.ndarray) -> dict:
+        parts = np.split(r, np.cumsum([int(np.prod(v)) for v in self.shapes.values()])[:-1], axis=1)
+        return {k: p.reshape(r.shape[0], *shape) for (k, shape), p in zip(self.shapes.items(), parts)}
+
+    def _fit(self, degree=32, tol=1e-13):
+        """Piecewise Chebyshev interpolants in t of the frame (eigenvalues, gauged eigenvectors,
+        couplings, forms; smooth along the run): panels doubled until the interpolant matches a
+        direct evaluation to tol of each quantity's size at points between the nodes."""
         a, b = self.span
         x = np.cos(np.pi * (np.arange(degree) + 0.5) / degree)        # Chebyshev points, 1st kind
         inv = np.linalg.inv(np.polynomial.chebyshev.chebvander(x, degree - 1))
@@ -240,13 +252,13 @@ class Frame:
         for panels in (1, 2, 4, 8, 16, 32, 64):
             edges = np.linspace(a, b, panels + 1)
             mid, half = (edges[1:] + edges[:-1]) / 2, np.diff(edges) / 2
-            values = self.raw((mid[:, None] + half[:, None] * x).ravel()).reshape(panels, degree, -1)
+            values = self.evaluate((mid[:, None] + half[:, None] * x).ravel()).reshape(panels, degree, -1)
             coef = np.einsum("ij,pjk->pik", inv, values)
-            check = self.raw((mid[:, None] + half[:, None] * probe[::7]).ravel())
-            fit = np.einsum("qi,pik->pqk", np.polynomial.chebyshev.chebvander(probe[::7], degree - 1), coef)
+            check = self.evaluate((mid[:, None] + half[:, None] * probe[::3]).ravel())
+            fit = np.einsum("qi,pik->pqk", np.polynomial.chebyshev.chebvander(probe[::3], degree - 1), coef)
             # error relative to the size of each quantity (a block of columns: A_p, A_v, ...)
             err, size = np.abs(fit.reshape(check.shape) - check), np.abs(values).max(axis=(0, 1))
-            blocks = np.cumsum([0] + self.sizes())
+            blocks = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])
             worst = max(err[:, a:b].max() / (size[a:b].max() or 1.0) for a, b in zip(blocks[:-1], blocks[1:]))
             if worst < tol:
                 self.cheb = (edges, coef)
@@ -258,17 +270,20 @@ class Frame:
         k = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(edges) - 2)
         x = (2 * t - edges[k] - edges[k + 1]) / (edges[k + 1] - edges[k])
         T = np.polynomial.chebyshev.chebvander(x, coef.shape[1] - 1)
-        out = np.empty((t.size, coef.shape[2]))
+        out = np.empty((t.size, coef.shape[2]), coef.dtype)
         for p in np.unique(k):
             sel = k == p
             out[sel] = T[sel] @ coef[p]
         return out
 
     def __call__(self, t: np.ndarray) -> dict:
-        n, P = self.n, t.size
         if self.cheb is None and self.span[1] > self.span[0]:
             self._fit()
-        r = self.interp(t) if self.cheb else self.raw(t)
+        return self.unpack(self.interp(t)) if self.cheb else self.process(self.raw(t))
+
+    def process(self, r: np.ndarray) -> dict:
+        """Eigen-decomposition, gauge, couplings and forms from raw() rows."""
+        n, P = self.n, r.shape[0]
         parts = np.split(r, np.cumsum(self.sizes())[:-1], axis=1)
         A_p, A_v, dA_p, dA_v = (parts[i].reshape(P, n, n) for i in (0, 1, 3, 4))
         xs, dxs, ddxs = parts[-3:]
