@@ -265,21 +265,36 @@ class Frame:
                 return
         self.cheb = False               # not smooth enough at 64 panels: evaluate at every node
 
-    def interp(self, t: np.ndarray) -> np.ndarray:
+    def interp(self, t: np.ndarray, keys) -> dict:
+        """The interpolants of the given quantities at t (identically zero ones, such as the
+        dissipation form of an undamped beam, are not interpolated)."""
         edges, coef = self.cheb
         k = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(edges) - 2)
         x = (2 * t - edges[k] - edges[k + 1]) / (edges[k + 1] - edges[k])
         T = np.polynomial.chebyshev.chebvander(x, coef.shape[1] - 1)
-        out = np.empty((t.size, coef.shape[2]), coef.dtype)
+        starts = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])
+        where = dict(zip(self.shapes, zip(starts[:-1], starts[1:])))
+        live = [key for key in keys if np.any(coef[:, :, slice(*where[key])])]
+        cols = np.concatenate([np.arange(*where[key]) for key in live]) if live else np.zeros(0, int)
+        out = np.empty((t.size, cols.size), coef.dtype)
         for p in np.unique(k):
             sel = k == p
-            out[sel] = T[sel] @ coef[p]
-        return out
+            out[sel] = T[sel] @ coef[p][:, cols]
+        result, at = {}, 0
+        for key in keys:
+            shape = self.shapes[key]
+            if key in live:
+                size = int(np.prod(shape))
+                result[key] = out[:, at:at + size].reshape(t.size, *shape)
+                at += size
+            else:
+                result[key] = np.zeros((t.size, *shape), coef.dtype)
+        return result
 
-    def __call__(self, t: np.ndarray) -> dict:
+    def __call__(self, t: np.ndarray, keys=("d", "B", "V", "W", "ys", "power", "dissipation")) -> dict:
         if self.cheb is None and self.span[1] > self.span[0]:
             self._fit()
-        return self.unpack(self.interp(t)) if self.cheb else self.process(self.raw(t))
+        return self.interp(t, keys) if self.cheb else self.process(self.raw(t))
 
     def process(self, r: np.ndarray) -> dict:
         """Eigen-decomposition, gauge, couplings and forms from raw() rows."""
@@ -375,8 +390,8 @@ def step_maps(frame: Frame, t_edges: np.ndarray):
     N = t_edges.size - 1
     h = np.diff(t_edges)
     nodes = (t_edges[:-1, None] + h[:, None] * (0.5 + S_NODES)).ravel()
-    fr_e = frame(t_edges)
-    fr = frame(nodes)
+    fr_e = frame(t_edges, ("V", "W", "ys"))
+    fr = frame(nodes, ("d", "B", "power", "dissipation"))
     K = K_NODES
     d = fr["d"].reshape(N, K, -1)                                  # (N, K, m)
     e = np.einsum("q,nqj->nj", _MID, d) * h[:, None]               # kappa h at the midpoint
@@ -417,7 +432,7 @@ def step_maps(frame: Frame, t_edges: np.ndarray):
         S = 0.5 * (S + np.swapaxes(S, 1, 2))
         Sy = np.swapaxes(Wa_e[:-1] * Dstart[:, :, None], 1, 2) @ S @ (Wa_e[:-1] * Dstart[:, :, None])
         forms.append(Sy.real)
-    return P, forms[0], forms[1], fr_e["ys"]
+    return P, forms[0], forms[1], np.real(fr_e["ys"])
 
 
 def run(problem, x0: np.ndarray, frame: Frame, steps_per_output: int, stride: int = 1) -> np.ndarray:
