@@ -17,12 +17,18 @@ integral Omega_2) and phases linear over the step (the rest of the phase goes in
 the step is limited by how fast the amplitudes change (U/l), not by the frequencies.
 
 W = ∫F U dt and D = ∫2𝒟 dt are quadratic forms of the state: they are integrated by the same
-Magnus-Filon step applied to the lifted system (z z^T, W), which is exact to the same order,
-so the energy balance E - E(0) = W - D checks the step as it does every other method.
+Magnus-Filon step applied to the lifted system (z z^T, W), of the same order, so the energy
+balance E - E(0) = W - D checks the step as it does every other method. The frame carries
+y - y_s, y_s = (xs, xs'), xs = -A_p^-1 b the quasi-static deflection (gravity): what is left of g is
+-(A_v xs' + xs''), slow and small, where a static load in z would be a fast O(1) term.
 
-Error control: the whole run with N and with 2N steps (N a multiple of the output intervals);
-the estimate |y_N - y_2N| / 15 (fourth order) must be below rtol max|xi|, else N grows by the
-measured ratio. Everything but the 9x9 recurrence is vectorised over the steps.
+The frame (eigen-decomposition, gauge, couplings, forms) is computed at the points of piecewise
+Chebyshev interpolants in t (1-4 panels of 32 points on the shipped scenes) from a CasADi graph of
+A_p, A_v, b, their t-derivatives and the Hessians of F U and 2𝒟, and interpolated to the steps.
+
+Error control (adiabatic_flow): a coarse and a fine run (one step per two output intervals, one
+per interval, then the step count the estimate predicts), err ~ max|xi_f - xi_c| / (r^4 - 1),
+accepted at rtol max|xi|. Everything but the (2n+1)-square recurrence is vectorised over steps.
 """
 from __future__ import annotations
 
