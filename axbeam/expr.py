@@ -1,10 +1,12 @@
 """Safe expressions in `t` for scene files: parsed with `ast`, never eval'd.
 
 The grammar is a whitelist: numbers, the names `t` and `pi`, the functions
-`sin cos exp sqrt`, `+ - * / **`, unary minus/plus and parentheses. A parsed
-expression is a small closure tree that evaluates against any namespace `lib`
-providing `sin, cos, exp, sqrt, pi`: `numpy` (vectorised over arrays) or
-`casadi` (t an SX/MX symbol, giving a casadi expression to differentiate).
+`sin cos exp sqrt tanh abs` (one argument), `min max` (two), `where(cond, a, b)`
+with a comparison `< <= > >=` (or a chain of them) as cond, `+ - * / **`, unary
+minus/plus and parentheses. A parsed expression is a small closure tree that
+evaluates against `numpy` (vectorised over arrays) or `casadi` (t an SX/MX
+symbol, giving a casadi expression to differentiate: `min max abs where` become
+`fmin fmax fabs if_else`, whose derivative takes one side at a kink).
 """
 
 from __future__ import annotations
@@ -20,8 +22,13 @@ from axbeam.errors import SceneError
 
 __all__ = ["Expression", "parse_expression", "ALLOWED"]
 
-ALLOWED = "numbers, t, pi, sin, cos, exp, sqrt, + - * / **, unary -, parentheses"
-FUNCTIONS = ("sin", "cos", "exp", "sqrt")
+ALLOWED = ("numbers, t, pi, sin, cos, exp, sqrt, tanh, abs, min(a, b), max(a, b), "
+           "where(cond, a, b) with cond a comparison (< <= > >=), + - * / **, unary -, parentheses")
+FUNCTIONS = {"sin": 1, "cos": 1, "exp": 1, "sqrt": 1, "tanh": 1, "abs": 1, "min": 2, "max": 2, "where": 3}
+# the names of the non-smooth functions in each library (the smooth ones have the same name in both)
+_NUMPY = {"abs": numpy.abs, "min": numpy.minimum, "max": numpy.maximum, "where": numpy.where}
+_CASADI = {"abs": "fabs", "min": "fmin", "max": "fmax", "where": "if_else"}
+_COMPARE = {ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge}
 MAX_LENGTH = 2000
 
 _BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
@@ -122,13 +129,48 @@ def _compile(node: ast.AST, key: str, text: str) -> tuple[Node, bool]:
         if name not in FUNCTIONS:
             shown = name or ast.unparse(node.func)
             raise _reject(key, text, f"a call to `{shown}`")
-        if node.keywords or len(node.args) != 1 or isinstance(node.args[0], ast.Starred):
-            raise SceneError(f"`{key}`: `{name}` takes exactly one argument (in {text!r})")
-        a, ta = _compile(node.args[0], key, text)
-        return _fold(lambda t, lib: getattr(lib, name)(a(t, lib)), ta, node, key, text)
+        count = FUNCTIONS[name]
+        if node.keywords or len(node.args) != count or any(isinstance(a, ast.Starred) for a in node.args):
+            words = {1: "one argument", 2: "two arguments", 3: "three arguments (cond, a, b)"}[count]
+            raise SceneError(f"`{key}`: `{name}` takes exactly {words} (in {text!r})")
+        if name == "where":
+            if not isinstance(node.args[0], ast.Compare):
+                raise SceneError(f"`{key}`: the first argument of `where` must be a comparison such as "
+                                 f"`t < 1` (< <= > >=) (in {text!r})")
+            parts = [_condition(node.args[0], key, text)] + [_compile(a, key, text) for a in node.args[1:]]
+        else:
+            parts = [_compile(a, key, text) for a in node.args]
+        fns, uses = [f for f, _ in parts], any(u for _, u in parts)
+        return _fold(lambda t, lib: _function(lib, name)(*(f(t, lib) for f in fns)), uses, node, key, text)
     what = {ast.Attribute: "attribute access", ast.Subscript: "subscripts",
-            ast.Compare: "comparisons", ast.BoolOp: "`and`/`or`", ast.Lambda: "lambda"}
+            ast.Compare: "comparisons outside the first argument of where(cond, a, b)",
+            ast.BoolOp: "`and`/`or`", ast.Lambda: "lambda"}
     raise _reject(key, text, what.get(type(node), f"`{type(node).__name__}`"))
+
+
+def _function(lib, name: str):
+    if name not in _NUMPY:
+        return getattr(lib, name)
+    return _NUMPY[name] if lib is numpy else getattr(lib, _CASADI[name])
+
+
+def _condition(node: ast.Compare, key: str, text: str) -> tuple[Node, bool]:
+    """A comparison or a chain of them (`0 < t <= 1`): numpy bool arrays or casadi 0/1 expressions."""
+    ops = [_COMPARE.get(type(op)) for op in node.ops]
+    if None in ops:
+        bad = next(op for op in node.ops if type(op) not in _COMPARE)
+        raise _reject(key, text, f"the comparison {type(bad).__name__} (only < <= > >=)")
+    terms = [_compile(x, key, text) for x in [node.left, *node.comparators]]
+    fns, uses = [f for f, _ in terms], any(u for _, u in terms)
+
+    def cond(t, lib):
+        values = [f(t, lib) for f in fns]
+        out = None
+        for op, a, b in zip(ops, values, values[1:]):
+            c = op(a, b)
+            out = c if out is None else (numpy.logical_and(out, c) if lib is numpy else lib.logic_and(out, c))
+        return out
+    return cond, uses
 
 
 def _fold(fn: Node, uses_t: bool, node: ast.AST, key: str, text: str) -> tuple[Node, bool]:

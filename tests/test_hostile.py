@@ -93,7 +93,8 @@ def run_scene(capsys, user, text: str, *extra, needle: str = "", code: int = 2, 
 
 @pytest.mark.parametrize("l", ["2 + 0*sqrt(-1)", "2*t/t", "2 + log(t - 1)", "2 + sqrt(t - 0.01)",
                                "1/(t - 0.01)", "2 + 1e308*1e308*t", "2 + 0*log(0)", "2 + tan(1.5707963267948966 + t*0)",
-                               "sqrt(-t) + 2"])
+                               "sqrt(-t) + 2", "where(t < 0.005, 2, sqrt(-t))", "2 + max(t, 1e308*1e308)",
+                               "where(t < 0.005, 2, 2 + 1/(t - 0.007))"])
 def test_motion_l_not_finite_somewhere(capsys, user, l):
     run_scene(capsys, user, scene_text(motion=f'axial = "prescribed"\nl = "{l}"'), needle="motion.l")
 
@@ -107,7 +108,13 @@ def test_motion_F_not_finite_somewhere(capsys, user, F):
                                      ("t.__class__", "motion.l"), ("lambda: 2", "motion.l"),
                                      ("2 if t else 1", "motion.l"), ("(" * 2000 + "2" + ")" * 2000, "motion.l"),
                                      ("t" + "+t" * 200000, "motion.l"), ("2 ^ t", "motion.l"),
-                                     ("open('x')", "motion.l"), ("", "motion.l")])
+                                     ("open('x')", "motion.l"), ("", "motion.l"),
+                                     ("where(t.__class__ < 1, 1, 2)", "motion.l"),
+                                     ("min(t, __import__('os').system('touch pwned'))", "motion.l"),
+                                     ("where(t < 1, 2, open('pwned', 'w'))", "motion.l"),
+                                     ("where(t < (lambda: 1)(), 2, 1)", "motion.l"),
+                                     ("max(" * 3000 + "t" + ", 1)" * 3000, "motion.l"),
+                                     ("where(t < 1, 2, " * 1000 + "2" + ")" * 1000, "motion.l")])
 def test_expressions_never_run_code(capsys, user, l, what):
     run_scene(capsys, user, scene_text(motion=f"axial = \"prescribed\"\nl = '''{l}'''"), needle=what)
     assert not (user / "pwned").exists() and not Path("pwned").exists()

@@ -310,6 +310,48 @@ def test_expression_numpy_and_casadi():
     assert float(casadi.Function("dc", [t], [casadi.jacobian(c(t, casadi), t)])(0.0)) == 0.0
 
 
+def test_piecewise_expressions_numpy_and_casadi():
+    """min, max, abs, tanh and where: the numpy route and casadi's values and derivatives against
+    closed forms written out here (away from the kinks, where each side's derivative is exact)."""
+    import casadi
+
+    text = "where(t < 1, 1 + 0.25*t**2, 1.25 + 0.5*(t - 1)) + 0.1*min(t, 2) - 0.1*max(t - 3, 0) + abs(t - 2.5) + tanh(t)"
+    e = parse_expression(text, "motion.l")
+    tt = np.array([0.0, 0.3, 0.999, 1.2, 1.9, 2.4, 2.6, 3.5, 4.0])
+    ref = (np.where(tt < 1, 1 + 0.25 * tt**2, 1.25 + 0.5 * (tt - 1)) + 0.1 * np.minimum(tt, 2)
+           - 0.1 * np.maximum(tt - 3, 0) + np.abs(tt - 2.5) + np.tanh(tt))
+    dref = (np.where(tt < 1, 0.5 * tt, 0.5) + 0.1 * (tt < 2) - 0.1 * (tt > 3) + np.sign(tt - 2.5)
+            + 1 / np.cosh(tt)**2)
+    ddref = np.where(tt < 1, 0.5, 0.0) - 2 * np.tanh(tt) / np.cosh(tt)**2
+    assert np.allclose(e(tt), ref, rtol=1e-15, atol=1e-15)
+    for sym in (casadi.SX, casadi.MX):
+        t = sym.sym("t")
+        l = e(t, casadi)
+        U = casadi.jacobian(l, t)
+        f = casadi.Function("f", [t], [l, U, casadi.jacobian(U, t)])
+        got = np.array([[float(v) for v in f(x)] for x in tt])
+        assert np.allclose(got[:, 0], ref, rtol=1e-15, atol=1e-15)
+        assert np.allclose(got[:, 1], dref, rtol=1e-14, atol=1e-14)
+        assert np.allclose(got[:, 2], ddref, rtol=1e-14, atol=1e-14)
+    chain = parse_expression("where(0.5 <= t < 1, 1, 2)", "motion.F")
+    assert chain(np.array([0.0, 0.5, 0.9, 1.0])).tolist() == [2.0, 1.0, 1.0, 2.0]
+    # where() takes its value from one branch only: a NaN in the other does not leak (both routes)
+    guarded = parse_expression("where(t < 10, 2, sqrt(-1 - t))", "motion.l")
+    t = casadi.MX.sym("t")
+    g = guarded(t, casadi)
+    assert [float(v) for v in casadi.Function("g", [t], [g, casadi.jacobian(g, t)])(0.5)] == [2.0, 0.0]
+    with np.errstate(invalid="ignore"):
+        assert guarded(np.array([0.5])).tolist() == [2.0]
+
+
+@pytest.mark.parametrize("text", ["t < 1", "where(t, 1, 2)", "where(t == 1, 1, 2)", "where(t != 1, 1, 2)",
+                                  "where(t < 1, 1)", "min(t)", "max(t, 1, 2)", "abs(t, 1)", "where(t < 1 and t > 0, 1, 2)",
+                                  "where(t is 1, 1, 2)", "where(t in t, 1, 2)", "min(*t)", "max(t, b=1)"])
+def test_forbidden_piecewise_expressions(text):
+    with pytest.raises(SceneError, match="`motion.l`"):
+        parse_expression(text, "motion.l")
+
+
 @pytest.mark.parametrize("text", ["__import__('os')", "t.__class__", "().__class__", "lambda: 1", "x",
                                   "t if t else 1", "[t]", "t[0]", "open('f')", "sin(t, t)", "sin(x=t)",
                                   "1j", "True", "'a'", "1/0", "t < 1", "t % 2", "pi()", ""])
