@@ -20,6 +20,7 @@ import numpy
 
 from axbeam.errors import SceneError
 from axbeam.expr import Expression, parse_expression
+from axbeam.tables import INTERP, MAX_TABLE_BYTES, MAX_TABLE_ROWS, Tabulated, load_tabulated
 
 __all__ = ["Beam", "Modes", "Effects", "Motion", "Initial", "Solver", "Time", "Scene",
            "load_scene", "scene_from_dict", "apply_overrides", "key_reference", "KEY_DOCS", "BASES", "AXIAL", "METHODS", "TRACKING", "EFFECTS"]
@@ -39,7 +40,8 @@ SCHEMA: dict[str, dict[str, str]] = {
              "kv": "float", "g": "float"},
     "modes": {"basis": "str", "n": "int", "l_ref": "float", "tracking": "str"},
     "effects": {name: "bool" for name in EFFECTS},
-    "motion": {"axial": "str", "l": "expr", "F": "expr", "l_init": "float", "U_init": "float"},
+    "motion": {"axial": "str", "l": "expr", "F": "expr", "l_init": "float", "U_init": "float",
+               "F_table": "str", "F_interp": "str", "l_table": "str"},
     "initial": {"xi": "floats", "xidot": "floats", "V0": "float", "xi_basis": "str", "static": "bool"},
     "solver": {"method": "str", "rtol": "float", "atol": "float", "max_steps": "int"},
     "time": {"t_end": "float", "dt_out": "float"},
@@ -63,6 +65,8 @@ LIMITS = (
      "memory: the trajectory is held as float64 (≤ 0.4 GB) and written as CSV (a few GB at most)"),
     ("scene file", "≤ 10⁶ bytes (1 MB)", "a scene is a few hundred bytes; a larger file is "
      "not a scene (and would be read whole into memory)"),
+    ("`motion.F_table`, `motion.l_table`", f"≤ {MAX_TABLE_BYTES // 10**6} MB and ≤ 10⁶ rows",
+     "a million rows of two full-precision numbers are ~40 MB; the table is read whole into memory"),
     ("nesting", f"tables and arrays ≤ {MAX_DEPTH} levels deep", "a scene needs 3 (section, key, list); deeper "
      "input would exhaust the parser's recursion"),
     ("numbers", "integers within ±(2⁶³ − 1) (TOML's 64-bit range), floats finite; "
@@ -124,6 +128,18 @@ KEY_DOCS: dict[str, KeyDoc] = {
                        "for t in [0, t_end]", "the length outside the hub, l(t)"),
     "motion.F": KeyDoc("required (force)", "N", "expression in t, finite on [0, t_end]",
                        "the axial force the joint applies, F(t) (positive pushes the beam out)"),
+    "motion.F_table": KeyDoc("not set", "s, N", "CSV file (path relative to the scene file's folder) with "
+                             "the header line `t,F`, ≥ 2 rows, finite numbers, t strictly increasing, covering "
+                             "[0, t_end]; not with motion.F", "instead of motion.F: the force as a table, "
+                             "interpolated as motion.F_interp says (the table is data: a new table of the same "
+                             "size compiles nothing)"),
+    "motion.F_interp": KeyDoc("linear", "-", " \\| ".join(INTERP), "how F_table is read between rows: "
+                              "linear, or zoh (F_k holds on [t_k, t_k+1))"),
+    "motion.l_table": KeyDoc("not set", "s, m", "CSV file (path relative to the scene file's folder) with "
+                             "the header line `t,l`, ≥ 4 rows, t strictly increasing, covering [0, t_end], l in "
+                             "(0, l0]; not with motion.l", "instead of motion.l: the length as a table, "
+                             "interpolated by a C² cubic spline (not-a-knot); U and dU/dt are its exact "
+                             "derivatives"),
     "motion.l_init": KeyDoc("required (force)", "m", "(0, l0]", "l(0) of a force-driven run"),
     "motion.U_init": KeyDoc("0", "m/s", "any number", "U(0) = dl/dt at t = 0 of a force-driven run"),
     "initial.xi": KeyDoc("zeros", "m", "list of at most n numbers (padded with zeros)",
@@ -263,8 +279,8 @@ class Scene:
             "beam": vars(self.beam).copy(),
             "modes": vars(self.modes).copy(),
             "effects": vars(self.effects).copy(),
-            "motion": ({"axial": m.axial, "l": m.l.text} if m.axial == "prescribed" else
-                       {"axial": m.axial, "F": m.F.text, "l_init": m.l_init, "U_init": m.U_init}),
+            "motion": ({"axial": m.axial, **_motion_keys("l", m.l)} if m.axial == "prescribed" else
+                       {"axial": m.axial, **_motion_keys("F", m.F), "l_init": m.l_init, "U_init": m.U_init}),
             "initial": {"xi": list(self.initial.xi), "xidot": list(self.initial.xidot), "V0": self.initial.V0,
                         "xi_basis": self.initial.xi_basis, "static": self.initial.static},
             "solver": vars(self.solver).copy(),
@@ -608,15 +624,48 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
                  source=source, _data=data)
 
 
+def _motion_keys(name: str, f) -> dict:
+    """The scene keys of motion.l / motion.F: the expression's text, or the table's file and interpolation."""
+    if isinstance(f, Tabulated):
+        return {f"{name}_table": str(f.path), **({"F_interp": f.kind} if name == "F" else {})}
+    return {name: f.text}
+
+
+def _expression_or_table(r: _Reader, name: str, t_end: float):
+    """motion.l or motion.F: the expression, or the table named by motion.l_table / F_table."""
+    key, table = f"motion.{name}", f"motion.{name}_table"
+    given = [k for k in (key, table) if r.has(k)]
+    if len(given) == 2:
+        # an override of one replaces the other written in the file; both in one place is an error
+        override = [k for k in given if k in r.set_from]
+        if len(override) != 1:
+            r.fail(table, f"`{key}` and `{table}` are both given; use one of them")
+        given = override
+    if table not in given:
+        if not r.has(key):
+            r.fail(key, f"`{key}` is required (missing; or give `{table}`)")
+        return r.get(key)
+    kind = "spline" if name == "l" else r.choice("motion.F_interp", INTERP, "linear")
+    folder = Path(r.source).parent if r.source != "<dict>" else Path.cwd()
+    try:
+        return load_tabulated(r.get(table), table, name, kind, folder, t_end)
+    except SceneError as exc:
+        r.fail(table, str(exc))
+
+
 def _motion(r: _Reader, l0: float, time: Time) -> Motion:
     axial = r.choice("motion.axial", AXIAL)
-    used = {"prescribed": ("motion.l",), "force": ("motion.F", "motion.l_init", "motion.U_init")}[axial]
-    for key in ("motion.l", "motion.F", "motion.l_init", "motion.U_init"):
+    used = {"prescribed": ("motion.l", "motion.l_table"),
+            "force": ("motion.F", "motion.F_table", "motion.F_interp", "motion.l_init", "motion.U_init")}[axial]
+    for key in ("motion.l", "motion.l_table", "motion.F", "motion.F_table", "motion.F_interp", "motion.l_init",
+                "motion.U_init"):
         if key not in used and r.has(key):
             r.fail(key, f"`{key}` does not apply to motion.axial = {axial!r} (it uses {', '.join(used)})")
+    if r.has("motion.F_interp") and not r.has("motion.F_table"):
+        r.fail("motion.F_interp", "`motion.F_interp` applies to `motion.F_table` only (not given)")
     grid = numpy.linspace(0.0, time.t_end, int(min(max(10_001, 4 * time.t_end / time.dt_out + 1), 400_001)))
     if axial == "prescribed":
-        l = r.get("motion.l")
+        l = _expression_or_table(r, "l", time.t_end)
         values = _on_grid(l, grid)
         # the run evaluates l both through casadi (the right-hand side) and numpy (the length range):
         # a simplification that folds 0*sqrt(-1-t) to 0 in one route must not hide a NaN in the other
@@ -625,27 +674,31 @@ def _motion(r: _Reader, l0: float, time: Time) -> Motion:
         for name, v in zip(("l", "l", "dl/dt", "d2l/dt2"), [direct, *values]):
             bad = ~numpy.isfinite(v)
             if bad.any():
-                r.fail("motion.l", f"`motion.l` = {l.text!r} must be twice differentiable on [0, t_end]: "
+                r.fail(l.key, f"`{l.key}` = {l.text!r} must be twice differentiable on [0, t_end]: "
                                    f"{name} is not finite at t = {grid[bad.argmax()]:.6g}")
         outside = (values[0] <= 0) | (values[0] > l0 * (1 + 1e-12))
         if outside.any():
             i = outside.argmax()
-            r.fail("motion.l", f"`motion.l` = {l.text!r} must stay in (0, l0] = (0, {l0!r}] for t in "
+            r.fail(l.key, f"`{l.key}` = {l.text!r} must stay in (0, l0] = (0, {l0!r}] for t in "
                                f"[0, {time.t_end!r}] (got l({grid[i]:.6g}) = {values[0][i]:.6g})")
         return Motion(axial=axial, l=l, F=None, l_init=None, U_init=0.0)
-    F = r.get("motion.F")
+    F = _expression_or_table(r, "F", time.t_end)
     with numpy.errstate(all="ignore"):
         values = numpy.broadcast_to(F(grid, numpy), grid.shape)
     bad = ~numpy.isfinite(values)
     if bad.any():
-        r.fail("motion.F", f"`motion.F` = {F.text!r} is not finite at t = {grid[bad.argmax()]:.6g}")
+        r.fail(F.key, f"`{F.key}` = {F.text!r} is not finite at t = {grid[bad.argmax()]:.6g}")
     return Motion(axial=axial, l=None, F=F, l_init=r.in_length_range("motion.l_init", l0),
                   U_init=r.get("motion.U_init", 0.0))
 
 
 def _on_grid(expr: Expression, grid: numpy.ndarray) -> list[numpy.ndarray]:
-    """l, dl/dt and d²l/dt² of a prescribed length on a time grid (casadi, as the runtime does)."""
+    """l, dl/dt and d²l/dt² of a prescribed length on a time grid (casadi, as the runtime does;
+    a table's spline by its own derivatives)."""
     import casadi
+
+    if isinstance(expr, Tabulated):
+        return list(expr.derivatives(grid))
 
     t = casadi.SX.sym("t")
     l = expr(t, casadi)

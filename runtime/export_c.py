@@ -107,14 +107,17 @@ int {prefix}coef(double l, double *coef, double *dcoef) {{
 
 
 def _motion_function(prefix: str, scene) -> ca.Function:
-    t = ca.SX.sym("t")
+    from ..tables import Tabulated
+    tabulated = isinstance(scene.motion.l if scene.motion.axial == "prescribed" else scene.motion.F, Tabulated)
+    S = ca.MX if tabulated else ca.SX          # a table (motion.l_table / F_table) indexes by MX only
+    t = S.sym("t")
     if scene.motion.axial == "prescribed":
         l = scene.motion.l(t, ca)
-        l = l if isinstance(l, ca.SX) else ca.SX(l)
+        l = l if isinstance(l, S) else S(l)
         U = ca.jacobian(l, t)
         return ca.Function(prefix + "motion", [t], [l, U, ca.jacobian(U, t)], ["t"], ["l", "U", "Udot"])
     F = scene.motion.F(t, ca)
-    F = F if isinstance(F, ca.SX) else ca.SX(F)
+    F = F if isinstance(F, S) else S(F)
     return ca.Function(prefix + "motion", [t], [F], ["t"], ["F"])
 
 

@@ -162,6 +162,8 @@ class Problem:
         self.params = self.table.data(rows, D)
         if not self.prescribed:
             self.params = np.r_[0.0, self.params]
+        if self.motion_table is not None:
+            self.params = np.r_[self.params, self.motion_table.params()]
         self.ops = {"rhs_glue": int(rhs.n_instructions()), "table_nonzeros": int(np.count_nonzero(
             self.table.table.coefficients[:rows])), "table_degree": self.table.degree, "padded_degree": D}
         t0 = time.perf_counter()
@@ -179,9 +181,12 @@ class Problem:
         rows = m.n_dynamics
         pad = ca.MX(m.n_coef - rows, 1)
         t = ca.MX.sym("t")
+        table = self.motion_table
+        extra = 0 if table is None else table.params().size     # a tabulated l or F: data in p's tail
         if self.prescribed:
-            p = data = ca.MX.sym("p", 2 + rows * (D + 1))
-            l = self.scene.motion.l(t, ca)
+            p = ca.MX.sym("p", 2 + rows * (D + 1) + extra)
+            data = p[:2 + rows * (D + 1)]
+            l = self.scene.motion.l(t, ca) if table is None else table.symbolic(t, p[p.numel() - extra:])
             l = l if isinstance(l, ca.MX) else ca.MX(l)
             U = ca.jacobian(l, t)
             Udot = ca.jacobian(U, t)
@@ -190,11 +195,12 @@ class Problem:
             ode, _, power, dis = m.external("rhs_prescribed")(U, Udot, x[:n], x[n:2 * n], coef)
             J = m.external("jac_rhs_prescribed")(U, Udot, x[:n], x[n:2 * n], coef)
         else:
-            p = ca.MX.sym("p", 3 + rows * (D + 1))
-            data = p[1:]
+            p = ca.MX.sym("p", 3 + rows * (D + 1) + extra)
+            data = p[1:3 + rows * (D + 1)]
             # CVODES runs a force-driven scene in chunks (to stop where l leaves the table),
             # each from its own t = 0: the chunk's start time is p[0]
-            F = self.scene.motion.F(t + p[0], ca)
+            F = (self.scene.motion.F(t + p[0], ca) if table is None else
+                 table.symbolic(t + p[0], p[p.numel() - extra:]))
             F = F if isinstance(F, ca.MX) else ca.MX(F)
             x = ca.MX.sym("x", 2 * n + 4)
             coef, dcoef = CoefficientTable.casadi(x[0], data, rows, D, d_l=True)
@@ -225,8 +231,18 @@ class Problem:
         E = np.asarray(m["energy"].map(len(t))(q, qd, coef)[0]).ravel()
         return np.column_stack([l, U, F, tip, E])
 
+    @property
+    def motion_table(self):
+        """The scene's motion.l_table / motion.F_table (axbeam.tables.Tabulated), or None."""
+        from ..tables import Tabulated
+        f = self.scene.motion.l if self.prescribed else self.scene.motion.F
+        return f if isinstance(f, Tabulated) else None
+
     def motion(self, t):
-        """l, U, dU/dt of a prescribed motion at the times t (exact derivatives of the expression)."""
+        """l, U, dU/dt of a prescribed motion at the times t (exact derivatives of the expression,
+        or of a table's spline)."""
+        if self.motion_table is not None:
+            return tuple(np.atleast_1d(v) for v in self.motion_table.derivatives(np.atleast_1d(np.asarray(t, float))))
         if not hasattr(self, "_motion"):
             ts = ca.SX.sym("t")
             l = self.scene.motion.l(ts, ca)

@@ -120,6 +120,13 @@ def test_expressions_never_run_code(capsys, user, l, what):
     assert not (user / "pwned").exists() and not Path("pwned").exists()
 
 
+@pytest.mark.parametrize("table, needle", [("/dev/zero", "motion.F_table"), ("missing.csv", "file not found"),
+                                          (".", "motion.F_table"), ("t.csv", "header line")])
+def test_force_tables_refused(capsys, user, table, needle):
+    (user / "t.csv").write_text("time,force\n0,1\n1,1\n")
+    run_scene(capsys, user, scene_text(motion=f'axial = "force"\nF_table = "{table}"\nl_init = 2.0'), needle=needle)
+
+
 def test_length_leaves_range(capsys, user):
     run_scene(capsys, user, scene_text(motion='axial = "prescribed"\nl = "2 + 100*t"'), needle="motion.l")
 
