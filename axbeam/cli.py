@@ -108,6 +108,17 @@ def build_parser() -> argparse.ArgumentParser:
     scene_args(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (new or empty)")
     p.set_defaults(handler=lambda args: __import__("axbeam.runtime.export_c", fromlist=["x"]).export_c_cli(args))
+
+    p = sub.add_parser("optimize", help="rest-to-rest deployment by optimal control ([ocp] table), re-simulated",
+                       description="Solve the scene's [ocp] problem (multiple shooting, IPOPT) from static "
+                                   "equilibrium at l(0) to static equilibrium at ocp.l_end; re-run the optimal F "
+                                   "and the rigid-body baseline through the runtime; write control.csv, "
+                                   "trajectory.csv, baseline.csv, summary.json and optimize.png into DIR.")
+    scene_args(p)
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--no-plots", action="store_true", help="skip optimize.png")
+    p.add_argument("--quiet", action="store_true", help="no iteration display or summary")
+    p.set_defaults(handler=lambda args: __import__("axbeam.runtime.optimize", fromlist=["x"]).optimize_cli(args))
     return parser
 
 

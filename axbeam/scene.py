@@ -45,7 +45,11 @@ SCHEMA: dict[str, dict[str, str]] = {
     "initial": {"xi": "floats", "xidot": "floats", "V0": "float", "xi_basis": "str", "static": "bool"},
     "solver": {"method": "str", "rtol": "float", "atol": "float", "max_steps": "int"},
     "time": {"t_end": "float", "dt_out": "float"},
+    "ocp": {"l_end": "float", "T": "float", "objective": "str", "F_max": "float", "U_max": "float",
+            "tip_max": "float", "intervals": "int"},
 }
+OBJECTIVES = ("effort", "time", "vibration")
+MAX_INTERVALS = 2000
 
 # Resource limits: a scene beyond one is refused before any work (exit 2, one line naming the key,
 # the value and the limit). Each is stated, with its reason, in docs/scenes.md (LIMITS below).
@@ -164,6 +168,18 @@ KEY_DOCS: dict[str, KeyDoc] = {
     "time.t_end": KeyDoc("required", "s", "> 0", "end of the run (it starts at t = 0)"),
     "time.dt_out": KeyDoc("t_end / 1000", "s", "(0, t_end], at most 1e6 rows (see Limits)", "spacing of the output times (rows of "
                           "trajectory.csv); a warning says when it under-samples the highest excited mode"),
+    "ocp.l_end": KeyDoc("required (optimize)", "m", "(0, l0], ≠ l(0)", "`axbeam optimize`: the length to "
+                        "reach, at rest in static equilibrium (it starts at rest in static equilibrium at l(0))"),
+    "ocp.T": KeyDoc("required (optimize)", "s", "> 0", "duration of the move; the upper bound of it for "
+                    "objective = \"time\""),
+    "ocp.objective": KeyDoc("effort", "-", " \\| ".join(OBJECTIVES), "effort: least ∫F² dt; time: least T "
+                            "(needs ocp.F_max); vibration: least ∫E_vib dt + 1e-6 ∫F² dt, E_vib the vibration "
+                            "energy ½ξ̇ᵀMξ̇ + ½(ξ − ξ_s(l))ᵀK(ξ − ξ_s(l))"),
+    "ocp.F_max": KeyDoc("none", "N", "> 0", "|F| ≤ F_max throughout"),
+    "ocp.U_max": KeyDoc("none", "m/s", "> 0", "|U| ≤ U_max throughout (nodes and every RK4 stage point)"),
+    "ocp.tip_max": KeyDoc("none", "m", "> 0", "|tip| ≤ tip_max throughout (nodes and every RK4 stage point)"),
+    "ocp.intervals": KeyDoc("20", "-", f"integer in [2, {MAX_INTERVALS}]", "control intervals (F constant on "
+                            "each: control.csv is zero-order hold)"),
 }
 
 
@@ -253,6 +269,18 @@ class Time:
 
 
 @dataclass(frozen=True)
+class Ocp:
+    """The [ocp] table of `axbeam optimize` (runtime/optimize.py); None limits are absent."""
+    l_end: float
+    T: float
+    objective: str = "effort"
+    F_max: float | None = None
+    U_max: float | None = None
+    tip_max: float | None = None
+    intervals: int = 20
+
+
+@dataclass(frozen=True)
 class Scene:
     name: str
     description: str
@@ -264,6 +292,7 @@ class Scene:
     solver: Solver
     time: Time
     source: str
+    ocp: Ocp | None = None           # the [ocp] table, if the scene has one
     # The input as given (before defaults), so that replace() re-derives defaults.
     _data: dict = field(default_factory=dict, compare=False, hash=False, repr=False)
 
@@ -285,6 +314,7 @@ class Scene:
                         "xi_basis": self.initial.xi_basis, "static": self.initial.static},
             "solver": vars(self.solver).copy(),
             "time": vars(self.time).copy(),
+            **({"ocp": vars(self.ocp).copy()} if self.ocp is not None else {}),
             "source": self.source,
         }
 
@@ -621,7 +651,28 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
     default_name = Path(source).stem if source != "<dict>" else "scene"
     return Scene(name=r.get("name", default_name), description=r.get("description", ""), beam=beam,
                  modes=modes, effects=effects, motion=motion, initial=initial, solver=solver, time=time,
-                 source=source, _data=data)
+                 source=source, ocp=_ocp(r, beam.l0), _data=data)
+
+
+def _ocp(r: _Reader, l0: float) -> Ocp | None:
+    """The [ocp] table, checked key by key (whether it is feasible is for the solver: runtime/optimize.py)."""
+    if not isinstance(r.data.get("ocp"), dict) or not any(r.has(f"ocp.{k}") for k in SCHEMA["ocp"]):
+        return None
+    l_end, T = r.in_length_range("ocp.l_end", l0), r.positive("ocp.T")
+    objective = r.choice("ocp.objective", OBJECTIVES, "effort")
+    limits = {}
+    for name in ("F_max", "U_max", "tip_max"):
+        value = r.get(f"ocp.{name}", None)
+        if value is not None and not value > 0:
+            r.fail(f"ocp.{name}", f"`ocp.{name}` must be > 0 (got {value!r})")
+        limits[name] = value
+    intervals = r.get("ocp.intervals", 20)
+    if not 2 <= intervals <= MAX_INTERVALS:
+        r.fail("ocp.intervals", f"`ocp.intervals` must be an integer in [2, {MAX_INTERVALS}] (got {intervals})")
+    if objective == "time" and limits["F_max"] is None:
+        r.fail("ocp.objective", "`ocp.objective = \"time\"` needs `ocp.F_max` (without a force limit the "
+                                "least time is zero)")
+    return Ocp(l_end=l_end, T=T, objective=objective, intervals=intervals, **limits)
 
 
 def _motion_keys(name: str, f) -> dict:

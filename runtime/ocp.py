@@ -1,9 +1,13 @@
-"""The force-driven model as one CasADi Function, for optimal control.
+"""The force-driven model as CasADi Functions, for optimal control (README "Optimal control").
 
-    f = axbeam.runtime.ocp.dynamics(scene)        # xdot = f(x, F), x = (l, xi, U, xidot)
+    fm = axbeam.runtime.ocp.ForceModel(scene)     # one coefficient table, l0/20 to l0 by default
+    f = fm.dynamics()                             # xdot = f(x, F), x = (l, xi, U, xidot)
+    fm.tip(), fm.root_moment(), fm.energy(), fm.vibration_energy(), fm.static_state(l)
+    rk4(f, None, steps), collocation(f, degree)   # intervals with a symbolic step h (free T)
 
-It is the generated `rhs_force` with the scene's coefficient table inlined (a polynomial in
-ln l), so it is differentiable to any order and embeds in casadi.Opti, nlpsol or integrator.
+Every Function has the scene's coefficient table inlined (a polynomial in ln l), so it is
+differentiable to any order and embeds in casadi.Opti, nlpsol or integrator. Units: l [m],
+xi [m], U [m/s], xidot [m/s], F [N], tip [m], M_root [N m], E [J].
 """
 from __future__ import annotations
 
@@ -41,6 +45,51 @@ class ForceModel:
         return self._function(lambda x, q, qd, coef: ca.Function(
             "energy", [x], [self.model["energy"](q, qd, coef)[0]], ["x"], ["E"]))
 
+    def tip(self) -> ca.Function:
+        """tip(x): the tip deflection w(1) [m]."""
+        return self._function(lambda x, q, qd, coef: ca.Function(
+            "tip", [x], [self.model["tip"](q, coef)], ["x"], ["tip"]))
+
+    def root_moment(self) -> ca.Function:
+        """M_root(x) = EI/l² w_ηη(0) = EI/l² ψ_ηη(0; l)·ξ [N m], the bending moment at the clamp.
+        ψ_ηη(0; l) comes from axbeam.modes (the basis's own second η-derivative), tabulated as a
+        Chebyshev interpolant in ln l over the model's l range to 1e-13."""
+        from ..modes import ChebTable
+        a, b = self.l_range
+        basis = scene_basis(self.scene)
+        curv = lambda s: np.array([basis.shapes(0.0, float(l), d_eta=2)[:, 0] for l in np.exp(np.atleast_1d(s))])
+        table = ChebTable.fit(curv, np.log(a), np.log(b), tol=1e-13)
+        data = ca.DM(np.r_[table.a, table.b, table.coefficients.ravel(order="F")])
+        EI = self.scene.beam.EI
+
+        def build(x, q, qd, coef):
+            psi2 = CoefficientTable.casadi(x[0], data, self.n, table.degree)
+            return ca.Function("root_moment", [x], [EI / x[0] ** 2 * ca.dot(psi2, q[1:])], ["x"], ["M_root"])
+        return self._function(build)
+
+    def static_xi(self, l):
+        """ξ_s(l), the static deflection at length l, as a CasADi expression of l (symbolic or a
+        number): the stiffness rows k(l, ξ) are affine in ξ, ξ_s = −K⁻¹k(l, 0)."""
+        xi = ca.MX.sym("xi", self.n)
+        L = ca.MX.sym("l")
+        k = self.model["stiffness"](ca.vertcat(L, xi), self.table.expression(L))[1:]
+        K = ca.jacobian(k, xi)
+        f = ca.Function("static_xi", [L], [-ca.solve(ca.substitute(K, xi, ca.DM.zeros(self.n)),
+                                                      ca.substitute(k, xi, ca.DM.zeros(self.n)))])
+        return f(l)
+
+    def vibration_energy(self) -> ca.Function:
+        """E_vib(x) = E(l, ξ, 0, ξ̇) − E(l, ξ_s(l), 0, 0) = ½ξ̇ᵀMξ̇ + ½(ξ − ξ_s)ᵀK(ξ − ξ_s) [J]: the
+        energy of the vibration about the static deflection at the current length (V is quadratic
+        in ξ), without the rigid axial motion. Zero exactly at rest in static equilibrium."""
+        def build(x, q, qd, coef):
+            E = lambda q_, qd_: self.model["energy"](q_, qd_, coef)[0]
+            still = ca.vertcat(0, qd[1:])
+            calm = ca.vertcat(x[0], self.static_xi(x[0]))
+            return ca.Function("vibration_energy", [x], [E(q, still) - E(calm, ca.DM.zeros(self.n + 1))],
+                               ["x"], ["E_vib"])
+        return self._function(build)
+
     def static_state(self, l: float) -> np.ndarray:
         """x at rest in static equilibrium at length l: xi solves k_f(l, xi) = 0 (k is affine in xi)."""
         xi = ca.MX.sym("xi", self.n)
@@ -59,17 +108,38 @@ def energy(scene, l_range: tuple[float, float] | None = None) -> ca.Function:
     return ForceModel(scene, l_range).energy()
 
 
-def rk4(f: ca.Function, h: float, steps: int = 1) -> ca.Function:
-    """One control interval of `steps` classical Runge-Kutta steps with F held."""
+def rk4(f: ca.Function, h: float | None, steps: int = 1) -> ca.Function:
+    """One control interval of `steps` classical Runge-Kutta steps with F held: interval(x, F) ->
+    (x_next, X), X the state after each step (nx × steps; X[:, -1] is x_next), for path limits
+    between the nodes. h=None: the step is an input, interval(x, F, h) (a free final time)."""
     x, F = ca.MX.sym("x", f.size1_in(0)), ca.MX.sym("F")
-    y, dt = x, h / steps
+    H = ca.MX.sym("h") if h is None else h
+    y, dt, X = x, H / steps, []
     for _ in range(steps):
         k1 = f(y, F)
         k2 = f(y + dt / 2 * k1, F)
         k3 = f(y + dt / 2 * k2, F)
         k4 = f(y + dt * k3, F)
         y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("interval", [x, F], [y], ["x", "F"], ["x_next"])
+        X.append(y)
+    ins, names = ([x, F], ["x", "F"]) if h is not None else ([x, F, H], ["x", "F", "h"])
+    return ca.Function("interval", ins, [y, ca.horzcat(*X)], names, ["x_next", "X"])
+
+
+def collocation(f: ca.Function, degree: int = 3, scheme: str = "radau") -> ca.Function:
+    """One direct-collocation interval with a symbolic step: interval(x0, Xc, F, h) -> (x_end,
+    defects). Xc (nx × degree) are the states at the collocation points (casadi's
+    collocation_points, Radau IIA by default: order 2·degree − 1); the NLP imposes defects == 0
+    (nx × degree) and continuity x_end == next x0. F is held over the interval."""
+    nx = f.size1_in(0)
+    tau = ca.collocation_points(degree, scheme)
+    C, D, _ = ca.collocation_coeff(tau)
+    x0, Xc, F, h = ca.MX.sym("x0", nx), ca.MX.sym("Xc", nx, degree), ca.MX.sym("F"), ca.MX.sym("h")
+    Z = ca.horzcat(x0, Xc)
+    slopes = ca.mtimes(Z, C)                      # h * xdot at each collocation point
+    defects = ca.horzcat(*[slopes[:, j] - h * f(Xc[:, j], F) for j in range(degree)])
+    return ca.Function("collocation", [x0, Xc, F, h], [ca.mtimes(Z, D), defects],
+                       ["x0", "Xc", "F", "h"], ["x_end", "defects"])
 
 
 def rest_to_rest(scene, l_target: float, T: float, intervals: int = 40, steps: int | None = None,
@@ -98,7 +168,7 @@ def rest_to_rest(scene, l_target: float, T: float, intervals: int = 40, steps: i
     Fu = opti.variable(1, intervals)
     opti.subject_to(X[:, 0] == x0)
     for k in range(intervals):
-        opti.subject_to(X[:, k + 1] == step(X[:, k], Fu[k]))
+        opti.subject_to(X[:, k + 1] == step(X[:, k], Fu[k])[0])
     opti.subject_to(X[:, -1] == xT)
     opti.subject_to(opti.bounded(l_range[0], X[0, :], l_range[1]))    # stay inside the table
     if F_max is not None:
