@@ -102,7 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help='print {"period", "modulus", "multipliers", ...}')
     p.set_defaults(handler=_floquet)
 
-    p = sub.add_parser("export-c", help="the scene as C with no Python: model, table, motion, RK4 simulate.c",
+    p = sub.add_parser("export", aliases=["export-c"],
+                       help="the scene as C with no Python: model, table, motion, RK4 simulate.c",
                        description="Write the model's C, the scene's coefficient table and motion as C, "
                                    "simulate.c (fixed-step RK4, prints t and tip) and a Makefile into DIR.")
     scene_args(p)

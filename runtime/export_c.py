@@ -1,10 +1,12 @@
-"""`axbeam export-c SCENE --out DIR`: a scene's model as C with no Python at run time.
+"""`axbeam export SCENE --out DIR` (alias `export-c`): a scene's model as C with no Python at run time.
 
 DIR receives a copy of the model's CasADi C (`<prefix>model.c/.h`), the scene's coefficient
 table as static data with a Clenshaw evaluator (`<prefix>table.c/.h`), the scene's motion as a
 small CasADi-generated function of t (`<prefix>motion.c/.h`: l, U, dU/dt for prescribed
-motion, F for force-driven), `simulate.c` (fixed-step RK4 of the scene, printing t and the tip
-at the scene's output times) and a `Makefile` (`-Wall -Wextra -O2`).
+motion, F for force-driven), the scene's plain-C API `<prefix>scene.h/.c` (double arrays only:
+initial state, right-hand side, tip, length, with units), `simulate.c` (fixed-step RK4 of the
+scene, printing CSV `t,tip` at the scene's output times) and a `Makefile` (`-Wall -Wextra -O2`;
+default target `simulate`, also `lib<prefix>scene.a`). <prefix> is `axb_<model hash>_`.
 """
 from __future__ import annotations
 
@@ -59,6 +61,9 @@ def _table_files(prefix: str, P) -> tuple[str, str]:
 #ifndef {M}TABLE_H
 #define {M}TABLE_H
 #define {M}TABLE_DEGREE {deg1 - 1}
+#ifndef {M}NCOEF
+#define {M}NCOEF {rows}      /* entries of coef (as in {prefix}model.h) */
+#endif
 #define {M}L_MIN {lo!r}      /* m */
 #define {M}L_MAX {hi!r}      /* m */
 #ifdef __cplusplus
@@ -135,7 +140,9 @@ def _default_substeps(P) -> int:
     return max(1, math.ceil(dt * omega / RK4_H_OMEGA))
 
 
-def _simulate_c(prefix: str, P, substeps: int) -> str:
+def _scene_files(prefix: str, P, substeps: int) -> tuple[str, str, str]:
+    """(<prefix>scene.h, <prefix>scene.c, simulate.c): the scene's plain-C public API (double
+    arrays only, no CasADi types) and the program that integrates it."""
     M = prefix.upper()
     pre = P.prescribed
     x0 = P.initial_state()
@@ -144,64 +151,94 @@ def _simulate_c(prefix: str, P, substeps: int) -> str:
     t_end = float(P.t_out[-1])
     x0s = ", ".join(_num(v) for v in x0)
     if pre:
-        state = "x = (xi [m], xidot [m/s]), 2N entries; l(t), U(t), dU/dt(t) from " + prefix + "motion"
+        state = ("x = (xi [m] (N), xidot [m/s] (N)), 2N entries; the length follows the scene's motion.l: "
+                 "l(t) [m], U(t) [m/s], dU/dt(t) [m/s^2]")
         rhs = f"""  double mo[3];
   if (call(&F_MOTION, (const double *[]){{&t}}, (double *[]){{&mo[0], &mo[1], &mo[2]}})) return 1;
-  if ({prefix}coef(mo[0], coef, NULL)) {{ fprintf(stderr, "simulate: l = %.17g m at t = %.17g s is outside the table\\n", mo[0], t); return 1; }}
-  return call(&F_RHS, (const double *[]){{&mo[1], &mo[2], x, x + N, coef}}, (double *[]){{dx, NULL, NULL, NULL}});"""
+  if ({prefix}coef(mo[0], coef, NULL)) return 2;
+  return call(&F_RHS, (const double *[]){{&mo[1], &mo[2], x, x + N, coef}}, (double *[]){{xdot, NULL, NULL, NULL}});"""
         tip = f"""  double mo[3], q[NQ];
   if (call(&F_MOTION, (const double *[]){{&t}}, (double *[]){{&mo[0], &mo[1], &mo[2]}})) return 1;
-  if ({prefix}coef(mo[0], coef, NULL)) return 1;
+  if ({prefix}coef(mo[0], coef, NULL)) return 2;
   q[0] = mo[0];
   for (int i = 0; i < N; ++i) q[1 + i] = x[i];
   return call(&F_TIP, (const double *[]){{q, coef}}, (double *[]){{tip}});"""
+        length = f"""  double mo[3];
+  if (call(&F_MOTION, (const double *[]){{&t}}, (double *[]){{&mo[0], &mo[1], &mo[2]}})) return 1;
+  (void)x;
+  *l = mo[0];
+  return 0;"""
         rhs_name = "rhs_prescribed"
     else:
-        state = "x = (l [m], xi [m], U [m/s], xidot [m/s]), 2N + 2 entries; F(t) [N] from " + prefix + "motion"
+        state = ("x = (l [m], xi [m] (N), U [m/s], xidot [m/s] (N)), 2N + 2 entries; the force F(t) [N] is "
+                 "the scene's motion.F")
         rhs = f"""  double F;
   if (call(&F_MOTION, (const double *[]){{&t}}, (double *[]){{&F}})) return 1;
-  if ({prefix}coef(x[0], coef, NULL)) {{ fprintf(stderr, "simulate: l = %.17g m at t = %.17g s is outside the table\\n", x[0], t); return 1; }}
-  return call(&F_RHS, (const double *[]){{x, &F, coef}}, (double *[]){{dx, NULL, NULL}});"""
+  if ({prefix}coef(x[0], coef, NULL)) return 2;
+  return call(&F_RHS, (const double *[]){{x, &F, coef}}, (double *[]){{xdot, NULL, NULL}});"""
         tip = f"""  (void)t;
-  if ({prefix}coef(x[0], coef, NULL)) return 1;
+  if ({prefix}coef(x[0], coef, NULL)) return 2;
   return call(&F_TIP, (const double *[]){{x, coef}}, (double *[]){{tip}});"""
+        length = """  (void)t;
+  *l = x[0];
+  return 0;"""
         rhs_name = "rhs_force"
-    inputs = ("rhs_prescribed(U [m/s], Udot [m/s^2], xi [m] (N), xidot [m/s] (N), coef) -> "
-              "(ode = d(xi, xidot)/dt (2N), F [N], power [W], dissipation [W])" if pre else
-              "rhs_force(x = (l [m], xi [m] (N), U [m/s], xidot [m/s] (N)), F [N], coef) -> "
-              "(ode = dx/dt (2N + 2), power [W], dissipation [W])")
-    motion_doc = ("motion(t [s]) -> (l [m], U [m/s], Udot [m/s^2]), the scene's motion.l and its exact derivatives"
-                  if pre else "motion(t [s]) -> (F [N]), the scene's motion.F")
-    return f"""/* Fixed-step RK4 integration of scene {P.scene.name!r} (model {P.model.key}), no Python needed.
-   Generated by `axbeam export-c`; do not edit.
+    header = f"""/* The scene {P.scene.name!r} (model {P.model.key}) as plain C: double arrays in and out, no
+   CasADi types. Generated by `axbeam export`; do not edit. Units: SI (m, s, N, J).
 
-   Usage:  ./simulate [SUBSTEPS]   prints "t tip" (t [s], tip deflection [m]) at the scene's
-                                   {n_out + 1} output times t_k = k t_end / {n_out}, t_end = {t_end!r} s,
-                                   with SUBSTEPS RK4 steps per output interval (default {substeps})
-           ./simulate --coef L     prints coef and dcoef/dl at length L [m] ({prefix}coef)
+   Sizes:
+     {M}N      = {P.n}      number of modes
+     {M}NX     = {len(x0)}      entries of the state x
+     {M}N_OUT  = {n_out}      output intervals: outputs at t_k = k {M}T_END / {M}N_OUT, k = 0 .. N_OUT
+     {M}T_END  = {t_end!r}      end time [s]
 
    State: {state}.
-   Initial state X0: the scene's `initial` section, as axbeam computes it (e.g. V0 into mode 1).
-   Functions used (all CasADi: arg/res pointer arrays, integer and real work iw, w sized by *_work):
-     {prefix}{inputs}
-     {prefix}tip(q = (l [m], xi [m] (N)), coef) -> (tip [m])
-     {prefix}{motion_doc}
-     {prefix}coef(l [m], coef, dcoef): see {prefix}table.h (coef layout there). */
-#include <stdio.h>
+
+   int {prefix}scene_init(void)
+       allocates the work arrays; call once before the others. Returns 0, or 1 (out of memory).
+   extern const double {prefix}scene_x0[{M}NX]
+       the initial state x(0) of the scene's `initial` section, as axbeam computes it [x's units].
+   int {prefix}scene_rhs(double t, const double *x, double *xdot)
+       in  t [s]; x[{M}NX] (units above).  out xdot[{M}NX] = dx/dt (x's units per s).
+   int {prefix}scene_tip(double t, const double *x, double *tip)
+       in  t [s]; x[{M}NX].  out *tip [m], the tip deflection w(1, t).
+   int {prefix}scene_length(double t, const double *x, double *l)
+       in  t [s]; x[{M}NX].  out *l [m], the length outside the hub.
+   Each returns 0; 1 when a generated function fails; 2 when l is outside the coefficient table's
+   range [{M}L_MIN, {M}L_MAX] m (see {prefix}table.h, which also declares {prefix}coef). */
+#ifndef {M}SCENE_H
+#define {M}SCENE_H
+#define {M}N {P.n}
+#define {M}NX {len(x0)}
+#define {M}N_OUT {n_out}
+#define {M}T_END {t_end!r}
+#ifdef __cplusplus
+extern "C" {{
+#endif
+int {prefix}scene_init(void);
+extern const double {prefix}scene_x0[{M}NX];
+int {prefix}scene_rhs(double t, const double *x, double *xdot);
+int {prefix}scene_tip(double t, const double *x, double *tip);
+int {prefix}scene_length(double t, const double *x, double *l);
+#ifdef __cplusplus
+}}
+#endif
+#endif
+"""
+    source = f"""/* The scene {P.scene.name!r} (model {P.model.key}): see {prefix}scene.h. Generated by
+   `axbeam export`; do not edit. Calls the model's CasADi C ({prefix}model.h), the coefficient
+   table ({prefix}table.h) and the scene's motion ({prefix}motion.h). */
 #include <stdlib.h>
-#include <string.h>
 #include "{prefix}model.h"
 #include "{prefix}table.h"
 #include "{prefix}motion.h"
+#include "{prefix}scene.h"
 
 #define N {M}N
-#define NQ {M}NQ
+#define NQ ({M}N + 1)
 #define NCOEF {M}NCOEF
-#define NX {len(x0)}
-#define N_OUT {n_out}
-static const double T_END = {t_end!r};
-static const long SUBSTEPS = {substeps};
-static const double X0[NX] = {{{x0s}}};
+
+const double {prefix}scene_x0[{M}NX] = {{{x0s}}};
 
 typedef int (*casadi_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
 typedef int (*casadi_work_fn)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
@@ -221,15 +258,50 @@ static int prepare(fun_t *fn) {{
 }}
 
 static int call(fun_t *fn, const double **arg, double **res) {{
-  return fn->f(arg, res, fn->iw, fn->w, 0);
+  return fn->f(arg, res, fn->iw, fn->w, 0) != 0;
 }}
 
-static int rhs(double t, const double *x, double *dx) {{
+int {prefix}scene_init(void) {{
+  return prepare(&F_RHS) || prepare(&F_TIP) || prepare(&F_MOTION);
+}}
+
+int {prefix}scene_rhs(double t, const double *x, double *xdot) {{
 {rhs}
 }}
 
-static int tip_at(double t, const double *x, double *tip) {{
+int {prefix}scene_tip(double t, const double *x, double *tip) {{
 {tip}
+}}
+
+int {prefix}scene_length(double t, const double *x, double *l) {{
+{length}
+}}
+"""
+    program = f"""/* Fixed-step RK4 integration of scene {P.scene.name!r} (model {P.model.key}), no Python needed.
+   Generated by `axbeam export`; do not edit.
+
+   Usage:  ./simulate [SUBSTEPS]   prints CSV: the header line "t,tip", then one row per output time
+                                   t_k = k t_end / {n_out}, t_end = {t_end!r} s (t [s], tip deflection [m]),
+                                   with SUBSTEPS RK4 steps per output interval (default {substeps})
+           ./simulate --coef L     prints coef and dcoef/dl at length L [m] ({prefix}coef)
+   Only the plain-C API of {prefix}scene.h and {prefix}table.h is used. */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "{prefix}scene.h"
+#include "{prefix}table.h"
+
+#define NX {M}NX
+static const long SUBSTEPS = {substeps};
+
+static int rhs(double t, const double *x, double *dx) {{
+  const int status = {prefix}scene_rhs(t, x, dx);
+  if (status == 2) {{
+    double l = 0.0;
+    {prefix}scene_length(t, x, &l);
+    fprintf(stderr, "simulate: l = %.17g m at t = %.17g s is outside the table\\n", l, t);
+  }}
+  return status;
 }}
 
 static int rk4(double t, double h, double *x) {{
@@ -246,16 +318,16 @@ static int rk4(double t, double h, double *x) {{
 }}
 
 int main(int argc, char **argv) {{
-  if (prepare(&F_RHS) || prepare(&F_TIP) || prepare(&F_MOTION)) {{ fprintf(stderr, "simulate: out of memory\\n"); return 1; }}
+  if ({prefix}scene_init()) {{ fprintf(stderr, "simulate: out of memory\\n"); return 1; }}
   if (argc == 3 && strcmp(argv[1], "--coef") == 0) {{
-    static double dcoef[NCOEF];
+    static double coef[{M}NCOEF], dcoef[{M}NCOEF];
     char *end;
     double l = strtod(argv[2], &end);
     if (*end != '\\0' || {prefix}coef(l, coef, dcoef)) {{
       fprintf(stderr, "simulate: --coef needs a length in [%.17g, %.17g] m\\n", {M}L_MIN, {M}L_MAX);
       return 2;
     }}
-    for (int i = 0; i < NCOEF; ++i) printf("%.17e %.17e\\n", coef[i], dcoef[i]);
+    for (int i = 0; i < {M}NCOEF; ++i) printf("%.17e %.17e\\n", coef[i], dcoef[i]);
     return 0;
   }}
   long substeps = SUBSTEPS;
@@ -268,31 +340,38 @@ int main(int argc, char **argv) {{
     return 2;
   }}
   double x[NX], tip;
-  memcpy(x, X0, sizeof x);
-  printf("# t [s] tip [m]\\n");
-  for (long k = 0; k <= N_OUT; ++k) {{
-    const double t = T_END * (double)k / N_OUT;
-    if (tip_at(t, x, &tip)) return 1;
-    printf("%.17g %.17g\\n", t, tip);
-    if (k == N_OUT) break;
-    const double h = (T_END * (double)(k + 1) / N_OUT - t) / (double)substeps;
+  memcpy(x, {prefix}scene_x0, sizeof x);
+  printf("t,tip\\n");
+  for (long k = 0; k <= {M}N_OUT; ++k) {{
+    const double t = {M}T_END * (double)k / {M}N_OUT;
+    if ({prefix}scene_tip(t, x, &tip)) return 1;
+    printf("%.17g,%.17g\\n", t, tip);
+    if (k == {M}N_OUT) break;
+    const double h = ({M}T_END * (double)(k + 1) / {M}N_OUT - t) / (double)substeps;
     for (long j = 0; j < substeps; ++j)
       if (rk4(t + (double)j * h, h, x)) return 1;
   }}
   return 0;
 }}
 """
+    return header, source, program
 
 
 def _makefile(prefix: str) -> str:
-    objs = f"simulate.o {prefix}table.o {prefix}motion.o {prefix}model.o"
-    return f"""# Build the scene's simulation in C (axbeam export-c; do not edit).
+    lib = f"lib{prefix}scene.a"
+    objs = f"{prefix}scene.o {prefix}table.o {prefix}motion.o {prefix}model.o"
+    return f"""# Build the scene's simulation in C (axbeam export; do not edit). No Python needed.
+# Default target: ./simulate. {lib}: the scene as a static library (API in {prefix}scene.h).
 CC ?= cc
+AR ?= ar
 CFLAGS = -Wall -Wextra -O2
 all: simulate
-simulate: {objs}
-\t$(CC) $(CFLAGS) -o $@ {objs} -lm
-simulate.o: simulate.c {prefix}model.h {prefix}table.h {prefix}motion.h
+simulate: simulate.o {lib}
+\t$(CC) $(CFLAGS) -o $@ simulate.o {lib} -lm
+{lib}: {objs}
+\t$(AR) rcs $@ {objs}
+simulate.o: simulate.c {prefix}scene.h {prefix}table.h
+{prefix}scene.o: {prefix}scene.c {prefix}scene.h {prefix}model.h {prefix}table.h {prefix}motion.h
 {prefix}table.o: {prefix}table.c {prefix}table.h
 {prefix}motion.o: {prefix}motion.c {prefix}motion.h
 {prefix}model.o: {prefix}model.c {prefix}model.h
@@ -302,7 +381,7 @@ simulate.o: simulate.c {prefix}model.h {prefix}table.h {prefix}motion.h
 %.o: %.c
 \t$(CC) $(CFLAGS) -c $< -o $@
 clean:
-\trm -f simulate *.o
+\trm -f simulate {lib} *.o
 .PHONY: all clean
 """
 
@@ -323,9 +402,17 @@ def export_c(scene, out, substeps: int | None = None, log=None) -> Path:
     gen = ca.CodeGenerator(f"{prefix}motion.c", {"with_header": True})
     gen.add(_motion_function(prefix, P.scene))
     gen.generate(str(out) + "/")
-    (out / "simulate.c").write_text(_simulate_c(prefix, P, substeps or _default_substeps(P)))
+    header, source, program = _scene_files(prefix, P, substeps or _default_substeps(P))
+    (out / f"{prefix}scene.h").write_text(header)
+    (out / f"{prefix}scene.c").write_text(source)
+    (out / "simulate.c").write_text(program)
     (out / "Makefile").write_text(_makefile(prefix))
     return out
+
+
+def scene_prefix(out: Path) -> str:
+    """The symbol prefix (axb_<hash>_) of an exported folder, from its scene header's name."""
+    return next(Path(out).glob("*scene.h")).name[:-len("scene.h")]
 
 
 def export_c_cli(args) -> int:
@@ -334,5 +421,6 @@ def export_c_cli(args) -> int:
     _refuse_out(Path(args.out))
     scene = load_scene(args.scene, args.set)
     out = export_c(scene, args.out)
-    print(f"wrote {out}: `make -C {out}` builds ./simulate (t, tip at the scene's output times)")
+    print(f"wrote {out}: `make -C {out}` builds ./simulate (CSV t,tip at the scene's output times) and "
+          f"lib{scene_prefix(out)}scene.a")
     return 0

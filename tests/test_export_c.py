@@ -1,4 +1,5 @@
-"""`axbeam export-c`: the scene as a C program with no Python, against axbeam.simulate."""
+"""`axbeam export` (alias `export-c`): the scene as a C program with no Python, against axbeam.simulate."""
+import os
 import re
 import shutil
 import subprocess
@@ -19,19 +20,33 @@ pytestmark = pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc
                                 reason="needs make and a C compiler")
 
 
+def _no_python_path(folder: Path) -> str:
+    """A PATH holding only the build tools (make, cc and what cc runs), and no python."""
+    folder.mkdir()
+    for tool in ("make", "cc", "gcc", "as", "ld", "ar", "collect2", "ld.bfd"):
+        found = shutil.which(tool)
+        if found:
+            (folder / tool).symlink_to(found)
+    assert shutil.which("python3", path=str(folder)) is None and shutil.which("python", path=str(folder)) is None
+    return str(folder)
+
+
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
-    out = tmp_path_factory.mktemp("export") / "c"
-    assert main(["export-c", str(SCENE), *SET, "--out", str(out)]) == 0
-    make = subprocess.run(["make", "-C", str(out)], capture_output=True, text=True)
+    base = tmp_path_factory.mktemp("export")
+    out = base / "c"
+    assert main(["export", str(SCENE), *SET, "--out", str(out)]) == 0
+    env = {"PATH": _no_python_path(base / "bin"), "HOME": str(base), "LANG": "C"}
+    make = subprocess.run(["make", "-C", str(out)], capture_output=True, text=True, env=env)
     assert make.returncode == 0, make.stderr
     return out, make.stdout + make.stderr
 
 
 def test_no_warnings_from_our_files(built):
     out, log = built
-    ours = ["simulate.c"] + [p.name for p in out.glob("*_table.c")] + [p.name for p in out.glob("*_motion.c")]
-    assert len(ours) == 3
+    ours = (["simulate.c"] + [p.name for p in out.glob("*_table.c")] + [p.name for p in out.glob("*_motion.c")]
+            + [p.name for p in out.glob("*_scene.c")])
+    assert len(ours) == 4
     for name in ours:
         assert not re.search(re.escape(name) + r":\d+:\d+: (warning|error)", log), log
     assert "warning" not in log, log
@@ -42,14 +57,15 @@ def test_tip_matches_axbeam_simulate(built):
     out, _ = built
     scene = axbeam.load_scene(SCENE, {"time.t_end": 0.5})
     ref = axbeam.simulate(scene)
-    run = subprocess.run([str(out / "simulate"), "20"], capture_output=True, text=True, check=True)
-    t, tip = np.loadtxt(run.stdout.splitlines()).T
+    run = subprocess.run([str(out / "simulate"), "20"], capture_output=True, text=True, check=True, env={})
+    assert run.stdout.startswith("t,tip\n")
+    t, tip = np.loadtxt(run.stdout.splitlines(), delimiter=",", skiprows=1).T
     np.testing.assert_allclose(t, ref.t, rtol=0, atol=1e-15)
     err = np.max(np.abs(tip - ref.tip)) / np.max(np.abs(ref.tip))
     print(f"C RK4 (20 steps per output) vs axbeam.simulate: max|tip error| / max|tip| = {err:.3g}")
     assert err < 1e-6
     default = subprocess.run([str(out / "simulate")], capture_output=True, text=True, check=True)
-    tip_d = np.loadtxt(default.stdout.splitlines())[:, 1]
+    tip_d = np.loadtxt(default.stdout.splitlines(), delimiter=",", skiprows=1)[:, 1]
     assert np.max(np.abs(tip_d - ref.tip)) / np.max(np.abs(ref.tip)) < 1e-6
 
 
@@ -70,6 +86,34 @@ def test_coef_matches_table(built):
     assert worst < 1e-14 and worst_d < 1e-12
     bad = subprocess.run([str(out / "simulate"), "--coef", repr(hi * 1.01)], capture_output=True, text=True)
     assert bad.returncode == 2
+
+
+def test_public_header_is_plain_c_and_names_carry_the_hash(built):
+    """One public header of double arrays (no CasADi types) documenting inputs and outputs with
+    units; every exported symbol and the library carry the model's hash."""
+    out, _ = built
+    key = axbeam.model(axbeam.load_scene(SCENE, {"time.t_end": 0.5})).key
+    digest = key.rsplit("-", 1)[-1]
+    (header,) = out.glob("*scene.h")
+    prefix = header.name[:-len("scene.h")]
+    assert digest in prefix
+    text = header.read_text()
+    code = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    assert "casadi" not in code.lower() and "#include" not in code
+    for needle in ("[m]", "[s]", "[m/s]", "xdot", "scene_x0", "scene_rhs", "scene_tip", "Each returns 0"):
+        assert needle in text, needle
+    assert (out / f"lib{prefix}scene.a").is_file()
+    nm = shutil.which("nm")
+    if nm:
+        names = subprocess.run([nm, "-g", "--defined-only", str(out / f"lib{prefix}scene.a")], capture_output=True,
+                               text=True, check=True).stdout
+        symbols = [line.split()[-1] for line in names.splitlines() if len(line.split()) == 3]
+        assert symbols and all(digest in sym for sym in symbols), [s_ for s_ in symbols if digest not in s_]
+
+
+def test_export_c_is_an_alias(tmp_path):
+    assert main(["export-c", str(SCENE), *SET, "--out", str(tmp_path / "c")]) == 0
+    assert (tmp_path / "c" / "Makefile").is_file()
 
 
 def test_refuses_nonempty_out(tmp_path, capsys):
