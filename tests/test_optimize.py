@@ -185,3 +185,21 @@ def test_collocation_interval_with_a_symbolic_step_against_rk4():
     fine = ocp.rk4(f, None, 400)(x0, 0.2, T)[0]
     assert np.max(np.abs(np.asarray(y - fine))) < 1e-9
     assert np.max(np.abs(np.asarray(y - x0))) > 1e-3          # it moved
+
+
+def test_documented_minimum_time_example_runs_and_beats_no_rigid_bound():
+    """docs/examples/min_time.py (the README's worked example: collocation, free T): its T lies above
+    the rigid bang-bang bound 2√(mΔl/F_max) = 1.4252 s (no rest-to-rest motion can be faster) and
+    below the baseline 2 s; the optimum re-run through motion.F_table ends at rest at l_end.
+    Measured: T = 1.4891 s, residual 1.35e-12 J."""
+    import re
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "docs/examples/min_time.py"], cwd=ROOT, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-2000:]
+    line = run.stdout.strip().splitlines()[-1]
+    T, F, l, residual = (float(v) for v in re.findall(r"= ([-+0-9.e]+)", line)[:3] + re.findall(r"energy ([-+0-9.e]+)", line))
+    m, dl, F_max = 0.5 * 3.0 + 0.125, 0.5, 1.6
+    assert 2 * np.sqrt(m * dl / F_max) < T < 1.55, line
+    assert abs(F - F_max) < 1e-6 and abs(l - 1.5) < 1e-5 and residual < 1e-11, line
