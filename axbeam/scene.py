@@ -436,7 +436,10 @@ def _check_depth(data, where: str) -> None:
 def _split_key(key: str, where: str) -> tuple[str, str]:
     section, _, name = key.rpartition(".")
     if section not in SCHEMA or name not in SCHEMA[section]:
-        known = ", ".join(f"{s}.{k}" if s else k for s, keys in SCHEMA.items() for k in keys)
+        if section in SCHEMA:       # a known section: its keys
+            known = ", ".join(f"{section}.{k}" if section else k for k in SCHEMA[section])
+        else:                       # the top-level keys and the sections (`axbeam keys` lists every key)
+            known = ", ".join([*SCHEMA[""], *(f"[{s}]" for s in SCHEMA if s)]) + " (`axbeam keys` lists every key)"
         raise SceneError(f"unknown key `{key}` in {where}; allowed: {known}")
     return section, name
 
