@@ -122,3 +122,19 @@ def test_refuses_nonempty_out(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not empty" in err[0]
     assert (tmp_path / "x").read_text() == "mine" and len(list(tmp_path.iterdir())) == 1
+
+
+def test_force_table_scene_exports_and_matches(tmp_path):
+    """A force-driven scene with motion.F_table: the table goes into the C motion function as data
+    (casadi low + index); simulate's tip against axbeam.simulate (measured 2.9e-9 of max|tip|)."""
+    t = np.linspace(0, 1, 101)
+    np.savetxt(tmp_path / "F.csv", np.c_[t, 0.6 * np.sin(np.pi * t / 2)], delimiter=",", header="t,F", comments="")
+    force = ROOT / "scenes" / "force-deployment.toml"
+    sets = ["modes.n=2", "time.t_end=1", "time.dt_out=0.01", f"motion.F_table={tmp_path / 'F.csv'}"]
+    assert main(["export", str(force), *[a for s in sets for a in ("--set", s)], "--out", str(tmp_path / "c")]) == 0
+    make = subprocess.run(["make", "-C", str(tmp_path / "c")], capture_output=True, text=True)
+    assert make.returncode == 0 and "warning" not in make.stdout + make.stderr, make.stderr
+    run = subprocess.run([str(tmp_path / "c" / "simulate")], capture_output=True, text=True, check=True)
+    tip = np.loadtxt(run.stdout.splitlines(), delimiter=",", skiprows=1)[:, 1]
+    ref = axbeam.simulate(axbeam.load_scene(force, sets))
+    assert np.max(np.abs(tip - ref.tip)) / np.max(np.abs(ref.tip)) < 3e-8
