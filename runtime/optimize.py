@@ -163,7 +163,9 @@ def _solve(scene, fm, l0, l1, limits, steps, progress, start=None):
     # 12.7 s to Solve_Succeeded, where the exact Hessian took 71 iterations and 129 s and stopped at
     # Solved_To_Acceptable_Level (each exact Hessian differentiates ~1000 RK4 steps twice)
     opts = {"print_level": 0, "sb": "yes", "tol": 1e-8, "max_iter": 1000, "hessian_approximation": "limited-memory"}
-    opti.solver("ipopt", {"print_time": False}, {**opts, **IPOPT_EXTRA})
+    # no "NaN detected" lines from trial points outside the model (IPOPT backs off them): the
+    # command's stderr stays one line on failure
+    opti.solver("ipopt", {"print_time": False, "show_eval_warnings": False}, {**opts, **IPOPT_EXTRA})
     if progress is not None:
         opti.callback(lambda i: progress(i))
     t0 = time.perf_counter()
