@@ -109,12 +109,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--older-than", type=float, metavar="DAYS", help="remove entries unused for DAYS days")
     p.set_defaults(handler=_cache)
 
-    p = sub.add_parser("export-c", help="the scene as C with no Python: model, table, motion, RK4 simulate.c",
+    p = sub.add_parser("export", aliases=["export-c"],
+                       help="the scene as C with no Python: model, table, motion, RK4 simulate.c",
                        description="Write the model's C, the scene's coefficient table and motion as C, "
                                    "simulate.c (fixed-step RK4, prints t and tip) and a Makefile into DIR.")
     scene_args(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (new or empty)")
     p.set_defaults(handler=lambda args: __import__("axbeam.runtime.export_c", fromlist=["x"]).export_c_cli(args))
+
+    p = sub.add_parser("optimize", help="rest-to-rest deployment by optimal control ([ocp] table), re-simulated",
+                       description="Solve the scene's [ocp] problem (multiple shooting, IPOPT) from static "
+                                   "equilibrium at l(0) to static equilibrium at ocp.l_end; re-run the optimal F "
+                                   "and the rigid-body baseline through the runtime; write control.csv, "
+                                   "trajectory.csv, baseline.csv, summary.json and optimize.png into DIR.")
+    scene_args(p)
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--no-plots", action="store_true", help="skip optimize.png")
+    p.add_argument("--quiet", action="store_true", help="no iteration display or summary")
+    p.set_defaults(handler=lambda args: __import__("axbeam.runtime.optimize", fromlist=["x"]).optimize_cli(args))
     return parser
 
 
