@@ -33,6 +33,8 @@ COLUMNS = (
     ("xi_i", "m", "modal coordinate ξ_i (w = Σ ψ_i ξ_i with ∫ψ_i² dη = 1, so ξ is a length)"),
     ("xidot_i", "m/s", "modal velocity dξ_i/dt"),
     ("beta_i", "-", "root β_i(l) of the frequency equation (eigenfunction bases only)"),
+    ("M_root", "N m", "bending moment at the root EI w_ss(0, t), by the momentum balance (docs/model.md \"Root loads\")"),
+    ("Q_root", "N", "shear force at the root −EI w_sss(0, t) = −dM/ds, by the momentum balance"),
 )
 
 
@@ -51,7 +53,8 @@ def column_reference() -> str:
 
 # Every file `axbeam run` writes; an earlier run's files are recognised by these names (or by the
 # "outputs" list of its summary.json) and replaced as a whole, never anything else in the folder.
-RUN_FILES = ("trajectory.csv", "summary.json", "tip.png", "modes.png", "force.png", "energy.png", "beta.png")
+RUN_FILES = ("trajectory.csv", "summary.json", "tip.png", "modes.png", "force.png", "energy.png", "beta.png",
+             "loads.png")
 
 
 def check_out(out_dir, plots: bool = True) -> Path:
@@ -194,6 +197,8 @@ def summary(result, scene, extra: dict | None = None) -> dict:
         "wall_time_s": result.stats.get("integration_s"),
         "energy_balance_error": result.energy_error if result.success else None,
         "max_abs_tip": float(np.nanmax(np.abs(result.tip))),
+        "max_abs_M_root": None if result.M_root is None else float(np.nanmax(np.abs(result.M_root))),
+        "max_abs_Q_root": None if result.Q_root is None else float(np.nanmax(np.abs(result.Q_root))),
         "stats": result.stats,
         "units": units(result.columns()),          # of the trajectory.csv columns
     }
@@ -378,4 +383,12 @@ def figures(result, title: str = "") -> dict:
         ax.set_ylabel("mode root β_i [-]")
         ax.legend(ncol=min(n, 6), fontsize="small")
         save(fig, "beta.png")
+
+    if result.M_root is not None:
+        fig, (ax, axq) = _figure(2, 2.6)
+        ax.plot(t, result.M_root)
+        ax.set_ylabel("root moment M_root [N m]")
+        axq.plot(t, result.Q_root)
+        axq.set_ylabel("root shear Q_root [N]")
+        save(fig, "loads.png")
     return saved

@@ -28,7 +28,8 @@ class Result:
     """What a run produced, in the manner of scipy's OdeResult.
 
     Named arrays, one row per output time (units: docs/scenes.md): t [s], l [m], U [m/s], F [N],
-    tip [m], E, W, D [J], xi (len(t), n) [m], xidot [m/s], beta [-] (eigen bases, else None).
+    tip [m], E, W, D [J], xi (len(t), n) [m], xidot [m/s], beta [-] (eigen bases, else None),
+    M_root [N m], Q_root [N] (root loads by the momentum balance, runtime/loads.py).
     `y` is the integrator's state as solve_ivp gives it (one row per state, one column per
     time); `scene` the scene that was run; `to_csv(path)`, `plot(folder)`, `to_dataframe()`."""
 
@@ -48,6 +49,8 @@ class Result:
     method: str
     stats: dict = field(default_factory=dict)
     scene: object = field(default=None, repr=False)
+    M_root: np.ndarray | None = None    # root bending moment [N m], shear [N]: runtime/loads.py
+    Q_root: np.ndarray | None = None
 
     @property
     def success(self) -> bool:
@@ -95,6 +98,8 @@ class Result:
         cols.update({f"xidot_{i + 1}": self.xidot[:, i] for i in range(n)})
         if self.beta is not None:
             cols.update({f"beta_{i + 1}": self.beta[:, i] for i in range(n)})
+        if self.M_root is not None:
+            cols.update(M_root=self.M_root, Q_root=self.Q_root)
         return cols
 
 
@@ -518,8 +523,12 @@ def _result(problem: Problem, X, status, message, method, stats) -> Result:
     else:
         xi, xid = X[:, 1:n + 1], X[:, n + 2:2 * n + 2]
     beta = track_beta(problem, t, l, U) if problem.beta_table is not None and ok.all() else None
+    M_root, Q_root = np.full(t.size, np.nan), np.full(t.size, np.nan)
+    if ok.any():
+        from .loads import root_loads
+        M_root[ok], Q_root[ok] = root_loads(problem, t[ok], X[ok])
     return Result(t=t, l=l, U=U, F=F, tip=tip, E=E, W=X[:, -2], D=X[:, -1], xi=xi, xidot=xid, beta=beta,
-                  status=status, message=message, method=method, stats=stats)
+                  status=status, message=message, method=method, stats=stats, M_root=M_root, Q_root=Q_root)
 
 
 def track_beta(problem: Problem, t, l, U) -> np.ndarray:

@@ -42,7 +42,8 @@ def test_scenes_md_holds_the_generated_tables():
 
 
 def test_every_column_has_a_unit_and_a_line():
-    assert [c[0] for c in COLUMNS] == ["t", "l", "U", "F", "tip", "E", "W", "D", "xi_i", "xidot_i", "beta_i"]
+    assert [c[0] for c in COLUMNS] == ["t", "l", "U", "F", "tip", "E", "W", "D", "xi_i", "xidot_i", "beta_i",
+                                      "M_root", "Q_root"]
     assert dict((c[0], c[1]) for c in COLUMNS)["xi_i"] == "m"
 
 

@@ -28,7 +28,8 @@ def test_run_writes_contract_files(tmp_path):
     header = (out / "trajectory.csv").read_text().splitlines()[0]
     n = 4
     expected = (["t", "l", "U", "F", "tip", "E", "W", "D"] + [f"xi_{i}" for i in range(1, n + 1)]
-                + [f"xidot_{i}" for i in range(1, n + 1)] + [f"beta_{i}" for i in range(1, n + 1)])
+                + [f"xidot_{i}" for i in range(1, n + 1)] + [f"beta_{i}" for i in range(1, n + 1)]
+                + ["M_root", "Q_root"])
     assert header == ",".join(expected)
     data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
     assert data.shape == (101, len(expected))
@@ -51,7 +52,7 @@ def test_run_writes_contract_files(tmp_path):
     # axbeam.modes: measured 1.7e-18), xi_1 = 0.01 cos omega_1 t at fixed l (measured 2.9e-17 in
     # 0.05 s at rtol 1e-12; bound 1e-14, i.e. 1e-12 of xi_1(0)), beta_i are the roots of the basis
     basis = make_basis("clamped-mass", n, rho_A=0.5, M_L=0.125)
-    xi, beta = data[:, 8:8 + n], data[:, 8 + 2 * n:]
+    xi, beta = data[:, 8:8 + n], data[:, 8 + 2 * n:8 + 3 * n]
     assert np.max(np.abs(xi @ basis.tip(2.0, 0, 0) - data[:, 4])) < 1e-14
     np.testing.assert_allclose(beta, np.tile(basis.roots(2.0), (data.shape[0], 1)), rtol=1e-14)
     omega1 = basis.roots(2.0)[0] ** 2 * np.sqrt(100.0 / 0.5) / 4.0
@@ -61,7 +62,7 @@ def test_run_writes_contract_files(tmp_path):
 def test_plots_are_written(tmp_path):
     code, out = _run(tmp_path)
     assert code == 0
-    for name in ("tip.png", "modes.png", "force.png", "energy.png", "beta.png"):
+    for name in ("tip.png", "modes.png", "force.png", "energy.png", "beta.png", "loads.png"):
         png = out / name
         assert png.is_file() and png.stat().st_size > 1000, name
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
