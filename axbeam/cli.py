@@ -102,6 +102,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help='print {"period", "modulus", "multipliers", ...}')
     p.set_defaults(handler=_floquet)
 
+    p = sub.add_parser("linearize", help="state-space (A, B, C, D) of the scene frozen at one length",
+                       description="Linearise the force-driven scene at rest (static equilibrium) at length L: "
+                                   "input F, outputs tip and M_root; writes linearize.json, A/B/C/D.csv, bode.png, "
+                                   "frequencies.csv/.png (natural frequencies against l) into DIR.")
+    scene_args(p)
+    p.add_argument("--l", type=float, required=True, metavar="L", help="length in (0, l0] [m]")
+    p.add_argument("--lengths", metavar="LO:HI:COUNT", help="lengths of the frequency plot (default 0.2 l0:l0:25)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.set_defaults(handler=lambda args: __import__("axbeam.runtime.studies", fromlist=["x"]).linearize_cli(args))
+
     p = sub.add_parser("export-c", help="the scene as C with no Python: model, table, motion, RK4 simulate.c",
                        description="Write the model's C, the scene's coefficient table and motion as C, "
                                    "simulate.c (fixed-step RK4, prints t and tip) and a Makefile into DIR.")

@@ -97,15 +97,25 @@ def root_loads(problem, t, X, route: str = "momentum", section: float = 0.0):
     g = b.g if problem.scene.effects.gravity else 0.0
     kv = b.kv if problem.scene.effects.damping else 0.0
     l, U, Udot, xi, xid, xidd = accelerations(problem, np.asarray(t, float), X)
-    V = shape_vectors(problem, l)                      # (N, 14, n)
-    dot = lambda row, x: np.einsum("ij,ij->i", V[:, row], x)
     if route == "modal":
+        V = shape_vectors(problem, l)
+        dot = lambda row, x: np.einsum("ij,ij->i", V[:, row], x)
         if section != 0.0:
             raise ValueError("the modal route is evaluated at the root only (section = 0)")
         z = xi + kv * xid
         return b.EI / l ** 2 * dot(12, z), -b.EI / l ** 3 * dot(13, z)
     if section != 0.0:
         return _section_loads(problem, l, U, Udot, xi, xid, xidd, section, M_L, J_L, g)
+    return momentum_loads(problem, l, U, Udot, xi, xid, xidd)
+
+
+def momentum_loads(problem, l, U, Udot, xi, xid, xidd):
+    """(M_root, Q_root) by the momentum balance from the kinematics (arrays over output times)."""
+    b = problem.scene.beam
+    M_L, J_L = effective_tip(problem.scene)
+    g = b.g if problem.scene.effects.gravity else 0.0
+    V = shape_vectors(problem, l)                      # (N, 14, n)
+    dot = lambda row, x: np.einsum("ij,ij->i", V[:, row], x)
     acc = lambda r0, r1, r2: dot(r0, xidd) + 2 * U * dot(r1, xid) + Udot * dot(r1, xi) + U ** 2 * dot(r2, xi)
     A0, A1 = acc(0, 2, 4), acc(1, 3, 5)                # int a d eta, int eta a d eta
     a_tip = acc(6, 7, 8)
