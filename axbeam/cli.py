@@ -59,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     scene_args(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--animate", action="store_true", help="also shape.gif, an animation of the deflected beam")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(handler=_run)
 

@@ -102,7 +102,8 @@ def run_scene_cli(args) -> int:
         message = " | ".join(s.strip() for s in str(result.message).splitlines() if s.strip())
         print(f"axbeam: error: {scene.name}: integration failed ({result.method}): {message}", file=sys.stderr)
         return 1
-    out = write_outputs(result, scene, args.out, plots=not args.no_plots, extra=_extra(problem, wall))
+    out = write_outputs(result, scene, args.out, plots=not args.no_plots, extra=_extra(problem, wall),
+                        animate=getattr(args, "animate", False))
     warning = sampling_warning(result, scene)
     if warning:                 # also in summary.json's "warnings"; shown even with --quiet
         print(f"axbeam: warning: {scene.name}: {warning}", file=sys.stderr)

@@ -73,14 +73,18 @@ def shape_vectors(problem, l) -> np.ndarray:
         v = _vectors(basis, float(l[0]))
         return np.broadcast_to(v, (l.size, *v.shape))
     ls, inverse = np.unique(l, return_inverse=True)
-    if ls.size <= 64:
-        return np.array([_vectors(basis, x) for x in ls])[inverse]
-    if getattr(problem, "_load_table", None) is None:
+    cached = getattr(problem, "_load_table", None)
+    if ls.size > 64 and (cached is None or (cached and not cached[0].a <= ls[0] <= ls[-1] <= cached[0].b)):
         from ..modes import ChebTable
-        a, b = problem.l_range
+        a, b = ls[0], ls[-1]                 # the lengths the run visited
         shape = _vectors(basis, a).shape
-        problem._load_table = (ChebTable.fit(lambda xs: np.array([_vectors(basis, x).ravel() for x in xs]),
-                                             a, b, tol=1e-12), shape)
+        try:
+            problem._load_table = (ChebTable.fit(lambda xs: np.array([_vectors(basis, x).ravel() for x in xs]),
+                                                 a, b, tol=1e-12, atol=1e-13), shape)
+        except ValueError:          # not reached: exact per length below
+            problem._load_table = False
+    if ls.size <= 64 or not problem._load_table:
+        return np.array([_vectors(basis, x) for x in ls])[inverse]
     table, shape = problem._load_table
     return np.asarray(table(l)).reshape(l.size, *shape)
 

@@ -54,7 +54,7 @@ def column_reference() -> str:
 # Every file `axbeam run` writes; an earlier run's files are recognised by these names (or by the
 # "outputs" list of its summary.json) and replaced as a whole, never anything else in the folder.
 RUN_FILES = ("trajectory.csv", "summary.json", "tip.png", "modes.png", "force.png", "energy.png", "beta.png",
-             "loads.png")
+             "loads.png", "shape.csv", "shape.png", "shape.gif")
 
 
 def check_out(out_dir, plots: bool = True) -> Path:
@@ -101,7 +101,7 @@ def check_out(out_dir, plots: bool = True) -> Path:
             fail(f"cannot be written: no write permission in {folder}")
     if out.is_dir():
         ours = {p.name for p in earlier_run_files(out)}
-        names = RUN_FILES if plots else ("trajectory.csv", "summary.json")
+        names = RUN_FILES if plots else ("trajectory.csv", "summary.json", "shape.csv")
         clash = [name for name in names if os.path.lexists(out / name) and name not in ours]
         if clash:
             fail(f"holds {', '.join(clash)}, which axbeam did not write (no summary.json of an earlier "
@@ -119,8 +119,10 @@ def _can_write(folder: Path) -> bool:
         return False
 
 
-def write_outputs(result, scene, out_dir, plots: bool = True, extra: dict | None = None) -> Path:
-    """Write trajectory.csv, summary.json and (unless plots=False) the PNGs into out_dir.
+def write_outputs(result, scene, out_dir, plots: bool = True, extra: dict | None = None,
+                  animate: bool = False) -> Path:
+    """Write trajectory.csv, shape.csv, summary.json, (unless plots=False) the PNGs and (animate)
+    shape.gif into out_dir.
 
     An earlier run's outputs in out_dir (see earlier_run_files) are removed as a whole, so a
     --no-plots run leaves no old PNGs; files the user put there are kept, and a folder holding a
@@ -128,8 +130,12 @@ def write_outputs(result, scene, out_dir, plots: bool = True, extra: dict | None
     check_out(out_dir, plots)
     with staging(out_dir, previous=earlier_run_files) as tmp:
         write_csv(result, tmp / "trajectory.csv")
+        from .shape import write_animation, write_shape_csv
+        write_shape_csv(result, tmp / "shape.csv")
         if plots:
             plot_result(result, tmp, title=scene.name)
+        if animate:
+            write_animation(result, tmp / "shape.gif", title=scene.name)
         info = summary(result, scene, extra)
         info["outputs"] = sorted([p.name for p in tmp.iterdir()] + ["summary.json"])
         text = json.dumps(_clean(info), indent=1) + "\n"
@@ -391,4 +397,8 @@ def figures(result, title: str = "") -> dict:
         axq.plot(t, result.Q_root)
         axq.set_ylabel("root shear Q_root [N]")
         save(fig, "loads.png")
+
+    if result.scene is not None:
+        from .shape import shape_figure
+        saved["shape.png"] = shape_figure(result, title)
     return saved

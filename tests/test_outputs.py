@@ -24,7 +24,7 @@ def _run(tmp_path, *extra, name="out"):
 def test_run_writes_contract_files(tmp_path):
     code, out = _run(tmp_path, "--no-plots")
     assert code == 0
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "trajectory.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["shape.csv", "summary.json", "trajectory.csv"]
     header = (out / "trajectory.csv").read_text().splitlines()[0]
     n = 4
     expected = (["t", "l", "U", "F", "tip", "E", "W", "D"] + [f"xi_{i}" for i in range(1, n + 1)]
@@ -93,7 +93,7 @@ def test_existing_folder_keeps_other_files(tmp_path):
     (out / "notes.txt").write_text("mine")
     code, _ = _run(tmp_path, "--no-plots")
     assert code == 0
-    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "summary.json", "trajectory.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "shape.csv", "summary.json", "trajectory.csv"]
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
 
 
@@ -170,7 +170,7 @@ def test_summary_has_the_units_of_every_column(tmp_path):
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
     assert list(s["units"]) == header
     assert s["units"]["xi_1"] == "m" and s["units"]["xidot_4"] == "m/s" and s["units"]["F"] == "N"
-    assert s["outputs"] == ["summary.json", "trajectory.csv"] and s["warnings"] == []
+    assert s["outputs"] == ["shape.csv", "summary.json", "trajectory.csv"] and s["warnings"] == []
 
 
 @pytest.mark.parametrize("dt_out, fires", [(0.01, True), (0.001, False)])
@@ -198,7 +198,7 @@ def test_a_rerun_replaces_the_earlier_run_as_a_whole(tmp_path):
     assert _run(tmp_path)[0] == 0
     assert {"tip.png", "modes.png", "trajectory.csv"} <= {p.name for p in out.iterdir()}
     assert _run(tmp_path, "--no-plots")[0] == 0                    # no old PNGs beside the new CSV
-    assert sorted(p.name for p in out.iterdir()) == ["my-plot.png", "notes.txt", "summary.json",
+    assert sorted(p.name for p in out.iterdir()) == ["my-plot.png", "notes.txt", "shape.csv", "summary.json",
                                                      "trajectory.csv"]
     assert (out / "notes.txt").read_text() == "mine"
 
