@@ -99,8 +99,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("floquet", help="Floquet multipliers of the vibration along a periodic prescribed l(t)")
     scene_args(p)
-    p.add_argument("--period", type=float, required=True, metavar="P", help="period of l(t) in s")
+    p.add_argument("--period", type=float, metavar="P", help="period of l(t) in s (one point)")
     p.add_argument("--json", action="store_true", help='print {"period", "modulus", "multipliers", ...}')
+    p.add_argument("--chart", metavar="a=A0:A1:NA,Omega=W0:W1:NW",
+                   help="a stability chart of l = LM - a cos(Omega t), Omega in units of omega_1(LM): "
+                        "chart.csv, chart.png, chart.json in --out DIR")
+    p.add_argument("--lm", type=float, metavar="LM", help="mean length of the chart [m]")
+    p.add_argument("--out", metavar="DIR", help="output folder of the chart")
+    p.add_argument("--jobs", type=int, metavar="J", help="worker processes of the chart (default: CPU count)")
     p.set_defaults(handler=_floquet)
 
     p = sub.add_parser("linearize", help="state-space (A, B, C, D) of the scene frozen at one length",
@@ -220,6 +226,11 @@ def _floquet(args) -> int:
     from axbeam.runtime.stability import floquet
     from axbeam.scene import load_scene
 
+    if args.chart is not None:
+        from axbeam.runtime.chart import chart_cli
+        return chart_cli(args)
+    if args.period is None:
+        raise SceneError("`axbeam floquet` needs `--period P` (one periodic l(t)) or `--chart ... --lm L --out DIR`")
     scene = load_scene(args.scene, args.set)
     r = floquet(scene, args.period)
     mu = r["multipliers"]
