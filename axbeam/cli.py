@@ -119,6 +119,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.set_defaults(handler=lambda args: __import__("axbeam.runtime.studies", fromlist=["x"]).linearize_cli(args))
 
+    p = sub.add_parser("sweep", help="run a grid of scenes: sweep.csv (max tip, root moment, energy error, time)",
+                       description="Run the scene at every point of a grid of keys (KEY=START:STOP:COUNT, comma "
+                                   "separated) on worker processes or a Dask cluster; writes sweep.csv, sweep.png, "
+                                   "sweep.json into DIR.")
+    scene_args(p)
+    p.add_argument("--grid", required=True, metavar="KEY=A:B:N[,KEY=A:B:N...]", help="the swept keys")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--jobs", type=int, metavar="J", help="worker processes (default: CPU count; 1: in-process)")
+    p.add_argument("--dask", metavar="ADDRESS", help="run the tasks on a Dask scheduler (tcp://HOST:PORT, or "
+                                                     "`local` for a LocalCluster of --jobs workers)")
+    p.set_defaults(handler=lambda args: __import__("axbeam.runtime.sweep", fromlist=["x"]).sweep_cli(args))
+
     p = sub.add_parser("export-c", help="the scene as C with no Python: model, table, motion, RK4 simulate.c",
                        description="Write the model's C, the scene's coefficient table and motion as C, "
                                    "simulate.c (fixed-step RK4, prints t and tip) and a Makefile into DIR.")
