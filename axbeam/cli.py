@@ -131,6 +131,16 @@ def build_parser() -> argparse.ArgumentParser:
                                                      "`local` for a LocalCluster of --jobs workers)")
     p.set_defaults(handler=lambda args: __import__("axbeam.runtime.sweep", fromlist=["x"]).sweep_cli(args))
 
+    p = sub.add_parser("fit", help="estimate beam numbers from a measured tip signal (least squares, 95 % intervals)",
+                       description="Least squares on the tip deflection of a prescribed-motion scene, sensitivities "
+                                   "by CVODES through CasADi; fit.json ({NAME: {value, ci95}}) and fit.png in DIR. "
+                                   "The scene's values (and --set) are the starting point.")
+    scene_args(p)
+    p.add_argument("--data", required=True, metavar="TIP.csv", help="CSV with a header naming columns t [s] and tip [m]")
+    p.add_argument("--params", required=True, metavar="NAMES", help="comma-separated: EI, rho_A, kv, M_L, J_L, g")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.set_defaults(handler=lambda args: __import__("axbeam.runtime.fit", fromlist=["x"]).fit_cli(args))
+
     p = sub.add_parser("export-c", help="the scene as C with no Python: model, table, motion, RK4 simulate.c",
                        description="Write the model's C, the scene's coefficient table and motion as C, "
                                    "simulate.c (fixed-step RK4, prints t and tip) and a Makefile into DIR.")
