@@ -67,7 +67,8 @@ def _vectors(basis, l: float) -> np.ndarray:
 
 def shape_vectors(problem, l) -> np.ndarray:
     """_vectors at each length in l: (len(l), 14, n); a Chebyshev table over the run's range when
-    the basis changes with l and the lengths are many, else exact per distinct length."""
+    the basis changes with l and the lengths are many (tolerance 1e-10: far below the routes'
+    truncation in n), else exact per distinct length."""
     basis, l = problem.basis, np.asarray(l, float)
     if not getattr(basis, "depends_on_l", False):
         v = _vectors(basis, float(l[0]))
@@ -80,7 +81,7 @@ def shape_vectors(problem, l) -> np.ndarray:
         shape = _vectors(basis, a).shape
         try:
             problem._load_table = (ChebTable.fit(lambda xs: np.array([_vectors(basis, x).ravel() for x in xs]),
-                                                 a, b, tol=1e-12, atol=1e-13), shape)
+                                                 a, b, tol=1e-10, atol=1e-12), shape)
         except ValueError:          # not reached: exact per length below
             problem._load_table = False
     if ls.size <= 64 or not problem._load_table:
