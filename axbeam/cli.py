@@ -253,6 +253,9 @@ def _floquet(args) -> int:
         return chart_cli(args)
     if args.period is None:
         raise SceneError("`axbeam floquet` needs `--period P` (one periodic l(t)) or `--chart ... --lm L --out DIR`")
+    extra = [f"--{k}" for k in ("lm", "out", "jobs") if getattr(args, k) is not None]
+    if extra:
+        raise SceneError(f"`{extra[0]}` applies only with `--chart` (a stability chart)")
     scene = load_scene(args.scene, args.set)
     r = floquet(scene, args.period)
     mu = r["multipliers"]

@@ -63,7 +63,9 @@ def test_cli_chart_on_two_processes(tmp_path, capsys):
     capsys.readouterr()
     for bad, msg in ((["--chart", "a=0:1:2", "--lm", "1.5"], "`--chart` must be"),
                      (["--chart", "a=0:0.5:2,Omega=1:2:3", "--lm", "2.8"], "`--lm`"),
-                     (["--chart", "a=0:0.5:2,Omega=1:2:x", "--lm", "1.5"], "COUNT")):
+                     (["--chart", "a=0:0.5:2,Omega=1:2:x", "--lm", "1.5"], "COUNT"),
+                     (["--period", "0.2", "--lm", "1.5"], "`--lm` applies only with `--chart`"),
+                     (["--chart", "a=0:0.5:2,Omega=1:2:3"], "needs `--lm L`")):
         assert main(["floquet", SCENE, *bad, "--out", str(tmp_path / "bad")]) == 2
         err = capsys.readouterr().err
         assert msg in err and len(err.strip().splitlines()) == 1 and not (tmp_path / "bad").exists()
