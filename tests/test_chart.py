@@ -2,6 +2,7 @@
 runtime/stability.py (its own scene, integrator and time scale) and the fixed-length answer."""
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from axbeam.cli import main
 from axbeam.runtime.chart import Chart
 from axbeam.runtime.stability import floquet
 
-SCENE = "scenes/paper-retraction-material.toml"      # the paper's beam, material kinematics, n = 4
+SCENE = str(Path(__file__).resolve().parent.parent / "scenes" / "paper-retraction-material.toml")      # the paper's beam, material kinematics, n = 4
 
 
 @pytest.fixture(scope="module")

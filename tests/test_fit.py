@@ -1,6 +1,7 @@
 """`axbeam fit` (runtime/fit.py): CVODES forward sensitivities against finite differences of
 simulate, and recovery of known beam numbers from a noisy simulated tip signal."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,7 +10,7 @@ import axbeam
 from axbeam.cli import main
 from axbeam.runtime.fit import TipModel, fit
 
-SCENE = "scenes/gravity-damping-inertia.toml"
+SCENE = str(Path(__file__).resolve().parent.parent / "scenes" / "gravity-damping-inertia.toml")
 SET = {"time.t_end": 0.3, "time.dt_out": 0.005}
 NAMES = ["EI", "kv", "M_L"]
 TRUE = np.array([100.0, 1e-3, 0.125])

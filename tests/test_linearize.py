@@ -1,6 +1,7 @@
 """`axbeam linearize` (runtime/studies.py): the frozen state-space model against the basis's
 frequencies, the model's own linearised rows and a nonlinear step response."""
 import json
+from pathlib import Path
 
 import numpy as np
 from scipy.linalg import expm
@@ -12,7 +13,7 @@ from axbeam.modes import modes_report
 from axbeam.runtime.simulate import Problem
 from axbeam.runtime.studies import frozen_scene, linearize
 
-SCENE = "scenes/gravity-damping-inertia.toml"
+SCENE = str(Path(__file__).resolve().parent.parent / "scenes" / "gravity-damping-inertia.toml")
 
 
 def test_frequencies_and_rows_against_the_basis():

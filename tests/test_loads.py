@@ -1,5 +1,7 @@
 """Root loads (runtime/loads.py): the modal route EI w_ss(0), -EI w_sss(0) against the momentum
 balance of the outer beam. Numbers measured on this code are in each docstring."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -7,7 +9,7 @@ import axbeam
 from axbeam.runtime.loads import root_loads
 from axbeam.runtime.simulate import Problem, simulate
 
-SCENE = "scenes/gravity-damping-inertia.toml"      # gravity, damping, tip mass and inertia, material kinematics
+SCENE = str(Path(__file__).resolve().parent.parent / "scenes" / "gravity-damping-inertia.toml")      # gravity, damping, tip mass and inertia, material kinematics
 
 
 def _rel(a, b):

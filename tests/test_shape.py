@@ -1,11 +1,13 @@
 """shape.csv, shape.png and shape.gif (runtime/shape.py)."""
+from pathlib import Path
+
 import numpy as np
 
 import axbeam
 from axbeam.cli import main
 from axbeam.runtime.shape import ETA, deflection
 
-SCENE = "scenes/paper-retraction-material.toml"
+SCENE = str(Path(__file__).resolve().parent.parent / "scenes" / "paper-retraction-material.toml")
 
 
 def test_shape_csv_against_the_tip_and_the_mode_sum(tmp_path):

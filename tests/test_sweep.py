@@ -2,6 +2,7 @@
 LocalCluster give the same rows, and every row is the run `axbeam.simulate` gives."""
 import csv
 import importlib.util
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ import axbeam
 from axbeam.cli import main
 from axbeam.runtime.sweep import batches, grid_points, parse_grid, sweep
 
-SCENE = "scenes/gravity-damping-inertia.toml"
+SCENE = str(Path(__file__).resolve().parent.parent / "scenes" / "gravity-damping-inertia.toml")
 SET = {"time.t_end": 0.3}
 GRID = "beam.EI=80:120:2,beam.M_L=0:0.25:2"
 
