@@ -113,7 +113,6 @@ class Chart:
 
 def _init(data, source, lm, a_max):
     from ..scene import scene_from_dict
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     _STATE["chart"] = Chart(scene_from_dict(data, source), lm, a_max)
 
 
@@ -146,8 +145,10 @@ def stability_chart(scene, lm: float, grid: dict, jobs: int | None = None, progr
         from concurrent.futures import ProcessPoolExecutor
         chart = Chart(scene, lm, a_max)        # builds (and caches) the model and glue once, here
         setup = time.perf_counter() - t0
-        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_init,
-                                 initargs=(scene.to_dict(), scene.source, lm, a_max)) as pool:
+        from .sweep import single_threaded_children
+        with single_threaded_children(), ProcessPoolExecutor(
+                jobs, mp_context=mp.get_context("spawn"), initializer=_init,
+                initargs=(scene.to_dict(), scene.source, lm, a_max)) as pool:
             for part in pool.map(_row, tasks):
                 rows += part
                 bar.update(len(part))

@@ -9,6 +9,7 @@ small glue). Tasks run on worker processes (default: one per CPU), or on a Dask 
 """
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 import os
@@ -22,6 +23,25 @@ from ..errors import SceneError
 METRICS = ("status", "max_abs_tip", "max_abs_M_root", "max_abs_Q_root", "energy_balance_error", "wall_s")
 UNITS = {"max_abs_tip": "m", "max_abs_M_root": "N m", "max_abs_Q_root": "N", "energy_balance_error": "-",
          "wall_s": "s", "status": "0 ok, -1 the integration failed"}
+
+
+_THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def single_threaded_children():
+    """Worker processes started in this block run their BLAS on one thread, as Dask's workers do
+    (two processes with two BLAS threads each would oversubscribe two cores)."""
+    saved = {k: os.environ.get(k) for k in _THREADS}
+    os.environ.update({k: "1" for k in _THREADS})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def parse_grid(text: str) -> dict:
@@ -111,7 +131,7 @@ def sweep(scene, grid: dict, jobs: int | None = None, dask: str | None = None, p
         else:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor, as_completed
-            with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            with single_threaded_children(), ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
                 futures = [pool.submit(run_batch, *args, b) for b in tasks]
                 for fut in as_completed(futures):
                     results.append(fut.result())
