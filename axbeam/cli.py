@@ -59,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     scene_args(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--animate", action="store_true", help="also shape.gif, an animation of the deflected beam")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(handler=_run)
 
@@ -98,8 +99,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("floquet", help="Floquet multipliers of the vibration along a periodic prescribed l(t)")
     scene_args(p)
-    p.add_argument("--period", type=float, required=True, metavar="P", help="period of l(t) in s")
+    p.add_argument("--period", type=float, metavar="P", help="period of l(t) in s (one point)")
     p.add_argument("--json", action="store_true", help='print {"period", "modulus", "multipliers", ...}')
+    p.add_argument("--chart", metavar="a=A0:A1:NA,Omega=W0:W1:NW",
+                   help="a stability chart of l = LM - a cos(Omega t), Omega in units of omega_1(LM): "
+                        "chart.csv, chart.png, chart.json in --out DIR")
+    p.add_argument("--lm", type=float, metavar="LM", help="mean length of the chart [m]")
+    p.add_argument("--out", metavar="DIR", help="output folder of the chart")
+    p.add_argument("--jobs", type=int, metavar="J", help="worker processes of the chart (default: CPU count)")
     p.set_defaults(handler=_floquet)
 
     p = sub.add_parser("cache", help="where the compile cache is and how big; --clear or --older-than DAYS prunes it",
@@ -108,6 +115,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--clear", action="store_true", help="remove every entry axbeam wrote")
     p.add_argument("--older-than", type=float, metavar="DAYS", help="remove entries unused for DAYS days")
     p.set_defaults(handler=_cache)
+
+    p = sub.add_parser("linearize", help="state-space (A, B, C, D) of the scene frozen at one length",
+                       description="Linearise the force-driven scene at rest (static equilibrium) at length L: "
+                                   "input F, outputs tip and M_root; writes linearize.json, A/B/C/D.csv, bode.png, "
+                                   "frequencies.csv/.png (natural frequencies against l) into DIR.")
+    scene_args(p)
+    p.add_argument("--l", type=float, required=True, metavar="L", help="length in (0, l0] [m]")
+    p.add_argument("--lengths", metavar="LO:HI:COUNT", help="lengths of the frequency plot (default 0.2 l0:l0:25)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.set_defaults(handler=lambda args: __import__("axbeam.runtime.studies", fromlist=["x"]).linearize_cli(args))
+
+    p = sub.add_parser("sweep", help="run a grid of scenes: sweep.csv (max tip, root moment, energy error, time)",
+                       description="Run the scene at every point of a grid of keys (KEY=START:STOP:COUNT, comma "
+                                   "separated) on worker processes or a Dask cluster; writes sweep.csv, sweep.png, "
+                                   "sweep.json into DIR.")
+    scene_args(p)
+    p.add_argument("--grid", required=True, metavar="KEY=A:B:N[,KEY=A:B:N...]", help="the swept keys")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--jobs", type=int, metavar="J", help="worker processes (default: CPU count; 1: in-process)")
+    p.add_argument("--dask", metavar="ADDRESS", help="run the tasks on a Dask scheduler (tcp://HOST:PORT, or "
+                                                     "`local` for a LocalCluster of --jobs workers)")
+    p.set_defaults(handler=lambda args: __import__("axbeam.runtime.sweep", fromlist=["x"]).sweep_cli(args))
+
+    p = sub.add_parser("fit", help="estimate beam numbers from a measured tip signal (least squares, 95 % intervals)",
+                       description="Least squares on the tip deflection of a prescribed-motion scene, sensitivities "
+                                   "by CVODES through CasADi; fit.json ({NAME: {value, ci95}}) and fit.png in DIR. "
+                                   "The scene's values (and --set) are the starting point.")
+    scene_args(p)
+    p.add_argument("--data", required=True, metavar="TIP.csv", help="CSV with a header naming columns t [s] and tip [m]")
+    p.add_argument("--params", required=True, metavar="NAMES", help="comma-separated: EI, rho_A, kv, M_L, J_L, g")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.set_defaults(handler=lambda args: __import__("axbeam.runtime.fit", fromlist=["x"]).fit_cli(args))
 
     p = sub.add_parser("export", aliases=["export-c"],
                        help="the scene as C with no Python: model, table, motion, RK4 simulate.c",
@@ -242,6 +281,14 @@ def _floquet(args) -> int:
     from axbeam.runtime.stability import floquet
     from axbeam.scene import load_scene
 
+    if args.chart is not None:
+        from axbeam.runtime.chart import chart_cli
+        return chart_cli(args)
+    if args.period is None:
+        raise SceneError("`axbeam floquet` needs `--period P` (one periodic l(t)) or `--chart ... --lm L --out DIR`")
+    extra = [f"--{k}" for k in ("lm", "out", "jobs") if getattr(args, k) is not None]
+    if extra:
+        raise SceneError(f"`{extra[0]}` applies only with `--chart` (a stability chart)")
     scene = load_scene(args.scene, args.set)
     r = floquet(scene, args.period)
     mu = r["multipliers"]

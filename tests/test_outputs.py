@@ -24,11 +24,12 @@ def _run(tmp_path, *extra, name="out"):
 def test_run_writes_contract_files(tmp_path):
     code, out = _run(tmp_path, "--no-plots")
     assert code == 0
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "trajectory.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["shape.csv", "summary.json", "trajectory.csv"]
     header = (out / "trajectory.csv").read_text().splitlines()[0]
     n = 4
     expected = (["t", "l", "U", "F", "tip", "E", "W", "D"] + [f"xi_{i}" for i in range(1, n + 1)]
-                + [f"xidot_{i}" for i in range(1, n + 1)] + [f"beta_{i}" for i in range(1, n + 1)])
+                + [f"xidot_{i}" for i in range(1, n + 1)] + [f"beta_{i}" for i in range(1, n + 1)]
+                + ["M_root", "Q_root"])
     assert header == ",".join(expected)
     data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
     assert data.shape == (101, len(expected))
@@ -51,7 +52,7 @@ def test_run_writes_contract_files(tmp_path):
     # axbeam.modes: measured 1.7e-18), xi_1 = 0.01 cos omega_1 t at fixed l (measured 2.9e-17 in
     # 0.05 s at rtol 1e-12; bound 1e-14, i.e. 1e-12 of xi_1(0)), beta_i are the roots of the basis
     basis = make_basis("clamped-mass", n, rho_A=0.5, M_L=0.125)
-    xi, beta = data[:, 8:8 + n], data[:, 8 + 2 * n:]
+    xi, beta = data[:, 8:8 + n], data[:, 8 + 2 * n:8 + 3 * n]
     assert np.max(np.abs(xi @ basis.tip(2.0, 0, 0) - data[:, 4])) < 1e-14
     np.testing.assert_allclose(beta, np.tile(basis.roots(2.0), (data.shape[0], 1)), rtol=1e-14)
     omega1 = basis.roots(2.0)[0] ** 2 * np.sqrt(100.0 / 0.5) / 4.0
@@ -61,7 +62,7 @@ def test_run_writes_contract_files(tmp_path):
 def test_plots_are_written(tmp_path):
     code, out = _run(tmp_path)
     assert code == 0
-    for name in ("tip.png", "modes.png", "force.png", "energy.png", "beta.png"):
+    for name in ("tip.png", "modes.png", "force.png", "energy.png", "beta.png", "loads.png"):
         png = out / name
         assert png.is_file() and png.stat().st_size > 1000, name
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -92,7 +93,7 @@ def test_existing_folder_keeps_other_files(tmp_path):
     (out / "notes.txt").write_text("mine")
     code, _ = _run(tmp_path, "--no-plots")
     assert code == 0
-    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "summary.json", "trajectory.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "shape.csv", "summary.json", "trajectory.csv"]
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
 
 
@@ -190,7 +191,7 @@ def test_summary_has_the_units_of_every_column(tmp_path):
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
     assert list(s["units"]) == header
     assert s["units"]["xi_1"] == "m" and s["units"]["xidot_4"] == "m/s" and s["units"]["F"] == "N"
-    assert s["outputs"] == ["summary.json", "trajectory.csv"] and s["warnings"] == []
+    assert s["outputs"] == ["shape.csv", "summary.json", "trajectory.csv"] and s["warnings"] == []
 
 
 @pytest.mark.parametrize("dt_out, fires", [(0.01, True), (0.001, False)])
@@ -218,7 +219,7 @@ def test_a_rerun_replaces_the_earlier_run_as_a_whole(tmp_path):
     assert _run(tmp_path)[0] == 0
     assert {"tip.png", "modes.png", "trajectory.csv"} <= {p.name for p in out.iterdir()}
     assert _run(tmp_path, "--no-plots")[0] == 0                    # no old PNGs beside the new CSV
-    assert sorted(p.name for p in out.iterdir()) == ["my-plot.png", "notes.txt", "summary.json",
+    assert sorted(p.name for p in out.iterdir()) == ["my-plot.png", "notes.txt", "shape.csv", "summary.json",
                                                      "trajectory.csv"]
     assert (out / "notes.txt").read_text() == "mine"
 
