@@ -29,6 +29,19 @@ def _on_sigterm(signum, frame):
     raise _Terminated()
 
 
+def _interrupt_in(exc: BaseException):
+    """The KeyboardInterrupt (SIGINT, or SIGTERM as _Terminated) behind exc, or None. A signal that
+    lands inside a C extension's callback (casadi's SWIG layer) surfaces as a SystemError whose
+    cause is the interrupt."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 class _UsageError(Exception):
     """argparse's complaint, turned into our one-line error instead of SystemExit."""
 
@@ -184,9 +197,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except SystemExit as exc:          # --help
         return exc.code if isinstance(exc.code, int) else EXIT_OK
-    except KeyboardInterrupt as exc:     # SIGINT 130, SIGTERM 143: nothing half-written is left
+    except (KeyboardInterrupt, Exception) as exc:   # SIGINT 130, SIGTERM 143: nothing half-written is left
+        interrupt = _interrupt_in(exc)
+        if interrupt is None:
+            raise
         print("axbeam: interrupted", file=sys.stderr)
-        return 143 if isinstance(exc, _Terminated) else 130
+        return 143 if isinstance(interrupt, _Terminated) else 130
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

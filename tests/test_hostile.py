@@ -458,3 +458,18 @@ def test_signal_to_a_running_process(user, sig, code):
     assert proc.returncode == code, err
     assert err.strip().splitlines()[-1] == "axbeam: interrupted", err
     assert snapshot(user) == before and not _leftovers(user)
+
+
+def test_an_interrupt_inside_a_c_extension_is_still_an_interrupt():
+    """A signal landing in casadi's SWIG layer surfaces as SystemError caused by the interrupt
+    (seen under load: exit 1 with a traceback); main() finds the interrupt behind it."""
+    from axbeam.cli import _interrupt_in, _Terminated
+    for interrupt in (_Terminated(), KeyboardInterrupt()):
+        try:
+            try:
+                raise interrupt
+            except KeyboardInterrupt as inner:
+                raise SystemError("returned a result with an exception set") from inner
+        except SystemError as exc:
+            assert _interrupt_in(exc) is interrupt
+    assert _interrupt_in(ValueError("no")) is None
