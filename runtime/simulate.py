@@ -51,8 +51,31 @@ class Result:
     stats: dict = field(default_factory=dict)
     scene: object = field(default=None, repr=False)
     problem: object = field(default=None, repr=False)     # the compiled system, for sol(t)
-    M_root: np.ndarray | None = None    # root bending moment [N m], shear [N]: runtime/loads.py
-    Q_root: np.ndarray | None = None
+    _loads: tuple | None = field(default=None, repr=False)   # (M_root, Q_root) once asked for
+
+    @property
+    def M_root(self) -> np.ndarray | None:
+        """Root bending moment [N m] by the momentum balance (runtime/loads.py), computed when
+        first asked for (it costs about one integration of a 400-row run)."""
+        return self._root_loads()[0]
+
+    @property
+    def Q_root(self) -> np.ndarray | None:
+        """Root shear force [N], as M_root."""
+        return self._root_loads()[1]
+
+    def _root_loads(self) -> tuple:
+        if self._loads is None:
+            if self.problem is None:
+                return None, None
+            from .loads import root_loads
+            X = self.y.T
+            ok = np.all(np.isfinite(X), axis=1)
+            M, Q = np.full(self.t.size, np.nan), np.full(self.t.size, np.nan)
+            if ok.any():
+                M[ok], Q[ok] = root_loads(self.problem, self.t[ok], X[ok])
+            self._loads = (M, Q)
+        return self._loads
 
     @property
     def success(self) -> bool:
@@ -590,12 +613,8 @@ def _result(problem: Problem, X, status, message, method, stats) -> Result:
     else:
         xi, xid = X[:, 1:n + 1], X[:, n + 2:2 * n + 2]
     beta = track_beta(problem, t, l, U) if problem.beta_table is not None and ok.all() else None
-    M_root, Q_root = np.full(t.size, np.nan), np.full(t.size, np.nan)
-    if ok.any():
-        from .loads import root_loads
-        M_root[ok], Q_root[ok] = root_loads(problem, t[ok], X[ok])
     return Result(t=t, l=l, U=U, F=F, tip=tip, E=E, W=X[:, -2], D=X[:, -1], xi=xi, xidot=xid, beta=beta,
-                  status=status, message=message, method=method, stats=stats, M_root=M_root, Q_root=Q_root)
+                  status=status, message=message, method=method, stats=stats)
 
 
 def track_beta(problem: Problem, t, l, U) -> np.ndarray:
