@@ -113,34 +113,50 @@ class Model(Mapping):      # dataclass __eq__ (key, folder, manifest), not Mappi
         """The shape atoms at length l, and each entry's natural size (Cauchy-Schwarz:
         |∫ f g| <= ||f|| ||g||), so that a coefficient which cancels to zero, such as an
         off-diagonal mass-weighted Gram entry, is judged against the size of its parts and not
-        against its own rounding noise. The basis' shapes at the quadrature nodes are evaluated
-        once per derivative order and shared by every atom."""
-        x, w = basis.quadrature()
-        nodal, tips, norms = {}, {}, {}
+        against its own rounding noise."""
+        values, bounds = self.atoms_and_bounds_many(basis, [l])
+        return [v[..., 0] for v in values], [b[..., 0] for b in bounds]
 
-        def at_nodes(P):
-            if P not in nodal:
-                nodal[P] = basis.nodal(l, *P)
-            return nodal[P]
+    def atoms_and_bounds_many(self, basis, ls) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """atoms_and_bounds at every length of ls, stacked on a last axis ((n, len(ls)) or
+        (n, n, len(ls))). The basis' shapes at the quadrature nodes are evaluated for blocks of
+        lengths at once (basis.evaluate) and shared by every atom; a basis that does not depend
+        on l is evaluated once."""
+        ls = np.atleast_1d(np.asarray(ls, float))
+        if not basis.depends_on_l:
+            values, bounds = self._atoms_at(basis, ls[:1])
+            rep = lambda a: np.repeat(a, ls.size, axis=-1)
+            return [rep(v) for v in values], [rep(b) for b in bounds]
+        step = max(1, int(2e5 // (basis.n * basis.quadrature()[0].size)))   # bounded memory
+        parts = [self._atoms_at(basis, ls[i:i + step]) for i in range(0, ls.size, step)]
+        join = lambda k: [np.concatenate(z, axis=-1) for z in zip(*(p[k] for p in parts))]
+        return join(0), join(1)
+
+    def _atoms_at(self, basis, ls):
+        x, w = basis.quadrature()
+        parsed = [_parse_atom(name) for name in self.manifest["atoms"]]
+        orders = {P for _, P, _, _ in parsed} | {R for _, _, R, _ in parsed if R is not None}
+        nodal, tips = basis.evaluate(ls, sorted(orders))       # (L, n, nq) and (L, n)
+        norms = {}
 
         def norm(P):
             if P not in norms:
-                norms[P] = np.sqrt(np.einsum("ij,j,ij->i", at_nodes(P), w, at_nodes(P)))
+                norms[P] = np.sqrt(np.einsum("lij,j,lij->li", nodal[P], w, nodal[P]))
             return norms[P]
 
         values, bounds = [], []
-        for name in self.manifest["atoms"]:
-            kind, P, R, k = _parse_atom(name)
+        for kind, P, R, k in parsed:
             if kind == "I":
-                values.append((at_nodes(P) * (w * x ** k)) @ at_nodes(R).T)
-                bounds.append(np.outer(norm(P), norm(R)))
+                v = np.matmul(nodal[P] * (w * x ** k), nodal[R].transpose(0, 2, 1))
+                b = norm(P)[:, :, None] * norm(R)[:, None, :]
             elif kind == "t":
-                t = tips[P] = tips.get(P, basis.tip(l, *P))
-                values.append(t)
-                bounds.append(np.maximum(np.abs(t), norm(P)))
+                v = tips[P]
+                b = np.maximum(np.abs(v), norm(P))
             else:
-                values.append(at_nodes(P) @ (w * x ** k))
-                bounds.append(norm(P))
+                v = nodal[P] @ (w * x ** k)
+                b = norm(P)
+            values.append(np.moveaxis(v, 0, -1))
+            bounds.append(np.moveaxis(b, 0, -1))
         return values, bounds
 
 

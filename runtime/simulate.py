@@ -116,7 +116,7 @@ class Problem:
         if self.basis.is_eigen:
             from ..modes import ChebTable
             if self.basis.depends_on_l and b > a:
-                self.beta_table = ChebTable.fit(lambda ls: np.array([self.basis.roots(x) for x in ls]), a, b)
+                self.beta_table = ChebTable.fit(self.basis.roots_many, a, b)
             else:
                 beta0 = self.basis.roots(a)
                 self.beta_table = lambda ls, deriv=0: np.tile(beta0, (np.size(ls), 1))
@@ -174,7 +174,13 @@ class Problem:
 
     def _glue(self, D: int):
         """(name, dae inputs, xdot, d xdot/dx) of the glue for table degree D; the name ends in a
-        digest of the graph, so it identifies the C."""
+        digest of the graph, so it identifies the C (built once per D: the digest serializes it)."""
+        cache = self.__dict__.setdefault("_glues", {})
+        if D not in cache:
+            cache[D] = self._make_glue(D)
+        return cache[D]
+
+    def _make_glue(self, D: int):
         n, m = self.n, self.model
         rows = m.n_dynamics
         pad = ca.MX(m.n_coef - rows, 1)

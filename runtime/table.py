@@ -41,10 +41,9 @@ class CoefficientTable:
         def values(ls):
             """Coefficients and their term sizes at the lengths ls: two arrays (len(ls), n_coef)."""
             ls = np.atleast_1d(np.asarray(ls, float))
-            atoms = [model.atoms_and_bounds(basis, float(l)) for l in ls]
-            stack = lambda which: [np.stack([a[which][i] for a in atoms], axis=-1) for i in range(len(atoms[0][0]))]
+            atoms = model.atoms_and_bounds_many(basis, ls)     # every node in one vectorised pass
             N = ls.size                  # one mapped CasADi call per batch of nodes, not one per node
-            cols = lambda fn, which: np.asarray(fn.map(N)(ls, params, *[_columns(v, N) for v in stack(which)])).T
+            cols = lambda fn, which: np.asarray(fn.map(N)(ls, params, *[_columns(v, N) for v in atoms[which]])).T
             return cols(f, 0), cols(fs, 1)
 
         if b - a < 1e-9 * b:                      # fixed length: a constant table

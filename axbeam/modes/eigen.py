@@ -203,6 +203,35 @@ def clamped_mass_roots(n, M=0.0, J=0.0, h=0.05):
         top *= 1.5
 
 
+def clamped_mass_roots_many(n, M, J):
+    """clamped_mass_roots for arrays M, J (one row of n roots per pair, (len(M), n)), in one
+    vectorised pass: the same grid brackets and the same safeguarded Newton; a row whose grid
+    has fewer than n brackets or a cell that may hide two roots before its n-th bracket goes
+    through clamped_mass_roots itself."""
+    M, J = np.broadcast_arrays(np.atleast_1d(np.asarray(M, float)), np.atleast_1d(np.asarray(J, float)))
+    M, J = M.ravel(), J.ravel()
+    if np.any(M < 0) or np.any(J < 0):
+        raise ValueError("M and J must be >= 0")
+    h = 0.05
+    g = np.arange(0.0, (n + 1.0) * np.pi + h, h)
+    f, fp = freq_eq(g[None, :], M[:, None], J[:, None], deriv=True)
+    sf, ff = np.signbit(f), np.signbit(f * fp)
+    change = sf[:, :-1] != sf[:, 1:]
+    hidden = ~change & ff[:, :-1] & ~ff[:, 1:]
+    count = np.cumsum(change, axis=1)
+    nth = np.argmax(count >= n, axis=1)                        # cell of the n-th bracket
+    first_hidden = np.where(hidden.any(axis=1), np.argmax(hidden, axis=1), g.size)
+    simple = (count[:, -1] >= n) & (first_hidden > nth)
+    out = np.empty((M.size, n))
+    if simple.any():
+        pick = change[simple] & (count[simple] <= n)           # exactly n cells per row
+        idx = np.nonzero(pick)[1].reshape(-1, n)
+        out[simple] = _refine(g[idx], g[idx + 1], M[simple, None], J[simple, None])
+    for i in np.nonzero(~simple)[0]:
+        out[i] = clamped_mass_roots(n, M[i], J[i])
+    return out
+
+
 # ------------------------------------------------------ the basis class
 def _gauss01(nq, m=24):
     """Composite Gauss-Legendre on [0, 1]: ceil(nq/m) equal panels of m points.
@@ -235,7 +264,7 @@ class EigenBasis(QuadratureBasis):
         self._cache = OrderedDict()
         self._sign = np.where(np.arange(1, self.n + 1) % 2 == 1, -1.0, 1.0)   # sign of C_i
 
-    # -- M(l), J(l) and beta(l) as jets
+    # -- M(l), J(l) and beta(l) as jets; l is an array (L, 1) of lengths, jets are (L, n)
     def _MJ(self, l):
         if not self.depends_on_l:
             M, J = self._MJ0
@@ -246,10 +275,11 @@ class EigenBasis(QuadratureBasis):
 
     def _beta_jet(self, l):
         Mj, Jj = self._MJ(l)
-        beta = clamped_mass_roots(self.n, Mj.v, Jj.v)
         if not self.depends_on_l:
+            beta = np.tile(clamped_mass_roots(self.n, Mj.v, Jj.v), (l.shape[0], 1))
             z = np.zeros_like(beta)
             return Jet(beta, z, z.copy()), Mj, Jj
+        beta = clamped_mass_roots_many(self.n, Mj.v, Jj.v)
         A, B, C, D = _freq_parts(Jet(beta, 1.0, 0.0))
         M, J, M1, J1, M2, J2 = Mj.v, Jj.v, Mj.d1, Jj.d1, Mj.d2, Jj.d2
         Fb = A.d1 + M * B.d1 + J * C.d1 + M * J * D.d1
@@ -285,10 +315,8 @@ class EigenBasis(QuadratureBasis):
 
     @staticmethod
     def _phi(b, nu, a, eta, k):
-        """k-th eta-derivative of phi as a Jet in l, arrays (n, len(eta))."""
-        b = Jet(b.v[:, None], np.asarray(b.d1)[:, None] * np.ones(1), np.asarray(b.d2)[:, None] * np.ones(1))
-        nu = Jet(nu.v[:, None], nu.d1[:, None], nu.d2[:, None])
-        a = Jet(a.v[:, None], a.d1[:, None], a.d2[:, None])
+        """k-th eta-derivative of phi as a Jet in l, arrays (L, n, len(eta))."""
+        b, nu, a = _last(b), _last(nu), _last(a)
         x = b * eta
         cx, sx = jcos(x), jsin(x)
         cs = [(cx, sx), (-sx, cx), (-cx, -sx), (sx, -cx)][k % 4]   # cos, sin of x + k pi/2
@@ -300,21 +328,31 @@ class EigenBasis(QuadratureBasis):
             bk = bk * b
         return bk * body
 
+    def _states(self, ls):
+        """beta, nu, a, C (jets (L, n)) and psi's eta-derivatives 0..4 (jets (L, n, nq + 1): the
+        quadrature nodes, then eta = 1) at the lengths ls, all lengths in one vectorised pass."""
+        l = np.asarray(ls, float).reshape(-1, 1)
+        b, M, J = self._beta_jet(l)
+        nu, a = self._nu_a(b, M, J)
+        eta = np.r_[self._x, 1.0]
+        phi = [self._phi(b, nu, a, eta, k) for k in range(5)]
+        p0 = phi[0]
+        I = Jet(*((q[..., :-1] * self._w).sum(axis=-1) for q in (p0 * p0)))
+        C = I.comp(I.v ** -0.5, -0.5 * I.v ** -1.5, 0.75 * I.v ** -2.5) * self._sign
+        Cb = _last(C)
+        return dict(beta=b, nu=nu, a=a, C=C, psi=[Cb * p for p in phi])
+
     def _state(self, l):
+        """_states at one length (cached), every jet's leading axis dropped."""
         key = float(l) if self.depends_on_l else 0.0
         st = self._cache.get(key)
         if st is not None:
             self._cache.move_to_end(key)
             return st
-        b, M, J = self._beta_jet(l)
-        nu, a = self._nu_a(b, M, J)
-        phi = [self._phi(b, nu, a, self._x, k) for k in range(5)]
-        p0 = phi[0]
-        I = Jet(*((q * self._w).sum(axis=1) for q in (p0 * p0)))
-        C = I.comp(I.v ** -0.5, -0.5 * I.v ** -1.5, 0.75 * I.v ** -2.5) * self._sign
-        Cb = Jet(C.v[:, None], C.d1[:, None], C.d2[:, None])
-        nodal = [Cb * p for p in phi]                   # psi jets at the quadrature nodes
-        st = dict(beta=b, nu=nu, a=a, C=C, nodal=nodal)
+        many = self._states([float(l)])
+        first = lambda j: Jet(*(np.broadcast_to(x, np.shape(j.v))[0] for x in (j.v, j.d1, j.d2)))
+        st = {k: first(v) for k, v in many.items() if k != "psi"}
+        st["nodal"] = [first(p) for p in many["psi"]]
         self._cache[key] = st
         if len(self._cache) > 16:
             self._cache.popitem(last=False)
@@ -323,6 +361,13 @@ class EigenBasis(QuadratureBasis):
     # -- the interface
     def roots(self, l):
         return self._state(l)["beta"].v.copy()
+
+    def roots_many(self, ls):
+        """beta_i at every length of ls, (len(ls), n), without the shapes."""
+        l = np.asarray(ls, float).ravel()
+        if not self.depends_on_l:
+            return np.tile(clamped_mass_roots(self.n, *self._MJ0), (l.size, 1))
+        return clamped_mass_roots_many(self.n, self.M_L / (self.rho_A * l), self.J_L / (self.rho_A * l ** 3))
 
     def root_derivatives(self, l):
         b = self._state(l)["beta"]
@@ -337,21 +382,30 @@ class EigenBasis(QuadratureBasis):
         _check(d_eta, d_l)
         eta = np.atleast_1d(np.asarray(eta, float))
         st = self._state(l)
-        C = st["C"]
-        ps = Jet(C.v[:, None], C.d1[:, None], C.d2[:, None]) * self._phi(st["beta"], st["nu"], st["a"], eta, d_eta)
+        ps = _last(st["C"]) * self._phi(st["beta"], st["nu"], st["a"], eta, d_eta)
         return np.broadcast_to(ps[d_l], (self.n, eta.size)).copy()
-
 
     def nodal(self, l, d_eta=0, d_l=0):
         """Shapes at the quadrature nodes (cached), (n, nq)."""
         _check(d_eta, d_l)
-        return np.broadcast_to(self._state(l)["nodal"][d_eta][d_l], (self.n, self.nq))
+        return np.broadcast_to(self._state(l)["nodal"][d_eta][d_l][:, :-1], (self.n, self.nq))
 
-
+    def evaluate(self, ls, orders):
+        """Shapes at the quadrature nodes, (L, n, nq), and at the tip, (L, n), at the lengths ls for
+        each (d_eta, d_l) in orders: two dicts, every length in one vectorised pass."""
+        psi = self._states(ls)["psi"]
+        shape = (len(ls), self.n, self.nq + 1)
+        full = {P: np.broadcast_to(psi[P[0]][P[1]], shape) for P in orders}
+        return {P: v[..., :-1] for P, v in full.items()}, {P: v[..., -1] for P, v in full.items()}
 
 
     def __repr__(self):
         return f"<Basis {self.name} n={self.n}>"
+
+
+def _last(j):
+    """A jet with a trailing axis added (to broadcast against eta)."""
+    return Jet(*(np.asarray(x)[..., None] for x in (j.v, j.d1, j.d2)))
 
 
 def _check(d_eta, d_l):

@@ -28,5 +28,11 @@ class QuadratureBasis:
         """(n,): ∫ eta^k D_a psi_i d eta."""
         return self.nodal(l, *a) @ (self._w * self._x ** k)
 
+    def evaluate(self, ls, orders):
+        """Shapes at the quadrature nodes, (L, n, nq), and at the tip, (L, n), at the lengths ls for
+        each (d_eta, d_l) in orders (two dicts); bases with a vectorised route override this."""
+        nodal = {P: np.stack([self.nodal(l, *P) for l in ls]) for P in orders}
+        return nodal, {P: np.stack([self.tip(l, *P) for l in ls]) for P in orders}
+
     def quadrature(self):
         return self._x.copy(), self._w.copy()

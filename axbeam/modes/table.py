@@ -81,7 +81,7 @@ class ChebTable:
         if scale is not None:
             size = np.maximum(size, scale())
         big = np.abs(coef) > 0.1 * (tol * size[:, None] + atol)
-        deg = max(int(np.nonzero(row)[0].max()) if row.any() else 0 for row in big)
+        deg = int(np.nonzero(big.any(axis=0))[0].max()) if big.any() else 0   # last column any row needs
         return cls(a, b, coef[:, :deg + 1], scalar)
 
     def x(self, l):

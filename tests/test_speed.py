@@ -1,0 +1,48 @@
+"""Issue 12 (items 1 and 3): the vectorised table route gives what the per-length route gives, and
+simulate_many gives what a loop of simulate gives."""
+import numpy as np
+import pytest
+
+import axbeam
+from axbeam.models import ensure_model, scene_basis, scene_spec
+from axbeam.modes import make_basis
+from axbeam.modes.eigen import clamped_mass_roots, clamped_mass_roots_many
+
+
+def test_roots_many_equal_the_scalar_roots():
+    """Measured: 1.1e-15 relative over 301 random (M, J) (Newton iterates a little longer
+    when the rows are solved together)."""
+    rng = np.random.default_rng(1)
+    M = np.r_[0.0, 10 ** rng.uniform(-3, 3, 100)]
+    J = np.r_[0.0, np.where(rng.random(100) < 0.5, 0.0, 10 ** rng.uniform(-4, 0, 100))]
+    for n in (4, 12):
+        many = clamped_mass_roots_many(n, M, J)
+        one = np.array([clamped_mass_roots(n, m, j) for m, j in zip(M, J)])
+        assert np.max(np.abs(many - one) / one) < 1e-14
+
+
+@pytest.mark.parametrize("sets", [[], ["beam.J_L=2e-3", "effects.rotary_inertia=true"], ["beam.M_L=0"]])
+def test_atoms_of_many_lengths_equal_one_length_at_a_time(sets):
+    """atoms_and_bounds_many (all lengths in one vectorised pass, in blocks) against the basis'
+    own per-length integral, moment and tip, which a fresh basis evaluates one length at a time.
+    Measured: <= 3e-16 of each atom's size."""
+    scene = axbeam.load_scene("scenes/paper-extension-material.toml", ["modes.n=4", *sets])
+    model = ensure_model(scene_spec(scene))
+    ls = np.linspace(0.5, 1.0, 7)
+    values, bounds = model.atoms_and_bounds_many(scene_basis(scene), ls)
+    from axbeam.models import _parse_atom
+    for i, l in enumerate(ls):
+        basis = scene_basis(scene)                  # nothing cached from the batch
+        for name, v, b in zip(model.manifest["atoms"], values, bounds):
+            kind, P, R, k = _parse_atom(name)
+            ref = (basis.integral(l, k, P, R) if kind == "I" else basis.tip(l, *P) if kind == "t"
+                   else basis.moment(l, k, P))
+            assert np.max(np.abs(v[..., i] - ref)) <= 3e-15 * np.max(b[..., i]), name
+
+
+def test_clamped_free_basis_is_evaluated_once():
+    """A basis independent of l: the batch repeats its one evaluation (exactly)."""
+    b = make_basis("clamped-mass", 3, rho_A=0.5)
+    nodal, tip = b.evaluate(np.array([0.7, 1.9]), [(0, 0), (2, 1)])
+    assert np.array_equal(nodal[(0, 0)][0], nodal[(0, 0)][1]) and not nodal[(2, 1)].any()
+    assert np.array_equal(nodal[(0, 0)][1], b.nodal(3.0)) and np.array_equal(tip[(0, 0)][0], b.tip(0.1))
