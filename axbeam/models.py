@@ -147,13 +147,15 @@ class Model(Mapping):      # dataclass __eq__ (key, folder, manifest), not Mappi
         values, bounds = [], []
         for kind, P, R, k in parsed:
             if kind == "I":
-                v = np.matmul(nodal[P] * (w * x ** k), nodal[R].transpose(0, 2, 1))
+                # einsum, not matmul: multithreaded BLAS on small stacked products ran 10-30x
+                # slower than this plain loop on a busy 2-core machine (n = 60, measured)
+                v = np.einsum("lin,ljn->lij", nodal[P] * (w * x ** k), nodal[R])
                 b = norm(P)[:, :, None] * norm(R)[:, None, :]
             elif kind == "t":
                 v = tips[P]
                 b = np.maximum(np.abs(v), norm(P))
             else:
-                v = nodal[P] @ (w * x ** k)
+                v = np.einsum("lin,n->li", nodal[P], w * x ** k)
                 b = norm(P)
             values.append(np.moveaxis(v, 0, -1))
             bounds.append(np.moveaxis(b, 0, -1))

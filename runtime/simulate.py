@@ -180,9 +180,9 @@ class Problem:
             cache[D] = self._make_glue(D)
         return cache[D]
 
-    def _make_glue(self, D: int):
+    def _make_glue(self, D: int, probe_rows: int | None = None):
         n, m = self.n, self.model
-        rows = m.n_dynamics
+        rows = m.n_dynamics if probe_rows is None else probe_rows
         pad = ca.MX(m.n_coef - rows, 1)
         t = ca.MX.sym("t")
         if self.prescribed:
@@ -210,9 +210,14 @@ class Problem:
         xdot = ca.vertcat(ode, power, dis)
         jac = ca.densify(ca.horzcat(J, ca.MX(x.numel(), 2)))
         z, u = ca.MX.sym("z", 0), ca.MX.sym("u", 0)
+        if probe_rows is not None:
+            return ca.Function("probe", [t, x, p], [xdot, jac])
+        # the digest is of the same graph built for one table row: the full graph carries the
+        # table's size (rows x (D + 1) parameters) into its serialization (0.8-2.3 s at n = 60);
+        # the row count is in the name, the model in its tag
         tag = m.key.rsplit("-", 1)[-1]
-        base = f"axb_{tag}_{'pre' if self.prescribed else 'frc'}_d{D}"
-        return base + "_" + _digest(ca.Function("probe", [t, x, p], [xdot, jac])), (t, x, z, p, u), xdot, jac
+        base = f"axb_{tag}_{'pre' if self.prescribed else 'frc'}_d{D}_r{rows}"
+        return base + "_" + _digest(self._make_glue(D, probe_rows=1)), (t, x, z, p, u), xdot, jac
 
     def outputs(self, t, X) -> np.ndarray:
         """(l, U, F, tip, E) at the given times and states (rows), from the full table."""

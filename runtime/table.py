@@ -28,6 +28,39 @@ def _columns(stacked: np.ndarray, N: int) -> np.ndarray:
     return stacked.transpose(0, 2, 1).reshape(n1, N * n2)
 
 
+_MAPS: dict = {}
+
+
+def _mapped(key: str, fn: ca.Function, N: int) -> ca.Function:
+    """fn.map(N), kept per model key (building a map costs up to 0.3 s at n = 60, and a scene
+    with new numbers needs the same maps again)."""
+    k = (key, fn.name(), N)
+    if k not in _MAPS:
+        _MAPS[k] = fn.map(N)
+    return _MAPS[k]
+
+
+def _call(fn: ca.Function, args) -> np.ndarray:
+    """The first output of fn at dense numpy inputs, as a numpy array, through CasADi's
+    FunctionBuffer: the outputs are written into numpy memory (a DM's conversion to numpy goes
+    through a Python list: 2 s for the 7e6 numbers of a clamped-mass n = 60 table)."""
+    if not (all(fn.sparsity_in(i).is_dense() for i in range(fn.n_in())) and fn.sparsity_out(0).is_dense()):
+        return np.asarray(fn(*args))
+    def dense(a, shape):            # column-major nonzeros; an input given once is repeated (as CasADi does)
+        a = np.asarray(a, float).reshape(shape[0], -1, order="F")
+        return np.ascontiguousarray(np.tile(a, (1, shape[1] // a.shape[1])).ravel(order="F"))
+
+    ins = [dense(a, fn.size_in(i)) for i, a in enumerate(args)]
+    outs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+    buf, run = fn.buffer()
+    for i, a in enumerate(ins):
+        buf.set_arg(i, memoryview(a))
+    for i, r in enumerate(outs):
+        buf.set_res(i, memoryview(r))
+    run()
+    return outs[0].reshape(fn.size_out(0), order="F")
+
+
 @dataclass
 class CoefficientTable:
     """Chebyshev interpolant in s = ln l over [ln a, ln b] of every coefficient nonzero."""
@@ -43,7 +76,7 @@ class CoefficientTable:
             ls = np.atleast_1d(np.asarray(ls, float))
             atoms = model.atoms_and_bounds_many(basis, ls)     # every node in one vectorised pass
             N = ls.size                  # one mapped CasADi call per batch of nodes, not one per node
-            cols = lambda fn, which: np.asarray(fn.map(N)(ls, params, *[_columns(v, N) for v in atoms[which]])).T
+            cols = lambda fn, which: _call(_mapped(model.key, fn, N), [ls, params, *[_columns(v, N) for v in atoms[which]]]).T
             return cols(f, 0), cols(fs, 1)
 
         if b - a < 1e-9 * b:                      # fixed length: a constant table

@@ -316,31 +316,40 @@ class EigenBasis(QuadratureBasis):
     @staticmethod
     def _phi(b, nu, a, eta, k):
         """k-th eta-derivative of phi as a Jet in l, arrays (L, n, len(eta))."""
+        return EigenBasis._phis(b, nu, a, eta, [k])[0]
+
+    @staticmethod
+    def _phis(b, nu, a, eta, ks):
+        """_phi for each k in ks, sharing the sines, cosines and exponentials."""
         b, nu, a = _last(b), _last(nu), _last(a)
         x = b * eta
         cx, sx = jcos(x), jsin(x)
-        cs = [(cx, sx), (-sx, cx), (-cx, -sx), (sx, -cx)][k % 4]   # cos, sin of x + k pi/2
-        ep = jexp(b * (eta - 1.0))
-        em = jexp(-x)
-        body = cs[0] + nu * cs[1] - 0.5 * (a * ep) - (0.5 * (-1.0) ** k) * ((1.0 - nu) * em)
-        bk = Jet(np.ones_like(b.v))
-        for _ in range(k):
-            bk = bk * b
-        return bk * body
+        ep = 0.5 * (a * jexp(b * (eta - 1.0)))
+        em = (1.0 - nu) * jexp(-x)
+        out = []
+        for k in ks:
+            cs = [(cx, sx), (-sx, cx), (-cx, -sx), (sx, -cx)][k % 4]   # cos, sin of x + k pi/2
+            body = cs[0] + nu * cs[1] - ep - (0.5 * (-1.0) ** k) * em
+            bk = Jet(np.ones_like(b.v))
+            for _ in range(k):
+                bk = bk * b
+            out.append(bk * body)
+        return out
 
-    def _states(self, ls):
-        """beta, nu, a, C (jets (L, n)) and psi's eta-derivatives 0..4 (jets (L, n, nq + 1): the
-        quadrature nodes, then eta = 1) at the lengths ls, all lengths in one vectorised pass."""
+    def _states(self, ls, ks=range(5)):
+        """beta, nu, a, C (jets (L, n)) and psi's eta-derivatives ks (a dict of jets (L, n, nq + 1):
+        the quadrature nodes, then eta = 1) at the lengths ls, all lengths in one vectorised pass."""
         l = np.asarray(ls, float).reshape(-1, 1)
         b, M, J = self._beta_jet(l)
         nu, a = self._nu_a(b, M, J)
         eta = np.r_[self._x, 1.0]
-        phi = [self._phi(b, nu, a, eta, k) for k in range(5)]
+        ks = sorted(set(ks) | {0})
+        phi = dict(zip(ks, self._phis(b, nu, a, eta, ks)))
         p0 = phi[0]
         I = Jet(*((q[..., :-1] * self._w).sum(axis=-1) for q in (p0 * p0)))
         C = I.comp(I.v ** -0.5, -0.5 * I.v ** -1.5, 0.75 * I.v ** -2.5) * self._sign
         Cb = _last(C)
-        return dict(beta=b, nu=nu, a=a, C=C, psi=[Cb * p for p in phi])
+        return dict(beta=b, nu=nu, a=a, C=C, psi={k: Cb * p for k, p in phi.items()})
 
     def _state(self, l):
         """_states at one length (cached), every jet's leading axis dropped."""
@@ -352,7 +361,7 @@ class EigenBasis(QuadratureBasis):
         many = self._states([float(l)])
         first = lambda j: Jet(*(np.broadcast_to(x, np.shape(j.v))[0] for x in (j.v, j.d1, j.d2)))
         st = {k: first(v) for k, v in many.items() if k != "psi"}
-        st["nodal"] = [first(p) for p in many["psi"]]
+        st["nodal"] = [first(many["psi"][k]) for k in range(5)]
         self._cache[key] = st
         if len(self._cache) > 16:
             self._cache.popitem(last=False)
@@ -393,10 +402,12 @@ class EigenBasis(QuadratureBasis):
     def evaluate(self, ls, orders):
         """Shapes at the quadrature nodes, (L, n, nq), and at the tip, (L, n), at the lengths ls for
         each (d_eta, d_l) in orders: two dicts, every length in one vectorised pass."""
-        psi = self._states(ls)["psi"]
+        psi = self._states(ls, {P[0] for P in orders})["psi"]
         shape = (len(ls), self.n, self.nq + 1)
         full = {P: np.broadcast_to(psi[P[0]][P[1]], shape) for P in orders}
-        return {P: v[..., :-1] for P, v in full.items()}, {P: v[..., -1] for P, v in full.items()}
+        # contiguous copies: numpy's matmul takes BLAS only for them (a strided view: 300x slower)
+        return ({P: np.ascontiguousarray(v[..., :-1]) for P, v in full.items()},
+                {P: v[..., -1].copy() for P, v in full.items()})
 
 
     def __repr__(self):

@@ -46,7 +46,10 @@ class ChebTable:
                 v = np.empty((N + 1, vals.shape[1]))
                 v[0::2], v[1::2] = vals, ynew
                 if prev is not None:    # the previous interpolant, checked at new points
-                    err = np.abs(prev(l[1::2]).reshape(ynew.shape) - ynew)
+                    # the previous interpolant at the new points, as one matrix product (numpy's
+                    # chebval loops over the degree on (columns x points) arrays: 3 s at n = 60)
+                    T = C.chebvander(prev.x(l[1::2]), prev.degree)
+                    err = np.abs(T @ prev.coefficients.T - ynew)
                     size = np.maximum(np.abs(v).max(axis=0), 1e-300)
                     if scale is not None:
                         size = np.maximum(size, scale())
