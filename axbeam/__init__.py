@@ -17,7 +17,7 @@ from .errors import AxbeamError, BuildError, SceneError, SolverError
 from .scene import apply_overrides, load_scene, scene_from_dict
 
 __version__ = "0.1.0"
-__all__ = ["load_scene", "scene_from_dict", "simulate", "run", "model", "AxbeamError", "SceneError",
+__all__ = ["load_scene", "scene_from_dict", "simulate", "simulate_many", "run", "model", "AxbeamError", "SceneError",
            "BuildError", "SolverError"]
 
 
@@ -29,6 +29,14 @@ def simulate(scene, method=None, *, rtol=None, atol=None, max_steps=None, overri
     from .runtime.simulate import simulate as _simulate
     scene = load_scene(scene, overrides) if not hasattr(scene, "modes") else apply_overrides(scene, overrides)
     return _simulate(scene, method=method, rtol=rtol, atol=atol, max_steps=max_steps, **kw)
+
+
+def simulate_many(scenes, method=None, *, rtol=None, atol=None, max_steps=None, overrides=None, workers=None):
+    """Integrate many scenes of one model (same basis, n, effects; Scenes or paths) in one call, on
+    both cores; returns their Results in order, equal to a loop of simulate (runtime/many.py)."""
+    from .runtime.many import simulate_many as _many
+    return _many(scenes, method=method, rtol=rtol, atol=atol, max_steps=max_steps, overrides=overrides,
+                 workers=workers)
 
 
 def run(scene_or_path, out=None, overrides=None, method=None, plots=True, progress=None, set=None):

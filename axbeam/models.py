@@ -8,6 +8,7 @@ model has to be (re)generated.
 from __future__ import annotations
 
 import fcntl
+import functools
 import importlib.util
 import json
 import sys
@@ -147,21 +148,31 @@ class Model(Mapping):      # dataclass __eq__ (key, folder, manifest), not Mappi
         values, bounds = [], []
         for kind, P, R, k in parsed:
             if kind == "I":
-                # einsum, not matmul: multithreaded BLAS on small stacked products ran 10-30x
-                # slower than this plain loop on a busy 2-core machine (n = 60, measured)
-                v = np.einsum("lin,ljn->lij", nodal[P] * (w * x ** k), nodal[R])
+                v = _products(nodal[P] * (w * x ** k), nodal[R])
                 b = norm(P)[:, :, None] * norm(R)[:, None, :]
             elif kind == "t":
                 v = tips[P]
                 b = np.maximum(np.abs(v), norm(P))
             else:
-                v = np.einsum("lin,n->li", nodal[P], w * x ** k)
+                wk = w * x ** k
+                v = (nodal[P][0] @ wk)[None] if len(ls) == 1 else np.einsum("lin,n->li", nodal[P], wk)
                 b = norm(P)
             values.append(np.moveaxis(v, 0, -1))
             bounds.append(np.moveaxis(b, 0, -1))
         return values, bounds
 
 
+def _products(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A_l B_l^T for each length l ((L, n, nq) and (L, m, nq) -> (L, n, m)). One length: BLAS, as
+    the per-length route always did (a hermite-fe static sag test is sensitive to its rounding at
+    1e-14). Many: einsum, because BLAS threads on small stacked products ran 10-30x slower than its
+    plain loop on a busy 2-core machine (clamped-mass n = 60, measured)."""
+    if A.shape[0] == 1:
+        return (A[0] @ B[0].T)[None]
+    return np.einsum("lin,ljn->lij", A, B)
+
+
+@functools.lru_cache(maxsize=None)
 def _parse_atom(name: str):
     """'I1_00_10' -> ("I", (0, 0), (1, 0), 1); 't01' -> ("t", (0, 1), None, 0); 'm0_01' -> ("m", ...)."""
     kind = name[0]

@@ -7,6 +7,7 @@ integrated, not summed afterwards:
 """
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -16,7 +17,9 @@ import numpy as np
 from ..errors import SceneError, SolverError
 from ..models import Model, ensure_model, parameter_vector, scene_basis, scene_spec
 from .compiled import CFunction, build_library, cached_library
-from .table import DEGREE_STEP, CoefficientTable
+from .table import DEGREE_STEP, CoefficientTable, _call, _mapped
+
+_GLUES: dict = {}     # glue graphs by (model, motion, degree): a scene with new numbers reuses them
 
 METHODS = ("auto", "exact", "cvodes-adams", "cvodes-bdf", "lsoda", "radau", "bdf", "dop853")
 _SCIPY = {"lsoda": "LSODA", "radau": "Radau", "bdf": "BDF", "dop853": "DOP853"}
@@ -175,10 +178,11 @@ class Problem:
     def _glue(self, D: int):
         """(name, dae inputs, xdot, d xdot/dx) of the glue for table degree D; the name ends in a
         digest of the graph, so it identifies the C (built once per D: the digest serializes it)."""
-        cache = self.__dict__.setdefault("_glues", {})
-        if D not in cache:
-            cache[D] = self._make_glue(D)
-        return cache[D]
+        motion = self.scene.motion.l if self.prescribed else self.scene.motion.F
+        key = (self.model.key, self.prescribed, motion.text, D)
+        if key not in _GLUES:
+            _GLUES[key] = self._make_glue(D)
+        return _GLUES[key]
 
     def _make_glue(self, D: int, probe_rows: int | None = None):
         n, m = self.n, self.model
@@ -226,14 +230,14 @@ class Problem:
             l, U, Udot = self.motion(t)
             xi, xid = X[:, :n], X[:, n:2 * n]
             coef = np.atleast_2d(self.table(l)).T
-            F = np.asarray(m["force_prescribed"].map(len(t))(U, Udot, xi.T, xid.T, coef)[0]).ravel()
+            F = _call(_mapped(m.key, m["force_prescribed"], len(t)), [U, Udot, xi.T, xid.T, coef]).ravel()
         else:
             l, xi, U, xid = X[:, 0], X[:, 1:n + 1], X[:, n + 1], X[:, n + 2:2 * n + 2]
             coef = np.atleast_2d(self.table(l)).T
             F = np.asarray(self.scene.motion.F(t), float) * np.ones(len(t))
         q, qd = np.vstack([l, xi.T]), np.vstack([U, xid.T])
-        tip = np.asarray(m["tip"].map(len(t))(q, coef)).ravel()
-        E = np.asarray(m["energy"].map(len(t))(q, qd, coef)[0]).ravel()
+        tip = _call(_mapped(m.key, m["tip"], len(t)), [q, coef]).ravel()
+        E = _call(_mapped(m.key, m["energy"], len(t)), [q, qd, coef]).ravel()
         return np.column_stack([l, U, F, tip, E])
 
     def motion(self, t):
@@ -345,6 +349,13 @@ def simulate(scene, method: str | None = None, problem: Problem | None = None, l
 
     method, rtol, atol, max_steps override the scene's [solver] keys; overrides (a dict or a list
     of "KEY=VALUE" strings) any key, re-validated."""
+    scene, problem, method = _start(scene, method, problem, log, rtol, atol, max_steps, overrides)
+    x0 = problem.initial_state()
+    return _finish(problem, scene, method, x0, *_integrate(problem, scene, method, x0))
+
+
+def _start(scene, method, problem, log, rtol, atol, max_steps, overrides):
+    """The scene with its overrides, its Problem and the method to run (auto resolved)."""
     from ..scene import apply_overrides
     options = {f"solver.{k}": v for k, v in (("rtol", rtol), ("atol", atol), ("max_steps", max_steps))
                if v is not None}
@@ -355,8 +366,11 @@ def simulate(scene, method: str | None = None, problem: Problem | None = None, l
         raise SceneError(f"`solver.method` must be one of {', '.join(METHODS)} (got {method!r})")
     if method == "auto":
         method = problem.choose_method()
-    x0 = problem.initial_state()
-    t_out = problem.t_out
+    return scene, problem, method
+
+
+def _integrate(problem: Problem, scene, method: str, x0):
+    """(X, stats, status, message, wall): the integration alone (simulate_many runs it in threads)."""
     rtol, atol = scene.solver.rtol, scene.solver.atol
     t0 = time.perf_counter()
     status, message, stats = 0, "integration finished", {}
@@ -373,7 +387,12 @@ def simulate(scene, method: str | None = None, problem: Problem | None = None, l
             X, stats = _scipy(problem, x0, method, rtol, atol, scene.solver.max_steps)
     except _Failed as e:
         status, message, X = -1, str(e), e.partial
-    wall = time.perf_counter() - t0
+    return X, stats, status, message, time.perf_counter() - t0
+
+
+def _finish(problem: Problem, scene, method: str, x0, X, stats, status, message, wall) -> Result:
+    """The Result of an integration: outputs, failure messages, stats."""
+    t_out = problem.t_out
     stats.update(method=method, integration_s=wall, table_s=problem.table_time,
                  compile_s=problem.compile_time, ops=problem.ops,
                  table_range=[problem.table.a, problem.table.b])
@@ -429,16 +448,20 @@ def _cvodes_message(error: RuntimeError, t: float, max_steps: int, state: str) -
     return f"CVODES stopped after t = {t:.6g} s ({state}): {raw[-200:]}"
 
 
+_BUILD_LOCK = threading.Lock()     # CasADi builds integrators one at a time (simulate_many's threads)
+
+
 def _cvodes(problem: Problem, x0, method, rtol, atol, max_steps):
     def integrator(t0, grid):
         key = (method, rtol, atol, max_steps, t0, len(grid))
-        if key not in problem.integrators:      # built once per Problem and setting (PyBaMM's practice)
-            opts = {"reltol": rtol, "abstol": atol, "max_num_steps": max_steps,
-                    "linear_multistep_method": "adams" if method == "cvodes-adams" else "bdf",
-                    "disable_internal_warnings": True,     # failures come back as one message
-                    "show_eval_warnings": False}
-            problem.integrators[key] = ca.integrator("I", "cvodes", problem.dae_c, t0, grid, opts)
-        return problem.integrators[key]
+        with _BUILD_LOCK:
+            if key not in problem.integrators:      # built once per Problem and setting (PyBaMM's practice)
+                opts = {"reltol": rtol, "abstol": atol, "max_num_steps": max_steps,
+                        "linear_multistep_method": "adams" if method == "cvodes-adams" else "bdf",
+                        "disable_internal_warnings": True,     # failures come back as one message
+                        "show_eval_warnings": False}
+                problem.integrators[key] = ca.integrator("I", "cvodes", problem.dae_c, t0, grid, opts)
+            return problem.integrators[key]
 
     t_out = problem.t_out
     # prescribed: one call over the whole grid (after a failure, again in 20 chunks to find where

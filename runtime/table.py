@@ -35,9 +35,12 @@ def _mapped(key: str, fn: ca.Function, N: int) -> ca.Function:
     """fn.map(N), kept per model key (building a map costs up to 0.3 s at n = 60, and a scene
     with new numbers needs the same maps again)."""
     k = (key, fn.name(), N)
-    if k not in _MAPS:
-        _MAPS[k] = fn.map(N)
-    return _MAPS[k]
+    f = _MAPS.get(k)
+    if f is None:
+        if len(_MAPS) > 256:
+            _MAPS.clear()
+        f = _MAPS[k] = fn.map(N)
+    return f
 
 
 def _call(fn: ca.Function, args) -> np.ndarray:

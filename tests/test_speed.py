@@ -46,3 +46,34 @@ def test_clamped_free_basis_is_evaluated_once():
     nodal, tip = b.evaluate(np.array([0.7, 1.9]), [(0, 0), (2, 1)])
     assert np.array_equal(nodal[(0, 0)][0], nodal[(0, 0)][1]) and not nodal[(2, 1)].any()
     assert np.array_equal(nodal[(0, 0)][1], b.nodal(3.0)) and np.array_equal(tip[(0, 0)][0], b.tip(0.1))
+
+
+def test_simulate_many_equals_a_loop_of_simulate():
+    """Three scenes of one model (new EI, M_L and initial energy; one with too few steps, which
+    fails), in two threads, against simulate one by one. Measured: tip, xi, E identical (0.0) and
+    the same CVODES step counts; the failure carries simulate's message."""
+    sets = ["time.t_end=0.5", "solver.rtol=1e-9", "solver.atol=1e-11"]
+    scenes = [axbeam.load_scene("scenes/paper-retraction.toml", [*sets, f"beam.EI={90 + 20 * i}",
+                                                                  f"beam.M_L={0.1 + 0.05 * i}", f"initial.V0={0.02 * (i + 1)}"])
+              for i in range(3)]
+    scenes[2] = scenes[2].replace(**{"solver.max_steps": 5})
+    many = axbeam.simulate_many(scenes, workers=2)
+    loop = [axbeam.simulate(s) for s in scenes]
+    assert [r.success for r in many] == [True, True, False] == [r.success for r in loop]
+    assert many[2].message == loop[2].message and "solver.max_steps" in many[2].message
+    for a, b in zip(many[:2], loop[:2]):
+        scale = np.max(np.abs(b.tip))
+        assert np.max(np.abs(a.tip - b.tip)) <= 1e-15 * scale
+        assert np.max(np.abs(a.xi - b.xi)) <= 1e-15 * np.max(np.abs(b.xi))
+        assert np.max(np.abs(a.E - b.E)) <= 1e-15 * np.max(np.abs(b.E))
+        assert a.stats["nsteps"] == b.stats["nsteps"] and a.method == b.method and a.energy_error < 1e-9
+        assert a.scene is not None and a.scene.beam.EI == b.scene.beam.EI
+    assert not np.allclose(many[0].tip, many[1].tip)      # the scenes differ
+
+
+def test_simulate_many_refuses_scenes_of_two_models():
+    a = axbeam.load_scene("scenes/paper-retraction.toml")
+    b = axbeam.load_scene("scenes/paper-retraction.toml", ["modes.n=3"])
+    with pytest.raises(axbeam.SceneError, match=r"scene 1 .* needs another model"):
+        axbeam.simulate_many([a, b])
+    assert axbeam.simulate_many([]) == []

@@ -1,0 +1,52 @@
+"""Many scenes of one model in one call (issue 12, item 3): `axbeam.simulate_many(scenes)`.
+
+The scenes share one generated model and its compiled library (and one glue library per motion
+and table degree); each gets its own coefficient table, which is its integrator's parameter
+vector. The integrations run in a pool of threads, one CVODES integrator per scene: CasADi's
+integrator call is C with the GIL released, so the threads run on both cores with no Python per
+step (scipy's methods step in Python and gain nothing from the threads, but give the same
+results). Everything else (tables, outputs) runs in the calling thread, in order.
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+from ..errors import SceneError
+from ..models import ensure_model, scene_spec
+from .simulate import Problem, Result, _finish, _integrate, _start
+
+
+def simulate_many(scenes, method: str | None = None, *, rtol: float | None = None, atol: float | None = None,
+                  max_steps: int | None = None, overrides=None, workers: int | None = None,
+                  log=None) -> list[Result]:
+    """Run scenes of one model (same basis, n and effects); returns their Results in order, equal
+    to `[simulate(s, method, rtol=..., ...) for s in scenes]`.
+
+    method, rtol, atol, max_steps and overrides apply to every scene, as in simulate. workers: the
+    threads integrating at once (default: the cores this process may use, at most len(scenes)).
+    Raises SceneError if the scenes need different models."""
+    scenes = list(scenes)
+    if not scenes:
+        return []
+    from ..scene import apply_overrides, load_scene
+    options = {f"solver.{k}": v for k, v in (("rtol", rtol), ("atol", atol), ("max_steps", max_steps))
+               if v is not None}
+    started, model, first = [], None, None
+    for i, scene in enumerate(scenes):
+        scene = apply_overrides(scene if hasattr(scene, "modes") else load_scene(scene), overrides, options)
+        spec = scene_spec(scene)
+        if model is None:
+            model, first = ensure_model(spec, log=log), spec
+        elif spec != first:
+            raise SceneError(f"simulate_many: scene {i} ({scene.name}) needs another model than scene 0 "
+                             f"({spec['basis']}, n = {spec['n']}, effects {list(spec['effects'])} against "
+                             f"{first['basis']}, n = {first['n']}, effects {list(first['effects'])}); "
+                             f"run it with simulate")
+        scene, problem, m = _start(scene, method, Problem(scene, model=model), log, None, None, None, None)
+        started.append((scene, problem, m, problem.initial_state()))
+    workers = workers or min(len(started), len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                             else os.cpu_count() or 1)
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        runs = list(pool.map(lambda a: _integrate(a[1], a[0], a[2], a[3]), started))
+    return [_finish(problem, scene, m, x0, *run) for (scene, problem, m, x0), run in zip(started, runs)]
