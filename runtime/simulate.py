@@ -153,9 +153,9 @@ class Problem:
         data, range, chunk start) are its parameter vector, so a new beam compiles nothing. A
         glue already built for a higher degree (up to twice the one needed) is reused, padded."""
         need, link = self.table.padded_degree, (self.model.library(),)
-        D = next((d for d in range(need, 2 * need + 2, DEGREE_STEP) if cached_library(self._glue(d)[0], link)),
+        D = next((d for d in range(need, 2 * need + 2, DEGREE_STEP) if cached_library(self._glue_name(d), link)),
                  need)
-        name, (t, x, z, p, u), xdot, jac = self._glue(D)
+        name, (t, x, z, p, u), xdot, jac = self._glue_name(D), *self._glue(D)
         empty = ca.MX(0, 1)
         self.dae = ca.Function(name + "_dae", [t, x, z, p, u], [xdot, empty, empty, empty],
                                ca.dyn_in(), ca.dyn_out())
@@ -175,14 +175,25 @@ class Problem:
         self.rhs_c = CFunction(self.library, rhs)
         self.jac_c = CFunction(self.library, jac_f)
 
-    def _glue(self, D: int):
-        """(name, dae inputs, xdot, d xdot/dx) of the glue for table degree D; the name ends in a
-        digest of the graph, so it identifies the C (built once per D: the digest serializes it)."""
+    def _glue(self, D: int, name: bool = False):
+        """(dae inputs, xdot, d xdot/dx) of the glue for table degree D, or with name=True its name,
+        which ends in a digest of the graph built for one table row (so it identifies the C: the
+        row count is in the name, the model in its tag; the full graph carries the table's size,
+        rows x (D + 1) parameters, into its serialization: 0.8-2.3 s at n = 60). Both are kept
+        per (model, motion, degree), so a scene with new numbers builds neither again."""
         motion = self.scene.motion.l if self.prescribed else self.scene.motion.F
-        key = (self.model.key, self.prescribed, motion.text, D)
+        key = (self.model.key, self.prescribed, motion.text, D, name)
         if key not in _GLUES:
-            _GLUES[key] = self._make_glue(D)
+            if name:
+                rows, tag = self.model.n_dynamics, self.model.key.rsplit("-", 1)[-1]
+                base = f"axb_{tag}_{'pre' if self.prescribed else 'frc'}_d{D}_r{rows}"
+                _GLUES[key] = base + "_" + _digest(self._make_glue(D, probe_rows=1))
+            else:
+                _GLUES[key] = self._make_glue(D)
         return _GLUES[key]
+
+    def _glue_name(self, D: int) -> str:
+        return self._glue(D, name=True)
 
     def _make_glue(self, D: int, probe_rows: int | None = None):
         n, m = self.n, self.model
@@ -216,12 +227,7 @@ class Problem:
         z, u = ca.MX.sym("z", 0), ca.MX.sym("u", 0)
         if probe_rows is not None:
             return ca.Function("probe", [t, x, p], [xdot, jac])
-        # the digest is of the same graph built for one table row: the full graph carries the
-        # table's size (rows x (D + 1) parameters) into its serialization (0.8-2.3 s at n = 60);
-        # the row count is in the name, the model in its tag
-        tag = m.key.rsplit("-", 1)[-1]
-        base = f"axb_{tag}_{'pre' if self.prescribed else 'frc'}_d{D}_r{rows}"
-        return base + "_" + _digest(self._make_glue(D, probe_rows=1)), (t, x, z, p, u), xdot, jac
+        return (t, x, z, p, u), xdot, jac
 
     def outputs(self, t, X) -> np.ndarray:
         """(l, U, F, tip, E) at the given times and states (rows), from the full table."""

@@ -17,6 +17,7 @@ from ..modes import ChebTable
 
 TABLE_TOL = 1e-12      # relative to the size of each coefficient entry's terms
 DEGREE_STEP = 8        # compiled right-hand sides exist per degree rounded up to this
+BLOCK = 16             # table nodes per mapped call of the coefficient functions
 
 
 def _columns(stacked: np.ndarray, N: int) -> np.ndarray:
@@ -78,8 +79,17 @@ class CoefficientTable:
             """Coefficients and their term sizes at the lengths ls: two arrays (len(ls), n_coef)."""
             ls = np.atleast_1d(np.asarray(ls, float))
             atoms = model.atoms_and_bounds_many(basis, ls)     # every node in one vectorised pass
-            N = ls.size                  # one mapped CasADi call per batch of nodes, not one per node
-            cols = lambda fn, which: _call(_mapped(model.key, fn, N), [ls, params, *[_columns(v, N) for v in atoms[which]]]).T
+            N = ls.size
+
+            def cols(fn, which):
+                # one map of BLOCK nodes for every batch (building a map costs up to 0.45 s at
+                # n = 60): blocks of nodes, the last one padded by repeating its last node
+                mapped, out = _mapped(model.key, fn, BLOCK), []
+                for i in range(0, N, BLOCK):
+                    idx = np.minimum(np.arange(i, i + BLOCK), N - 1)
+                    args = [ls[idx], params, *[_columns(v[..., idx], BLOCK) for v in atoms[which]]]
+                    out.append(_call(mapped, args)[:, :min(BLOCK, N - i)])
+                return np.hstack(out).T
             return cols(f, 0), cols(fs, 1)
 
         if b - a < 1e-9 * b:                      # fixed length: a constant table
