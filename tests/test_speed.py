@@ -19,6 +19,14 @@ def test_roots_many_equal_the_scalar_roots():
         many = clamped_mass_roots_many(n, M, J)
         one = np.array([clamped_mass_roots(n, m, j) for m, j in zip(M, J)])
         assert np.max(np.abs(many - one) / one) < 1e-14
+    # a coarse grid: cells that may hold two roots send their rows to the scalar route
+    from axbeam.modes import eigen
+    calls = []
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(eigen, "clamped_mass_roots", lambda *a: calls.append(a) or clamped_mass_roots(*a))
+        coarse = clamped_mass_roots_many(12, M, J, h=2.5)
+    assert 0 < len(calls) < M.size
+    assert np.max(np.abs(coarse - np.array([clamped_mass_roots(12, m, j) for m, j in zip(M, J)])) / coarse) < 1e-14
 
 
 @pytest.mark.parametrize("sets", [[], ["beam.J_L=2e-3", "effects.rotary_inertia=true"], ["beam.M_L=0"]])

@@ -203,16 +203,15 @@ def clamped_mass_roots(n, M=0.0, J=0.0, h=0.05):
         top *= 1.5
 
 
-def clamped_mass_roots_many(n, M, J):
+def clamped_mass_roots_many(n, M, J, h=0.05):
     """clamped_mass_roots for arrays M, J (one row of n roots per pair, (len(M), n)), in one
     vectorised pass: the same grid brackets and the same safeguarded Newton; a row whose grid
     has fewer than n brackets or a cell that may hide two roots before its n-th bracket goes
-    through clamped_mass_roots itself."""
+    through clamped_mass_roots itself (with its own grid step)."""
     M, J = np.broadcast_arrays(np.atleast_1d(np.asarray(M, float)), np.atleast_1d(np.asarray(J, float)))
     M, J = M.ravel(), J.ravel()
     if np.any(M < 0) or np.any(J < 0):
         raise ValueError("M and J must be >= 0")
-    h = 0.05
     g = np.arange(0.0, (n + 1.0) * np.pi + h, h)
     f, fp = freq_eq(g[None, :], M[:, None], J[:, None], deriv=True)
     sf, ff = np.signbit(f), np.signbit(f * fp)
