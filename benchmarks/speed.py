@@ -240,6 +240,7 @@ def main(argv=None):
     bar = tqdm(total=len(METHODS) + 2 + 2 * (1 + len(EI_VALUES)) + 2 * len(METHODS) * len(RTOLS) + 1,
                desc="speed", unit="run", file=sys.stderr)
 
+    load0 = os.getloadavg()      # the machine may be shared: its load goes into the JSON and the report
     # 1. methods against the baseline
     scene = axbeam.load_scene(SCENES["retraction"], ["solver.rtol=1e-8", "solver.atol=1e-10"])
     t0 = time.perf_counter()
@@ -276,7 +277,7 @@ def main(argv=None):
     bar.close()
 
     result = {"settings": {"scene": "paper-retraction", "rtol": 1e-8, "atol": 1e-10, "repeat": a.repeat,
-                           "problem_build_s": build_s},
+                           "problem_build_s": build_s, "load_average_start": load0, "load_average_end": os.getloadavg()},
               "baseline": {"method": "tests/entrywise equations, sympy.lambdify, Chebyshev table, solve_ivp LSODA",
                            "wall_ms": base_ms, "nfevals": base["nfevals"], "derive_s": base["derive_s"],
                            "table_s": base["table_s"], "lambdify_s": base["lambdify_s"]},
@@ -289,6 +290,8 @@ def main(argv=None):
 
 def report(r):
     b = r["baseline"]
+    st = r["settings"]
+    print(f"load average (1 min) {st['load_average_start'][0]:.1f} at the start, {st['load_average_end'][0]:.1f} at the end")
     print(f"\n1. paper-retraction, n = 4, rtol 1e-8: baseline (entrywise + lambdify + LSODA) {b['wall_ms']:.0f} ms, "
           f"{b['nfevals']} calls")
     print("| method | wall ms | × baseline | steps | RHS calls | tip vs baseline | energy error |")
