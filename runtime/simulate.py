@@ -21,7 +21,7 @@ from .table import DEGREE_STEP, CoefficientTable, _call, _mapped
 
 _GLUES: dict = {}     # glue graphs by (model, motion, degree): a scene with new numbers reuses them
 
-METHODS = ("auto", "exact", "cvodes-adams", "cvodes-bdf", "lsoda", "radau", "bdf", "dop853")
+METHODS = ("auto", "exact", "cvodes-adams", "cvodes-bdf", "lsoda", "radau", "bdf", "dop853", "adiabatic")
 _SCIPY = {"lsoda": "LSODA", "radau": "Radau", "bdf": "BDF", "dop853": "DOP853"}
 _IMPLICIT = {"radau", "bdf", "lsoda"}
 
@@ -33,7 +33,8 @@ class Result:
     Named arrays, one row per output time (units: docs/scenes.md): t [s], l [m], U [m/s], F [N],
     tip [m], E, W, D [J], xi (len(t), n) [m], xidot [m/s], beta [-] (eigen bases, else None).
     `y` is the integrator's state as solve_ivp gives it (one row per state, one column per
-    time); `scene` the scene that was run; `to_csv(path)`, `plot(folder)`, `to_dataframe()`."""
+    time), `sol(t)` the state at any time; `scene` the scene that was run; `to_csv(path)`,
+    `plot(folder)`, `to_dataframe()`."""
 
     t: np.ndarray
     l: np.ndarray
@@ -51,6 +52,7 @@ class Result:
     method: str
     stats: dict = field(default_factory=dict)
     scene: object = field(default=None, repr=False)
+    problem: object = field(default=None, repr=False)     # the compiled system, for sol(t)
 
     @property
     def success(self) -> bool:
@@ -85,6 +87,46 @@ class Result:
                 Path(folder).mkdir(parents=True, exist_ok=True)
                 fig.savefig(Path(folder) / name, dpi=110)
         return figs
+
+    def sol(self, t) -> np.ndarray:
+        """Dense output, as solve_ivp's `sol`: the state y at any t in [0, t_end] (a column, or one
+        column per time), integrated from the output time before it by the run's compiled
+        right-hand side at the run's rtol/atol (DOP853; Radau for runs an implicit method made)."""
+        from scipy.integrate import solve_ivp
+        ts = np.atleast_1d(np.asarray(t, float))
+        finite = np.all(np.isfinite(self.y), axis=0)
+        last = self.t[finite][-1] if finite.any() else -np.inf
+        if self.problem is None or ts.ndim != 1 or not np.all((ts >= self.t[0]) & (ts <= last)):
+            raise ValueError(f"sol(t): t must lie in the computed range [{self.t[0]:g}, {last:g}] s")
+        p, rhs, jac = self.problem.params, self.problem.rhs_c, self.problem.jac_c
+        solver = self.problem.scene.solver
+        implicit = self.method in ("cvodes-bdf", "bdf", "radau", "lsoda")
+        kw = {"method": "Radau", "jac": lambda s, y: jac(s, y, p)[0].copy()} if implicit else {"method": "DOP853"}
+        Y, start = np.empty((self.y.shape[0], ts.size)), np.searchsorted(self.t, ts, side="right") - 1
+        for k in np.unique(start):
+            pick = np.flatnonzero(start == k)
+            times = np.sort(np.unique(ts[pick]))
+            if times[-1] == self.t[k]:
+                Y[:, pick] = self.y[:, [k]]
+                continue
+            run = solve_ivp(lambda s, y: rhs(s, y, p)[0].copy(), (self.t[k], times[-1]), self.y[:, k],
+                            t_eval=times, rtol=solver.rtol, atol=solver.atol, **kw)
+            Y[:, pick] = run.y[:, np.searchsorted(times, ts[pick])]
+        return Y[:, 0] if np.ndim(t) == 0 else Y
+
+    def resampled(self, t) -> "Result":
+        """This run with other output times t (increasing, from 0 to at most t_end): integrated
+        again by the same method and compiled system, which costs one integration (for a few
+        scattered times sol(t) is cheaper)."""
+        t = np.asarray(t, float)
+        if not (t.ndim == 1 and t.size >= 2 and t[0] == 0 and np.all(np.diff(t) > 0) and t[-1] <= self.t[-1]):
+            raise ValueError(f"resampled(t): t must increase from 0 to at most {self.t[-1]:g} s")
+        saved = self.problem.t_out
+        try:
+            self.problem.t_out = t
+            return simulate(self.scene, method=self.method, problem=self.problem)
+        finally:
+            self.problem.t_out = saved
 
     @property
     def energy_error(self) -> float:
@@ -387,6 +429,15 @@ def _integrate(problem: Problem, scene, method: str, x0):
                                  "`motion.l` with axial = \"prescribed\")")
             from .exact import fixed_length_flow
             X, stats = fixed_length_flow(problem, x0)
+        elif method == "adiabatic":
+            if not problem.prescribed:
+                raise SceneError("`solver.method` = \"adiabatic\" needs a prescribed motion "
+                                 "(`motion.axial` = \"prescribed\")")
+            from .adiabatic import adiabatic_flow
+            try:
+                X, stats = adiabatic_flow(problem, x0, rtol, scene.solver.max_steps)
+            except SolverError as e:
+                raise _Failed(str(e)) from None
         elif method.startswith("cvodes"):
             X, stats = _cvodes(problem, x0, method, rtol, atol, scene.solver.max_steps)
         else:
@@ -413,7 +464,7 @@ def _finish(problem: Problem, scene, method: str, x0, X, stats, status, message,
         status, message = -1, (f"the state is not finite from t = {t_out[i]:.6g} s (an initial state "
                                f"or a force too large for the model? see `initial` and `motion.F`)")
     result = _result(problem, X, status, message, method, stats)
-    result.scene = scene
+    result.scene, result.problem = scene, problem
     outputs = np.column_stack([result.F, result.tip, result.E])
     if result.status == 0 and not np.all(np.isfinite(outputs)):
         i = int(np.argmin(np.all(np.isfinite(outputs), axis=1)))

@@ -158,6 +158,27 @@ def test_paper_command(tmp_path, monkeypatch, capsys):
     assert fem["basis"] == "hermite-fe" and fem["n"] == 8
     assert fem["max_tip_difference_rel"] == pytest.approx(4.742e-4, rel=0.02)
     assert fem["energy_balance_error"] < 4e-9
+    # the converged FEM (stored runs, benchmarks/fem_fig3.py): h^4 between meshes (differences
+    # 4.9e-3, 3.5e-4, 2.5e-5: ratios 13.8, 14.2), 16 elements within 1.7e-6 of the Richardson limit,
+    # and 1.4e-4 of max|tip| from the assumed modes n = 4 with the paper's kinematics
+    conv = d["fem_converged"]
+    assert conv["elements"] == 16 and conv["mesh_error_estimate_rel"] < 3e-6
+    diffs = list(conv["successive_differences_rel"].values())
+    assert all(12 < a / b < 17 for a, b in zip(diffs, diffs[1:])), diffs
+    assert 1e-4 < conv["max_tip_difference_rel"] < 5e-4
+
+
+def test_stored_converged_fem_is_what_its_settings_give():
+    """The first 0.1 s of the stored 16-element run (axbeam/data/fem) is reproduced by a live run
+    with the settings benchmarks/fem_fig3.py states (measured 1.0e-11 of max|tip|)."""
+    import sys
+    sys.path.insert(0, str(SCENES.parent / "benchmarks"))
+    from fem_fig3 import DATA, SCENE, settings
+    stored = np.genfromtxt(DATA, delimiter=",", names=True)
+    r = axbeam.simulate(axbeam.load_scene(SCENE, settings(16) + ["time.t_end=0.1"]))
+    k = r.t.size
+    assert np.array_equal(stored["t"][:k], r.t)
+    assert np.abs(stored["tip_fe16"][:k] - r.tip).max() / np.abs(r.tip).max() < 1e-9
 
 
 # ----------------------------------------------------------------------------- issue 10: units, warnings, stale files
@@ -230,3 +251,20 @@ def test_modes_plot_is_logarithmic_in_metres():
         Figure.savefig = real_savefig
     (s1, y1), (s2, y2) = seen["modes.png"]
     assert s1 == s2 == "log" and y1.endswith("[m]") and y2.endswith("[m/s]")
+
+
+def test_plots_of_an_under_sampled_run_come_from_a_finer_grid():
+    """dt_out = 0.01 s under-samples f_2 = 152.2 Hz: the plotted run is integrated again on a
+    refinement of the output grid with >= 8 points per period (13 per output interval), and at
+    the output times it agrees with the run to its tolerance (rtol 1e-10; measured 1.8e-10 of
+    max|tip|: CVODES' steps shift slightly with the output times)."""
+    from axbeam.runtime.outputs import plot_sampling
+    s = axbeam.load_scene(SCENES / "paper-retraction.toml", ["time.dt_out=0.01"])
+    r = axbeam.simulate(s)
+    p = plot_sampling(r, s)
+    assert (p.t[1] - p.t[0]) * 152.2 <= 1 / 8 and p.t[-1] == r.t[-1]
+    k = (p.t.size - 1) // (r.t.size - 1)
+    assert k == 13 and np.array_equal(p.t[::k], r.t)
+    assert np.abs(p.tip[::k] - r.tip).max() / np.abs(r.tip).max() < 2e-9
+    fine = axbeam.simulate(s, overrides={"time.dt_out": 0.001})
+    assert plot_sampling(fine, s) is fine

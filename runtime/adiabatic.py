@@ -1,0 +1,497 @@
+"""Prescribed motion without a step per oscillation: a Magnus-Filon integrator in the adiabatic frame.
+
+With l(t) given the flexible rows are y' = A(t) y + g(t), y = (xi, xi'), A = [[0, I], [-A_p, -A_v]],
+g = (0, -b) (the model's `linearized`), with coefficients that vary slowly through l, U, U'.
+Frozen eigen-decomposition A V = V Lambda (V gauged so that one fixed component of each
+eigenvector is 1; conjugate pairs for the real system), modal amplitudes y = V w, and the phases
+Phi' = d = diag(Lambda) - diag(C), C = V^-1 V' (C_jk = (V^-1 A' V)_jk / (lambda_k - lambda_j) off the
+diagonal, the gauge fixes the diagonal). With w = exp(Phi) z the slow amplitudes obey
+
+    z' = B(t) z,   B_jk = -C_jk exp(Phi_k - Phi_j)   (plus a column for g, with phase -Phi_j)
+
+whose entries are slowly varying amplitudes times fast exponentials (Lorenz, Jahnke & Lubich, BIT
+45 (2005); Iserles' modified Magnus and Filon quadrature). A step is the fourth-order Magnus
+expansion exp(Omega_1 + Omega_2) of that system, where the oscillatory integrals are computed
+exactly for amplitudes that are polynomials in time (cubic for Omega_1, linear for the double
+integral Omega_2) and phases linear over the step (the rest of the phase goes into the amplitude):
+the step is limited by how fast the amplitudes change (U/l), not by the frequencies.
+
+W = ∫F U dt and D = ∫2𝒟 dt are quadratic forms of the state: they are integrated by the same
+Magnus-Filon step applied to the lifted system (z z^T, W), of the same order, so the energy
+balance E - E(0) = W - D checks the step as it does every other method. The frame carries
+y - y_s, y_s = (xs, xs'), xs = -A_p^-1 b the quasi-static deflection (gravity): what is left of g is
+-(A_v xs' + xs''), slow and small, where a static load in z would be a fast O(1) term.
+
+The frame (eigen-decomposition, gauge, couplings, forms) is computed at the points of piecewise
+Chebyshev interpolants in t (1-4 panels of 32 points on the shipped scenes) from a CasADi graph of
+A_p, A_v, b, their t-derivatives and the Hessians of F U and 2𝒟, and interpolated to the steps.
+
+Error control (adiabatic_flow): a coarse and a fine run (one step per two output intervals, one
+per interval, then the step count the estimate predicts), err ~ max|xi_f - xi_c| / (r^4 - 1),
+accepted at rtol max|xi|. Everything but the (2n+1)-square recurrence is vectorised over steps.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from ..errors import SolverError
+from .table import CoefficientTable
+
+K_NODES = 4                      # Gauss-Legendre nodes per step (cubic amplitudes)
+SMALL = 1.0                      # |kappa h| below which the exponentials are treated as smooth
+_gs, _gw = np.polynomial.legendre.leggauss(K_NODES)
+S_NODES, S_WEIGHTS = _gs / 2, _gw / 2                         # on [-1/2, 1/2]
+_VAND_INV = np.linalg.inv(np.vander(S_NODES, K_NODES, increasing=True))   # values -> monomials
+
+
+def _lagrange_integrals(nodes, lo, his):
+    """M[i, r] = ∫_lo^{his[i]} L_r(s) ds for the Lagrange basis on `nodes`."""
+    Vinv = np.linalg.inv(np.vander(nodes, len(nodes), increasing=True))
+    p = np.arange(len(nodes)) + 1
+    his = np.asarray(his, float)
+    return ((his[:, None] ** p - lo ** p) / p) @ Vinv
+
+
+_PHASE_NODES = _lagrange_integrals(S_NODES, 0.0, S_NODES)     # midpoint -> nodes
+_PHASE_HALF = _lagrange_integrals(S_NODES, -0.5, [0.0])[0]    # start -> midpoint
+_MID = _VAND_INV[0]                                           # value at s = 0
+_cs, _cw = np.polynomial.legendre.leggauss(8)
+C_NODES, C_WEIGHTS = _cs / 2, _cw / 2
+C_INT = _lagrange_integrals(C_NODES, -0.5, C_NODES)           # spectral integration matrix
+
+
+def _moments(k: int) -> float:
+    """∫_{-1/2}^{1/2} s^k ds."""
+    return 0.0 if k % 2 else 1.0 / (2.0 ** k * (k + 1))
+
+
+class Freq:
+    """A matrix of scaled frequencies kappa_jk = u_j + w_k (arrays (N, m)): its exponentials are
+    outer products of per-mode ones (complex exp is the costly operation here)."""
+
+    def __init__(self, u, w):
+        self.u, self.w = u, w
+        self.k = u[:, :, None] + w[:, None, :]
+
+    def exp(self, s):
+        return np.exp(self.u * s)[:, :, None] * np.exp(self.w * s)[:, None, :]
+
+    @property
+    def T(self):
+        return Freq(self.w, self.u)
+
+
+def mu(f: Freq, P: int) -> np.ndarray:
+    """mu_p(kappa) = ∫_{-1/2}^{1/2} s^p exp(kappa s) ds for p = 0..P: shape kappa.shape + (P+1,).
+
+    Taylor series for |kappa| < SMALL, the upward recursion (stable for |kappa| >= p) otherwise."""
+    kappa = f.k
+    small = np.abs(kappa) < SMALL
+    k = np.where(small, 1.0, kappa)
+    ep, em = f.exp(0.5), f.exp(-0.5)
+    out = np.empty(kappa.shape + (P + 1,), complex)
+    out[..., 0] = (ep - em) / k
+    for p in range(1, P + 1):
+        out[..., p] = (0.5 ** p * ep - (-0.5) ** p * em - p * out[..., p - 1]) / k
+    ks = kappa[small]
+    if ks.size:
+        series = np.zeros(ks.shape + (P + 1,), complex)
+        powers, fact = np.ones_like(ks), 1.0
+        for j in range(24):
+            series += powers[:, None] * (np.array([_moments(p + j) for p in range(P + 1)]) / fact)
+            powers = powers * ks
+            fact *= j + 1
+        out[small] = series
+    return out
+
+
+def triple(L0, L1, fL, muL, R0, R1, fR, muR, muS):
+    """Σ_k Σ_pq L_jk,p R_kl,q T_pq(kL_jk, kR_kl): the double integrals of Omega_2 for
+    L_jk(s) = (L0 + L1 s) exp(kL s), R_kl(s) = (R0 + R1 s) exp(kR s) (arrays (N, m, m)),
+    T = 2 E - mu mu, E_pq = ∫∫_{s2<s1} s1^p e^{kL s1} s2^q e^{kR s2}; kL_jk + kR_kl = sigma_jl.
+
+    Closed forms (separable in k, so each is a batched matrix product) where the inner or the
+    outer exponential is fast, 8-point spectral integration where both are smooth."""
+    L, R = (L0, L1), (R0, R1)
+    kL, kR = fL.k, fR.k
+    # muL, muR, muS: mu(., p) of kL, kR and sigma = kL + kR (p <= 1, 1, 2), shared by the callers
+    bigL, bigR = np.abs(kL) >= SMALL, np.abs(kR) >= SMALL
+    kL1, kR1 = np.where(bigL, kL, 1.0), np.where(bigR, kR, 1.0)
+    # -mu mu: separable in p and q
+    total = -((L[0] * muL[..., 0] + L[1] * muL[..., 1]) @ (R[0] * muR[..., 0] + R[1] * muR[..., 1]))
+    # 2E, case A: the inner (R) exponential fast
+    RA0, RA1 = R[0] * bigR / kR1, R[1] * bigR / kR1
+    eR = np.where(bigR, fR.exp(-0.5), 0.0)
+    tail = RA0 * eR - RA1 * eR * (0.5 + 1 / kR1)
+    for p in range(2):
+        total += 2 * (muS[..., p] * (L[p] @ (RA0 - RA1 / kR1)) + muS[..., p + 1] * (L[p] @ RA1)
+                      - (L[p] * muL[..., p]) @ tail)
+    # case B: inner smooth, outer (L) fast
+    RB = [R[q] * ~bigR for q in range(2)]
+    if np.any(~bigR):
+        LB0, LB1 = L[0] * bigL / kL1, L[1] * bigL / kL1
+        eL = np.where(bigL, fL.exp(0.5), 0.0)
+        head = LB0 * eL + LB1 * eL * (0.5 - 1 / kL1)
+        total += 2 * (head @ (RB[0] * muR[..., 0] + RB[1] * muR[..., 1]))
+        for q in range(2):
+            total -= 2 * (muS[..., q] * ((LB0 - LB1 / kL1) @ RB[q]) + muS[..., q + 1] * (LB1 @ RB[q]))
+    # case C: both smooth: E = Σ_a w_a f(x_a) Σ_b S_ab g(x_b), on the few indices it concerns
+    actL = np.any(~bigL & ((L[0] != 0) | (L[1] != 0)), axis=0)
+    actR = np.any(~bigR & ((R[0] != 0) | (R[1] != 0)), axis=0)
+    ks = np.flatnonzero(actL.any(axis=0) & actR.any(axis=1))
+    if not ks.size:
+        return total
+    js, ls = np.flatnonzero(actL[:, ks].any(axis=1)), np.flatnonzero(actR[ks, :].any(axis=0))
+    jk, kl = np.ix_(js, ks), np.ix_(ks, ls)
+    sub = lambda A, ix: A[:, ix[0], ix[1]]
+    fjk, fkl = Freq(fL.u[:, js], fL.w[:, ks]), Freq(fR.u[:, ks], fR.w[:, ls])
+    Lc = [sub(L[p] * ~bigL, jk) for p in range(2)]
+    Rc = [sub(R[q] * ~bigR, kl) for q in range(2)]
+    f = np.stack([(Lc[0] + Lc[1] * x) * fjk.exp(x) * w for x, w in zip(C_NODES, C_WEIGHTS)])
+    g = np.stack([(Rc[0] + Rc[1] * x) * fkl.exp(x) for x in C_NODES])
+    g = (C_INT @ g.reshape(len(C_NODES), -1)).reshape(g.shape)
+    total[:, js[:, None], ls[None, :]] += 2 * (f @ g).sum(axis=0)
+    return total
+
+
+def _frame_function(problem) -> ca.Function:
+    """(t, p) -> A_p, A_v, b, dA_p/dt, dA_v/dt, the quadratic forms of F U and 2𝒟 in (xi, xi') and
+    the quasi-static deflection with its rates; p is the glue's parameter vector (the table's
+    numbers), so like the glue the C depends on the model, motion and table degree only."""
+    n, m = problem.n, problem.model
+    rows, D = m.n_dynamics, problem.ops["padded_degree"]
+    t = ca.MX.sym("t")
+    p = ca.MX.sym("p", 2 + rows * (D + 1))
+    l = problem.scene.motion.l(t, ca)
+    l = l if isinstance(l, ca.MX) else ca.MX(l)
+    U = ca.jacobian(l, t)
+    Ud = ca.jacobian(U, t)
+    coef = ca.vertcat(CoefficientTable.casadi(l, p, rows, D), ca.MX(m.n_coef - rows, 1))
+    A_p, A_v, b = m["linearized"](U, Ud, coef)
+    x = ca.MX.sym("x", 2 * n)
+    out = m["rhs_prescribed"](U, Ud, x[:n], x[n:], coef)
+    power, dis = out[2], out[3]
+    forms = []
+    for f in (power, dis):
+        H, g = ca.hessian(f, x)
+        forms += [H, g, f]
+    probe = ca.Function("probe", [t, p, x], forms)
+    forms = probe(t, p, ca.DM.zeros(2 * n))
+    # the quasi-static deflection xs = -A_p^-1 b and its rates: the frame carries y - (xs, xs')
+    xs = -ca.solve(A_p, b)
+    dxs = ca.jacobian(xs, t)
+    ddxs = ca.jacobian(dxs, t)
+    f = ca.Function("frame", [t, p], [A_p, A_v, b, ca.jacobian(A_p, t), ca.jacobian(A_v, t), *forms,
+                                      xs, dxs, ddxs])
+    # evaluated as a CasADi graph, not compiled: the run needs it only at the ~100 Chebyshev
+    # points of Frame._fit (compiling its C took 14 s, the whole evaluation takes ~50 ms)
+    return ca.Function("adiabatic_frame", [t, p], f.call([t, p]))
+
+
+def _quadratic(H, g, c):
+    """(P, m+1, m+1) symmetric Q with [y, 1]^T Q [y, 1] = y^T H y / 2 + g^T y + c."""
+    P, m = H.shape[0], H.shape[1]
+    Q = np.zeros((P, m + 1, m + 1))
+    Q[:, :m, :m] = H / 2
+    Q[:, :m, m] = Q[:, m, :m] = g / 2
+    Q[:, m, m] = c
+    return Q
+
+
+class Frame:
+    """The frozen eigen-decomposition and its couplings at any set of times."""
+
+    CHUNK = 256
+
+    def __init__(self, problem):
+        self.n = problem.n
+        self.f = _frame_function(problem)
+        self.maps = {}
+        self.p = problem.params
+        self.component = None
+        self.span = (float(problem.t_out[0]), float(problem.t_out[-1]))
+        self.cheb = None
+        self.shapes = None
+
+    def raw(self, t: np.ndarray) -> np.ndarray:
+        """The frame function's outputs at the times t, one row per time (fixed column layout)."""
+        n, P = self.n, t.size
+        if P > self.CHUNK:
+            return np.concatenate([self.raw(t[i:i + self.CHUNK]) for i in range(0, P, self.CHUNK)])
+        if P not in self.maps:               # building a map costs ~0.1-0.5 s: few sizes, kept
+            self.maps[P] = self.f.map(P)
+        out = [np.asarray(o) for o in self.maps[P](t, self.p)]
+        sq = lambda M, k: M.reshape(k, P, k).transpose(1, 0, 2).reshape(P, k * k)
+        vec = lambda M, k: M.reshape(k, k, P, order="F").transpose(2, 0, 1).reshape(P, k * k)
+        cols = [sq(out[0], n), sq(out[1], n), out[2].reshape(n, P).T, vec(out[3], n), vec(out[4], n)]
+        for H, g, c in (out[5:8], out[8:11]):
+            cols += [sq(H, 2 * n), g.reshape(2 * n, P).T, c.reshape(1, P).T]
+        cols += [o.reshape(n, P).T for o in out[11:14]]
+        return np.concatenate(cols, axis=1)
+
+    def sizes(self) -> list[int]:
+        """Columns of raw(): A_p, A_v, b, dA_p, dA_v, (H, g, c) of F U and of 2𝒟, xs, xs', xs''."""
+        n = self.n
+        return [n * n, n * n, n, n * n, n * n] + [4 * n * n, 2 * n, 1] * 2 + [n, n, n]
+
+    def evaluate(self, t: np.ndarray) -> np.ndarray:
+        """process(raw(t)) packed into one complex row per time."""
+        q = self.process(self.raw(t))
+        self.shapes = {k: v.shape[1:] for k, v in q.items()}
+        return np.concatenate([v.reshape(t.size, -1) for v in q.values()], axis=1)
+
+    def unpack(self, r: np.ndarray) -> dict:
+        parts = np.split(r, np.cumsum([int(np.prod(v)) for v in self.shapes.values()])[:-1], axis=1)
+        return {k: p.reshape(r.shape[0], *shape) for (k, shape), p in zip(self.shapes.items(), parts)}
+
+    def _fit(self, degree=32, tol=1e-13):
+        """Piecewise Chebyshev interpolants in t of the frame (eigenvalues, gauged eigenvectors,
+        couplings, forms; smooth along the run): panels doubled until the interpolant matches a
+        direct evaluation to tol of each quantity's size at points between the nodes."""
+        a, b = self.span
+        x = np.cos(np.pi * (np.arange(degree) + 0.5) / degree)        # Chebyshev points, 1st kind
+        inv = np.linalg.inv(np.polynomial.chebyshev.chebvander(x, degree - 1))
+        probe = np.linspace(-1, 1, 2 * degree + 1)[1::2] * 0.999
+        for panels in (1, 2, 4, 8, 16, 32, 64):
+            edges = np.linspace(a, b, panels + 1)
+            mid, half = (edges[1:] + edges[:-1]) / 2, np.diff(edges) / 2
+            values = self.evaluate((mid[:, None] + half[:, None] * x).ravel()).reshape(panels, degree, -1)
+            coef = np.einsum("ij,pjk->pik", inv, values)
+            check = self.evaluate((mid[:, None] + half[:, None] * probe[::3]).ravel())
+            fit = np.einsum("qi,pik->pqk", np.polynomial.chebyshev.chebvander(probe[::3], degree - 1), coef)
+            # error relative to the size of each quantity (a block of columns: A_p, A_v, ...)
+            err, size = np.abs(fit.reshape(check.shape) - check), np.abs(values).max(axis=(0, 1))
+            blocks = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])
+            worst = max(err[:, a:b].max() / (size[a:b].max() or 1.0) for a, b in zip(blocks[:-1], blocks[1:]))
+            if worst < tol:
+                self.cheb = (edges, coef)
+                return
+        self.cheb = False               # not smooth enough at 64 panels: evaluate at every node
+
+    def interp(self, t: np.ndarray, keys) -> dict:
+        """The interpolants of the given quantities at t (identically zero ones, such as the
+        dissipation form of an undamped beam, are not interpolated)."""
+        edges, coef = self.cheb
+        k = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(edges) - 2)
+        x = (2 * t - edges[k] - edges[k + 1]) / (edges[k + 1] - edges[k])
+        T = np.polynomial.chebyshev.chebvander(x, coef.shape[1] - 1)
+        starts = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])
+        where = dict(zip(self.shapes, zip(starts[:-1], starts[1:])))
+        live = [key for key in keys if np.any(coef[:, :, slice(*where[key])])]
+        cols = np.concatenate([np.arange(*where[key]) for key in live]) if live else np.zeros(0, int)
+        out = np.empty((t.size, cols.size), coef.dtype)
+        for p in np.unique(k):
+            sel = k == p
+            out[sel] = T[sel] @ coef[p][:, cols]
+        result, at = {}, 0
+        for key in keys:
+            shape = self.shapes[key]
+            if key in live:
+                size = int(np.prod(shape))
+                result[key] = out[:, at:at + size].reshape(t.size, *shape)
+                at += size
+            else:
+                result[key] = np.zeros((t.size, *shape), coef.dtype)
+        return result
+
+    def __call__(self, t: np.ndarray, keys=("d", "B", "V", "W", "ys", "power", "dissipation")) -> dict:
+        if self.cheb is None and self.span[1] > self.span[0]:
+            self._fit()
+        return self.interp(t, keys) if self.cheb else self.process(self.raw(t))
+
+    def process(self, r: np.ndarray) -> dict:
+        """Eigen-decomposition, gauge, couplings and forms from raw() rows."""
+        n, P = self.n, r.shape[0]
+        parts = np.split(r, np.cumsum(self.sizes())[:-1], axis=1)
+        A_p, A_v, dA_p, dA_v = (parts[i].reshape(P, n, n) for i in (0, 1, 3, 4))
+        xs, dxs, ddxs = parts[-3:]
+        ys = np.concatenate([xs, dxs], axis=1)                   # quasi-static state
+        forms = []
+        for H, g, c in (parts[5:8], parts[8:11]):
+            H = H.reshape(P, 2 * n, 2 * n)
+            c = c.ravel()
+            # the form in y - ys: H, g + H ys, c + g.ys + ys H ys / 2
+            Hy = np.einsum("pij,pj->pi", H, ys)
+            forms.append(_quadratic(H, g + Hy, c + np.einsum("pi,pi->p", g + Hy / 2, ys)))
+        m = 2 * n
+        A = np.zeros((P, m, m))
+        A[:, :n, n:] = np.eye(n)
+        A[:, n:, :n], A[:, n:, n:] = -A_p, -A_v
+        dA = np.zeros((P, m, m))
+        dA[:, n:, :n], dA[:, n:, n:] = -dA_p, -dA_v
+        lam, V = np.linalg.eig(A)
+        if np.min(np.abs(lam.imag)) < 1e-12 * np.max(np.abs(lam)):
+            raise SolverError("`solver.method` = \"adiabatic\" needs oscillatory modes (an eigenvalue of "
+                              "the flexible rows is real here): use \"auto\"")
+        order = np.argsort(lam.imag, axis=1)
+        order = np.concatenate([order[:, n:], order[:, :n][:, ::-1]], axis=1)   # +w_1..+w_n, -w_1..-w_n
+        lam = np.take_along_axis(lam, order, 1)
+        V = np.take_along_axis(V, order[:, None, :], 2)
+        if self.component is None:
+            self.component = np.argmax(np.abs(V[0]), axis=0)
+        c = self.component
+        pivot = V[:, c, np.arange(m)]
+        if np.min(np.abs(pivot) / np.max(np.abs(V), axis=1)) < 1e-3:
+            raise SolverError("adiabatic: the modal frame lost its gauge component (a mode shape changed "
+                              "too much over the run): use \"auto\"")
+        V = V / pivot[:, None, :]
+        W = np.linalg.inv(V)
+        G = W @ dA @ V
+        gap = lam[:, None, :] - lam[:, :, None]                   # lambda_k - lambda_j
+        np.einsum("pjj->pj", gap)[:] = 1.0
+        C = G / gap
+        np.einsum("pjj->pj", C)[:] = 0.0
+        # gauge: d/dt V[c_j, j] = 0  =>  C_jj = -Σ_{k≠j} V[c_j, k] C_kj
+        diagC = -np.einsum("pjk,pkj->pj", V[:, c, :], C)
+        d = lam - diagC
+        g = np.zeros((P, m))
+        g[:, n:] = -np.einsum("pij,pj->pi", A_v, dxs) - ddxs     # what the quasi-static state leaves
+        h = np.einsum("pjk,pk->pj", W, g)
+        Bamp = np.zeros((P, m + 1, m + 1), complex)
+        Bamp[:, :m, :m] = -C
+        Bamp[:, :m, m] = h
+        Va = np.zeros((P, m + 1, m + 1), complex)
+        Va[:, :m, :m], Va[:, m, m] = V, 1.0
+        Wa = np.zeros_like(Va)
+        Wa[:, :m, :m], Wa[:, m, m] = W, 1.0
+        G_pow = np.swapaxes(Va, 1, 2) @ forms[0] @ Va
+        G_dis = np.swapaxes(Va, 1, 2) @ forms[1] @ Va
+        return {"d": np.concatenate([d, np.zeros((P, 1))], axis=1), "B": Bamp, "V": Va, "W": Wa, "ys": ys,
+                "power": G_pow, "dissipation": G_dis}
+
+
+def expm(X: np.ndarray) -> np.ndarray:
+    """exp of a stack of small matrices (norms ~ U h / l): Taylor after scaling, then squaring
+    (scipy's expm is slow on stacks of complex 9x9 here: 16 ms each)."""
+    norm = np.max(np.sum(np.abs(X), axis=1))
+    k = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
+    Y = X / 2.0 ** k
+    E = np.eye(X.shape[1]) + Y
+    T = Y
+    for j in range(2, 13):
+        T = T @ Y / j
+        E = E + T
+    for _ in range(k):
+        E = E @ E
+    return E
+
+
+def _series_S(Oz, Ow, terms=5):
+    """S with ∫ (lifted flow) = z0^T S z0: Σ_k (K^T)^k Ow / (k+1)!, K^T(M) = Oz^T M + M Oz."""
+    S, M, fact = Ow.copy(), Ow, 1.0
+    OzT = np.swapaxes(Oz, 1, 2)
+    for k in range(1, terms):
+        M = OzT @ M + M @ Oz
+        fact *= k + 1
+        S = S + M / fact
+    return S
+
+
+def step_maps(frame: Frame, t_edges: np.ndarray):
+    """Per step the real (m+1) matrices P (y_{n+1} = P y_n, y augmented with 1) and the quadratic
+    forms S_W, S_D of the work and dissipation over the step."""
+    N = t_edges.size - 1
+    h = np.diff(t_edges)
+    nodes = (t_edges[:-1, None] + h[:, None] * (0.5 + S_NODES)).ravel()
+    fr_e = frame(t_edges, ("V", "W", "ys"))
+    fr = frame(nodes, ("d", "B", "power", "dissipation"))
+    K = K_NODES
+    d = fr["d"].reshape(N, K, -1)                                  # (N, K, m)
+    e = np.einsum("q,nqj->nj", _MID, d) * h[:, None]               # kappa h at the midpoint
+    phi = np.einsum("iq,nqj->nij", _PHASE_NODES, d) * h[:, None, None]   # Phi(node) - Phi(mid)
+    half = np.einsum("q,nqj->nj", _PHASE_HALF, d) * h[:, None]     # Phi(mid) - Phi(start)
+    total = np.einsum("q,nqj->nj", S_WEIGHTS, d) * h[:, None]      # Phi(end) - Phi(start)
+    psi = phi - e[:, None, :] * S_NODES[None, :, None]             # non-linear rest of the phase
+    # amplitudes at the nodes (N, K, m, m), as monomials in s
+    ePsi = np.exp(psi)
+    Bq = fr["B"].reshape(N, K, *fr["B"].shape[1:]) * ePsi[:, :, None, :] / ePsi[:, :, :, None]
+    fB = Freq(-e, e)                                               # kappa_jk = e_k - e_j
+    aB = np.einsum("pq,nqjk->pnjk", _VAND_INV, Bq)
+    muB = mu(fB, K - 1)
+    O1 = h[:, None, None] * np.einsum("pnjk,njkp->njk", aB, muB)
+    O2 = 0.5 * h[:, None, None] ** 2 * triple(aB[0], aB[1], fB, muB, aB[0], aB[1], fB, muB, muB)
+    Oz = O1 + O2
+    Pz = expm(Oz)
+    m1 = Oz.shape[1]
+    Dstart, Dend = np.exp(half), np.exp(total - half)
+    Va_e, Wa_e = fr_e["V"], fr_e["W"]
+    step = (Va_e[1:] * Dend[:, None, :]) @ Pz @ (Wa_e[:-1] * Dstart[:, :, None])
+    P = step.real
+    fW = Freq(e, e)
+    muW = mu(fW, K - 1)
+    forms = []
+    ePsi = np.exp(psi)
+    for name in ("power", "dissipation"):
+        if not np.any(fr[name]):               # no damping: D stays 0
+            forms.append(np.zeros((N, m1, m1)))
+            continue
+        Gq = fr[name].reshape(N, K, m1, m1) * ePsi[:, :, None, :] * ePsi[:, :, :, None]
+        aG = np.einsum("pq,nqjk->pnjk", _VAND_INV, Gq)
+        W1 = h[:, None, None] * np.einsum("pnjk,njkp->njk", aG, muW)
+        # the second term, -triple(B^T, Gw), is X^T: T_qp(b, a) = -T_pq(a, b) and Gw is symmetric
+        X = triple(aG[0], aG[1], fW, muW, aB[0], aB[1], fB, muB, muW)
+        W2 = 0.5 * h[:, None, None] ** 2 * (X + np.swapaxes(X, 1, 2))
+        S = _series_S(Oz, W1 + W2)
+        S = 0.5 * (S + np.swapaxes(S, 1, 2))
+        Sy = np.swapaxes(Wa_e[:-1] * Dstart[:, :, None], 1, 2) @ S @ (Wa_e[:-1] * Dstart[:, :, None])
+        forms.append(Sy.real)
+    return P, forms[0], forms[1], np.real(fr_e["ys"])
+
+
+def run(problem, x0: np.ndarray, frame: Frame, steps_per_output: int, stride: int = 1) -> np.ndarray:
+    """States (xi, xi', W, D) at problem.t_out with `steps_per_output` steps per output interval;
+    with stride 2 one step per two output intervals, the rows in between left NaN."""
+    t = problem.t_out
+    edges = np.linspace(t[0], t[-1], (t.size - 1) * steps_per_output // stride + 1)
+    P, SW, SD, ys = step_maps(frame, edges)
+    m = 2 * problem.n
+    y = np.r_[x0[:m] - ys[0], 1.0]
+    W, D = float(x0[m]), float(x0[m + 1])
+    X = np.full((t.size, m + 2), np.nan)
+    X[0] = x0
+    for k in range(P.shape[0]):
+        W += y @ SW[k] @ y
+        D += y @ SD[k] @ y
+        y = P[k] @ y
+        if (k + 1) % steps_per_output == 0:
+            row = X[(k + 1) // steps_per_output * stride]
+            row[:m] = y[:m] + ys[k + 1]
+            row[m], row[m + 1] = W, D
+    return X
+
+
+def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tuple[np.ndarray, dict]:
+    """States at problem.t_out with the estimated global error at most rtol max|xi| of the run.
+
+    Fourth order: from a coarse and a fine run with step ratio r, err(fine) ~ max|xi_f - xi_c| /
+    (r^4 - 1) at their common output times. It starts with one step per two output intervals
+    against one per interval, then jumps to the step count that the estimate predicts (a power of
+    2 per output interval) and compares with the previous fine run. `max_steps` bounds the steps
+    per output interval, as CVODES' max_num_steps does."""
+    frame = Frame(problem)
+    n, intervals = problem.n, problem.t_out.size - 1
+    if intervals % 2 == 0:
+        coarse, s, r, total = run(problem, x0, frame, 1, stride=2), 1, 2, intervals // 2
+    else:
+        coarse, s, r, total = run(problem, x0, frame, 1), 2, 2, intervals
+    while True:
+        fine = run(problem, x0, frame, s)
+        total += s * intervals
+        both = np.all(np.isfinite(coarse), axis=1)
+        ok = np.all(np.isfinite(fine))
+        # on xi against max|xi| (W and D converge at the same order with a larger constant: their
+        # balance is reported, as for every method, not controlled; README "adiabatic")
+        scale = max(float(np.max(np.abs(fine[:, :n]))), 1e-300)
+        err = float(np.max(np.abs(fine[both, :n] - coarse[both, :n]))) / scale / (r ** 4 - 1)
+        if err <= rtol and ok:
+            return fine, {"nsteps": s * intervals, "steps_per_output": s, "error_estimate": err,
+                          "nsteps_total": total}
+        grow = 2 ** max(1, math.ceil(math.log2(1.2 * (err / rtol) ** 0.25))) if np.isfinite(err) else 2
+        if s * grow > max_steps:
+            raise SolverError(f"adiabatic: error estimate {err:.3g} > rtol = {rtol:g} with {s} steps per "
+                              f"output interval; {s * grow} would exceed `solver.max_steps` = {max_steps}: "
+                              f"raise it, loosen `solver.rtol` or use \"auto\"")
+        coarse, s, r = fine, s * grow, grow
