@@ -7,6 +7,7 @@ integrated, not summed afterwards:
 """
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -16,7 +17,9 @@ import numpy as np
 from ..errors import SceneError, SolverError
 from ..models import Model, ensure_model, parameter_vector, scene_basis, scene_spec
 from .compiled import CFunction, build_library, cached_library
-from .table import DEGREE_STEP, CoefficientTable
+from .table import DEGREE_STEP, CoefficientTable, _call, _mapped
+
+_GLUES: dict = {}     # glue graphs by (model, motion, degree): a scene with new numbers reuses them
 
 METHODS = ("auto", "exact", "cvodes-adams", "cvodes-bdf", "lsoda", "radau", "bdf", "dop853", "adiabatic")
 _SCIPY = {"lsoda": "LSODA", "radau": "Radau", "bdf": "BDF", "dop853": "DOP853"}
@@ -186,7 +189,7 @@ class Problem:
         if self.basis.is_eigen:
             from ..modes import ChebTable
             if self.basis.depends_on_l and b > a:
-                self.beta_table = ChebTable.fit(lambda ls: np.array([self.basis.roots(x) for x in ls]), a, b)
+                self.beta_table = ChebTable.fit(self.basis.roots_many, a, b)
             else:
                 beta0 = self.basis.roots(a)
                 self.beta_table = lambda ls, deriv=0: np.tile(beta0, (np.size(ls), 1))
@@ -220,9 +223,9 @@ class Problem:
         data, range, chunk start) are its parameter vector, so a new beam compiles nothing. A
         glue already built for a higher degree (up to twice the one needed) is reused, padded."""
         need, link = self.table.padded_degree, (self.model.library(),)
-        D = next((d for d in range(need, 2 * need + 2, DEGREE_STEP) if cached_library(self._glue(d)[0], link)),
+        D = next((d for d in range(need, 2 * need + 2, DEGREE_STEP) if cached_library(self._glue_name(d), link)),
                  need)
-        name, (t, x, z, p, u), xdot, jac = self._glue(D)
+        name, (t, x, z, p, u), xdot, jac = self._glue_name(D), *self._glue(D)
         empty = ca.MX(0, 1)
         self.dae = ca.Function(name + "_dae", [t, x, z, p, u], [xdot, empty, empty, empty],
                                ca.dyn_in(), ca.dyn_out())
@@ -244,11 +247,29 @@ class Problem:
         self.rhs_c = CFunction(self.library, rhs)
         self.jac_c = CFunction(self.library, jac_f)
 
-    def _glue(self, D: int):
-        """(name, dae inputs, xdot, d xdot/dx) of the glue for table degree D; the name ends in a
-        digest of the graph, so it identifies the C."""
+    def _glue(self, D: int, name: bool = False):
+        """(dae inputs, xdot, d xdot/dx) of the glue for table degree D, or with name=True its name,
+        which ends in a digest of the graph built for one table row (so it identifies the C: the
+        row count is in the name, the model in its tag; the full graph carries the table's size,
+        rows x (D + 1) parameters, into its serialization: 0.8-2.3 s at n = 60). Both are kept
+        per (model, motion, degree), so a scene with new numbers builds neither again."""
+        motion = self.scene.motion.l if self.prescribed else self.scene.motion.F
+        key = (self.model.key, self.prescribed, motion.text, D, name)
+        if key not in _GLUES:
+            if name:
+                rows, tag = self.model.n_dynamics, self.model.key.rsplit("-", 1)[-1]
+                base = f"axb_{tag}_{'pre' if self.prescribed else 'frc'}_d{D}_r{rows}"
+                _GLUES[key] = base + "_" + _digest(self._make_glue(D, probe_rows=1))
+            else:
+                _GLUES[key] = self._make_glue(D)
+        return _GLUES[key]
+
+    def _glue_name(self, D: int) -> str:
+        return self._glue(D, name=True)
+
+    def _make_glue(self, D: int, probe_rows: int | None = None):
         n, m = self.n, self.model
-        rows = m.n_dynamics
+        rows = m.n_dynamics if probe_rows is None else probe_rows
         pad = ca.MX(m.n_coef - rows, 1)
         t = ca.MX.sym("t")
         table = self.motion_table
@@ -280,9 +301,9 @@ class Problem:
         xdot = ca.vertcat(ode, power, dis)
         jac = ca.densify(ca.horzcat(J, ca.MX(x.numel(), 2)))
         z, u = ca.MX.sym("z", 0), ca.MX.sym("u", 0)
-        tag = m.key.rsplit("-", 1)[-1]
-        base = f"axb_{tag}_{'pre' if self.prescribed else 'frc'}_d{D}"
-        return base + "_" + _digest(ca.Function("probe", [t, x, p], [xdot, jac])), (t, x, z, p, u), xdot, jac
+        if probe_rows is not None:
+            return ca.Function("probe", [t, x, p], [xdot, jac])
+        return (t, x, z, p, u), xdot, jac
 
     def outputs(self, t, X) -> np.ndarray:
         """(l, U, F, tip, E) at the given times and states (rows), from the full table."""
@@ -291,14 +312,14 @@ class Problem:
             l, U, Udot = self.motion(t)
             xi, xid = X[:, :n], X[:, n:2 * n]
             coef = np.atleast_2d(self.table(l)).T
-            F = np.asarray(m["force_prescribed"].map(len(t))(U, Udot, xi.T, xid.T, coef)[0]).ravel()
+            F = _call(_mapped(m.key, m["force_prescribed"], len(t)), [U, Udot, xi.T, xid.T, coef]).ravel()
         else:
             l, xi, U, xid = X[:, 0], X[:, 1:n + 1], X[:, n + 1], X[:, n + 2:2 * n + 2]
             coef = np.atleast_2d(self.table(l)).T
             F = np.asarray(self.scene.motion.F(t), float) * np.ones(len(t))
         q, qd = np.vstack([l, xi.T]), np.vstack([U, xid.T])
-        tip = np.asarray(m["tip"].map(len(t))(q, coef)).ravel()
-        E = np.asarray(m["energy"].map(len(t))(q, qd, coef)[0]).ravel()
+        tip = _call(_mapped(m.key, m["tip"], len(t)), [q, coef]).ravel()
+        E = _call(_mapped(m.key, m["energy"], len(t)), [q, qd, coef]).ravel()
         return np.column_stack([l, U, F, tip, E])
 
     @property
@@ -420,6 +441,13 @@ def simulate(scene, method: str | None = None, problem: Problem | None = None, l
 
     method, rtol, atol, max_steps override the scene's [solver] keys; overrides (a dict or a list
     of "KEY=VALUE" strings) any key, re-validated."""
+    scene, problem, method = _start(scene, method, problem, log, rtol, atol, max_steps, overrides)
+    x0 = problem.initial_state()
+    return _finish(problem, scene, method, x0, *_integrate(problem, scene, method, x0))
+
+
+def _start(scene, method, problem, log, rtol, atol, max_steps, overrides):
+    """The scene with its overrides, its Problem and the method to run (auto resolved)."""
     from ..scene import apply_overrides
     options = {f"solver.{k}": v for k, v in (("rtol", rtol), ("atol", atol), ("max_steps", max_steps))
                if v is not None}
@@ -430,8 +458,11 @@ def simulate(scene, method: str | None = None, problem: Problem | None = None, l
         raise SceneError(f"`solver.method` must be one of {', '.join(METHODS)} (got {method!r})")
     if method == "auto":
         method = problem.choose_method()
-    x0 = problem.initial_state()
-    t_out = problem.t_out
+    return scene, problem, method
+
+
+def _integrate(problem: Problem, scene, method: str, x0):
+    """(X, stats, status, message, wall): the integration alone (simulate_many runs it in threads)."""
     rtol, atol = scene.solver.rtol, scene.solver.atol
     t0 = time.perf_counter()
     status, message, stats = 0, "integration finished", {}
@@ -457,7 +488,12 @@ def simulate(scene, method: str | None = None, problem: Problem | None = None, l
             X, stats = _scipy(problem, x0, method, rtol, atol, scene.solver.max_steps)
     except _Failed as e:
         status, message, X = -1, str(e), e.partial
-    wall = time.perf_counter() - t0
+    return X, stats, status, message, time.perf_counter() - t0
+
+
+def _finish(problem: Problem, scene, method: str, x0, X, stats, status, message, wall) -> Result:
+    """The Result of an integration: outputs, failure messages, stats."""
+    t_out = problem.t_out
     stats.update(method=method, integration_s=wall, table_s=problem.table_time,
                  compile_s=problem.compile_time, ops=problem.ops,
                  table_range=[problem.table.a, problem.table.b])
@@ -513,16 +549,20 @@ def _cvodes_message(error: RuntimeError, t: float, max_steps: int, state: str) -
     return f"CVODES stopped after t = {t:.6g} s ({state}): {raw[-200:]}"
 
 
+_BUILD_LOCK = threading.Lock()     # CasADi builds integrators one at a time (simulate_many's threads)
+
+
 def _cvodes(problem: Problem, x0, method, rtol, atol, max_steps):
     def integrator(t0, grid):
         key = (method, rtol, atol, max_steps, t0, len(grid))
-        if key not in problem.integrators:      # built once per Problem and setting (PyBaMM's practice)
-            opts = {"reltol": rtol, "abstol": atol, "max_num_steps": max_steps,
-                    "linear_multistep_method": "adams" if method == "cvodes-adams" else "bdf",
-                    "disable_internal_warnings": True,     # failures come back as one message
-                    "show_eval_warnings": False}
-            problem.integrators[key] = ca.integrator("I", "cvodes", problem.dae_c, t0, grid, opts)
-        return problem.integrators[key]
+        with _BUILD_LOCK:
+            if key not in problem.integrators:      # built once per Problem and setting (PyBaMM's practice)
+                opts = {"reltol": rtol, "abstol": atol, "max_num_steps": max_steps,
+                        "linear_multistep_method": "adams" if method == "cvodes-adams" else "bdf",
+                        "disable_internal_warnings": True,     # failures come back as one message
+                        "show_eval_warnings": False}
+                problem.integrators[key] = ca.integrator("I", "cvodes", problem.dae_c, t0, grid, opts)
+            return problem.integrators[key]
 
     t_out = problem.t_out
     # prescribed: one call over the whole grid (after a failure, again in 20 chunks to find where
