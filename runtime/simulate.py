@@ -254,7 +254,9 @@ class Problem:
         rows x (D + 1) parameters, into its serialization: 0.8-2.3 s at n = 60). Both are kept
         per (model, motion, degree), so a scene with new numbers builds neither again."""
         motion = self.scene.motion.l if self.prescribed else self.scene.motion.F
-        key = (self.model.key, self.prescribed, motion.text, D, name)
+        # a tabulated motion's glue depends on its kind and size only (its values are data in p)
+        shape = None if self.motion_table is None else (self.motion_table.kind, self.motion_table.params().size)
+        key = (self.model.key, self.prescribed, motion.text if shape is None else shape, D, name)
         if key not in _GLUES:
             if name:
                 rows, tag = self.model.n_dynamics, self.model.key.rsplit("-", 1)[-1]
