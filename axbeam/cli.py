@@ -42,6 +42,14 @@ def _interrupt_in(exc: BaseException):
     return None
 
 
+def _lazy(module: str, name: str):
+    """A command handler imported only when its command runs (keeps `axbeam --help` fast)."""
+    def handler(args):
+        import importlib
+        return getattr(importlib.import_module(module), name)(args)
+    return handler
+
+
 class _UsageError(Exception):
     """argparse's complaint, turned into our one-line error instead of SystemExit."""
 
@@ -74,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--animate", action="store_true", help="also shape.gif, an animation of the deflected beam")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
-    p.set_defaults(handler=_run)
+    p.set_defaults(handler=_lazy("axbeam.runtime.api", "run_scene_cli"))
 
     p = sub.add_parser("accuracy", help="error against wall time over a grid of model knobs",
                        description="Run the scene over a grid of knobs (basis, n, elements, effects, "
@@ -87,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(repeatable; default: all)")
     p.add_argument("--budget", type=float, default=300.0, metavar="SECONDS",
                    help="stop starting runs after this many seconds (default 300)")
-    p.set_defaults(handler=_accuracy)
+    p.set_defaults(handler=_lazy("axbeam.runtime.accuracy", "accuracy_cli"))
 
     p = sub.add_parser("keys", help="list the scene keys: default, unit, allowed values (docs/scenes.md)")
     p.add_argument("--markdown", action="store_true", help="the Markdown tables of docs/scenes.md")
@@ -96,12 +104,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("derive", help="derive and generate the model of a scene")
     scene_args(p)
     p.add_argument("--force", action="store_true", help="regenerate even if the manifest matches")
-    p.set_defaults(handler=_derive)
+    p.set_defaults(handler=_lazy("axbeam.generate", "derive_scene_cli"))
 
     p = sub.add_parser("paper", help="regenerate the paper's figures from the shipped scenes")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.set_defaults(handler=_paper)
+    p.set_defaults(handler=_lazy("axbeam.runtime.paper", "paper_cli"))
 
     p = sub.add_parser("modes", help="mode roots and frequencies of a scene's basis at one length")
     scene_args(p)
@@ -137,7 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--l", type=float, required=True, metavar="L", help="length in (0, l0] [m]")
     p.add_argument("--lengths", metavar="LO:HI:COUNT", help="lengths of the frequency plot (default 0.2 l0:l0:25)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.set_defaults(handler=lambda args: __import__("axbeam.runtime.studies", fromlist=["x"]).linearize_cli(args))
+    p.set_defaults(handler=_lazy("axbeam.runtime.studies", "linearize_cli"))
 
     p = sub.add_parser("sweep", help="run a grid of scenes: sweep.csv (max tip, root moment, energy error, time)",
                        description="Run the scene at every point of a grid of keys (KEY=START:STOP:COUNT, comma "
@@ -149,7 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, metavar="J", help="worker processes (default: CPU count; 1: in-process)")
     p.add_argument("--dask", metavar="ADDRESS", help="run the tasks on a Dask scheduler (tcp://HOST:PORT, or "
                                                      "`local` for a LocalCluster of --jobs workers)")
-    p.set_defaults(handler=lambda args: __import__("axbeam.runtime.sweep", fromlist=["x"]).sweep_cli(args))
+    p.set_defaults(handler=_lazy("axbeam.runtime.sweep", "sweep_cli"))
 
     p = sub.add_parser("fit", help="estimate beam numbers from a measured tip signal (least squares, 95 % intervals)",
                        description="Least squares on the tip deflection of a prescribed-motion scene, sensitivities "
@@ -159,7 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, metavar="TIP.csv", help="CSV with a header naming columns t [s] and tip [m]")
     p.add_argument("--params", required=True, metavar="NAMES", help="comma-separated: EI, rho_A, kv, M_L, J_L, g")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.set_defaults(handler=lambda args: __import__("axbeam.runtime.fit", fromlist=["x"]).fit_cli(args))
+    p.set_defaults(handler=_lazy("axbeam.runtime.fit", "fit_cli"))
 
     p = sub.add_parser("export", aliases=["export-c"],
                        help="the scene as C with no Python: model, table, motion, RK4 simulate.c",
@@ -167,7 +175,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "simulate.c (fixed-step RK4, prints t and tip) and a Makefile into DIR.")
     scene_args(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (new or empty)")
-    p.set_defaults(handler=lambda args: __import__("axbeam.runtime.export_c", fromlist=["x"]).export_c_cli(args))
+    p.set_defaults(handler=_lazy("axbeam.runtime.export_c", "export_c_cli"))
 
     p = sub.add_parser("optimize", help="rest-to-rest deployment by optimal control ([ocp] table), re-simulated",
                        description="Solve the scene's [ocp] problem (multiple shooting, IPOPT) from static "
@@ -178,7 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--no-plots", action="store_true", help="skip optimize.png")
     p.add_argument("--quiet", action="store_true", help="no iteration display or summary")
-    p.set_defaults(handler=lambda args: __import__("axbeam.runtime.optimize", fromlist=["x"]).optimize_cli(args))
+    p.set_defaults(handler=_lazy("axbeam.runtime.optimize", "optimize_cli"))
     return parser
 
 
@@ -195,6 +203,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         message = " | ".join(line.strip() for line in str(exc).splitlines() if line.strip())
         print(f"axbeam: error: {message}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:            # `axbeam ... | head`: the reader left; no traceback
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except SystemExit as exc:          # --help
         return exc.code if isinstance(exc.code, int) else EXIT_OK
     except (KeyboardInterrupt, Exception) as exc:   # SIGINT 130, SIGTERM 143: nothing half-written is left
@@ -209,16 +221,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 # ----------------------------------------------------------------------------- handlers
-
-def _run(args) -> int:
-    from axbeam.runtime.api import run_scene_cli
-    return run_scene_cli(args)
-
-
-def _accuracy(args) -> int:
-    from axbeam.runtime.accuracy import accuracy_cli
-    return accuracy_cli(args)
-
 
 def _keys(args) -> int:
     from axbeam.runtime.outputs import COLUMNS, column_reference
@@ -250,16 +252,6 @@ def _cache(args) -> int:
     print(f"{cache_dir()}: {len(entries)} entries, {sum(map(entry_size, entries)) / 1e6:.1f} MB "
           f"(`axbeam cache --clear` or `--older-than DAYS` prunes it; everything is rebuilt on demand)")
     return EXIT_OK
-
-
-def _derive(args) -> int:
-    from axbeam.generate import derive_scene_cli
-    return derive_scene_cli(args)
-
-
-def _paper(args) -> int:
-    from axbeam.runtime.paper import paper_cli
-    return paper_cli(args)
 
 
 def _modes(args) -> int:
