@@ -390,9 +390,20 @@ def _series_S(Oz, Ow, terms=5):
     return S
 
 
+STEP_CHUNK = 128                 # steps per batch: larger stacks fall out of cache (1.6-1.9x slower)
+
+
 def step_maps(frame: Frame, t_edges: np.ndarray):
     """Per step the real (m+1) matrices P (y_{n+1} = P y_n, y augmented with 1) and the quadratic
-    forms S_W, S_D of the work and dissipation over the step."""
+    forms S_W, S_D of the work and dissipation over the step, built in batches of STEP_CHUNK steps
+    (each step's maps depend on the prescribed motion only, not on the state)."""
+    N = t_edges.size - 1
+    parts = [_step_maps(frame, t_edges[i:i + STEP_CHUNK + 1]) for i in range(0, N, STEP_CHUNK)]
+    P, SW, SD = (np.concatenate([q[i] for q in parts]) for i in range(3))
+    return P, SW, SD, np.concatenate([parts[0][3][:1]] + [q[3][1:] for q in parts])
+
+
+def _step_maps(frame: Frame, t_edges: np.ndarray):
     N = t_edges.size - 1
     h = np.diff(t_edges)
     nodes = (t_edges[:-1, None] + h[:, None] * (0.5 + S_NODES)).ravel()

@@ -125,3 +125,18 @@ def test_adiabatic_needs_a_prescribed_motion():
         simulate(scene, method="adiabatic")
     assert axbeam.load_scene(SCENES / "paper-extension.toml", {"solver.method": "adiabatic"}).solver.method \
         == "adiabatic"
+
+
+def test_adiabatic_step_batches_match_one_batch(monkeypatch):
+    """The step maps built in batches of STEP_CHUNK steps equal those built in one batch (each step
+    depends on the motion only): 300 steps in batches of 128 (two full, one partial) against one
+    of 300; measured difference 3e-15 relative (the expm scaling is chosen per batch)."""
+    pb = problem("paper-retraction")
+    frame = ad.Frame(pb)
+    edges = np.linspace(pb.t_out[0], pb.t_out[-1], 301)
+    batched = ad.step_maps(frame, edges)
+    monkeypatch.setattr(ad, "STEP_CHUNK", 10 ** 6)
+    whole = ad.step_maps(frame, edges)
+    for a, b in zip(batched, whole):
+        assert a.shape == b.shape
+        assert np.max(np.abs(a - b)) <= 1e-13 * np.max(np.abs(b))
