@@ -38,7 +38,6 @@ import casadi as ca
 import numpy as np
 
 from ..errors import SolverError
-from .table import CoefficientTable
 
 K_NODES = 4                      # Gauss-Legendre nodes per step (cubic amplitudes)
 SMALL = 1.0                      # |kappa h| below which the exponentials are treated as smooth
@@ -158,18 +157,22 @@ def triple(L0, L1, fL, muL, R0, R1, fR, muR, muS):
 
 
 def _frame_function(problem) -> ca.Function:
-    """(t, p) -> A_p, A_v, b, dA_p/dt, dA_v/dt, the quadratic forms of F U and 2𝒟 in (xi, xi') and
-    the quasi-static deflection with its rates; p is the glue's parameter vector (the table's
-    numbers), so like the glue the C depends on the model, motion and table degree only."""
+    """(t, t0, c) -> A_p, A_v, b, dA_p/dt, dA_v/dt, the quadratic forms of F U and 2𝒟 in (xi, xi')
+    and the quasi-static deflection with its rates, at t = t0. The table enters as its values and
+    first two t-derivatives at t0 (c, rows x 3, from numpy: Frame.raw), through the quadratic
+    coef(t) = c0 + c1 (t - t0) + c2 (t - t0)^2 / 2, exact to the second t-derivative, which is all
+    the outputs use: the Chebyshev sums of the table in the graph took 60-80 % of its time. The
+    graph depends on the model and the motion's expression only."""
     n, m = problem.n, problem.model
-    rows, D = m.n_dynamics, problem.ops["padded_degree"]
-    t = ca.MX.sym("t")
-    p = ca.MX.sym("p", 2 + rows * (D + 1))
+    rows = m.n_dynamics
+    t, t0 = ca.MX.sym("t"), ca.MX.sym("t0")
+    c = ca.MX.sym("c", rows, 3)
     l = problem.scene.motion.l(t, ca)
     l = l if isinstance(l, ca.MX) else ca.MX(l)
     U = ca.jacobian(l, t)
     Ud = ca.jacobian(U, t)
-    coef = ca.vertcat(CoefficientTable.casadi(l, p, rows, D), ca.MX(m.n_coef - rows, 1))
+    tau = t - t0
+    coef = ca.vertcat(c[:, 0] + c[:, 1] * tau + c[:, 2] * (tau ** 2 / 2), ca.MX(m.n_coef - rows, 1))
     A_p, A_v, b = m["linearized"](U, Ud, coef)
     x = ca.MX.sym("x", 2 * n)
     out = m["rhs_prescribed"](U, Ud, x[:n], x[n:], coef)
@@ -178,17 +181,17 @@ def _frame_function(problem) -> ca.Function:
     for f in (power, dis):
         H, g = ca.hessian(f, x)
         forms += [H, g, f]
-    probe = ca.Function("probe", [t, p, x], forms)
-    forms = probe(t, p, ca.DM.zeros(2 * n))
+    probe = ca.Function("probe", [t, t0, c, x], forms)
+    forms = probe(t, t0, c, ca.DM.zeros(2 * n))
     # the quasi-static deflection xs = -A_p^-1 b and its rates: the frame carries y - (xs, xs')
     xs = -ca.solve(A_p, b)
     dxs = ca.jacobian(xs, t)
     ddxs = ca.jacobian(dxs, t)
-    f = ca.Function("frame", [t, p], [A_p, A_v, b, ca.jacobian(A_p, t), ca.jacobian(A_v, t), *forms,
-                                      xs, dxs, ddxs])
+    f = ca.Function("frame", [t, t0, c], [A_p, A_v, b, ca.jacobian(A_p, t), ca.jacobian(A_v, t), *forms,
+                                           xs, dxs, ddxs])
     # evaluated as a CasADi graph, not compiled: the run needs it only at the ~100 Chebyshev
     # points of Frame._fit (compiling its C took 14 s, the whole evaluation takes ~50 ms)
-    return ca.Function("adiabatic_frame", [t, p], f.call([t, p]))
+    return ca.Function("adiabatic_frame", [t, t0, c], f.call([t, t0, c]))
 
 
 def _quadratic(H, g, c):
@@ -201,6 +204,9 @@ def _quadratic(H, g, c):
     return Q
 
 
+_FRAMES: dict = {}     # (frame function, its maps by size) by (model, motion expression)
+
+
 class Frame:
     """The frozen eigen-decomposition and its couplings at any set of times."""
 
@@ -208,9 +214,17 @@ class Frame:
 
     def __init__(self, problem):
         self.n = problem.n
-        self.f = _frame_function(problem)
-        self.maps = {}
-        self.p = problem.params
+        # the graph and its maps depend on the model and the motion's expression only (the table
+        # comes in as numbers): kept per process (building them took ~35 ms)
+        motion = problem.scene.motion.l
+        key = (problem.model.key, getattr(motion, "text", None))
+        if key[1] is None or problem.motion_table is not None:
+            self.f, self.maps = _frame_function(problem), {}
+        else:
+            if key not in _FRAMES:
+                _FRAMES[key] = (_frame_function(problem), {})
+            self.f, self.maps = _FRAMES[key]
+        self.motion, self.table, self.rows = problem.motion, problem.table, problem.model.n_dynamics
         self.component = None
         self.span = (float(problem.t_out[0]), float(problem.t_out[-1]))
         self.cheb = None
@@ -223,7 +237,7 @@ class Frame:
             return np.concatenate([self.raw(t[i:i + self.CHUNK]) for i in range(0, P, self.CHUNK)])
         if P not in self.maps:               # building a map costs ~0.1-0.5 s: few sizes, kept
             self.maps[P] = self.f.map(P)
-        out = [np.asarray(o) for o in self.maps[P](t, self.p)]
+        out = [np.asarray(o) for o in self.maps[P](t, t, self._table_rates(t))]
         sq = lambda M, k: M.reshape(k, P, k).transpose(1, 0, 2).reshape(P, k * k)
         vec = lambda M, k: M.reshape(k, k, P, order="F").transpose(2, 0, 1).reshape(P, k * k)
         cols = [sq(out[0], n), sq(out[1], n), out[2].reshape(n, P).T, vec(out[3], n), vec(out[4], n)]
@@ -231,6 +245,16 @@ class Frame:
             cols += [sq(H, 2 * n), g.reshape(2 * n, P).T, c.reshape(1, P).T]
         cols += [o.reshape(n, P).T for o in out[11:14]]
         return np.concatenate(cols, axis=1)
+
+    def _table_rates(self, t: np.ndarray) -> np.ndarray:
+        """The table's first rows and their first two t-derivatives at t, as the map's c input
+        (rows, 3 P): with s = ln l, c' = c_s s', c'' = c_ss s'^2 + c_s s'', s' = U/l, s'' = U'/l - s'^2."""
+        l, U, Ud = self.motion(t)
+        c0 = np.atleast_2d(self.table(l)).T[:self.rows]                  # (rows, P)
+        cs, css = (np.atleast_2d(self.table.table(np.log(l), deriv=k)).T[:self.rows] for k in (1, 2))
+        st = U / l
+        c = np.stack([c0, cs * st, css * st ** 2 + cs * (Ud / l - st ** 2)], axis=2)
+        return c.reshape(self.rows, 3 * t.size)
 
     def sizes(self) -> list[int]:
         """Columns of raw(): A_p, A_v, b, dA_p, dA_v, (H, g, c) of F U and of 2𝒟, xs, xs', xs''."""

@@ -140,3 +140,19 @@ def test_adiabatic_step_batches_match_one_batch(monkeypatch):
     for a, b in zip(batched, whole):
         assert a.shape == b.shape
         assert np.max(np.abs(a - b)) <= 1e-13 * np.max(np.abs(b))
+
+
+def test_adiabatic_frame_rates_match_finite_differences():
+    """The frame's t-derivatives (dA_p/dt, dA_v/dt, xs', xs'', from the table's rates computed in
+    numpy) against central differences (h = 1e-4 s) of its own A_p, A_v, xs, xs': measured 1.4e-8
+    (retraction, dA_p) and 2e-9 (gravity-damping-inertia, where xs != 0) relative, falling as h^2."""
+    for name, pairs in (("paper-retraction", ((0, 3), (1, 4))),
+                        ("gravity-damping-inertia", ((0, 3), (1, 4), (11, 12), (12, 13)))):
+        frame = ad.Frame(problem(name))
+        t, h = np.array([0.7, 1.9, 3.1]), 1e-4
+        cols = np.cumsum([0] + frame.sizes())
+        mid, up, down = frame.raw(t), frame.raw(t + h), frame.raw(t - h)
+        for value, rate in pairs:
+            fd = (up[:, cols[value]:cols[value + 1]] - down[:, cols[value]:cols[value + 1]]) / (2 * h)
+            exact = mid[:, cols[rate]:cols[rate + 1]]
+            assert np.max(np.abs(fd - exact)) < 1e-7 * np.max(np.abs(exact)), (name, value, rate)
