@@ -97,14 +97,20 @@ def mu(f: Freq, P: int) -> np.ndarray:
         out[..., p] = (0.5 ** p * ep - (-0.5) ** p * em - p * out[..., p - 1]) / k
     ks = kappa[small]
     if ks.size:
-        series = np.zeros(ks.shape + (P + 1,), complex)
-        powers, fact = np.ones_like(ks), 1.0
-        for j in range(24):
-            series += powers[:, None] * (np.array([_moments(p + j) for p in range(P + 1)]) / fact)
-            powers = powers * ks
-            fact *= j + 1
-        out[small] = series
+        powers = np.cumprod(np.concatenate([np.ones((ks.size, 1)), np.repeat(ks[:, None], 23, axis=1)], axis=1),
+                            axis=1)                                       # ks^j, j = 0..23
+        out[small] = powers @ _series_table(P)
     return out
+
+
+def _series_table(P: int) -> np.ndarray:
+    """(24, P+1) Taylor coefficients of mu_p: ∫ s^(p+j) ds / j!."""
+    if P not in _SERIES:
+        _SERIES[P] = np.array([[_moments(p + j) / math.factorial(j) for p in range(P + 1)] for j in range(24)])
+    return _SERIES[P]
+
+
+_SERIES: dict = {}
 
 
 def triple(L0, L1, fL, muL, R0, R1, fR, muR, muS):
