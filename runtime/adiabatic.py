@@ -97,9 +97,11 @@ def mu(f: Freq, P: int) -> np.ndarray:
         out[..., p] = (0.5 ** p * ep - (-0.5) ** p * em - p * out[..., p - 1]) / k
     ks = kappa[small]
     if ks.size:
-        powers = np.cumprod(np.concatenate([np.ones((ks.size, 1)), np.repeat(ks[:, None], 23, axis=1)], axis=1),
-                            axis=1)                                       # ks^j, j = 0..23
-        out[small] = powers @ _series_table(P)
+        powers = np.empty((24, ks.size), complex)                        # ks^j, j = 0..23
+        powers[0] = 1.0
+        for j in range(1, 24):
+            np.multiply(powers[j - 1], ks, out=powers[j])
+        out[small] = powers.T @ _series_table(P)
     return out
 
 
