@@ -24,7 +24,8 @@ y - y_s, y_s = (xs, xs'), xs = -A_p^-1 b the quasi-static deflection (gravity): 
 
 The frame (eigen-decomposition, gauge, couplings, forms) is computed at the points of piecewise
 Chebyshev interpolants in t (1-4 panels of 32 points on the shipped scenes) from a CasADi graph of
-A_p, A_v, b, their t-derivatives and the Hessians of F U and 2𝒟, and interpolated to the steps.
+A_p, A_v, b, their t-derivatives and the Hessians of F U and 2𝒟 (the table's values and t-rates
+come from numpy), and interpolated to the steps; the steps are built in batches of STEP_CHUNK.
 
 Error control (adiabatic_flow): a coarse and a fine run (one step per two output intervals, one
 per interval, then the step count the estimate predicts), err ~ max|xi_f - xi_c| / (r^4 - 1),
@@ -197,8 +198,8 @@ def _frame_function(problem) -> ca.Function:
     ddxs = ca.jacobian(dxs, t)
     f = ca.Function("frame", [t, t0, c], [A_p, A_v, b, ca.jacobian(A_p, t), ca.jacobian(A_v, t), *forms,
                                            xs, dxs, ddxs])
-    # evaluated as a CasADi graph, not compiled: the run needs it only at the ~100 Chebyshev
-    # points of Frame._fit (compiling its C took 14 s, the whole evaluation takes ~50 ms)
+    # evaluated as a CasADi graph, not compiled: the run needs it only at the ~130 points of
+    # Frame._fit (~27 ms per 128 points on the paper runs; compiled C took 9 ms after 4 s of gcc)
     return ca.Function("adiabatic_frame", [t, t0, c], f.call([t, t0, c]))
 
 

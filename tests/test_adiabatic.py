@@ -156,3 +156,18 @@ def test_adiabatic_frame_rates_match_finite_differences():
             fd = (up[:, cols[value]:cols[value + 1]] - down[:, cols[value]:cols[value + 1]]) / (2 * h)
             exact = mid[:, cols[rate]:cols[rate + 1]]
             assert np.max(np.abs(fd - exact)) < 1e-7 * np.max(np.abs(exact)), (name, value, rate)
+
+
+def test_adiabatic_frame_graph_is_shared_and_keeps_no_numbers():
+    """Two scenes of one model and motion with different beam numbers share the frame graph (kept
+    per process), and the second scene's frame equals one from a graph built for it alone."""
+    name = "paper-retraction"
+    other = Problem(axbeam.load_scene(SCENES / f"{name}.toml", {"beam.EI": 150.0}))
+    first, second = ad.Frame(problem(name)), ad.Frame(other)
+    assert first.f is second.f
+    t = np.array([0.3, 2.2])
+    fresh = ad._frame_function(other).map(t.size)(t, t, second._table_rates(t))
+    shared = second.maps.get(t.size) or second.f.map(t.size)
+    for a, b in zip(shared(t, t, second._table_rates(t)), fresh):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+    assert not np.allclose(first.raw(t), second.raw(t))
