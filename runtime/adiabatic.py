@@ -467,7 +467,6 @@ def _step_maps(frame: Frame, t_edges: np.ndarray):
     fW = Freq(e, e)
     muW = mu(fW, K - 1)
     forms = []
-    ePsi = np.exp(psi)
     for name in ("power", "dissipation"):
         if not np.any(fr[name]):               # no damping: D stays 0
             forms.append(np.zeros((N, m1, m1)))
