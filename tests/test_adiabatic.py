@@ -125,3 +125,49 @@ def test_adiabatic_needs_a_prescribed_motion():
         simulate(scene, method="adiabatic")
     assert axbeam.load_scene(SCENES / "paper-extension.toml", {"solver.method": "adiabatic"}).solver.method \
         == "adiabatic"
+
+
+def test_adiabatic_step_batches_match_one_batch(monkeypatch):
+    """The step maps built in batches of STEP_CHUNK steps equal those built in one batch (each step
+    depends on the motion only): 300 steps in batches of 128 (two full, one partial) against one
+    of 300; measured difference 3e-15 relative (the expm scaling is chosen per batch)."""
+    pb = problem("paper-retraction")
+    frame = ad.Frame(pb)
+    edges = np.linspace(pb.t_out[0], pb.t_out[-1], 301)
+    batched = ad.step_maps(frame, edges)
+    monkeypatch.setattr(ad, "STEP_CHUNK", 10 ** 6)
+    whole = ad.step_maps(frame, edges)
+    for a, b in zip(batched, whole):
+        assert a.shape == b.shape
+        assert np.max(np.abs(a - b)) <= 1e-13 * np.max(np.abs(b))
+
+
+def test_adiabatic_frame_rates_match_finite_differences():
+    """The frame's t-derivatives (dA_p/dt, dA_v/dt, xs', xs'', from the table's rates computed in
+    numpy) against central differences (h = 1e-4 s) of its own A_p, A_v, xs, xs': measured 1.4e-8
+    (retraction, dA_p) and 2e-9 (gravity-damping-inertia, where xs != 0) relative, falling as h^2."""
+    for name, pairs in (("paper-retraction", ((0, 3), (1, 4))),
+                        ("gravity-damping-inertia", ((0, 3), (1, 4), (11, 12), (12, 13)))):
+        frame = ad.Frame(problem(name))
+        t, h = np.array([0.7, 1.9, 3.1]), 1e-4
+        cols = np.cumsum([0] + frame.sizes())
+        mid, up, down = frame.raw(t), frame.raw(t + h), frame.raw(t - h)
+        for value, rate in pairs:
+            fd = (up[:, cols[value]:cols[value + 1]] - down[:, cols[value]:cols[value + 1]]) / (2 * h)
+            exact = mid[:, cols[rate]:cols[rate + 1]]
+            assert np.max(np.abs(fd - exact)) < 1e-7 * np.max(np.abs(exact)), (name, value, rate)
+
+
+def test_adiabatic_frame_graph_is_shared_and_keeps_no_numbers():
+    """Two scenes of one model and motion with different beam numbers share the frame graph (kept
+    per process), and the second scene's frame equals one from a graph built for it alone."""
+    name = "paper-retraction"
+    other = Problem(axbeam.load_scene(SCENES / f"{name}.toml", {"beam.EI": 150.0}))
+    first, second = ad.Frame(problem(name)), ad.Frame(other)
+    assert first.f is second.f
+    t = np.array([0.3, 2.2])
+    fresh = ad._frame_function(other).map(t.size)(t, t, second._table_rates(t))
+    shared = second.maps.get(t.size) or second.f.map(t.size)
+    for a, b in zip(shared(t, t, second._table_rates(t)), fresh):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+    assert not np.allclose(first.raw(t), second.raw(t))
