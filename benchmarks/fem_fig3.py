@@ -18,10 +18,12 @@ from pathlib import Path
 import numpy as np
 
 import axbeam
+from axbeam.data import FEM_DIR
+from axbeam.runtime.paper import mesh_convergence
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "scenes" / "paper-retraction.toml"
-DATA = ROOT / "axbeam" / "data" / "fem" / "paper-retraction-hermite-fe.csv"
+DATA = FEM_DIR / "paper-retraction-hermite-fe.csv"
 
 
 def settings(elements: int) -> list[str]:
@@ -29,21 +31,10 @@ def settings(elements: int) -> list[str]:
             "solver.method=cvodes-adams", "solver.rtol=1e-9", "solver.atol=1e-11", "solver.max_steps=1000000"]
 
 
-def convergence(tips: dict[int, np.ndarray]) -> dict:
-    """Successive differences (relative to max|tip| of the finest) and the finest mesh's error
-    estimated by Richardson extrapolation at h^4."""
-    els = sorted(tips)
-    scale = np.abs(tips[els[-1]]).max()
-    diffs = {f"{a}-{b}": float(np.abs(tips[a] - tips[b]).max() / scale) for a, b in zip(els, els[1:])}
-    limit = tips[els[-1]] + (tips[els[-1]] - tips[els[-2]]) / 15.0
-    return {"differences": diffs, "finest": els[-1],
-            "finest_error_estimate": float(np.abs(tips[els[-1]] - limit).max() / scale)}
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--elements", default="2,4,8,16")
-    ap.add_argument("--write", action="store_true", help=f"store the tips in {DATA.relative_to(ROOT)}")
+    ap.add_argument("--write", action="store_true", help="store the tips in axbeam/data/fem/")
     args = ap.parse_args()
     tips, t = {}, None
     for el in [int(x) for x in args.elements.split(",")]:
@@ -52,7 +43,7 @@ def main() -> None:
         assert r.success, r.message
         tips[el], t = r.tip, r.t
         print(f"{el:3d} elements: {r.stats['nsteps']} steps, {time.perf_counter() - t0:.0f} s", flush=True)
-    print(convergence(tips))
+    print(mesh_convergence(tips))
     if args.write:
         header = "t," + ",".join(f"tip_fe{el}" for el in sorted(tips))
         np.savetxt(DATA, np.column_stack([t] + [tips[el] for el in sorted(tips)]), delimiter=",",

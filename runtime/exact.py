@@ -27,8 +27,8 @@ def fixed_length_flow(problem, x0: np.ndarray) -> tuple[np.ndarray, dict]:
     l = float(problem.motion(0.0)[0][0])
     coef = problem.table(l)
     A_p, A_v, b = (np.asarray(v, float) for v in problem.model["linearized"](0.0, 0.0, coef))
-    q = np.r_[l, np.zeros(n)]
-    M = np.asarray(problem.model["mass"](q, coef), float)[1:, 1:]
+    at_rest = np.r_[l, np.zeros(n)]                          # generalized coordinates (l, xi = 0)
+    M = np.asarray(problem.model["mass"](at_rest, coef), float)[1:, 1:]
     K = M @ A_p
     omega2, V = eigh(0.5 * (K + K.T), M)                     # V^T M V = I, V^T K V = Omega^2
     if omega2.min() <= 0:
@@ -38,7 +38,7 @@ def fixed_length_flow(problem, x0: np.ndarray) -> tuple[np.ndarray, dict]:
     xi_static = -np.linalg.solve(A_p, b.ravel())
     # 2𝒟 = xi'^T D xi': D from the model's d𝒟/dxi' = D xi' (zero without damping)
     damping = problem.model["damping"]
-    D = np.column_stack([np.asarray(damping(q, np.r_[0.0, e], coef)[0]).ravel()[1:] for e in np.eye(n)])
+    D = np.column_stack([np.asarray(damping(at_rest, np.r_[0.0, e], coef)[0]).ravel()[1:] for e in np.eye(n)])
     B = np.block([[np.zeros((n, n)), np.diag(omega)], [-np.diag(omega), -V.T @ M @ A_v @ V]])
     dt = float(t[1] - t[0])
     Phi = expm(B * dt)

@@ -34,9 +34,8 @@ DT_OUT = 0.001        # denser than the scenes' 0.01 s: the 114 rad/s end of the
 
 def _reference_dir() -> Path:
     """The independent reference trajectories shipped with the package (AXBEAM_REFERENCE overrides)."""
-    import importlib.util
-    shipped = Path(importlib.util.find_spec("axbeam.data").submodule_search_locations[0]) / "reference"
-    return Path(os.environ.get("AXBEAM_REFERENCE") or shipped)
+    from ..data import REFERENCE_DIR
+    return Path(os.environ.get("AXBEAM_REFERENCE") or REFERENCE_DIR)
 
 
 def _reference(case: str):
@@ -158,21 +157,26 @@ def paper_figures(out_dir, scenes_dir=None, n: int | None = None, fem: bool = Tr
     return numbers
 
 
+def mesh_convergence(tips: dict) -> dict:
+    """Tip differences between successive meshes (relative to max|tip| of the finest) and the
+    finest mesh's error, estimated by Richardson extrapolation at h^4 (cubic elements)."""
+    els = sorted(tips)
+    scale = np.abs(tips[els[-1]]).max()
+    diffs = {f"{a}-{b}": float(np.abs(tips[a] - tips[b]).max() / scale) for a, b in zip(els, els[1:])}
+    limit = tips[els[-1]] + (tips[els[-1]] - tips[els[-2]]) / 15.0
+    return {"differences": diffs, "finest": els[-1],
+            "finest_error_estimate": float(np.abs(tips[els[-1]] - limit).max() / scale)}
+
+
 def _converged_fem():
     """The stored hermite-fe runs of the retraction (benchmarks/fem_fig3.py), or None."""
-    import importlib.util
-    path = Path(importlib.util.find_spec("axbeam.data").submodule_search_locations[0]) / "fem" / \
-        "paper-retraction-hermite-fe.csv"
+    from ..data import FEM_DIR
+    path = FEM_DIR / "paper-retraction-hermite-fe.csv"
     if not path.exists():
         return None
     data = np.genfromtxt(path, delimiter=",", names=True)
     tips = {int(name[6:]): data[name] for name in data.dtype.names if name.startswith("tip_fe")}
-    els = sorted(tips)
-    scale = np.abs(tips[els[-1]]).max()
-    diffs = {f"{a}-{b}": float(np.abs(tips[a] - tips[b]).max() / scale) for a, b in zip(els, els[1:])}
-    limit = tips[els[-1]] + (tips[els[-1]] - tips[els[-2]]) / 15.0        # Richardson at h^4
-    error = {"differences": diffs, "finest_error_estimate": float(np.abs(tips[els[-1]] - limit).max() / scale)}
-    return {"t": data["t"], "tips": tips, "error": error, "source": f"axbeam/data/fem/{path.name}"}
+    return {"t": data["t"], "tips": tips, "error": mesh_convergence(tips), "source": f"axbeam/data/fem/{path.name}"}
 
 
 def _figures(runs, fem_run, converged, folder: Path) -> None:

@@ -125,8 +125,8 @@ class Result:
         if self.problem is None or ts.ndim != 1 or not np.all((ts >= self.t[0]) & (ts <= last)):
             raise ValueError(f"sol(t): t must lie in the computed range [{self.t[0]:g}, {last:g}] s")
         p, rhs, jac = self.problem.params, self.problem.rhs_c, self.problem.jac_c
-        solver = self.problem.scene.solver
-        implicit = self.method in ("cvodes-bdf", "bdf", "radau", "lsoda")
+        solver = self.scene.solver
+        implicit = self.method == "cvodes-bdf" or self.method in _IMPLICIT
         kw = {"method": "Radau", "jac": lambda s, y: jac(s, y, p)[0].copy()} if implicit else {"method": "DOP853"}
         Y, start = np.empty((self.y.shape[0], ts.size)), np.searchsorted(self.t, ts, side="right") - 1
         for k in np.unique(start):
