@@ -65,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "the physics: docs/model.md.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
+    def out_arg(p, help="output folder"):
+        p.add_argument("--out", required=True, metavar="DIR", help=help)
+
     def scene_args(p, overrides=True):
         p.add_argument("scene", metavar="SCENE.toml", help="scene file (docs/scenes.md; `axbeam keys` lists the keys)")
         if overrides:
@@ -78,7 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
                               "grammar and the output columns with their units: docs/scenes.md in the "
                               "repository, or `axbeam keys`. The physics and conventions: docs/model.md.")
     scene_args(p)
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    out_arg(p)
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--animate", action="store_true", help="also shape.gif, an animation of the deflected beam")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
@@ -89,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "method, rtol) from one physical initial state and write accuracy.csv, "
                                    ".json, .md and .png into DIR (runtime/accuracy.py).")
     scene_args(p)
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    out_arg(p)
     p.add_argument("--grid", action="append", default=None, metavar="FAMILY[=VALUES]",
                    help="clamped-mass[=1-8], hermite-fe[=2,4,...,64 elements], effects, method, rtol "
                         "(repeatable; default: all)")
@@ -107,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_lazy("axbeam.generate", "derive_scene_cli"))
 
     p = sub.add_parser("paper", help="regenerate the paper's figures from the shipped scenes")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    out_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(handler=_lazy("axbeam.runtime.paper", "paper_cli"))
 
@@ -144,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     scene_args(p)
     p.add_argument("--l", type=float, required=True, metavar="L", help="length in (0, l0] [m]")
     p.add_argument("--lengths", metavar="LO:HI:COUNT", help="lengths of the frequency plot (default 0.2 l0:l0:25)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    out_arg(p)
     p.set_defaults(handler=_lazy("axbeam.runtime.studies", "linearize_cli"))
 
     p = sub.add_parser("sweep", help="run a grid of scenes: sweep.csv (max tip, root moment, energy error, time)",
@@ -153,7 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "sweep.json into DIR.")
     scene_args(p)
     p.add_argument("--grid", required=True, metavar="KEY=A:B:N[,KEY=A:B:N...]", help="the swept keys")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    out_arg(p)
     p.add_argument("--jobs", type=int, metavar="J", help="worker processes (default: CPU count; 1: in-process)")
     p.add_argument("--dask", metavar="ADDRESS", help="run the tasks on a Dask scheduler (tcp://HOST:PORT, or "
                                                      "`local` for a LocalCluster of --jobs workers)")
@@ -166,7 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     scene_args(p)
     p.add_argument("--data", required=True, metavar="TIP.csv", help="CSV with a header naming columns t [s] and tip [m]")
     p.add_argument("--params", required=True, metavar="NAMES", help="comma-separated: EI, rho_A, kv, M_L, J_L, g")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    out_arg(p)
     p.set_defaults(handler=_lazy("axbeam.runtime.fit", "fit_cli"))
 
     p = sub.add_parser("export", aliases=["export-c"],
@@ -174,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Write the model's C, the scene's coefficient table and motion as C, "
                                    "simulate.c (fixed-step RK4, prints t and tip) and a Makefile into DIR.")
     scene_args(p)
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (new or empty)")
+    out_arg(p, "output folder (new or empty)")
     p.set_defaults(handler=_lazy("axbeam.runtime.export_c", "export_c_cli"))
 
     p = sub.add_parser("optimize", help="rest-to-rest deployment by optimal control ([ocp] table), re-simulated",
@@ -183,7 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "and the rigid-body baseline through the runtime; write control.csv, "
                                    "trajectory.csv, baseline.csv, summary.json and optimize.png into DIR.")
     scene_args(p)
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    out_arg(p)
     p.add_argument("--no-plots", action="store_true", help="skip optimize.png")
     p.add_argument("--quiet", action="store_true", help="no iteration display or summary")
     p.set_defaults(handler=_lazy("axbeam.runtime.optimize", "optimize_cli"))
