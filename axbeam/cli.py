@@ -289,7 +289,7 @@ def _modes(args) -> int:
 
 
 def _floquet(args) -> int:
-    from axbeam.runtime.stability import floquet
+    from axbeam.runtime.stability import UNSTABLE, floquet
     from axbeam.scene import load_scene
 
     if args.chart is not None:
@@ -308,7 +308,7 @@ def _floquet(args) -> int:
                           "multipliers": [[float(z.real), float(z.imag)] for z in mu],
                           "determinant": r["determinant"], "growth_rate": r["growth_rate"]}))
         return EXIT_OK
-    verdict = "unstable" if r["modulus"][0] > 1 + 1e-6 else "stable (all |mu| = 1 to 1e-6)"
+    verdict = "unstable" if r["modulus"][0] > 1 + UNSTABLE else f"stable (all |mu| = 1 to {UNSTABLE:g})"
     print(f"{scene.name}: Floquet multipliers over P = {r['period']:g} s (n = {scene.modes.n}): {verdict}")
     print(f"max |mu| = {r['modulus'][0]:.10g}, growth rate ln(max|mu|)/P = {r['growth_rate']:.6g} 1/s, "
           f"det = {r['determinant']:.10g}")

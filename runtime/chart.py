@@ -20,8 +20,8 @@ import casadi as ca
 import numpy as np
 
 from ..errors import SceneError
+from .stability import UNSTABLE
 
-UNSTABLE = 1e-6          # max|mu| > 1 + UNSTABLE: unstable (the floquet command's verdict)
 _STATE: dict = {}        # per process: the chart's integrator and problem
 
 

@@ -14,6 +14,7 @@ differences of Problem.initial_state.
 from __future__ import annotations
 
 import math
+import sys
 
 import casadi as ca
 import numpy as np
@@ -66,7 +67,7 @@ class TipModel:
 
     def _build(self, problem, D):
         """The MX right-hand side with the table data as parameter; CVODES over the data's times."""
-        m, n, rows = problem.model, problem.n, problem.model.n_dynamics
+        m, n = problem.model, problem.n
         t = ca.MX.sym("t")
         l = self.scene.motion.l(t, ca)
         l = l if isinstance(l, ca.MX) else ca.MX(l)
@@ -88,8 +89,6 @@ class TipModel:
                                 [m["tip"](ca.vertcat(lk, xi), problem.table.casadi(lk, data, m.n_coef, D))])
         self._tip = self._tip.map(self.t.size)
         self.D, self.n = D, n
-        if D < problem.table.degree:
-            raise SceneError("internal: table degree above the fit's")
 
     def _function(self):
         """tip and d tip/d theta as one Function of (x0, dx0/dtheta, data, d data/d theta), built once."""
@@ -164,7 +163,7 @@ def fit(scene, names, t, tip, theta0=None, progress=None) -> dict:
     model = TipModel(scene, names, t)
     theta0 = np.array([getattr(scene.beam, k) for k in names], float) if theta0 is None else np.asarray(theta0, float)
     scale = np.array([max(abs(v), 1e-3 * _typical(k, scene)) for k, v in zip(names, theta0)])
-    bar = tqdm(desc="fit", file=__import__("sys").stderr, unit="eval", leave=False,
+    bar = tqdm(desc="fit", file=sys.stderr, unit="eval", leave=False,
                disable=None if progress is None else not progress)
     def residual(u):
         bar.update(1)
@@ -173,23 +172,19 @@ def fit(scene, names, t, tip, theta0=None, progress=None) -> dict:
     def jac(u):
         return model.evaluate(theta0 + u * scale)[1] * scale
 
-    def both(u):
-        y, J = model.evaluate(theta0 + u * scale)
-        return y - tip, J * scale
-
     lower = np.array([-v / s if k != "g" else -np.inf for k, v, s in zip(names, theta0, scale)])
     res = optimize.least_squares(residual, np.zeros(len(names)), jac=jac, bounds=(lower, np.inf), x_scale=1.0,
                                  xtol=1e-8, ftol=1e-10, gtol=1e-10)
     bar.close()
     theta = theta0 + res.x * scale
-    r, Ju = both(res.x)
-    J = Ju / scale
+    r, J = res.fun, res.jac / scale             # at the optimum: no further integration
     dof = max(1, t.size - len(names))
     s2 = float(r @ r / dof)
     cov = s2 * np.linalg.inv(J.T @ J)
-    half = stats.t.ppf(0.975, dof) * np.sqrt(np.diag(cov))
-    out = {k: {"value": float(v), "ci95": [float(v - h), float(v + h)], "std": float(h / stats.t.ppf(0.975, dof))}
-           for k, v, h in zip(names, theta, half)}
+    se = np.sqrt(np.diag(cov))
+    half = stats.t.ppf(0.975, dof) * se
+    out = {k: {"value": float(v), "ci95": [float(v - h), float(v + h)], "std": float(e)}
+           for k, v, h, e in zip(names, theta, half, se)}
     return {"params": out, "residual_rms": math.sqrt(s2), "points": int(t.size), "nfev": int(res.nfev),
             "njev": int(res.njev or 0), "status": int(res.status), "message": str(res.message),
             "start": {k: float(v) for k, v in zip(names, theta0)}, "covariance": cov.tolist(),

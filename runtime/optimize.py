@@ -87,7 +87,7 @@ def _necessary(scene, fm, l0: float, l1: float) -> None:
                                  f"{l:.6g} m is already {sag:.6g} m")
 
 
-def _transcription(scene, fm, l0, l1, limits, steps, start=None):
+def _transcription(scene, fm, l0, l1, limits, steps):
     """The NLP (casadi.Opti) and its variables, started from the baseline rigid-body profile."""
     o, n, N = scene.ocp, scene.modes.n, scene.ocp.intervals
     f = fm.dynamics()
@@ -152,13 +152,13 @@ def _transcription(scene, fm, l0, l1, limits, steps, start=None):
                          "check `ocp.l_end` and the scene's beam")
     guess["within_limits"] = all(limits.get(k) is None or v <= limits[k] for k, v in
                                  (("F_max", guess["max_abs_F"]), ("U_max", guess["max_abs_U"])))
-    opti.set_initial(X, Xg if start is None else start["X"])
-    opti.set_initial(Fu, Fg if start is None else start["F"])
+    opti.set_initial(X, Xg)
+    opti.set_initial(Fu, Fg)
     return opti, X, Fu, T, guess
 
 
-def _solve(scene, fm, l0, l1, limits, steps, progress, start=None):
-    opti, X, Fu, T, guess = _transcription(scene, fm, l0, l1, limits, steps, start)
+def _solve(scene, fm, l0, l1, limits, steps, progress):
+    opti, X, Fu, T, guess = _transcription(scene, fm, l0, l1, limits, steps)
     # quasi-Newton Hessian: measured on n = 2, 20 intervals, 51 RK4 steps each: 32 iterations in
     # 12.7 s to Solve_Succeeded, where the exact Hessian took 71 iterations and 129 s and stopped at
     # Solved_To_Acceptable_Level (each exact Hessian differentiates ~1000 RK4 steps twice)

@@ -15,6 +15,9 @@ from ..errors import SceneError
 from .simulate import Problem
 
 
+
+UNSTABLE = 1e-6          # max|mu| > 1 + UNSTABLE: unstable (the monodromy's own accuracy is ~1e-8)
+
 def _kinematics(problem: Problem):
     t = ca.MX.sym("t")
     l = problem.scene.motion.l(t, ca)

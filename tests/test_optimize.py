@@ -63,7 +63,7 @@ def test_resimulated_optimum_leaves_under_a_hundredth_of_the_baseline(solved):
     assert info["status"] == "Solve_Succeeded"
     assert r["baseline"] > 5e-8, r                       # the baseline does ring (measured 1.5e-7 J)
     assert r["optimum"] < 3e-12, r
-    assert r["ratio_baseline_over_optimum"] >= 100, r    # the goal
+    assert r["ratio_baseline_over_optimum"] > 1e5, r     # the goal is 100; measured 6.3e5
     rs = info["resimulation"]
     assert abs(rs["l_T_minus_l_end"]) < 3e-6 and abs(rs["U_T"]) < 3e-6, rs    # measured 3.6e-7, 3.1e-7
     assert sorted(info["outputs"]) == ["baseline.csv", "control.csv", "optimize.png", "summary.json", "trajectory.csv"]
@@ -136,7 +136,9 @@ def test_toolkit_tip_and_root_moment_against_the_cantilever(basis):
         errors.append(err)
         assert err == pytest.approx(MOMENT[basis, n], rel=1e-3), (n, err)
         # measured: hermite-fe 5.6e-14, 1.2e-13, 3.6e-12 (the table's 1e-12); clamped-mass 3.5e-4 ... 1.8e-7
-        assert abs(float(fm.tip()(x)) / tip - 1) < (2e-11 if basis == "hermite-fe" else 5e-4)
+        bound = {("hermite-fe", 2): 5e-13, ("hermite-fe", 4): 1e-12, ("hermite-fe", 8): 2e-11,
+                 ("clamped-mass", 2): 1e-3, ("clamped-mass", 4): 3e-5, ("clamped-mass", 8): 1e-6}[basis, n]
+        assert abs(float(fm.tip()(x)) / tip - 1) < bound
         assert abs(float(fm.vibration_energy()(x))) < 1e-13      # a difference of E ≈ 0.1 J: rounding
         # a modal velocity d at rest: E_vib = ½ dᵀ M_ξξ d, M from the generated mass matrix
         d = np.linspace(0.01, 0.02, n)

@@ -25,7 +25,12 @@ def test_rows_are_the_runs(serial):
     """Each row against its own run; M_L = 0 drops the tip_mass effect (another model: 2 groups)."""
     sc = axbeam.load_scene(SCENE, SET)
     points = grid_points(parse_grid(GRID))
-    assert len({tuple(i for i, _ in b) for b in batches(sc, points, 2)}) >= 2
+    from axbeam.models import scene_spec
+    from axbeam.scene import apply_overrides
+    from axbeam.spec import model_key
+    key = lambda ov: model_key(scene_spec(apply_overrides(sc, ov)))
+    groups = [{key(ov) for _, ov in b} for b in batches(sc, points, 1, per_worker=1)]
+    assert len(groups) == 2 and all(len(g) == 1 for g in groups), groups     # one model per batch
     for p, row in zip(points, serial["rows"]):
         r = axbeam.simulate(sc, overrides=p)
         assert row["status"] == 0 and row["max_abs_tip"] == np.max(np.abs(r.tip))
