@@ -20,7 +20,7 @@ import numpy
 
 from axbeam.errors import SceneError
 from axbeam.expr import Expression, parse_expression
-from axbeam.tables import INTERP, MAX_TABLE_BYTES, MAX_TABLE_ROWS, Tabulated, load_tabulated
+from axbeam.tables import INTERP, MAX_TABLE_BYTES, Tabulated, load_tabulated
 
 __all__ = ["Beam", "Modes", "Effects", "Motion", "Initial", "Solver", "Time", "Scene",
            "load_scene", "scene_from_dict", "apply_overrides", "key_reference", "KEY_DOCS", "BASES", "AXIAL", "METHODS", "TRACKING", "EFFECTS"]

@@ -36,13 +36,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 import axbeam  # noqa: E402
-from axbeam.runtime import simulate as sim  # noqa: E402
 from axbeam.runtime.simulate import Problem, simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = {"retraction": ROOT / "scenes" / "paper-retraction.toml",
           "extension": ROOT / "scenes" / "paper-extension.toml"}
-METHODS = [m for m in ("cvodes-adams", "cvodes-bdf", "lsoda", "dop853", "adiabatic") if m in sim.METHODS]
+METHODS = ("cvodes-adams", "cvodes-bdf", "lsoda", "dop853", "adiabatic")
 RTOLS = (1e-4, 1e-6, 1e-8, 1e-10, 1e-12)
 EI_VALUES = (80.0, 90.0, 110.0, 125.0, 150.0)
 
@@ -182,8 +181,6 @@ def sweep(name, repeat, bar):
 
 # ---------------------------------------------------------------- 5. many scenes
 def many(repeat, bar):
-    if not hasattr(axbeam, "simulate_many"):
-        return None
     sets = ["solver.rtol=1e-10", "solver.atol=1e-12"]
     scenes = [axbeam.load_scene(SCENES["retraction"], [*sets, f"beam.EI={80 + 10 * i}", f"beam.M_L={0.1 + 0.01 * i}"])
               for i in range(8)]

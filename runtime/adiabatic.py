@@ -226,8 +226,8 @@ class Frame:
         # the graph and its maps depend on the model and the motion's expression only (the table
         # comes in as numbers): kept per process (building them took ~35 ms)
         motion = problem.scene.motion.l
-        key = (problem.model.key, getattr(motion, "text", None))
-        if key[1] is None or problem.motion_table is not None:
+        key = (problem.model.key, motion.text)
+        if problem.motion_table is not None:
             self.f, self.maps = _frame_function(problem), {}
         else:
             if key not in _FRAMES:
@@ -275,10 +275,6 @@ class Frame:
         q = self.process(self.raw(t))
         self.shapes = {k: v.shape[1:] for k, v in q.items()}
         return np.concatenate([v.reshape(t.size, -1) for v in q.values()], axis=1)
-
-    def unpack(self, r: np.ndarray) -> dict:
-        parts = np.split(r, np.cumsum([int(np.prod(v)) for v in self.shapes.values()])[:-1], axis=1)
-        return {k: p.reshape(r.shape[0], *shape) for (k, shape), p in zip(self.shapes.items(), parts)}
 
     def _fit(self, degree=32, tol=1e-13):
         """Piecewise Chebyshev interpolants in t of the frame (eigenvalues, gauged eigenvectors,

@@ -1,5 +1,4 @@
 """`axbeam export` (alias `export-c`): the scene as a C program with no Python, against axbeam.simulate."""
-import os
 import re
 import shutil
 import subprocess

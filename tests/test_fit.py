@@ -4,11 +4,10 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 import axbeam
 from axbeam.cli import main
-from axbeam.runtime.fit import TipModel, fit
+from axbeam.runtime.fit import TipModel
 
 SCENE = str(Path(__file__).resolve().parent.parent / "scenes" / "gravity-damping-inertia.toml")
 SET = {"time.t_end": 0.3, "time.dt_out": 0.005}
