@@ -1,13 +1,14 @@
-"""The converged FEM of the paper's Fig. 3: hermite-fe on paper-retraction, 2 to 16 elements.
+"""The converged FEM of the paper's Fig. 3: hermite-fe on paper-retraction, 2 to 64 elements.
 
-    python benchmarks/fem_fig3.py [--elements 2,4,8,16] [--write]
+    python benchmarks/fem_fig3.py [--elements 2,4,8,16,32,64] [--method adiabatic] [--write]
 
-Each run starts from the assumed modes' initial state (initial.xi_basis = "clamped-mass") and
-runs Adams at rtol 1e-9. The step count grows like elements^2 (the fastest element mode at
-l = 0.5 m): 16 elements took 2.6 M steps, 20 min on a loaded 2-core machine; 64 would take
-about 16x the steps at 4x the cost per step. Prints the tip differences between successive
-meshes (h^4: ratio 16) and the Richardson estimate of the finest mesh's error; --write stores
-the tips in axbeam/data/fem/paper-retraction-hermite-fe.csv, which `axbeam paper` overlays.
+Each run starts from the assumed modes' initial state (initial.xi_basis = "clamped-mass") at
+rtol 1e-9. The adiabatic method's steps do not depend on the mesh (1600 at every mesh here), its
+cost per step grows as states^3; Adams' steps grow as elements^2 (the fastest element mode at
+l = 0.5 m: 16 elements took 2.6 M steps, 20 min; 64 would take ~12 h). Prints the time per mesh,
+the tip differences between successive meshes (h^4: ratio 16), the Richardson estimate of the
+finest mesh's error and, for meshes already stored, the difference from the stored run; --write
+stores the tips in axbeam/data/fem/paper-retraction-hermite-fe.csv, which `axbeam paper` overlays.
 """
 from __future__ import annotations
 
@@ -26,23 +27,29 @@ SCENE = ROOT / "scenes" / "paper-retraction.toml"
 DATA = FEM_DIR / "paper-retraction-hermite-fe.csv"
 
 
-def settings(elements: int) -> list[str]:
+def settings(elements: int, method: str = "adiabatic") -> list[str]:
     return ["initial.xi_basis=clamped-mass", "modes.basis=hermite-fe", f"modes.n={2 * elements}",
-            "solver.method=cvodes-adams", "solver.rtol=1e-9", "solver.atol=1e-11", "solver.max_steps=1000000"]
+            f"solver.method={method}", "solver.rtol=1e-9", "solver.atol=1e-11", "solver.max_steps=1000000"]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--elements", default="2,4,8,16")
+    ap.add_argument("--elements", default="2,4,8,16,32,64")
+    ap.add_argument("--method", default="adiabatic", help="adiabatic (default) or cvodes-adams")
     ap.add_argument("--write", action="store_true", help="store the tips in axbeam/data/fem/")
     args = ap.parse_args()
+    stored = np.genfromtxt(DATA, delimiter=",", names=True) if DATA.exists() else None
     tips, t = {}, None
     for el in [int(x) for x in args.elements.split(",")]:
         t0 = time.perf_counter()
-        r = axbeam.simulate(axbeam.load_scene(SCENE, settings(el)))
+        r = axbeam.simulate(axbeam.load_scene(SCENE, settings(el, args.method)))
         assert r.success, r.message
         tips[el], t = r.tip, r.t
-        print(f"{el:3d} elements: {r.stats['nsteps']} steps, {time.perf_counter() - t0:.0f} s", flush=True)
+        line = f"{el:3d} elements: {r.stats['nsteps']} steps, {time.perf_counter() - t0:.1f} s"
+        if stored is not None and f"tip_fe{el}" in stored.dtype.names:
+            diff = np.abs(stored[f"tip_fe{el}"] - r.tip).max() / np.abs(r.tip).max()
+            line += f", {diff:.2g} of max|tip| from the stored run"
+        print(line, flush=True)
     print(mesh_convergence(tips))
     if args.write:
         header = "t," + ",".join(f"tip_fe{el}" for el in sorted(tips))

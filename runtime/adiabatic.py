@@ -25,7 +25,7 @@ y - y_s, y_s = (xs, xs'), xs = -A_p^-1 b the quasi-static deflection (gravity): 
 The frame (eigen-decomposition, gauge, couplings, forms) is computed at the points of piecewise
 Chebyshev interpolants in t (1-4 panels of 32 points on the shipped scenes) from a CasADi graph of
 A_p, A_v, b, their t-derivatives and the Hessians of F U and 2𝒟 (the table's values and t-rates
-come from numpy), and interpolated to the steps; the steps are built in batches of STEP_CHUNK.
+come from numpy), and interpolated to the steps; the steps are built in batches (STEP_CHUNK at 9 states, fewer for more).
 
 Error control (adiabatic_flow): a coarse and a fine run (one step per two output intervals, one
 per interval, then the step count the estimate predicts), err ~ max|xi_f - xi_c| / (r^4 - 1),
@@ -40,6 +40,7 @@ import numpy as np
 
 from ..errors import SolverError
 
+NOISE_FLOOR = 1e-7               # Frame._fit: rounding floor accepted when panels stop helping
 K_NODES = 4                      # Gauss-Legendre nodes per step (cubic amplitudes)
 SMALL = 1.0                      # |kappa h| below which the exponentials are treated as smooth
 _gs, _gw = np.polynomial.legendre.leggauss(K_NODES)
@@ -284,6 +285,7 @@ class Frame:
         x = np.cos(np.pi * (np.arange(degree) + 0.5) / degree)        # Chebyshev points, 1st kind
         inv = np.linalg.inv(np.polynomial.chebyshev.chebvander(x, degree - 1))
         probe = np.linspace(-1, 1, 2 * degree + 1)[1::2] * 0.999
+        previous = np.inf
         for panels in (1, 2, 4, 8, 16, 32, 64):
             edges = np.linspace(a, b, panels + 1)
             mid, half = (edges[1:] + edges[:-1]) / 2, np.diff(edges) / 2
@@ -295,9 +297,12 @@ class Frame:
             err, size = np.abs(fit.reshape(check.shape) - check), np.abs(values).max(axis=(0, 1))
             blocks = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])
             worst = max(err[:, a:b].max() / (size[a:b].max() or 1.0) for a, b in zip(blocks[:-1], blocks[1:]))
-            if worst < tol:
+            # or at the rounding floor of the eigen-decomposition (1e-12 at 17 states, 1e-9 at 65: the
+            # error stops falling as panels double; evaluating at every node would not be closer)
+            if worst < tol or (worst < NOISE_FLOOR and worst > previous / 4):
                 self.cheb = (edges, coef)
                 return
+            previous = worst
         self.cheb = False               # not smooth enough at 64 panels: evaluate at every node
 
     def interp(self, t: np.ndarray, keys) -> dict:
@@ -419,7 +424,7 @@ def _series_S(Oz, Ow, terms=5):
     return S
 
 
-STEP_CHUNK = 128                 # steps per batch: larger stacks fall out of cache (1.6-1.9x slower)
+STEP_CHUNK = 128                 # steps per batch at 9 states: larger stacks fall out of cache (1.6-1.9x slower)
 
 
 def step_maps(frame: Frame, t_edges: np.ndarray):
@@ -427,7 +432,9 @@ def step_maps(frame: Frame, t_edges: np.ndarray):
     forms S_W, S_D of the work and dissipation over the step, built in batches of STEP_CHUNK steps
     (each step's maps depend on the prescribed motion only, not on the state)."""
     N = t_edges.size - 1
-    parts = [_step_maps(frame, t_edges[i:i + STEP_CHUNK + 1]) for i in range(0, N, STEP_CHUNK)]
+    # the batch's arrays grow as states^2 (a fine FEM has 257): keep them near the 9-state size
+    chunk = max(2, min(STEP_CHUNK, int(STEP_CHUNK * (9 / (2 * frame.n + 1)) ** 2)))
+    parts = [_step_maps(frame, t_edges[i:i + chunk + 1]) for i in range(0, N, chunk)]
     P, SW, SD = (np.concatenate([q[i] for q in parts]) for i in range(3))
     return P, SW, SD, np.concatenate([parts[0][3][:1]] + [q[3][1:] for q in parts])
 
