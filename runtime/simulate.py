@@ -406,11 +406,15 @@ class Problem:
         start, middle and end of a prescribed run (at the start of a force-driven one). Without
         damping every Re λ is O(|U|/l), and a high-n spectrum (ω_n ~ n²) is imaginary: BDF then
         resolves the same oscillations as Adams, at a higher cost per step (hermite-fe n = 16:
-        265k BDF steps against 159k Adams steps), so Adams stays the choice."""
+        265k BDF steps against 159k Adams steps), so Adams stays the choice, except for hermite-fe
+        from 4 elements under prescribed motion: its fastest element mode grows as elements^2 and
+        sets Adams' steps, while the adiabatic method's do not depend on the mesh (l = 2 -> 1 m at
+        rtol 1e-9: 2.7x / 3.7x faster at 4 / 8 elements; at 2 elements Adams is 1.9x faster)."""
         if self.fixed_length:
             return "exact"
         if not self.scene.effects.damping:
-            return "cvodes-adams"
+            fine_mesh = not self.basis.is_eigen and self.n >= 8
+            return "adiabatic" if self.prescribed and fine_mesh else "cvodes-adams"
         x0 = self.initial_state()
         times = [0.0] if not self.prescribed else [0.0, self.scene.time.t_end / 2, self.scene.time.t_end]
         rate = max(np.max(np.abs(np.linalg.eigvals(self.jac_c(t, x0, self.params)[0]).real)) for t in times)
@@ -445,7 +449,7 @@ def simulate(scene, method: str | None = None, problem: Problem | None = None, l
     of "KEY=VALUE" strings) any key, re-validated."""
     scene, problem, method = _start(scene, method, problem, log, rtol, atol, max_steps, overrides)
     x0 = problem.initial_state()
-    return _finish(problem, scene, method, x0, *_integrate(problem, scene, method, x0))
+    return _finish(problem, scene, x0, *_integrate(problem, scene, method, x0))
 
 
 def _start(scene, method, problem, log, rtol, atol, max_steps, overrides):
@@ -459,12 +463,15 @@ def _start(scene, method, problem, log, rtol, atol, max_steps, overrides):
     if method not in METHODS:
         raise SceneError(f"`solver.method` must be one of {', '.join(METHODS)} (got {method!r})")
     if method == "auto":
-        method = problem.choose_method()
+        method = "auto:" + problem.choose_method()
     return scene, problem, method
 
 
 def _integrate(problem: Problem, scene, method: str, x0):
-    """(X, stats, status, message, wall): the integration alone (simulate_many runs it in threads)."""
+    """(method, X, stats, status, message, wall): the integration alone (simulate_many runs it in
+    threads). "auto:M" is auto's choice M, which may fall back to cvodes-adams (the method run is
+    returned)."""
+    chosen, method = method.startswith("auto:"), method.removeprefix("auto:")
     rtol, atol = scene.solver.rtol, scene.solver.atol
     t0 = time.perf_counter()
     status, message, stats = 0, "integration finished", {}
@@ -483,17 +490,23 @@ def _integrate(problem: Problem, scene, method: str, x0):
             try:
                 X, stats = adiabatic_flow(problem, x0, rtol, scene.solver.max_steps)
             except SolverError as e:
-                raise _Failed(str(e)) from None
+                if not chosen:
+                    raise _Failed(str(e)) from None
+                # a frame the method cannot follow (a real eigenvalue: a buckling load; a mode
+                # shape that turns too far): auto runs Adams and says why
+                method = "cvodes-adams"
+                X, stats = _cvodes(problem, x0, method, rtol, atol, scene.solver.max_steps)
+                stats["auto_fallback"] = f"adiabatic: {e}"
         elif method.startswith("cvodes"):
             X, stats = _cvodes(problem, x0, method, rtol, atol, scene.solver.max_steps)
         else:
             X, stats = _scipy(problem, x0, method, rtol, atol, scene.solver.max_steps)
     except _Failed as e:
         status, message, X = -1, str(e), e.partial
-    return X, stats, status, message, time.perf_counter() - t0
+    return method, X, stats, status, message, time.perf_counter() - t0
 
 
-def _finish(problem: Problem, scene, method: str, x0, X, stats, status, message, wall) -> Result:
+def _finish(problem: Problem, scene, x0, method: str, X, stats, status, message, wall) -> Result:
     """The Result of an integration: outputs, failure messages, stats."""
     t_out = problem.t_out
     stats.update(method=method, integration_s=wall, table_s=problem.table_time,

@@ -30,6 +30,7 @@ from scipy.integrate import cumulative_simpson
 from scipy.optimize import brentq, least_squares
 
 import axbeam
+from axbeam.errors import SolverError
 from axbeam.modes import make_basis, modes_report
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -480,6 +481,31 @@ def test_auto_method_choice(kv, t_end, method):
     # a barely moving beam (at a fixed length `auto` takes the exact flow, tested below)
     r = run(l="2 + 1e-4*t", xi=(0.01, 0.002), t_end=t_end, dt_out=0.002 if t_end == 4.0 else 0.001, **extra)
     assert r.method == method, (kv, t_end, stiff, r.method)
+
+
+def test_auto_takes_adiabatic_for_hermite_fe_under_prescribed_motion(monkeypatch):
+    """hermite-fe, 4 elements, a retraction at 0.5 m/s: auto runs the adiabatic method (800 steps
+    against Adams' 105 000 at rtol 1e-9), whose tip agrees with Adams at rtol 1e-11 (measured
+    2.5e-9 of max|tip|); 2 elements stay with Adams; when the method cannot follow the frame, auto
+    runs Adams and says why."""
+    scene = _scene(l="2 - 0.5*t", n=8, basis="hermite-fe", xi=(0.01,) + (0.0,) * 7, t_end=2.0, rtol=1e-9)
+    r = axbeam.simulate(scene)
+    ref = axbeam.simulate(scene, method="cvodes-adams", rtol=1e-11, atol=1e-13)
+    assert r.success and r.method == "adiabatic", r.message
+    assert np.abs(r.tip - ref.tip).max() / np.abs(ref.tip).max() < 2.5e-8
+    assert r.stats["nsteps"] * 50 < ref.stats["nsteps"]
+    coarse = _scene(l="2 - 0.5*t", n=4, basis="hermite-fe", xi=(0.01, 0.0, 0.0, 0.0), t_end=0.1)
+    assert axbeam.simulate(coarse).method == "cvodes-adams"
+
+    def cannot(*a, **k):
+        raise SolverError("adiabatic: needs oscillatory modes (planted)")
+    monkeypatch.setattr("axbeam.runtime.adiabatic.adiabatic_flow", cannot)
+    fallback = axbeam.simulate(scene)
+    assert fallback.success and fallback.method == "cvodes-adams"
+    assert "planted" in fallback.stats["auto_fallback"]
+    assert np.abs(fallback.tip - ref.tip).max() / np.abs(ref.tip).max() < 1e-7
+    # asked for by name, the method's failure is the run's
+    assert not axbeam.simulate(scene, method="adiabatic").success
 
 
 @pytest.mark.parametrize("kv", [0.0, 0.01])
