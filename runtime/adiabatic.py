@@ -40,7 +40,7 @@ import numpy as np
 
 from ..errors import SolverError
 
-NOISE_FLOOR = 1e-7               # Frame._fit: rounding floor accepted when panels stop helping
+NOISE_CAP = 1e-5                 # Frame._fit: a rounding floor below this is accepted (see there)
 K_NODES = 4                      # Gauss-Legendre nodes per step (cubic amplitudes)
 SMALL = 1.0                      # |kappa h| below which the exponentials are treated as smooth
 _gs, _gw = np.polynomial.legendre.leggauss(K_NODES)
@@ -297,9 +297,11 @@ class Frame:
             err, size = np.abs(fit.reshape(check.shape) - check), np.abs(values).max(axis=(0, 1))
             blocks = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])
             worst = max(err[:, a:b].max() / (size[a:b].max() or 1.0) for a, b in zip(blocks[:-1], blocks[1:]))
-            # or at the rounding floor of the eigen-decomposition (1e-12 at 17 states, 1e-9 at 65: the
-            # error stops falling as panels double; evaluating at every node would not be closer)
-            if worst < tol or (worst < NOISE_FLOOR and worst > previous / 4):
+            # or at the rounding floor of the eigen-decomposition, which grows with the spread of the
+            # frequencies (hermite-fe 4 / 16 / 32 / 64 elements: 1e-12 / 1e-9 / 2e-8 / 4e-7): the error
+            # stops falling as panels double, where a smooth fit gains ~2^32; evaluating at every
+            # node would carry the same rounding
+            if worst < tol or (worst < NOISE_CAP and worst > previous / 4):
                 self.cheb = (edges, coef)
                 return
             previous = worst

@@ -95,3 +95,21 @@ def test_hermite_fe_64_elements_from_clamped_mass_modes():
     assert fe.method == "exact" and cm.method == "exact"
     assert np.abs(fe.tip - cm.tip).max() / np.abs(cm.tip).max() < 5e-7
     assert fe.energy_error < 2e-7
+
+
+def test_hermite_fe_from_clamped_mass_modes_on_a_moving_beam():
+    """The same on the moving tip-mass beam (material kinematics, 0.2 s of the retraction): auto
+    runs the adiabatic method for the fine meshes (its steps do not grow with the mesh: 100 here),
+    and hermite-fe meets clamped-mass n = 8 (itself 1.1e-8 from n = 10) at h^4: measured 1.0e-6 at
+    16 elements and 5.9e-8 at 32 (ratio 17). 64 elements run in benchmarks/fem_fig3.py (minutes)."""
+    import axbeam
+    base = ["initial.xi_basis=clamped-mass", "time.t_end=0.2", "time.dt_out=0.002",
+            "initial.xidot=[0.0, 0.05, 0.01]"]
+    cm = axbeam.simulate(load_scene(SCENE, base + ["modes.n=8"]))
+    errors = []
+    for elements in (16, 32):
+        fe = axbeam.simulate(load_scene(SCENE, base + ["modes.basis=hermite-fe", f"modes.n={2 * elements}"]))
+        assert fe.success and fe.method == "adiabatic" and fe.stats["nsteps"] <= 200, fe.stats
+        assert fe.energy_error < 1e-8
+        errors.append(np.abs(fe.tip - cm.tip).max() / np.abs(cm.tip).max())
+    assert errors[1] < 6e-7 and 12 < errors[0] / errors[1] < 22, errors
