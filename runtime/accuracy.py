@@ -111,7 +111,10 @@ def accuracy(path, set_=(), grid=None, budget: float = 300.0, progress=None) -> 
             skipped.append(" ".join(ov))
             continue
         settings = " ".join(BASE + ov + list(set_))
-        bar.set_description_str(" ".join(o.split("=")[1] for o in ov)[:28])
+        label = " ".join(o.split("=")[1] for o in ov)
+        if family == "hermite-fe":             # its n counts two unknowns per element
+            label = f"hermite-fe {int(label.split()[-1]) // 2} elements"
+        bar.set_description_str(label[:28])
         try:
             result, setup, run = _one(path, BASE + ov + list(set_))
         except Exception as exc:  # a knob the scene cannot take: a failed row

@@ -145,6 +145,7 @@ def paper_figures(out_dir, scenes_dir=None, n: int | None = None, fem: bool = Tr
         numbers["fem_converged"] = {
             "source": converged["source"], "elements": max(converged["tips"]),
             "mesh_error_estimate_rel": converged["error"]["finest_error_estimate"],
+            "h4_asymptotic": converged["error"]["h4_asymptotic"],
             "successive_differences_rel": converged["error"]["differences"],
             "max_tip_difference_rel": float(np.max(np.abs(finest - r.tip[k])) / np.max(np.abs(r.tip))),
             # both sampled at the stored run's times (the interpolated crossing depends on them)
@@ -159,13 +160,18 @@ def paper_figures(out_dir, scenes_dir=None, n: int | None = None, fem: bool = Tr
 
 def mesh_convergence(tips: dict) -> dict:
     """Tip differences between successive meshes (relative to max|tip| of the finest) and the
-    finest mesh's error, estimated by Richardson extrapolation at h^4 (cubic elements)."""
+    finest mesh's error: by Richardson extrapolation at h^4 (cubic elements) while the last two
+    differences fall by 12-20x (h^4: 16), else the last difference itself (something other than
+    the mesh, such as the integration, has reached the size of the mesh error)."""
     els = sorted(tips)
     scale = np.abs(tips[els[-1]]).max()
-    diffs = {f"{a}-{b}": float(np.abs(tips[a] - tips[b]).max() / scale) for a, b in zip(els, els[1:])}
+    step = [float(np.abs(tips[a] - tips[b]).max() / scale) for a, b in zip(els, els[1:])]
+    diffs = {f"{a}-{b}": d for a, b, d in zip(els, els[1:], step)}
     limit = tips[els[-1]] + (tips[els[-1]] - tips[els[-2]]) / 15.0
-    return {"differences": diffs, "finest": els[-1],
-            "finest_error_estimate": float(np.abs(tips[els[-1]] - limit).max() / scale)}
+    estimate = float(np.abs(tips[els[-1]] - limit).max() / scale)
+    asymptotic = len(step) < 2 or 12 <= step[-2] / step[-1] <= 20
+    return {"differences": diffs, "finest": els[-1], "h4_asymptotic": asymptotic,
+            "finest_error_estimate": estimate if asymptotic else step[-1]}
 
 
 def _converged_fem():
@@ -213,7 +219,7 @@ def _figures(runs, fem_run, converged, folder: Path) -> None:
         el = max(converged["tips"])
         k = np.rint(converged["t"] / DT_OUT).astype(int)
         tip = converged["tips"][el]
-        label = f"FEM converged ({el} elements, mesh error {converged['error']['finest_error_estimate']:.1e})"
+        label = f"FEM converged ({el} elements, error {converged['error']['finest_error_estimate']:.1e})"
         ax.plot(converged["t"], tip * 1e3, "-.", color="C2", lw=1.2, label=label)
         axd.plot(converged["t"], (tip - r.tip[k]) * 1e3, color="C2", label=f"FEM {el} elements − assumed modes")
     overlay(ax, ref, "tip", 1e3)

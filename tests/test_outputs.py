@@ -159,27 +159,33 @@ def test_paper_command(tmp_path, monkeypatch, capsys):
     assert fem["basis"] == "hermite-fe" and fem["n"] == 8
     assert fem["max_tip_difference_rel"] == pytest.approx(4.742e-4, rel=0.02)
     assert fem["energy_balance_error"] < 4e-9
-    # the converged FEM (stored runs, benchmarks/fem_fig3.py): h^4 between meshes (differences
-    # 4.9e-3, 3.5e-4, 2.5e-5: ratios 13.8, 14.2), 16 elements within 1.7e-6 of the Richardson limit,
-    # and 1.4e-4 of max|tip| from the assumed modes n = 4 with the paper's kinematics
+    # the converged FEM (stored runs, benchmarks/fem_fig3.py, 2-64 elements): h^4 between meshes
+    # to 32 elements (differences 4.9e-3, 3.5e-4, 2.5e-5, 1.7e-6: ratios 13.8, 14.2, 14.4), then
+    # 2.1e-7 (ratio 8.2: the 64-element run's own rounding, ~1e-7, shows), so the error stated is
+    # that last difference; 1.4e-4 of max|tip| from the assumed modes n = 4 (paper's kinematics)
     conv = d["fem_converged"]
-    assert conv["elements"] == 16 and conv["mesh_error_estimate_rel"] < 3e-6
+    assert conv["elements"] == 64 and conv["mesh_error_estimate_rel"] < 3e-7
     diffs = list(conv["successive_differences_rel"].values())
-    assert all(12 < a / b < 17 for a, b in zip(diffs, diffs[1:])), diffs
+    assert all(12 < a / b < 17 for a, b in zip(diffs[:4], diffs[1:4])), diffs
+    assert conv["h4_asymptotic"] is False and conv["mesh_error_estimate_rel"] == diffs[-1]
     assert 1e-4 < conv["max_tip_difference_rel"] < 5e-4
 
 
 def test_stored_converged_fem_is_what_its_settings_give():
-    """The first 0.1 s of the stored 16-element run (axbeam/data/fem) is reproduced by a live run
-    with the settings benchmarks/fem_fig3.py states (measured 1.0e-11 of max|tip|)."""
+    """The stored 4-element run (axbeam/data/fem) is reproduced by a live run with the settings
+    benchmarks/fem_fig3.py states (the same steps: rounding only), and agrees with Adams at rtol
+    1e-11 over the first 0.5 s (measured 3.6e-10 of max|tip| over the whole run)."""
     import sys
     sys.path.insert(0, str(SCENES.parent / "benchmarks"))
     from fem_fig3 import DATA, SCENE, settings
     stored = np.genfromtxt(DATA, delimiter=",", names=True)
-    r = axbeam.simulate(axbeam.load_scene(SCENE, settings(16) + ["time.t_end=0.1"]))
-    k = r.t.size
-    assert np.array_equal(stored["t"][:k], r.t)
-    assert np.abs(stored["tip_fe16"][:k] - r.tip).max() / np.abs(r.tip).max() < 1e-9
+    r = axbeam.simulate(axbeam.load_scene(SCENE, settings(4)))
+    assert r.method == "adiabatic" and np.array_equal(stored["t"], r.t)
+    assert np.abs(stored["tip_fe4"] - r.tip).max() / np.abs(r.tip).max() < 1e-12
+    adams = axbeam.simulate(axbeam.load_scene(SCENE, settings(4, "cvodes-adams") + ["time.t_end=0.5"]),
+                            rtol=1e-11, atol=1e-13)
+    k = adams.t.size
+    assert np.abs(stored["tip_fe4"][:k] - adams.tip).max() / np.abs(adams.tip).max() < 3e-9
 
 
 # ----------------------------------------------------------------------------- issue 10: units, warnings, stale files
