@@ -33,11 +33,14 @@ accepted at rtol max|xi|. Everything but the (2n+1)-square recurrence is vectori
 """
 from __future__ import annotations
 
+import ctypes
 import math
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from ..build import compile_library
 from ..errors import SolverError
 
 NOISE_FLOOR = 1e-7               # Frame._fit: rounding floor accepted when panels stop helping
@@ -62,6 +65,7 @@ _MID = _VAND_INV[0]                                           # value at s = 0
 _cs, _cw = np.polynomial.legendre.leggauss(8)
 C_NODES, C_WEIGHTS = _cs / 2, _cw / 2
 C_INT = _lagrange_integrals(C_NODES, -0.5, C_NODES)           # spectral integration matrix
+assert np.array_equal(C_NODES, -C_NODES[::-1])   # the kernel's exp(-v x) are its exp(v x) reversed
 
 
 def _moments(k: int) -> float:
@@ -69,101 +73,56 @@ def _moments(k: int) -> float:
     return 0.0 if k % 2 else 1.0 / (2.0 ** k * (k + 1))
 
 
-class Freq:
-    """A matrix of scaled frequencies kappa_jk = u_j + w_k (arrays (N, m)): its exponentials are
-    outer products of per-mode ones (complex exp is the costly operation here)."""
-
-    def __init__(self, u, w):
-        self.u, self.w = u, w
-        self.k = u[:, :, None] + w[:, None, :]
-
-    def exp(self, s):
-        return np.exp(self.u * s)[:, :, None] * np.exp(self.w * s)[:, None, :]
-
-    @property
-    def T(self):
-        return Freq(self.w, self.u)
+def _series_table(P: int) -> np.ndarray:
+    """(24, P+1) Taylor coefficients of mu_p for |kappa| < SMALL: ∫ s^(p+j) ds / j!."""
+    return np.array([[_moments(p + j) / math.factorial(j) for p in range(P + 1)] for j in range(24)])
 
 
-def mu(f: Freq, P: int) -> np.ndarray:
-    """mu_p(kappa) = ∫_{-1/2}^{1/2} s^p exp(kappa s) ds for p = 0..P: shape kappa.shape + (P+1,).
+# The per-step work is C (adiabatic_kernels.c, built once into the cache by axbeam.build): numpy
+# batched over steps spent ~0.17 ms a step in many small 9x9 products and their temporaries.
+# The kernel's constants come from here, in the layout of its Consts struct.
+_CONSTS = np.concatenate([S_NODES, _VAND_INV.ravel(), _PHASE_NODES.ravel(), _PHASE_HALF, _MID, S_WEIGHTS,
+                          C_NODES, C_WEIGHTS, C_INT.ravel(), _series_table(K_NODES - 1).ravel(), [SMALL]])
+_LIB = None
 
+
+def _kernels():
+    global _LIB
+    if _LIB is None:
+        lib = ctypes.CDLL(str(compile_library(Path(__file__).with_name("adiabatic_kernels.c"))))
+        lib.adiabatic_step_maps.restype = ctypes.c_int
+        _LIB = lib
+    return _LIB
+
+
+def _ptr(a):
+    return None if a is None else a.ctypes.data_as(ctypes.c_void_p)
+
+
+def _c(a, dtype=complex):
+    return np.ascontiguousarray(a, dtype)
+
+
+def moments(u, w) -> np.ndarray:
+    """mu_p(kappa) = ∫_{-1/2}^{1/2} s^p exp(kappa s) ds, p = 0..3, kappa_jk = u_j + w_k: (m, m, 4).
     Taylor series for |kappa| < SMALL, the upward recursion (stable for |kappa| >= p) otherwise."""
-    kappa = f.k
-    small = np.abs(kappa) < SMALL
-    k = np.where(small, 1.0, kappa)
-    ep, em = f.exp(0.5), f.exp(-0.5)
-    out = np.empty(kappa.shape + (P + 1,), complex)
-    out[..., 0] = (ep - em) / k
-    for p in range(1, P + 1):
-        out[..., p] = (0.5 ** p * ep - (-0.5) ** p * em - p * out[..., p - 1]) / k
-    ks = kappa[small]
-    if ks.size:
-        powers = np.empty((24, ks.size), complex)                        # ks^j, j = 0..23
-        powers[0] = 1.0
-        for j in range(1, 24):
-            np.multiply(powers[j - 1], ks, out=powers[j])
-        out[small] = powers.T @ _series_table(P)
+    u, w = _c(u), _c(w)
+    out = np.empty((u.size, u.size, 4), complex)
+    _kernels().adiabatic_moments(_ptr(_CONSTS), ctypes.c_int(u.size), _ptr(u), _ptr(w), _ptr(out))
     return out
 
 
-def _series_table(P: int) -> np.ndarray:
-    """(24, P+1) Taylor coefficients of mu_p: ∫ s^(p+j) ds / j!."""
-    if P not in _SERIES:
-        _SERIES[P] = np.array([[_moments(p + j) / math.factorial(j) for p in range(P + 1)] for j in range(24)])
-    return _SERIES[P]
-
-
-_SERIES: dict = {}
-
-
-def triple(L0, L1, fL, muL, R0, R1, fR, muR, muS):
+def triple(L0, L1, uL, wL, R0, R1, uR, wR, uS, wS) -> np.ndarray:
     """Σ_k Σ_pq L_jk,p R_kl,q T_pq(kL_jk, kR_kl): the double integrals of Omega_2 for
-    L_jk(s) = (L0 + L1 s) exp(kL s), R_kl(s) = (R0 + R1 s) exp(kR s) (arrays (N, m, m)),
-    T = 2 E - mu mu, E_pq = ∫∫_{s2<s1} s1^p e^{kL s1} s2^q e^{kR s2}; kL_jk + kR_kl = sigma_jl.
-
-    Closed forms (separable in k, so each is a batched matrix product) where the inner or the
-    outer exponential is fast, 8-point spectral integration where both are smooth."""
-    L, R = (L0, L1), (R0, R1)
-    kL, kR = fL.k, fR.k
-    # muL, muR, muS: mu(., p) of kL, kR and sigma = kL + kR (p <= 1, 1, 2), shared by the callers
-    bigL, bigR = np.abs(kL) >= SMALL, np.abs(kR) >= SMALL
-    kL1, kR1 = np.where(bigL, kL, 1.0), np.where(bigR, kR, 1.0)
-    # -mu mu: separable in p and q
-    total = -((L[0] * muL[..., 0] + L[1] * muL[..., 1]) @ (R[0] * muR[..., 0] + R[1] * muR[..., 1]))
-    # 2E, case A: the inner (R) exponential fast
-    RA0, RA1 = R[0] * bigR / kR1, R[1] * bigR / kR1
-    eR = np.where(bigR, fR.exp(-0.5), 0.0)
-    tail = RA0 * eR - RA1 * eR * (0.5 + 1 / kR1)
-    for p in range(2):
-        total += 2 * (muS[..., p] * (L[p] @ (RA0 - RA1 / kR1)) + muS[..., p + 1] * (L[p] @ RA1)
-                      - (L[p] * muL[..., p]) @ tail)
-    # case B: inner smooth, outer (L) fast
-    RB = [R[q] * ~bigR for q in range(2)]
-    if np.any(~bigR):
-        LB0, LB1 = L[0] * bigL / kL1, L[1] * bigL / kL1
-        eL = np.where(bigL, fL.exp(0.5), 0.0)
-        head = LB0 * eL + LB1 * eL * (0.5 - 1 / kL1)
-        total += 2 * (head @ (RB[0] * muR[..., 0] + RB[1] * muR[..., 1]))
-        for q in range(2):
-            total -= 2 * (muS[..., q] * ((LB0 - LB1 / kL1) @ RB[q]) + muS[..., q + 1] * (LB1 @ RB[q]))
-    # case C: both smooth: E = Σ_a w_a f(x_a) Σ_b S_ab g(x_b), on the few indices it concerns
-    actL = np.any(~bigL & ((L[0] != 0) | (L[1] != 0)), axis=0)
-    actR = np.any(~bigR & ((R[0] != 0) | (R[1] != 0)), axis=0)
-    ks = np.flatnonzero(actL.any(axis=0) & actR.any(axis=1))
-    if not ks.size:
-        return total
-    js, ls = np.flatnonzero(actL[:, ks].any(axis=1)), np.flatnonzero(actR[ks, :].any(axis=0))
-    jk, kl = np.ix_(js, ks), np.ix_(ks, ls)
-    sub = lambda A, ix: A[:, ix[0], ix[1]]
-    fjk, fkl = Freq(fL.u[:, js], fL.w[:, ks]), Freq(fR.u[:, ks], fR.w[:, ls])
-    Lc = [sub(L[p] * ~bigL, jk) for p in range(2)]
-    Rc = [sub(R[q] * ~bigR, kl) for q in range(2)]
-    f = np.stack([(Lc[0] + Lc[1] * x) * fjk.exp(x) * w for x, w in zip(C_NODES, C_WEIGHTS)])
-    g = np.stack([(Rc[0] + Rc[1] * x) * fkl.exp(x) for x in C_NODES])
-    g = (C_INT @ g.reshape(len(C_NODES), -1)).reshape(g.shape)
-    total[:, js[:, None], ls[None, :]] += 2 * (f @ g).sum(axis=0)
-    return total
+    L_jk(s) = (L0 + L1 s) exp(kL s), R_kl(s) = (R0 + R1 s) exp(kR s) ((m, m) arrays), kL_jk = uL_j +
+    wL_k, kR_kl = uR_k + wR_l, kL_jk + kR_kl = sigma_jl = uS_j + wS_l; T = 2 E - mu mu, E_pq =
+    ∫∫_{s2<s1} s1^p e^{kL s1} s2^q e^{kR s2}. Closed forms (separable in k, so each is a matrix
+    product) where the inner or the outer exponential is fast, 8-point spectral integration
+    where both are smooth (the kernel the steps use, called on its own for the tests)."""
+    args = [_c(a) for a in (L0, L1, uL, wL, R0, R1, uR, wR, uS, wS)]
+    out = np.empty(args[0].shape, complex)
+    _kernels().adiabatic_triple(_ptr(_CONSTS), ctypes.c_int(out.shape[0]), *map(_ptr, args), _ptr(out))
+    return out
 
 
 def _frame_function(problem) -> ca.Function:
@@ -397,33 +356,6 @@ class Frame:
                 "power": G_pow, "dissipation": G_dis}
 
 
-def expm(X: np.ndarray) -> np.ndarray:
-    """exp of a stack of small matrices (norms ~ U h / l): Taylor after scaling, then squaring
-    (scipy's expm is slow on stacks of complex 9x9 here: 16 ms each)."""
-    norm = np.max(np.sum(np.abs(X), axis=1))
-    k = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
-    Y = X / 2.0 ** k
-    E = np.eye(X.shape[1]) + Y
-    T = Y
-    for j in range(2, 13):
-        T = T @ Y / j
-        E = E + T
-    for _ in range(k):
-        E = E @ E
-    return E
-
-
-def _series_S(Oz, Ow, terms=5):
-    """S with ∫ (lifted flow) = z0^T S z0: Σ_k (K^T)^k Ow / (k+1)!, K^T(M) = Oz^T M + M Oz."""
-    S, M, fact = Ow.copy(), Ow, 1.0
-    OzT = np.swapaxes(Oz, 1, 2)
-    for k in range(1, terms):
-        M = OzT @ M + M @ Oz
-        fact *= k + 1
-        S = S + M / fact
-    return S
-
-
 STEP_CHUNK = 128                 # steps per batch at 9 states: larger stacks fall out of cache (1.6-1.9x slower)
 
 
@@ -445,46 +377,15 @@ def _step_maps(frame: Frame, t_edges: np.ndarray):
     nodes = (t_edges[:-1, None] + h[:, None] * (0.5 + S_NODES)).ravel()
     fr_e = frame(t_edges, ("V", "W", "ys"))
     fr = frame(nodes, ("d", "B", "power", "dissipation"))
-    K = K_NODES
-    d = fr["d"].reshape(N, K, -1)                                  # (N, K, m)
-    e = np.einsum("q,nqj->nj", _MID, d) * h[:, None]               # kappa h at the midpoint
-    phi = np.einsum("iq,nqj->nij", _PHASE_NODES, d) * h[:, None, None]   # Phi(node) - Phi(mid)
-    half = np.einsum("q,nqj->nj", _PHASE_HALF, d) * h[:, None]     # Phi(mid) - Phi(start)
-    total = np.einsum("q,nqj->nj", S_WEIGHTS, d) * h[:, None]      # Phi(end) - Phi(start)
-    psi = phi - e[:, None, :] * S_NODES[None, :, None]             # non-linear rest of the phase
-    # amplitudes at the nodes (N, K, m, m), as monomials in s
-    ePsi = np.exp(psi)
-    Bq = fr["B"].reshape(N, K, *fr["B"].shape[1:]) * ePsi[:, :, None, :] / ePsi[:, :, :, None]
-    fB = Freq(-e, e)                                               # kappa_jk = e_k - e_j
-    aB = np.einsum("pq,nqjk->pnjk", _VAND_INV, Bq)
-    muB = mu(fB, K - 1)
-    O1 = h[:, None, None] * np.einsum("pnjk,njkp->njk", aB, muB)
-    O2 = 0.5 * h[:, None, None] ** 2 * triple(aB[0], aB[1], fB, muB, aB[0], aB[1], fB, muB, muB)
-    Oz = O1 + O2
-    Pz = expm(Oz)
-    m1 = Oz.shape[1]
-    Dstart, Dend = np.exp(half), np.exp(total - half)
-    Va_e, Wa_e = fr_e["V"], fr_e["W"]
-    step = (Va_e[1:] * Dend[:, None, :]) @ Pz @ (Wa_e[:-1] * Dstart[:, :, None])
-    P = step.real
-    fW = Freq(e, e)
-    muW = mu(fW, K - 1)
-    forms = []
-    for name in ("power", "dissipation"):
-        if not np.any(fr[name]):               # no damping: D stays 0
-            forms.append(np.zeros((N, m1, m1)))
-            continue
-        Gq = fr[name].reshape(N, K, m1, m1) * ePsi[:, :, None, :] * ePsi[:, :, :, None]
-        aG = np.einsum("pq,nqjk->pnjk", _VAND_INV, Gq)
-        W1 = h[:, None, None] * np.einsum("pnjk,njkp->njk", aG, muW)
-        # the second term, -triple(B^T, Gw), is X^T: T_qp(b, a) = -T_pq(a, b) and Gw is symmetric
-        X = triple(aG[0], aG[1], fW, muW, aB[0], aB[1], fB, muB, muW)
-        W2 = 0.5 * h[:, None, None] ** 2 * (X + np.swapaxes(X, 1, 2))
-        S = _series_S(Oz, W1 + W2)
-        S = 0.5 * (S + np.swapaxes(S, 1, 2))
-        Sy = np.swapaxes(Wa_e[:-1] * Dstart[:, :, None], 1, 2) @ S @ (Wa_e[:-1] * Dstart[:, :, None])
-        forms.append(Sy.real)
-    return P, forms[0], forms[1], np.real(fr_e["ys"])
+    m1 = fr["B"].shape[1]
+    P, SW, SD = (np.empty((N, m1, m1)) for _ in range(3))
+    # a form that is zero (no damping: D stays 0) is passed as NULL and comes back zero
+    Gp, Gd = (_c(fr[k]) if np.any(fr[k]) else None for k in ("power", "dissipation"))
+    if _kernels().adiabatic_step_maps(ctypes.c_int(N), ctypes.c_int(m1), _ptr(_c(h, float)), _ptr(_c(fr["d"])),
+                                      _ptr(_c(fr["B"])), _ptr(Gp), _ptr(Gd), _ptr(_c(fr_e["V"])),
+                                      _ptr(_c(fr_e["W"])), _ptr(_CONSTS), _ptr(P), _ptr(SW), _ptr(SD)):
+        raise MemoryError("adiabatic: the step kernel could not allocate its work space")
+    return P, SW, SD, np.real(fr_e["ys"])
 
 
 def run(problem, x0: np.ndarray, frame: Frame, steps_per_output: int, stride: int = 1) -> np.ndarray:
@@ -495,17 +396,16 @@ def run(problem, x0: np.ndarray, frame: Frame, steps_per_output: int, stride: in
     P, SW, SD, ys = step_maps(frame, edges)
     m = 2 * problem.n
     y = np.r_[x0[:m] - ys[0], 1.0]
-    W, D = float(x0[m]), float(x0[m + 1])
+    N = P.shape[0]
+    Y = np.empty((N, m + 3))                           # (y, 1, W, D) after each step
+    _kernels().adiabatic_run(ctypes.c_int(N), ctypes.c_int(m + 1), _ptr(P), _ptr(SW), _ptr(SD), _ptr(y),
+                             ctypes.c_double(x0[m]), ctypes.c_double(x0[m + 1]), _ptr(Y))
     X = np.full((t.size, m + 2), np.nan)
     X[0] = x0
-    for k in range(P.shape[0]):
-        W += y @ SW[k] @ y
-        D += y @ SD[k] @ y
-        y = P[k] @ y
-        if (k + 1) % steps_per_output == 0:
-            row = X[(k + 1) // steps_per_output * stride]
-            row[:m] = y[:m] + ys[k + 1]
-            row[m], row[m + 1] = W, D
+    rows = Y[steps_per_output - 1::steps_per_output]
+    at = np.arange(1, rows.shape[0] + 1) * stride
+    X[at, :m] = rows[:, :m] + ys[steps_per_output::steps_per_output]
+    X[at, m:] = rows[:, m + 1:]
     return X
 
 

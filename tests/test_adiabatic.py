@@ -99,32 +99,32 @@ def test_adiabatic_tolerance_tightens_the_error():
 
 
 def test_adiabatic_filon_moments_and_double_integrals():
-    """mu_p and the double-integral weights of triple() against brute-force quadrature, for
-    frequencies on both sides of the switch between closed forms and series."""
+    """The compiled kernels' mu_p (moments) and double integrals (triple) against brute-force
+    quadrature, for frequencies on both sides of the switch between closed forms and series."""
     rng = np.random.default_rng(1)
     u = (rng.normal(size=(1, 3)) + 1j * rng.normal(size=(1, 3))) * np.array([0.05, 0.7, 30.0])
     w = (rng.normal(size=(1, 3)) + 1j * rng.normal(size=(1, 3))) * np.array([0.3, 2.0, 50.0])
-    f = ad.Freq(u, w)
+    k = u[0][:, None] + w[0][None, :]
     s, ws = np.polynomial.legendre.leggauss(400)
     s, ws = s / 2, ws / 2
     brute = np.einsum("q,qp,qjk->jkp", ws, s[:, None] ** np.arange(4),
-                      np.exp(f.k[0][None] * s[:, None, None]))
-    assert np.max(np.abs(ad.mu(f, 3)[0] - brute) / np.abs(brute)) < 1e-11
+                      np.exp(k[None] * s[:, None, None]))
+    assert np.max(np.abs(ad.moments(u[0], w[0]) - brute) / np.abs(brute)) < 1e-11
     # double integral: L = a exp(kL s), R = b exp(kR s) with kL_jk + kR_kl additive
-    fL, fR = ad.Freq(u, w), ad.Freq(-w, u)
+    kL, kR = k[None], (-w[0][:, None] + u[0][None, :])[None]
     L0, L1, R0, R1 = (rng.normal(size=(1, 3, 3)) + 0j for _ in range(4))
-    got = ad.triple(L0, L1, fL, ad.mu(fL, 3), R0, R1, fR, ad.mu(fR, 3), ad.mu(ad.Freq(u, u), 3))
+    got = ad.triple(L0[0], L1[0], u[0], w[0], R0[0], R1[0], -w[0], u[0], u[0], u[0])
     # brute force: T = 2 ∫∫_{s2<s1} L(s1) R(s2) - ∫L ∫R by nested Gauss-Legendre (300 x 300)
     x, wx = np.polynomial.legendre.leggauss(300)
     s1, w1 = x / 2, wx / 2
     s2 = -0.5 + (s1[:, None] + 0.5) * (x[None] + 1) / 2                 # inner nodes on [-1/2, s1]
     w2 = (s1[:, None] + 0.5) / 2 * wx[None]
     val = lambda A0, A1, k, t: (A0[0] + A1[0] * t[..., None, None]) * np.exp(k[0] * t[..., None, None])
-    Lv, Rv = val(L0, L1, fL.k, s1), val(R0, R1, fR.k, s2)
+    Lv, Rv = val(L0, L1, kL, s1), val(R0, R1, kR, s2)
     inner = np.einsum("qr,qrkl->qkl", w2, Rv)
     E = np.einsum("q,qjk,qkl->jl", w1, Lv, inner)
-    total = 2 * E - np.einsum("q,qjk->jk", w1, Lv) @ np.einsum("q,qkl->kl", w1, val(R0, R1, fR.k, s1))
-    assert np.max(np.abs(got[0] - total)) < 1e-6 * np.max(np.abs(total))
+    total = 2 * E - np.einsum("q,qjk->jk", w1, Lv) @ np.einsum("q,qkl->kl", w1, val(R0, R1, kR, s1))
+    assert np.max(np.abs(got - total)) < 1e-6 * np.max(np.abs(total))
 
 
 def test_adiabatic_needs_a_prescribed_motion():
