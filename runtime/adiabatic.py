@@ -34,6 +34,7 @@ accepted at rtol max|xi|. Everything but the (2n+1)-square recurrence is vectori
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import math
 from pathlib import Path
 
@@ -42,8 +43,10 @@ import numpy as np
 
 from ..build import compile_library
 from ..errors import SolverError
+from .compiled import build_library
 
 NOISE_FLOOR = 1e-7               # Frame._fit: rounding floor accepted when panels stop helping
+COMPILE_FRAME_MAX_N = 4          # _frame_function: larger models keep the (uncompiled) CasADi graph
 K_NODES = 4                      # Gauss-Legendre nodes per step (cubic amplitudes)
 SMALL = 1.0                      # |kappa h| below which the exponentials are treated as smooth
 _gs, _gw = np.polynomial.legendre.leggauss(K_NODES)
@@ -125,13 +128,14 @@ def triple(L0, L1, uL, wL, R0, R1, uR, wR, uS, wS) -> np.ndarray:
     return out
 
 
-def _frame_function(problem) -> ca.Function:
+def _frame_function(problem, compiled: bool = True) -> ca.Function:
     """(t, t0, c) -> A_p, A_v, b, dA_p/dt, dA_v/dt, the quadratic forms of F U and 2𝒟 in (xi, xi')
     and the quasi-static deflection with its rates, at t = t0. The table enters as its values and
     first two t-derivatives at t0 (c, rows x 3, from numpy: Frame.raw), through the quadratic
     coef(t) = c0 + c1 (t - t0) + c2 (t - t0)^2 / 2, exact to the second t-derivative, which is all
     the outputs use: the Chebyshev sums of the table in the graph took 60-80 % of its time. The
-    graph depends on the model and the motion's expression only."""
+    graph depends on the model and the motion's expression only: compiled (C in the cache, keyed
+    by a digest of the graph), unless `compiled` is False."""
     n, m = problem.n, problem.model
     rows = m.n_dynamics
     t, t0 = ca.MX.sym("t"), ca.MX.sym("t0")
@@ -156,11 +160,14 @@ def _frame_function(problem) -> ca.Function:
     xs = -ca.solve(A_p, b)
     dxs = ca.jacobian(xs, t)
     ddxs = ca.jacobian(dxs, t)
-    f = ca.Function("frame", [t, t0, c], [A_p, A_v, b, ca.jacobian(A_p, t), ca.jacobian(A_v, t), *forms,
-                                           xs, dxs, ddxs])
-    # evaluated as a CasADi graph, not compiled: the run needs it only at the ~130 points of
-    # Frame._fit (~27 ms per 128 points on the paper runs; compiled C took 9 ms after 4 s of gcc)
-    return ca.Function("adiabatic_frame", [t, t0, c], f.call([t, t0, c]))
+    outs = [A_p, A_v, b, ca.jacobian(A_p, t), ca.jacobian(A_v, t), *forms, xs, dxs, ddxs]
+    f = ca.Function("frame", [t, t0, c], outs)
+    if not compiled or n > COMPILE_FRAME_MAX_N:
+        return ca.Function("adiabatic_frame", [t, t0, c], f.call([t, t0, c]))
+    # compiled: 27 -> 9 ms per 128 points on the paper runs (the run needs ~130), for 4 s of gcc once
+    # per model and motion expression; the C grows with the Hessians (gcc 12 s at 8 states)
+    name = f"axb_{problem.model.key.rsplit('-', 1)[-1]}_adframe_" + hashlib.sha256(f.serialize().encode()).hexdigest()[:10]
+    return ca.external(name, str(build_library(name, [ca.Function(name, [t, t0, c], outs)])))
 
 
 def _quadratic(H, g, c):
@@ -187,8 +194,8 @@ class Frame:
         # comes in as numbers): kept per process (building them took ~35 ms)
         motion = problem.scene.motion.l
         key = (problem.model.key, motion.text)
-        if problem.motion_table is not None:
-            self.f, self.maps = _frame_function(problem), {}
+        if problem.motion_table is not None:             # a graph with numbers in: not compiled
+            self.f, self.maps = _frame_function(problem, compiled=False), {}
         else:
             if key not in _FRAMES:
                 _FRAMES[key] = (_frame_function(problem), {})
