@@ -202,6 +202,7 @@ class Frame:
             self.f, self.maps = _FRAMES[key]
         self.motion, self.table, self.rows = problem.motion, problem.table, problem.model.n_dynamics
         self.component = None
+        self.table_rows = None
         self.span = (float(problem.t_out[0]), float(problem.t_out[-1]))
         self.cheb = None
         self.shapes = None
@@ -226,8 +227,13 @@ class Frame:
         """The table's first rows and their first two t-derivatives at t, as the map's c input
         (rows, 3 P): with s = ln l, c' = c_s s', c'' = c_ss s'^2 + c_s s'', s' = U/l, s'' = U'/l - s'^2."""
         l, U, Ud = self.motion(t)
-        c0 = np.atleast_2d(self.table(l)).T[:self.rows]                  # (rows, P)
-        cs, css = (np.atleast_2d(self.table.table(np.log(l), deriv=k)).T[:self.rows] for k in (1, 2))
+        if self.table_rows is None:        # the rows' Chebyshev coefficients in ln l and of their two derivatives
+            cheb = self.table.table
+            C = cheb.coefficients[:self.rows].T
+            D = [np.polynomial.chebyshev.chebder(C, k) * (2.0 / (cheb.b - cheb.a)) ** k for k in (1, 2)]
+            self.table_rows = np.concatenate([C] + [np.pad(d, ((0, C.shape[0] - d.shape[0]), (0, 0))) for d in D], 1)
+        T = np.polynomial.chebyshev.chebvander(self.table.table.x(self.table._checked(l)), self.table_rows.shape[0] - 1)
+        c0, cs, css = np.split((T @ self.table_rows).T, 3)               # (rows, P) each: value, d/ds, d2/ds2
         st = U / l
         c = np.stack([c0, cs * st, css * st ** 2 + cs * (Ud / l - st ** 2)], axis=2)
         return c.reshape(self.rows, 3 * t.size)
@@ -271,36 +277,42 @@ class Frame:
             previous = worst
         self.cheb = False               # not smooth enough at 64 panels: evaluate at every node
 
-    def interp(self, t: np.ndarray, keys) -> dict:
-        """The interpolants of the given quantities at t (identically zero ones, such as the
-        dissipation form of an undamped beam, are not interpolated)."""
+    def interp(self, t: np.ndarray, keys, wanted=None) -> dict:
+        """The interpolants of the given quantities at t. Entries that are identically zero (such
+        as the dissipation form of an undamped beam) or not in wanted[key] (a mask of the
+        quantity's shape) come back 0 without being interpolated."""
         edges, coef = self.cheb
         k = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(edges) - 2)
         x = (2 * t - edges[k] - edges[k + 1]) / (edges[k + 1] - edges[k])
         T = np.polynomial.chebyshev.chebvander(x, coef.shape[1] - 1)
         starts = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])
         where = dict(zip(self.shapes, zip(starts[:-1], starts[1:])))
-        live = [key for key in keys if np.any(coef[:, :, slice(*where[key])])]
-        cols = np.concatenate([np.arange(*where[key]) for key in live]) if live else np.zeros(0, int)
-        out = np.empty((t.size, cols.size), coef.dtype)
+        live = {}
+        for key in keys:
+            a, b = where[key]
+            mask = np.any(coef[:, :, a:b] != 0, axis=(0, 1))
+            if wanted is not None and key in wanted:
+                mask &= wanted[key].ravel()
+            live[key] = np.flatnonzero(mask)
+        cols = np.concatenate([live[key] + where[key][0] for key in keys])
+        out = np.empty((t.size, cols.size), complex)
         for p in np.unique(k):
             sel = k == p
-            out[sel] = T[sel] @ coef[p][:, cols]
+            # the basis is real: one real product on the (re, im) pairs, not a complex one
+            out[sel] = (T[sel] @ np.ascontiguousarray(coef[p][:, cols], complex).view(float)).view(complex)
         result, at = {}, 0
         for key in keys:
-            shape = self.shapes[key]
-            if key in live:
-                size = int(np.prod(shape))
-                result[key] = out[:, at:at + size].reshape(t.size, *shape)
-                at += size
-            else:
-                result[key] = np.zeros((t.size, *shape), coef.dtype)
+            shape, idx = self.shapes[key], live[key]
+            r = np.zeros((t.size, int(np.prod(shape))), complex)
+            r[:, idx] = out[:, at:at + idx.size]
+            at += idx.size
+            result[key] = r.reshape(t.size, *shape)
         return result
 
-    def __call__(self, t: np.ndarray, keys=("d", "B", "V", "W", "ys", "power", "dissipation")) -> dict:
+    def __call__(self, t: np.ndarray, keys=("d", "B", "V", "W", "ys", "power", "dissipation"), wanted=None) -> dict:
         if self.cheb is None and self.span[1] > self.span[0]:
             self._fit()
-        return self.interp(t, keys) if self.cheb else self.process(self.raw(t))
+        return self.interp(t, keys, wanted) if self.cheb else self.process(self.raw(t))
 
     def process(self, r: np.ndarray) -> dict:
         """Eigen-decomposition, gauge, couplings and forms from raw() rows."""
@@ -382,9 +394,15 @@ def _step_maps(frame: Frame, t_edges: np.ndarray):
     N = t_edges.size - 1
     h = np.diff(t_edges)
     nodes = (t_edges[:-1, None] + h[:, None] * (0.5 + S_NODES)).ravel()
-    fr_e = frame(t_edges, ("V", "W", "ys"))
-    fr = frame(nodes, ("d", "B", "power", "dissipation"))
-    m1 = fr["B"].shape[1]
+    # the kernel reads one mode of each conjugate pair: the rows of those (and the constant's) of
+    # d, B and the forms, their columns of V
+    m1 = 2 * frame.n + 1
+    rows = np.zeros(m1, bool)
+    rows[:frame.n] = rows[-1] = True
+    square = np.broadcast_to(rows[:, None], (m1, m1))
+    fr_e = frame(t_edges, ("V", "W", "ys"), {"V": square.T})
+    fr = frame(nodes, ("d", "B", "power", "dissipation"), {"d": rows, "B": square, "power": square,
+                                                          "dissipation": square})
     P, SW, SD = (np.empty((N, m1, m1)) for _ in range(3))
     # a form that is zero (no damping: D stays 0) is passed as NULL and comes back zero
     Gp, Gd = (_c(fr[k]) if np.any(fr[k]) else None for k in ("power", "dissipation"))
