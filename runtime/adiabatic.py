@@ -180,6 +180,31 @@ def _quadratic(H, g, c):
     return Q
 
 
+def _real_times(A, X):
+    """A @ X for real A and complex X (..., k, columns) as one real product on (re, im) pairs."""
+    return (A @ np.ascontiguousarray(X, complex).view(float)).view(complex)
+
+
+def _dense_outputs(fn: ca.Function, args) -> list[np.ndarray]:
+    """fn's outputs at dense numpy inputs as dense numpy arrays, written by CasADi into numpy
+    memory (a DM's conversion goes through Python lists: 2 ms a fit on the paper runs)."""
+    ins = [np.ascontiguousarray(np.asarray(a, float).ravel(order="F")) for a in args]
+    outs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+    buf, run = fn.buffer()
+    for i, a in enumerate(ins):
+        buf.set_arg(i, memoryview(a))
+    for i, r in enumerate(outs):
+        buf.set_res(i, memoryview(r))
+    run()
+    dense = []
+    for i, r in enumerate(outs):
+        sp = fn.sparsity_out(i)
+        D = np.zeros(sp.shape, order="F")
+        D[np.array(sp.row(), int), np.array(sp.get_col(), int)] = r
+        dense.append(D)
+    return dense
+
+
 _FRAMES: dict = {}     # (frame function, its maps by size) by (model, motion expression)
 
 
@@ -214,7 +239,7 @@ class Frame:
             return np.concatenate([self.raw(t[i:i + self.CHUNK]) for i in range(0, P, self.CHUNK)])
         if P not in self.maps:               # building a map costs ~0.1-0.5 s: few sizes, kept
             self.maps[P] = self.f.map(P)
-        out = [np.asarray(o) for o in self.maps[P](t, t, self._table_rates(t))]
+        out = _dense_outputs(self.maps[P], [t, t, self._table_rates(t)])
         sq = lambda M, k: M.reshape(k, P, k).transpose(1, 0, 2).reshape(P, k * k)
         vec = lambda M, k: M.reshape(k, k, P, order="F").transpose(2, 0, 1).reshape(P, k * k)
         cols = [sq(out[0], n), sq(out[1], n), out[2].reshape(n, P).T, vec(out[3], n), vec(out[4], n)]
@@ -262,9 +287,9 @@ class Frame:
             edges = np.linspace(a, b, panels + 1)
             mid, half = (edges[1:] + edges[:-1]) / 2, np.diff(edges) / 2
             values = self.evaluate((mid[:, None] + half[:, None] * x).ravel()).reshape(panels, degree, -1)
-            coef = np.einsum("ij,pjk->pik", inv, values)
+            coef = _real_times(inv, values)
             check = self.evaluate((mid[:, None] + half[:, None] * probe[::3]).ravel())
-            fit = np.einsum("qi,pik->pqk", np.polynomial.chebyshev.chebvander(probe[::3], degree - 1), coef)
+            fit = _real_times(np.polynomial.chebyshev.chebvander(probe[::3], degree - 1), coef)
             # error relative to the size of each quantity (a block of columns: A_p, A_v, ...)
             err, size = np.abs(fit.reshape(check.shape) - check), np.abs(values).max(axis=(0, 1))
             blocks = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])

@@ -86,20 +86,20 @@ static void moments(const Consts *c, const Sym *y, int m, Fr fu, Fr fw, cplx *mu
             cplx kap = u[j] + w[k], *o = mu + ((size_t)j * m + k) * NP;
             if (smooth(c, kap)) {
                 cplx pw = 1.0;
-                double bound = 1.0;                          /* |kap|^t / t!, with |kap| < 1 */
+                double bound = 1.0, a = cabs(kap);           /* |kap|^t / t!, with |kap| < 1 */
                 for (int p = 0; p < NP; p++) o[p] = 0.0;
                 for (int t = 0; t < NT && bound > 1e-18; t++) {
                     for (int p = 0; p < NP; p++) o[p] += pw * c->series[t * NP + p];
                     pw *= kap;
-                    bound *= cabs(kap) / (t + 1);
+                    bound *= a / (t + 1);
                 }
             } else {
-                cplx ep = up[j] * wp[k], em = um[j] * wm[k];
+                cplx ep = up[j] * wp[k], em = um[j] * wm[k], ik = 1.0 / kap;
                 double a = 1.0, b = 1.0;
-                o[0] = (ep - em) / kap;
+                o[0] = (ep - em) * ik;
                 for (int p = 1; p < NP; p++) {
                     a *= 0.5; b *= -0.5;
-                    o[p] = (a * ep - b * em - p * o[p - 1]) / kap;
+                    o[p] = (a * ep - b * em - p * o[p - 1]) * ik;
                 }
             }
         }
@@ -119,20 +119,24 @@ static void triple(const Consts *c, const Sym *y, int m, const cplx *L0, const c
     cplx *acc = take(&wk, 5 * (size_t)m);
     char *bigL = (char *)take(&wk, mm / 16 + 1), *bigR = (char *)take(&wk, mm / 16 + 1);
     int anysmallR = 0;
+    for (int r = 0; r < y->nr; r++)                          /* the outer factor: rows only */
+        for (int k = 0, j = y->rows[r]; k < m; k++) {
+            size_t i = (size_t)j * m + k;
+            bigL[i] = !smooth(c, uL[j] + wL[k]);
+            Lm[i] = L0[i] * muL[i * NP] + L1[i] * muL[i * NP + 1];
+        }
     for (int j = 0; j < m; j++)
         for (int k = 0; k < m; k++) {
             size_t i = (size_t)j * m + k;
-            cplx kl = uL[j] + wL[k], kr = uR[j] + wR[k];
-            bigL[i] = !smooth(c, kl);
+            cplx kr = uR[j] + wR[k];
             bigR[i] = !smooth(c, kr);
             anysmallR |= !bigR[i];
-            Lm[i] = L0[i] * muL[i * NP] + L1[i] * muL[i * NP + 1];
             cplx Rm = R0[i] * muR[i * NP] + R1[i] * muR[i * NP + 1];
             if (bigR[i]) {                                   /* case A terms, inner fast */
-                cplx a0 = R0[i] / kr, a1 = R1[i] / kr, e = fuR.x[m + j] * fwR.x[m + k];
-                Y0[i] = a0 - a1 / kr;
+                cplx ik = 1.0 / kr, a0 = R0[i] * ik, a1 = R1[i] * ik, e = fuR.x[m + j] * fwR.x[m + k];
+                Y0[i] = a0 - a1 * ik;
                 Y1[i] = a1;
-                Rt[i] = Rm + 2.0 * (a0 * e - a1 * e * (0.5 + 1.0 / kr));
+                Rt[i] = Rm + 2.0 * (a0 * e - a1 * e * (0.5 + ik));
             } else {
                 Y0[i] = Y1[i] = 0.0;
                 Rt[i] = Rm;
@@ -164,15 +168,15 @@ static void triple(const Consts *c, const Sym *y, int m, const cplx *L0, const c
         return;
     /* case B: inner smooth, outer fast; over the (few) smooth entries of R */
     cplx *B0 = take(&wk, mm), *B1 = take(&wk, mm), *head = take(&wk, mm);
-    for (int j = 0; j < m; j++)
-        for (int k = 0; k < m; k++) {
+    for (int r = 0; r < y->nr; r++)
+        for (int k = 0, j = y->rows[r]; k < m; k++) {
             size_t i = (size_t)j * m + k;
             if (bigL[i]) {
-                cplx kl = uL[j] + wL[k], b0 = L0[i] / kl, b1 = L1[i] / kl;
+                cplx ik = 1.0 / (uL[j] + wL[k]), b0 = L0[i] * ik, b1 = L1[i] * ik;
                 cplx e = fuL.x[j] * fwL.x[k];
-                B0[i] = b0 - b1 / kl;
+                B0[i] = b0 - b1 * ik;
                 B1[i] = b1;
-                head[i] = b0 * e + b1 * e * (0.5 - 1.0 / kl);
+                head[i] = b0 * e + b1 * e * (0.5 - ik);
             } else
                 B0[i] = B1[i] = head[i] = 0.0;
         }
