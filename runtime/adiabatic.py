@@ -231,6 +231,8 @@ class Frame:
         self.span = (float(problem.t_out[0]), float(problem.t_out[-1]))
         self.cheb = None
         self.shapes = None
+        self.columns = {}                  # interp: the columns asked for, by request
+        self.kernel_rows = None            # _step_maps: the entries its kernel reads
 
     def raw(self, t: np.ndarray) -> np.ndarray:
         """The frame function's outputs at the times t, one row per time (fixed column layout)."""
@@ -310,21 +312,26 @@ class Frame:
         k = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(edges) - 2)
         x = (2 * t - edges[k] - edges[k + 1]) / (edges[k + 1] - edges[k])
         T = np.polynomial.chebyshev.chebvander(x, coef.shape[1] - 1)
-        starts = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])
-        where = dict(zip(self.shapes, zip(starts[:-1], starts[1:])))
-        live = {}
-        for key in keys:
-            a, b = where[key]
-            mask = np.any(coef[:, :, a:b] != 0, axis=(0, 1))
-            if wanted is not None and key in wanted:
-                mask &= wanted[key].ravel()
-            live[key] = np.flatnonzero(mask)
-        cols = np.concatenate([live[key] + where[key][0] for key in keys])
-        out = np.empty((t.size, cols.size), complex)
+        tag = (tuple(keys), None if wanted is None else id(wanted))
+        if tag not in self.columns:        # the same few requests every batch: kept
+            starts = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])
+            where = dict(zip(self.shapes, starts[:-1]))
+            live = {}
+            for key in keys:
+                a = where[key]
+                mask = np.any(coef[:, :, a:a + int(np.prod(self.shapes[key]))] != 0, axis=(0, 1))
+                if wanted is not None and key in wanted:
+                    mask &= wanted[key].ravel()
+                live[key] = np.flatnonzero(mask)
+            cols = np.concatenate([live[key] + where[key] for key in keys])
+            # the basis is real: one real product on the (re, im) pairs, not a complex one
+            self.columns[tag] = (live, [np.ascontiguousarray(c[:, cols], complex).view(float) for c in coef],
+                                 wanted)          # (wanted kept alive: its id is in the tag)
+        live, coefs, _ = self.columns[tag]
+        out = np.empty((t.size, sum(v.size for v in live.values())), complex)
         for p in np.unique(k):
             sel = k == p
-            # the basis is real: one real product on the (re, im) pairs, not a complex one
-            out[sel] = (T[sel] @ np.ascontiguousarray(coef[p][:, cols], complex).view(float)).view(complex)
+            out[sel] = (T[sel] @ coefs[p]).view(complex)
         result, at = {}, 0
         for key in keys:
             shape, idx = self.shapes[key], live[key]
@@ -422,12 +429,13 @@ def _step_maps(frame: Frame, t_edges: np.ndarray):
     # the kernel reads one mode of each conjugate pair: the rows of those (and the constant's) of
     # d, B and the forms, their columns of V
     m1 = 2 * frame.n + 1
-    rows = np.zeros(m1, bool)
-    rows[:frame.n] = rows[-1] = True
-    square = np.broadcast_to(rows[:, None], (m1, m1))
-    fr_e = frame(t_edges, ("V", "W", "ys"), {"V": square.T})
-    fr = frame(nodes, ("d", "B", "power", "dissipation"), {"d": rows, "B": square, "power": square,
-                                                          "dissipation": square})
+    if frame.kernel_rows is None:
+        rows = np.zeros(m1, bool)
+        rows[:frame.n] = rows[-1] = True
+        square = np.broadcast_to(rows[:, None], (m1, m1))
+        frame.kernel_rows = ({"V": square.T}, {"d": rows, "B": square, "power": square, "dissipation": square})
+    fr_e = frame(t_edges, ("V", "W", "ys"), frame.kernel_rows[0])
+    fr = frame(nodes, ("d", "B", "power", "dissipation"), frame.kernel_rows[1])
     P, SW, SD = (np.empty((N, m1, m1)) for _ in range(3))
     # a form that is zero (no damping: D stays 0) is passed as NULL and comes back zero
     Gp, Gd = (_c(fr[k]) if np.any(fr[k]) else None for k in ("power", "dissipation"))

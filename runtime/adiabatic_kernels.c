@@ -149,6 +149,8 @@ static void triple(const Consts *c, const Sym *y, int m, const cplx *L0, const c
         for (int k = 0; k < m; k++) {
             size_t i = (size_t)j * m + k;
             cplx lm = Lm[i], l0 = L0[i], l1 = L1[i];
+            if (l0 == 0.0 && l1 == 0.0)                  /* zero rows and diagonals of B and the forms */
+                continue;
             const cplx *rt = Rt + (size_t)k * m, *y0 = Y0 + (size_t)k * m, *y1 = Y1 + (size_t)k * m;
             for (int l = 0; l < m; l++) {
                 acc[l] += lm * rt[l];
@@ -194,38 +196,40 @@ static void triple(const Consts *c, const Sym *y, int m, const cplx *L0, const c
                                                  - s[1] * (B1[a] * r0 + B0[a] * r1) - s[2] * B1[a] * r1);
             }
         }
-    /* case C: both smooth, E = Σ_a w_a f(x_a) Σ_b S_ab g(x_b) */
-    cplx g[NC];
-    for (int k = 0; k < m; k++)
+    /* case C: both smooth, E = Σ_a w_a f(x_a) Σ_b S_ab g(x_b), per middle index k */
+    cplx *f = take(&wk, (size_t)NC * y->nr);
+    int *js = (int *)take(&wk, y->nr / 4 + 1), nj;
+    for (int k = 0; k < m; k++) {
+        nj = 0;
+        for (int r = 0; r < y->nr; r++) {
+            int j = y->rows[r];
+            size_t a = (size_t)j * m + k;
+            if (bigL[a] || (L0[a] == 0.0 && L1[a] == 0.0))
+                continue;
+            for (int q = 0; q < NC; q++)
+                f[nj * NC + q] = (L0[a] + L1[a] * c->cn[q]) * fuL.x[(2 + q) * m + j] * fwL.x[(2 + q) * m + k] * c->cw[q];
+            js[nj++] = j;
+        }
+        if (!nj)
+            continue;
         for (int l = 0; l < m; l++) {
             size_t i = (size_t)k * m + l;
             if (bigR[i] || (R0[i] == 0.0 && R1[i] == 0.0))
                 continue;
-            int any = 0;
-            for (int r = 0; r < y->nr && !any; r++) {
-                size_t a = (size_t)y->rows[r] * m + k;
-                any = !bigL[a] && (L0[a] != 0.0 || L1[a] != 0.0);
-            }
-            if (!any)
-                continue;
-            cplx gv[NC];
+            cplx gv[NC], g[NC];
             for (int b = 0; b < NC; b++)
                 gv[b] = (R0[i] + R1[i] * c->cn[b]) * fuR.x[(2 + b) * m + k] * fwR.x[(2 + b) * m + l];
             for (int a = 0; a < NC; a++) {
                 g[a] = 0.0;
                 for (int b = 0; b < NC; b++) g[a] += c->cint[a * NC + b] * gv[b];
             }
-            for (int r = 0; r < y->nr; r++) {
-                int j = y->rows[r];
-                size_t a = (size_t)j * m + k;
-                if (bigL[a] || (L0[a] == 0.0 && L1[a] == 0.0))
-                    continue;
+            for (int r = 0; r < nj; r++) {
                 cplx e = 0.0;
-                for (int q = 0; q < NC; q++)
-                    e += (L0[a] + L1[a] * c->cn[q]) * fuL.x[(2 + q) * m + j] * fwL.x[(2 + q) * m + k] * c->cw[q] * g[q];
-                out[(size_t)j * m + l] += 2.0 * e;
+                for (int q = 0; q < NC; q++) e += f[r * NC + q] * g[q];
+                out[(size_t)js[r] * m + l] += 2.0 * e;
             }
         }
+    }
 }
 
 /* rows of C = A B (zeros of A skipped: many entries of the masked matrices are 0) */
