@@ -196,13 +196,18 @@ def _dense_outputs(fn: ca.Function, args) -> list[np.ndarray]:
     for i, r in enumerate(outs):
         buf.set_res(i, memoryview(r))
     run()
+    if id(fn) not in _PATTERNS:          # (fn kept with them: its id stays its own)
+        sp = [fn.sparsity_out(i) for i in range(fn.n_out())]
+        _PATTERNS[id(fn)] = (fn, [(s.shape, np.array(s.row(), int), np.array(s.get_col(), int)) for s in sp])
     dense = []
-    for i, r in enumerate(outs):
-        sp = fn.sparsity_out(i)
-        D = np.zeros(sp.shape, order="F")
-        D[np.array(sp.row(), int), np.array(sp.get_col(), int)] = r
+    for r, (shape, row, col) in zip(outs, _PATTERNS[id(fn)][1]):
+        D = np.zeros(shape)
+        D[row, col] = r
         dense.append(D)
     return dense
+
+
+_PATTERNS: dict = {}
 
 
 _FRAMES: dict = {}     # (frame function, its maps by size) by (model, motion expression)
@@ -410,19 +415,20 @@ class Frame:
 STEP_CHUNK = 128                 # steps per batch at 9 states: larger stacks fall out of cache (1.6-1.9x slower)
 
 
-def step_maps(frame: Frame, t_edges: np.ndarray):
+def step_maps(frame: Frame, t_edges: np.ndarray, forms: bool = True):
     """Per step the real (m+1) matrices P (y_{n+1} = P y_n, y augmented with 1) and the quadratic
-    forms S_W, S_D of the work and dissipation over the step, built in batches of STEP_CHUNK steps
-    (each step's maps depend on the prescribed motion only, not on the state)."""
+    forms S_W, S_D of the work and dissipation over the step (zero with forms=False: half the
+    kernel's work), built in batches of STEP_CHUNK steps (each step's maps depend on the
+    prescribed motion only, not on the state)."""
     N = t_edges.size - 1
     # the batch's arrays grow as states^2 (a fine FEM has 257): keep them near the 9-state size
     chunk = max(2, min(STEP_CHUNK, int(STEP_CHUNK * (9 / (2 * frame.n + 1)) ** 2)))
-    parts = [_step_maps(frame, t_edges[i:i + chunk + 1]) for i in range(0, N, chunk)]
+    parts = [_step_maps(frame, t_edges[i:i + chunk + 1], forms) for i in range(0, N, chunk)]
     P, SW, SD = (np.concatenate([q[i] for q in parts]) for i in range(3))
     return P, SW, SD, np.concatenate([parts[0][3][:1]] + [q[3][1:] for q in parts])
 
 
-def _step_maps(frame: Frame, t_edges: np.ndarray):
+def _step_maps(frame: Frame, t_edges: np.ndarray, forms: bool):
     N = t_edges.size - 1
     h = np.diff(t_edges)
     nodes = (t_edges[:-1, None] + h[:, None] * (0.5 + S_NODES)).ravel()
@@ -435,10 +441,11 @@ def _step_maps(frame: Frame, t_edges: np.ndarray):
         square = np.broadcast_to(rows[:, None], (m1, m1))
         frame.kernel_rows = ({"V": square.T}, {"d": rows, "B": square, "power": square, "dissipation": square})
     fr_e = frame(t_edges, ("V", "W", "ys"), frame.kernel_rows[0])
-    fr = frame(nodes, ("d", "B", "power", "dissipation"), frame.kernel_rows[1])
+    keys = ("power", "dissipation") if forms else ()
+    fr = frame(nodes, ("d", "B", *keys), frame.kernel_rows[1])
     P, SW, SD = (np.empty((N, m1, m1)) for _ in range(3))
-    # a form that is zero (no damping: D stays 0) is passed as NULL and comes back zero
-    Gp, Gd = (_c(fr[k]) if np.any(fr[k]) else None for k in ("power", "dissipation"))
+    # a form that is zero (no damping: D stays 0) or not asked for is passed as NULL and comes back zero
+    Gp, Gd = (_c(fr[k]) if k in keys and np.any(fr[k]) else None for k in ("power", "dissipation"))
     if _kernels().adiabatic_step_maps(ctypes.c_int(N), ctypes.c_int(m1), _ptr(_c(h, float)), _ptr(_c(fr["d"])),
                                       _ptr(_c(fr["B"])), _ptr(Gp), _ptr(Gd), _ptr(_c(fr_e["V"])),
                                       _ptr(_c(fr_e["W"])), _ptr(_CONSTS), _ptr(P), _ptr(SW), _ptr(SD)):
@@ -446,12 +453,14 @@ def _step_maps(frame: Frame, t_edges: np.ndarray):
     return P, SW, SD, np.real(fr_e["ys"])
 
 
-def run(problem, x0: np.ndarray, frame: Frame, steps_per_output: int, stride: int = 1) -> np.ndarray:
+def run(problem, x0: np.ndarray, frame: Frame, steps_per_output: int, stride: int = 1,
+        forms: bool = True) -> np.ndarray:
     """States (xi, xi', W, D) at problem.t_out with `steps_per_output` steps per output interval;
-    with stride 2 one step per two output intervals, the rows in between left NaN."""
+    with stride 2 one step per two output intervals, the rows in between left NaN; with
+    forms=False W and D stay at their initial values."""
     t = problem.t_out
     edges = np.linspace(t[0], t[-1], (t.size - 1) * steps_per_output // stride + 1)
-    P, SW, SD, ys = step_maps(frame, edges)
+    P, SW, SD, ys = step_maps(frame, edges, forms)
     m = 2 * problem.n
     y = np.r_[x0[:m] - ys[0], 1.0]
     N = P.shape[0]
@@ -477,10 +486,11 @@ def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tupl
     per output interval, as CVODES' max_num_steps does."""
     frame = Frame(problem)
     n, intervals = problem.n, problem.t_out.size - 1
+    # the first, coarse run is only compared on xi: no work and dissipation forms
     if intervals % 2 == 0:
-        coarse, s, r, total = run(problem, x0, frame, 1, stride=2), 1, 2, intervals // 2
+        coarse, s, r, total = run(problem, x0, frame, 1, stride=2, forms=False), 1, 2, intervals // 2
     else:
-        coarse, s, r, total = run(problem, x0, frame, 1), 2, 2, intervals
+        coarse, s, r, total = run(problem, x0, frame, 1, forms=False), 2, 2, intervals
     while True:
         fine = run(problem, x0, frame, s)
         total += s * intervals
