@@ -185,7 +185,13 @@ def _real_times(A, X):
     return (A @ np.ascontiguousarray(X, complex).view(float)).view(complex)
 
 
-def _dense_outputs(fn: ca.Function, args) -> list[np.ndarray]:
+def _patterns(fn: ca.Function) -> list:
+    """(shape, rows, columns) of each output's nonzeros."""
+    sp = [fn.sparsity_out(i) for i in range(fn.n_out())]
+    return [(s.shape, np.array(s.row(), int), np.array(s.get_col(), int)) for s in sp]
+
+
+def _dense_outputs(fn: ca.Function, patterns, args) -> list[np.ndarray]:
     """fn's outputs at dense numpy inputs as dense numpy arrays, written by CasADi into numpy
     memory (a DM's conversion goes through Python lists: 2 ms a fit on the paper runs)."""
     ins = [np.ascontiguousarray(np.asarray(a, float).ravel(order="F")) for a in args]
@@ -196,21 +202,16 @@ def _dense_outputs(fn: ca.Function, args) -> list[np.ndarray]:
     for i, r in enumerate(outs):
         buf.set_res(i, memoryview(r))
     run()
-    if id(fn) not in _PATTERNS:          # (fn kept with them: its id stays its own)
-        sp = [fn.sparsity_out(i) for i in range(fn.n_out())]
-        _PATTERNS[id(fn)] = (fn, [(s.shape, np.array(s.row(), int), np.array(s.get_col(), int)) for s in sp])
     dense = []
-    for r, (shape, row, col) in zip(outs, _PATTERNS[id(fn)][1]):
+    for r, (shape, row, col) in zip(outs, patterns):
         D = np.zeros(shape)
         D[row, col] = r
         dense.append(D)
     return dense
 
 
-_PATTERNS: dict = {}
 
-
-_FRAMES: dict = {}     # (frame function, its maps by size) by (model, motion expression)
+_FRAMES: dict = {}     # (frame function, its maps and their output patterns by size) by (model, motion expression)
 
 
 class Frame:
@@ -225,11 +226,11 @@ class Frame:
         motion = problem.scene.motion.l
         key = (problem.model.key, motion.text)
         if problem.motion_table is not None:             # a graph with numbers in: not compiled
-            self.f, self.maps = _frame_function(problem, compiled=False), {}
+            self.f, self.maps, self.patterns = _frame_function(problem, compiled=False), {}, {}
         else:
             if key not in _FRAMES:
-                _FRAMES[key] = (_frame_function(problem), {})
-            self.f, self.maps = _FRAMES[key]
+                _FRAMES[key] = (_frame_function(problem), {}, {})
+            self.f, self.maps, self.patterns = _FRAMES[key]
         self.motion, self.table, self.rows = problem.motion, problem.table, problem.model.n_dynamics
         self.component = None
         self.table_rows = None
@@ -246,7 +247,8 @@ class Frame:
             return np.concatenate([self.raw(t[i:i + self.CHUNK]) for i in range(0, P, self.CHUNK)])
         if P not in self.maps:               # building a map costs ~0.1-0.5 s: few sizes, kept
             self.maps[P] = self.f.map(P)
-        out = _dense_outputs(self.maps[P], [t, t, self._table_rates(t)])
+            self.patterns[P] = _patterns(self.maps[P])
+        out = _dense_outputs(self.maps[P], self.patterns[P], [t, t, self._table_rates(t)])
         sq = lambda M, k: M.reshape(k, P, k).transpose(1, 0, 2).reshape(P, k * k)
         vec = lambda M, k: M.reshape(k, k, P, order="F").transpose(2, 0, 1).reshape(P, k * k)
         cols = [sq(out[0], n), sq(out[1], n), out[2].reshape(n, P).T, vec(out[3], n), vec(out[4], n)]
@@ -379,6 +381,10 @@ class Frame:
         order = np.concatenate([order[:, n:], order[:, :n][:, ::-1]], axis=1)   # +w_1..+w_n, -w_1..-w_n
         lam = np.take_along_axis(lam, order, 1)
         V = np.take_along_axis(V, order[:, None, :], 2)
+        # the step kernel computes one mode of each pair and mirrors the other: they must pair up
+        if np.max(np.abs(lam[:, n:] - lam[:, :n].conj())) > 1e-12 * np.max(np.abs(lam)):
+            raise SolverError("adiabatic: the modes' eigenvalues do not come in conjugate pairs ordered "
+                              "alike (two equal frequencies?): use \"auto\"")
         if self.component is None:
             self.component = np.argmax(np.abs(V[0]), axis=0)
         c = self.component
