@@ -283,7 +283,7 @@ class Frame:
         self.shapes = {k: v.shape[1:] for k, v in q.items()}
         return np.concatenate([v.reshape(t.size, -1) for v in q.values()], axis=1)
 
-    def _fit(self, degree=32, tol=1e-13):
+    def _fit(self, degree=40, tol=1e-13):
         """Piecewise Chebyshev interpolants in t of the frame (eigenvalues, gauged eigenvectors,
         couplings, forms; smooth along the run): panels doubled until the interpolant matches a
         direct evaluation to tol of each quantity's size at points between the nodes."""
