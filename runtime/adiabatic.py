@@ -311,10 +311,17 @@ class Frame:
             previous = worst
         self.cheb = False               # not smooth enough at 64 panels: evaluate at every node
 
-    def interp(self, t: np.ndarray, keys, wanted=None) -> dict:
-        """The interpolants of the given quantities at t. Entries that are identically zero (such
-        as the dissipation form of an undamped beam) or not in wanted[key] (a mask of the
-        quantity's shape) come back 0 without being interpolated."""
+    def entries(self, t: np.ndarray, keys, wanted=None):
+        """The given quantities at t as the columns of one complex array (t.size, k), with
+        {key: (its first column, the flat indices of its entries)}. Entries that are identically
+        zero (such as the dissipation form of an undamped beam) or not in wanted[key] (a mask of
+        the quantity's shape) are left out: the interpolants are not evaluated for them."""
+        if self.cheb is None and self.span[1] > self.span[0]:
+            self._fit()
+        if not self.cheb:                  # evaluated directly
+            q = self.process(self.raw(t))
+            self.shapes = self.shapes or {k: v.shape[1:] for k, v in q.items()}
+            return self._pick({k: q[k].reshape(t.size, -1) for k in keys}, keys, wanted)
         edges, coef = self.cheb
         k = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(edges) - 2)
         x = (2 * t - edges[k] - edges[k + 1]) / (edges[k + 1] - edges[k])
@@ -322,36 +329,45 @@ class Frame:
         tag = (tuple(keys), None if wanted is None else id(wanted))
         if tag not in self.columns:        # the same few requests every batch: kept
             starts = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])
-            where = dict(zip(self.shapes, starts[:-1]))
-            live = {}
-            for key in keys:
-                a = where[key]
-                mask = np.any(coef[:, :, a:a + int(np.prod(self.shapes[key]))] != 0, axis=(0, 1))
-                if wanted is not None and key in wanted:
-                    mask &= wanted[key].ravel()
-                live[key] = np.flatnonzero(mask)
-            cols = np.concatenate([live[key] + where[key] for key in keys])
+            blocks = {key: coef[:, :, a:a + int(np.prod(self.shapes[key]))] for key, a in zip(self.shapes, starts)}
+            _, layout = self._pick(blocks, keys, wanted, axis=2)
+            cols = np.concatenate([layout[key][1] + starts[list(self.shapes).index(key)] for key in keys])
             # the basis is real: one real product on the (re, im) pairs, not a complex one
-            self.columns[tag] = (live, [np.ascontiguousarray(c[:, cols], complex).view(float) for c in coef],
+            self.columns[tag] = (layout, [np.ascontiguousarray(c[:, cols], complex).view(float) for c in coef],
                                  wanted)          # (wanted kept alive: its id is in the tag)
-        live, coefs, _ = self.columns[tag]
-        out = np.empty((t.size, sum(v.size for v in live.values())), complex)
-        for p in np.unique(k):
-            sel = k == p
-            out[sel] = (T[sel] @ coefs[p]).view(complex)
-        result, at = {}, 0
+        layout, coefs, _ = self.columns[tag]
+        out = np.empty((t.size, coefs[0].shape[1] // 2), complex)
+        cuts = np.r_[0, np.flatnonzero(np.diff(k)) + 1, t.size]          # runs of one panel
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            out[a:b] = (T[a:b] @ coefs[k[a]]).view(complex)
+        return out, layout
+
+    @staticmethod
+    def _pick(values: dict, keys, wanted, axis=1):
+        """(the chosen columns of values[key] side by side, layout as entries() gives it): along
+        `axis`, the entries not identically zero and in wanted[key]."""
+        layout, parts, at = {}, [], 0
         for key in keys:
-            shape, idx = self.shapes[key], live[key]
-            r = np.zeros((t.size, int(np.prod(shape))), complex)
-            r[:, idx] = out[:, at:at + idx.size]
+            v = values[key]
+            mask = np.any(v != 0, axis=tuple(i for i in range(v.ndim) if i != axis))
+            if wanted is not None and key in wanted:
+                mask &= wanted[key].ravel()
+            idx = np.flatnonzero(mask)
+            layout[key] = (at, idx)
+            parts.append(np.take(v, idx, axis=axis))
             at += idx.size
-            result[key] = r.reshape(t.size, *shape)
-        return result
+        return np.concatenate(parts, axis=axis).astype(complex), layout
 
     def __call__(self, t: np.ndarray, keys=("d", "B", "V", "W", "ys", "power", "dissipation"), wanted=None) -> dict:
-        if self.cheb is None and self.span[1] > self.span[0]:
-            self._fit()
-        return self.interp(t, keys, wanted) if self.cheb else self.process(self.raw(t))
+        """The quantities at t, each (t.size, *shape); the entries left out by entries() are 0."""
+        values, layout = self.entries(t, keys, wanted)
+        result = {}
+        for key in keys:
+            at, idx = layout[key]
+            r = np.zeros((t.size, int(np.prod(self.shapes[key]))), complex)
+            r[:, idx] = values[:, at:at + idx.size]
+            result[key] = r.reshape(t.size, *self.shapes[key])
+        return result
 
     def process(self, r: np.ndarray) -> dict:
         """Eigen-decomposition, gauge, couplings and forms from raw() rows."""
@@ -434,6 +450,22 @@ def step_maps(frame: Frame, t_edges: np.ndarray, forms: bool = True):
     return P, SW, SD, np.concatenate([parts[0][3][:1]] + [q[3][1:] for q in parts])
 
 
+class _Cols(ctypes.Structure):
+    """The kernel's view of some columns of an entries() array: row r's value of entry idx[c]
+    is v[r ld + c]."""
+    _fields_ = [("v", ctypes.c_void_p), ("ld", ctypes.c_long), ("n", ctypes.c_int), ("idx", ctypes.c_void_p)]
+
+
+def _cols(values, layout, key, keep):
+    at, idx = layout[key]
+    if not idx.size:
+        return None                      # identically zero (no damping: D stays 0)
+    idx = np.ascontiguousarray(idx, np.intc)
+    cols = _Cols(values.ctypes.data + 16 * at, values.shape[1], idx.size, idx.ctypes.data)
+    keep += [idx, cols]
+    return ctypes.byref(cols)
+
+
 def _step_maps(frame: Frame, t_edges: np.ndarray, forms: bool):
     N = t_edges.size - 1
     h = np.diff(t_edges)
@@ -446,17 +478,20 @@ def _step_maps(frame: Frame, t_edges: np.ndarray, forms: bool):
         rows[:frame.n] = rows[-1] = True
         square = np.broadcast_to(rows[:, None], (m1, m1))
         frame.kernel_rows = ({"V": square.T}, {"d": rows, "B": square, "power": square, "dissipation": square})
-    fr_e = frame(t_edges, ("V", "W", "ys"), frame.kernel_rows[0])
-    keys = ("power", "dissipation") if forms else ()
-    fr = frame(nodes, ("d", "B", *keys), frame.kernel_rows[1])
+    ve, le = frame.entries(t_edges, ("V", "W", "ys"), frame.kernel_rows[0])
+    keys = ("d", "B", "power", "dissipation") if forms else ("d", "B")
+    vn, ln = frame.entries(nodes, keys, frame.kernel_rows[1])
+    keep = []                            # the index arrays and views, alive through the call
+    Gp, Gd = (_cols(vn, ln, k, keep) if k in keys else None for k in ("power", "dissipation"))
     P, SW, SD = (np.empty((N, m1, m1)) for _ in range(3))
-    # a form that is zero (no damping: D stays 0) or not asked for is passed as NULL and comes back zero
-    Gp, Gd = (_c(fr[k]) if k in keys and np.any(fr[k]) else None for k in ("power", "dissipation"))
-    if _kernels().adiabatic_step_maps(ctypes.c_int(N), ctypes.c_int(m1), _ptr(_c(h, float)), _ptr(_c(fr["d"])),
-                                      _ptr(_c(fr["B"])), _ptr(Gp), _ptr(Gd), _ptr(_c(fr_e["V"])),
-                                      _ptr(_c(fr_e["W"])), _ptr(_CONSTS), _ptr(P), _ptr(SW), _ptr(SD)):
+    if _kernels().adiabatic_step_maps(ctypes.c_int(N), ctypes.c_int(m1), _ptr(_c(h, float)), _cols(vn, ln, "d", keep),
+                                      _cols(vn, ln, "B", keep), Gp, Gd, _cols(ve, le, "V", keep),
+                                      _cols(ve, le, "W", keep), _ptr(_CONSTS), _ptr(P), _ptr(SW), _ptr(SD)):
         raise MemoryError("adiabatic: the step kernel could not allocate its work space")
-    return P, SW, SD, np.real(fr_e["ys"])
+    at, idx = le["ys"]
+    ys = np.zeros((N + 1, m1 - 1))
+    ys[:, idx] = ve[:, at:at + idx.size].real
+    return P, SW, SD, ys
 
 
 def run(problem, x0: np.ndarray, frame: Frame, steps_per_output: int, stride: int = 1,

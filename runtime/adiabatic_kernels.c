@@ -325,13 +325,25 @@ static void monomials(const Consts *c, const Sym *y, int m, const cplx *G, const
     for (int p = 0; p < K; p++) fill(y, m, a + p * mm, 1);
 }
 
+/* Some entries of a quantity at a set of points (the others 0): point r's value of entry idx[c]
+   is v[r ld + c] (adiabatic.py: Frame.entries) */
+typedef struct { const cplx *v; long ld; int n; const int *idx; } Cols;
+
+static void expand(const Cols *s, long r, size_t size, cplx *out)
+{
+    memset(out, 0, size * sizeof(cplx));
+    if (s)
+        for (int c = 0; c < s->n; c++) out[s->idx[c]] = s->v[r * s->ld + c];
+}
+
 /* per step: P (real, y_{n+1} = P y_n) and the real forms of work and dissipation (NULL G: zero);
-   m = 2 pairs + 1 (the modes' conjugate pairs and the constant) */
-int adiabatic_step_maps(int N, int m, const double *h, const cplx *d, const cplx *B, const cplx *Gp,
-                        const cplx *Gd, const cplx *Va, const cplx *Wa, const Consts *c,
+   m = 2 pairs + 1 (the modes' conjugate pairs and the constant); d, B and the forms at the K
+   nodes of each step (point n K + q), V and W at the step edges (point n) */
+int adiabatic_step_maps(int N, int m, const double *h, const Cols *d, const Cols *B, const Cols *Gp,
+                        const Cols *Gd, const Cols *Va, const Cols *Wa, const Consts *c,
                         double *P, double *SW, double *SD)
 {
-    size_t mm = (size_t)m * m, need = 64 * mm + 64 * (size_t)m + 64 + 2 * NP * mm;
+    size_t mm = (size_t)m * m, need = 80 * mm + 80 * (size_t)m + 64 + 2 * NP * mm;
     cplx *pool = malloc(need * sizeof(cplx));
     int *rows = malloc(m * sizeof(int));
     if (!pool || !rows || m % 2 == 0) {
@@ -350,8 +362,15 @@ int adiabatic_step_maps(int N, int m, const double *h, const cplx *d, const cplx
     cplx *Oz = take(&wk, mm), *Pz = take(&wk, mm), *Vd = take(&wk, mm), *Wd = take(&wk, mm);
     cplx *T1 = take(&wk, mm), *S = take(&wk, mm), *M = take(&wk, mm);
     cplx *xe = take(&wk, NX * (size_t)m), *xne = take(&wk, NX * (size_t)m), *dend = take(&wk, m), *dstart = take(&wk, m);
+    cplx *dn = take(&wk, K * (size_t)m), *Bn = take(&wk, K * mm), *Gn = take(&wk, K * mm);
+    cplx *V1 = take(&wk, mm), *W0 = take(&wk, mm);
     for (int n = 0; n < N; n++) {
-        const cplx *dn = d + (size_t)n * K * m, *Bn = B + (size_t)n * K * mm;
+        for (int q = 0; q < K; q++) {
+            expand(d, (long)n * K + q, m, dn + q * m);
+            expand(B, (long)n * K + q, mm, Bn + q * mm);
+        }
+        expand(Va, n + 1, mm, V1);
+        expand(Wa, n, mm, W0);
         double hn = h[n];
         for (int r = 0; r < y->nr; r++) {                 /* phases: the pairs' are conjugate */
             int j = y->rows[r], jc = mirror(y, j);
@@ -386,7 +405,6 @@ int adiabatic_step_maps(int N, int m, const double *h, const cplx *d, const cplx
             }
         fill(y, m, Oz, 1);
         expm(y, m, Oz, Pz, wk);
-        const cplx *V1 = Va + (size_t)(n + 1) * mm, *W0 = Wa + (size_t)n * mm;
         for (int j = 0; j < m; j++)
             for (int k = 0; k < m; k++) {
                 Vd[(size_t)j * m + k] = V1[(size_t)j * m + k] * dend[k];
@@ -394,7 +412,7 @@ int adiabatic_step_maps(int N, int m, const double *h, const cplx *d, const cplx
             }
         matmul(y, m, Pz, Wd, T1);
         real_product(y, m, Vd, 0, T1, P + (size_t)n * mm);
-        const cplx *forms[2] = {Gp, Gd};
+        const Cols *forms[2] = {Gp, Gd};
         double *outs[2] = {SW, SD};
         int haveW = 0;
         for (int f = 0; f < 2; f++) {
@@ -407,7 +425,8 @@ int adiabatic_step_maps(int N, int m, const double *h, const cplx *d, const cplx
                 moments(c, y, m, fe, fe, muW);            /* kappa_jk = e_j + e_k */
                 haveW = 1;
             }
-            monomials(c, y, m, forms[f] + (size_t)n * K * mm, ePsi, 1, aG);   /* G_jk exp(psi_j + psi_k) */
+            for (int q = 0; q < K; q++) expand(forms[f], (long)n * K + q, mm, Gn + q * mm);
+            monomials(c, y, m, Gn, ePsi, 1, aG);          /* G_jk exp(psi_j + psi_k) */
             /* W2 = h^2/2 (X + X^T), X = triple(G, B) (the second term of the lifted Omega_2 is X^T) */
             triple(c, y, m, aG, aG + mm, fe, fe, muW, aB, aB + mm, fne, fe, muB, muW, T1, wk);
             fill(y, m, T1, 1);
