@@ -196,7 +196,8 @@ static void triple(const Consts *c, const Sym *y, int m, const cplx *L0, const c
                                                  - s[1] * (B1[a] * r0 + B0[a] * r1) - s[2] * B1[a] * r1);
             }
         }
-    /* case C: both smooth, E = Σ_a w_a f(x_a) Σ_b S_ab g(x_b), per middle index k */
+    /* case C: both smooth, E = Σ_a w_a f(x_a) Σ_b S_ab g(x_b) = Σ_b F_b g(x_b) with F_b = Σ_a w_a f(x_a) S_ab,
+       per middle index k (F once per outer entry, not per inner one) */
     cplx *f = take(&wk, (size_t)NC * y->nr);
     int *js = (int *)take(&wk, y->nr / 4 + 1), nj;
     for (int k = 0; k < m; k++) {
@@ -206,8 +207,14 @@ static void triple(const Consts *c, const Sym *y, int m, const cplx *L0, const c
             size_t a = (size_t)j * m + k;
             if (bigL[a] || (L0[a] == 0.0 && L1[a] == 0.0))
                 continue;
+            cplx fa[NC];
             for (int q = 0; q < NC; q++)
-                f[nj * NC + q] = (L0[a] + L1[a] * c->cn[q]) * fuL.x[(2 + q) * m + j] * fwL.x[(2 + q) * m + k] * c->cw[q];
+                fa[q] = (L0[a] + L1[a] * c->cn[q]) * fuL.x[(2 + q) * m + j] * fwL.x[(2 + q) * m + k] * c->cw[q];
+            for (int b = 0; b < NC; b++) {
+                cplx F = 0.0;
+                for (int q = 0; q < NC; q++) F += fa[q] * c->cint[q * NC + b];
+                f[nj * NC + b] = F;
+            }
             js[nj++] = j;
         }
         if (!nj)
@@ -216,13 +223,9 @@ static void triple(const Consts *c, const Sym *y, int m, const cplx *L0, const c
             size_t i = (size_t)k * m + l;
             if (bigR[i] || (R0[i] == 0.0 && R1[i] == 0.0))
                 continue;
-            cplx gv[NC], g[NC];
+            cplx g[NC];
             for (int b = 0; b < NC; b++)
-                gv[b] = (R0[i] + R1[i] * c->cn[b]) * fuR.x[(2 + b) * m + k] * fwR.x[(2 + b) * m + l];
-            for (int a = 0; a < NC; a++) {
-                g[a] = 0.0;
-                for (int b = 0; b < NC; b++) g[a] += c->cint[a * NC + b] * gv[b];
-            }
+                g[b] = (R0[i] + R1[i] * c->cn[b]) * fuR.x[(2 + b) * m + k] * fwR.x[(2 + b) * m + l];
             for (int r = 0; r < nj; r++) {
                 cplx e = 0.0;
                 for (int q = 0; q < NC; q++) e += f[r * NC + q] * g[q];
