@@ -23,13 +23,16 @@ y - y_s, y_s = (xs, xs'), xs = -A_p^-1 b the quasi-static deflection (gravity): 
 -(A_v xs' + xs''), slow and small, where a static load in z would be a fast O(1) term.
 
 The frame (eigen-decomposition, gauge, couplings, forms) is computed at the points of piecewise
-Chebyshev interpolants in t (1-4 panels of 32 points on the shipped scenes) from a CasADi graph of
+Chebyshev interpolants in t (one panel of 40 points on the shipped scenes) from a CasADi graph of
 A_p, A_v, b, their t-derivatives and the Hessians of F U and 2𝒟 (the table's values and t-rates
-come from numpy), and interpolated to the steps; the steps are built in batches (STEP_CHUNK at 9 states, fewer for more).
+come from numpy; the graph compiled to C for up to 4 states), and interpolated to the steps. The
+steps are built in batches (STEP_CHUNK at 9 states, fewer for more) by a C kernel
+(adiabatic_kernels.c: moments, Omega_1 + Omega_2, its exponential, the forms, ~20 us a step at 9
+states), which computes one mode of each conjugate pair and mirrors the other.
 
 Error control (adiabatic_flow): a coarse and a fine run (one step per two output intervals, one
 per interval, then the step count the estimate predicts), err ~ max|xi_f - xi_c| / (r^4 - 1),
-accepted at rtol max|xi|. Everything but the (2n+1)-square recurrence is vectorised over steps.
+accepted at rtol max|xi|; the coarse run builds no forms (W and D are not compared).
 """
 from __future__ import annotations
 
