@@ -3,7 +3,7 @@
    Matrices are row-major (m x m, complex128 as numpy lays it out). Constants (nodes, weights,
    interpolation matrices, series table) come from Python, so they have one definition. */
 #pragma GCC optimize("cx-limited-range")   /* plain complex * and / (no inf/nan rescue calls) */
-#define _GNU_SOURCE                           /* sincos */
+#define _GNU_SOURCE                           /* glibc's sincos */
 #include <complex.h>
 #include <math.h>
 #include <stdlib.h>
@@ -15,9 +15,15 @@ typedef double complex cplx;
 static inline cplx expc(cplx z)
 {
     double s, c, r = exp(creal(z));
+#ifdef __GLIBC__
     sincos(cimag(z), &s, &c);
+#else
+    s = sin(cimag(z));
+    c = cos(cimag(z));
+#endif
     return CMPLX(r * c, r * s);
 }
+
 enum { K = 4, NP = 4, NT = 24, NC = 8 };   /* nodes per step, moments p = 0..3, series terms, nodes of case C */
 
 typedef struct {
