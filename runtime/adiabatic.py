@@ -169,7 +169,8 @@ def _frame_function(problem, compiled: bool = True) -> ca.Function:
         return ca.Function("adiabatic_frame", [t, t0, c], f.call([t, t0, c]))
     # compiled: 27 -> 9 ms per 128 points on the paper runs (the run needs ~130), for 4 s of gcc once
     # per model and motion expression; the C grows with the Hessians (gcc 12 s at 8 states)
-    name = f"axb_{problem.model.key.rsplit('-', 1)[-1]}_adframe_" + hashlib.sha256(f.serialize().encode()).hexdigest()[:10]
+    digest = hashlib.sha256(f.serialize().encode()).hexdigest()[:10]
+    name = f"axb_{problem.model.key.rsplit('-', 1)[-1]}_adframe_{digest}"
     return ca.external(name, str(build_library(name, [ca.Function(name, [t, t0, c], outs)])))
 
 
@@ -213,8 +214,7 @@ def _dense_outputs(fn: ca.Function, patterns, args) -> list[np.ndarray]:
     return dense
 
 
-
-_FRAMES: dict = {}     # (frame function, its maps and their output patterns by size) by (model, motion expression)
+_FRAMES: dict = {}     # (frame function, maps by size, their output patterns) by (model, motion expression)
 
 
 class Frame:
@@ -240,7 +240,7 @@ class Frame:
         self.span = (float(problem.t_out[0]), float(problem.t_out[-1]))
         self.cheb = None
         self.shapes = None
-        self.columns = {}                  # interp: the columns asked for, by request
+        self.columns = {}                  # entries(): the columns of each request
         self.kernel_rows = None            # _step_maps: the entries its kernel reads
 
     def raw(self, t: np.ndarray) -> np.ndarray:
@@ -269,7 +269,8 @@ class Frame:
             C = cheb.coefficients[:self.rows].T
             D = [np.polynomial.chebyshev.chebder(C, k) * (2.0 / (cheb.b - cheb.a)) ** k for k in (1, 2)]
             self.table_rows = np.concatenate([C] + [np.pad(d, ((0, C.shape[0] - d.shape[0]), (0, 0))) for d in D], 1)
-        T = np.polynomial.chebyshev.chebvander(self.table.table.x(self.table._checked(l)), self.table_rows.shape[0] - 1)
+        x = self.table.table.x(self.table._checked(l))                   # (range-checked ln l)
+        T = np.polynomial.chebyshev.chebvander(x, self.table_rows.shape[0] - 1)
         c0, cs, css = np.split((T @ self.table_rows).T, 3)               # (rows, P) each: value, d/ds, d2/ds2
         st = U / l
         c = np.stack([c0, cs * st, css * st ** 2 + cs * (Ud / l - st ** 2)], axis=2)
@@ -289,7 +290,8 @@ class Frame:
     def _fit(self, degree=40, tol=1e-13):
         """Piecewise Chebyshev interpolants in t of the frame (eigenvalues, gauged eigenvectors,
         couplings, forms; smooth along the run): panels doubled until the interpolant matches a
-        direct evaluation to tol of each quantity's size at points between the nodes."""
+        direct evaluation to tol of each quantity's size at points between the nodes. Degree 40:
+        one panel on the shipped scenes, 54 evaluations (two panels of 32 took 129)."""
         a, b = self.span
         x = np.cos(np.pi * (np.arange(degree) + 0.5) / degree)        # Chebyshev points, 1st kind
         inv = np.linalg.inv(np.polynomial.chebyshev.chebvander(x, degree - 1))

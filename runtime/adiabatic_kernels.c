@@ -370,7 +370,8 @@ int adiabatic_step_maps(int N, int m, const double *h, const Cols *d, const Cols
     cplx *muB = take(&wk, NP * mm), *muW = take(&wk, NP * mm);
     cplx *Oz = take(&wk, mm), *Pz = take(&wk, mm), *Vd = take(&wk, mm), *Wd = take(&wk, mm);
     cplx *T1 = take(&wk, mm), *S = take(&wk, mm), *M = take(&wk, mm);
-    cplx *xe = take(&wk, NX * (size_t)m), *xne = take(&wk, NX * (size_t)m), *dend = take(&wk, m), *dstart = take(&wk, m);
+    cplx *xe = take(&wk, NX * (size_t)m), *xne = take(&wk, NX * (size_t)m);
+    cplx *dend = take(&wk, m), *dstart = take(&wk, m);
     cplx *dn = take(&wk, K * (size_t)m), *Bn = take(&wk, K * mm), *Gn = take(&wk, K * mm);
     cplx *V1 = take(&wk, mm), *W0 = take(&wk, mm);
     for (int n = 0; n < N; n++) {
