@@ -23,24 +23,33 @@ y - y_s, y_s = (xs, xs'), xs = -A_p^-1 b the quasi-static deflection (gravity): 
 -(A_v xs' + xs''), slow and small, where a static load in z would be a fast O(1) term.
 
 The frame (eigen-decomposition, gauge, couplings, forms) is computed at the points of piecewise
-Chebyshev interpolants in t (1-4 panels of 32 points on the shipped scenes) from a CasADi graph of
+Chebyshev interpolants in t (one panel of 40 points on the shipped scenes) from a CasADi graph of
 A_p, A_v, b, their t-derivatives and the Hessians of F U and 2𝒟 (the table's values and t-rates
-come from numpy), and interpolated to the steps; the steps are built in batches (STEP_CHUNK at 9 states, fewer for more).
+come from numpy; the graph compiled to C for up to 4 states), and interpolated to the steps. The
+steps are built in batches (STEP_CHUNK at 9 states, fewer for more) by a C kernel
+(adiabatic_kernels.c: moments, Omega_1 + Omega_2, its exponential, the forms, ~20 us a step at 9
+states), which computes one mode of each conjugate pair and mirrors the other.
 
 Error control (adiabatic_flow): a coarse and a fine run (one step per two output intervals, one
 per interval, then the step count the estimate predicts), err ~ max|xi_f - xi_c| / (r^4 - 1),
-accepted at rtol max|xi|. Everything but the (2n+1)-square recurrence is vectorised over steps.
+accepted at rtol max|xi|; the coarse run builds no forms (W and D are not compared).
 """
 from __future__ import annotations
 
+import ctypes
+import hashlib
 import math
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from ..build import compile_library
 from ..errors import SolverError
+from .compiled import build_library
 
 NOISE_CAP = 1e-5                 # Frame._fit: a rounding floor below this is accepted (see there)
+COMPILE_FRAME_MAX_N = 4          # _frame_function: larger models keep the (uncompiled) CasADi graph
 K_NODES = 4                      # Gauss-Legendre nodes per step (cubic amplitudes)
 SMALL = 1.0                      # |kappa h| below which the exponentials are treated as smooth
 _gs, _gw = np.polynomial.legendre.leggauss(K_NODES)
@@ -62,6 +71,7 @@ _MID = _VAND_INV[0]                                           # value at s = 0
 _cs, _cw = np.polynomial.legendre.leggauss(8)
 C_NODES, C_WEIGHTS = _cs / 2, _cw / 2
 C_INT = _lagrange_integrals(C_NODES, -0.5, C_NODES)           # spectral integration matrix
+assert np.array_equal(C_NODES, -C_NODES[::-1])   # the kernel's exp(-v x) are its exp(v x) reversed
 
 
 def _moments(k: int) -> float:
@@ -69,110 +79,66 @@ def _moments(k: int) -> float:
     return 0.0 if k % 2 else 1.0 / (2.0 ** k * (k + 1))
 
 
-class Freq:
-    """A matrix of scaled frequencies kappa_jk = u_j + w_k (arrays (N, m)): its exponentials are
-    outer products of per-mode ones (complex exp is the costly operation here)."""
-
-    def __init__(self, u, w):
-        self.u, self.w = u, w
-        self.k = u[:, :, None] + w[:, None, :]
-
-    def exp(self, s):
-        return np.exp(self.u * s)[:, :, None] * np.exp(self.w * s)[:, None, :]
-
-    @property
-    def T(self):
-        return Freq(self.w, self.u)
+def _series_table(P: int) -> np.ndarray:
+    """(24, P+1) Taylor coefficients of mu_p for |kappa| < SMALL: ∫ s^(p+j) ds / j!."""
+    return np.array([[_moments(p + j) / math.factorial(j) for p in range(P + 1)] for j in range(24)])
 
 
-def mu(f: Freq, P: int) -> np.ndarray:
-    """mu_p(kappa) = ∫_{-1/2}^{1/2} s^p exp(kappa s) ds for p = 0..P: shape kappa.shape + (P+1,).
+# The per-step work is C (adiabatic_kernels.c, built once into the cache by axbeam.build): numpy
+# batched over steps spent ~0.17 ms a step in many small 9x9 products and their temporaries.
+# The kernel's constants come from here, in the layout of its Consts struct.
+_CONSTS = np.concatenate([S_NODES, _VAND_INV.ravel(), _PHASE_NODES.ravel(), _PHASE_HALF, _MID, S_WEIGHTS,
+                          C_NODES, C_WEIGHTS, C_INT.ravel(), _series_table(K_NODES - 1).ravel(), [SMALL]])
+_LIB = None
 
+
+def _kernels():
+    global _LIB
+    if _LIB is None:
+        lib = ctypes.CDLL(str(compile_library(Path(__file__).with_name("adiabatic_kernels.c"))))
+        lib.adiabatic_step_maps.restype = ctypes.c_int
+        _LIB = lib
+    return _LIB
+
+
+def _ptr(a):
+    return None if a is None else a.ctypes.data_as(ctypes.c_void_p)
+
+
+def _c(a, dtype=complex):
+    return np.ascontiguousarray(a, dtype)
+
+
+def moments(u, w) -> np.ndarray:
+    """mu_p(kappa) = ∫_{-1/2}^{1/2} s^p exp(kappa s) ds, p = 0..3, kappa_jk = u_j + w_k: (m, m, 4).
     Taylor series for |kappa| < SMALL, the upward recursion (stable for |kappa| >= p) otherwise."""
-    kappa = f.k
-    small = np.abs(kappa) < SMALL
-    k = np.where(small, 1.0, kappa)
-    ep, em = f.exp(0.5), f.exp(-0.5)
-    out = np.empty(kappa.shape + (P + 1,), complex)
-    out[..., 0] = (ep - em) / k
-    for p in range(1, P + 1):
-        out[..., p] = (0.5 ** p * ep - (-0.5) ** p * em - p * out[..., p - 1]) / k
-    ks = kappa[small]
-    if ks.size:
-        powers = np.empty((24, ks.size), complex)                        # ks^j, j = 0..23
-        powers[0] = 1.0
-        for j in range(1, 24):
-            np.multiply(powers[j - 1], ks, out=powers[j])
-        out[small] = powers.T @ _series_table(P)
+    u, w = _c(u), _c(w)
+    out = np.empty((u.size, u.size, 4), complex)
+    _kernels().adiabatic_moments(_ptr(_CONSTS), ctypes.c_int(u.size), _ptr(u), _ptr(w), _ptr(out))
     return out
 
 
-def _series_table(P: int) -> np.ndarray:
-    """(24, P+1) Taylor coefficients of mu_p: ∫ s^(p+j) ds / j!."""
-    if P not in _SERIES:
-        _SERIES[P] = np.array([[_moments(p + j) / math.factorial(j) for p in range(P + 1)] for j in range(24)])
-    return _SERIES[P]
-
-
-_SERIES: dict = {}
-
-
-def triple(L0, L1, fL, muL, R0, R1, fR, muR, muS):
+def triple(L0, L1, uL, wL, R0, R1, uR, wR, uS, wS) -> np.ndarray:
     """Σ_k Σ_pq L_jk,p R_kl,q T_pq(kL_jk, kR_kl): the double integrals of Omega_2 for
-    L_jk(s) = (L0 + L1 s) exp(kL s), R_kl(s) = (R0 + R1 s) exp(kR s) (arrays (N, m, m)),
-    T = 2 E - mu mu, E_pq = ∫∫_{s2<s1} s1^p e^{kL s1} s2^q e^{kR s2}; kL_jk + kR_kl = sigma_jl.
-
-    Closed forms (separable in k, so each is a batched matrix product) where the inner or the
-    outer exponential is fast, 8-point spectral integration where both are smooth."""
-    L, R = (L0, L1), (R0, R1)
-    kL, kR = fL.k, fR.k
-    # muL, muR, muS: mu(., p) of kL, kR and sigma = kL + kR (p <= 1, 1, 2), shared by the callers
-    bigL, bigR = np.abs(kL) >= SMALL, np.abs(kR) >= SMALL
-    kL1, kR1 = np.where(bigL, kL, 1.0), np.where(bigR, kR, 1.0)
-    # -mu mu: separable in p and q
-    total = -((L[0] * muL[..., 0] + L[1] * muL[..., 1]) @ (R[0] * muR[..., 0] + R[1] * muR[..., 1]))
-    # 2E, case A: the inner (R) exponential fast
-    RA0, RA1 = R[0] * bigR / kR1, R[1] * bigR / kR1
-    eR = np.where(bigR, fR.exp(-0.5), 0.0)
-    tail = RA0 * eR - RA1 * eR * (0.5 + 1 / kR1)
-    for p in range(2):
-        total += 2 * (muS[..., p] * (L[p] @ (RA0 - RA1 / kR1)) + muS[..., p + 1] * (L[p] @ RA1)
-                      - (L[p] * muL[..., p]) @ tail)
-    # case B: inner smooth, outer (L) fast
-    RB = [R[q] * ~bigR for q in range(2)]
-    if np.any(~bigR):
-        LB0, LB1 = L[0] * bigL / kL1, L[1] * bigL / kL1
-        eL = np.where(bigL, fL.exp(0.5), 0.0)
-        head = LB0 * eL + LB1 * eL * (0.5 - 1 / kL1)
-        total += 2 * (head @ (RB[0] * muR[..., 0] + RB[1] * muR[..., 1]))
-        for q in range(2):
-            total -= 2 * (muS[..., q] * ((LB0 - LB1 / kL1) @ RB[q]) + muS[..., q + 1] * (LB1 @ RB[q]))
-    # case C: both smooth: E = Σ_a w_a f(x_a) Σ_b S_ab g(x_b), on the few indices it concerns
-    actL = np.any(~bigL & ((L[0] != 0) | (L[1] != 0)), axis=0)
-    actR = np.any(~bigR & ((R[0] != 0) | (R[1] != 0)), axis=0)
-    ks = np.flatnonzero(actL.any(axis=0) & actR.any(axis=1))
-    if not ks.size:
-        return total
-    js, ls = np.flatnonzero(actL[:, ks].any(axis=1)), np.flatnonzero(actR[ks, :].any(axis=0))
-    jk, kl = np.ix_(js, ks), np.ix_(ks, ls)
-    sub = lambda A, ix: A[:, ix[0], ix[1]]
-    fjk, fkl = Freq(fL.u[:, js], fL.w[:, ks]), Freq(fR.u[:, ks], fR.w[:, ls])
-    Lc = [sub(L[p] * ~bigL, jk) for p in range(2)]
-    Rc = [sub(R[q] * ~bigR, kl) for q in range(2)]
-    f = np.stack([(Lc[0] + Lc[1] * x) * fjk.exp(x) * w for x, w in zip(C_NODES, C_WEIGHTS)])
-    g = np.stack([(Rc[0] + Rc[1] * x) * fkl.exp(x) for x in C_NODES])
-    g = (C_INT @ g.reshape(len(C_NODES), -1)).reshape(g.shape)
-    total[:, js[:, None], ls[None, :]] += 2 * (f @ g).sum(axis=0)
-    return total
+    L_jk(s) = (L0 + L1 s) exp(kL s), R_kl(s) = (R0 + R1 s) exp(kR s) ((m, m) arrays), kL_jk = uL_j +
+    wL_k, kR_kl = uR_k + wR_l, kL_jk + kR_kl = sigma_jl = uS_j + wS_l; T = 2 E - mu mu, E_pq =
+    ∫∫_{s2<s1} s1^p e^{kL s1} s2^q e^{kR s2}. Closed forms (separable in k, so each is a matrix
+    product) where the inner or the outer exponential is fast, 8-point spectral integration
+    where both are smooth (the kernel the steps use, called on its own for the tests)."""
+    args = [_c(a) for a in (L0, L1, uL, wL, R0, R1, uR, wR, uS, wS)]
+    out = np.empty(args[0].shape, complex)
+    _kernels().adiabatic_triple(_ptr(_CONSTS), ctypes.c_int(out.shape[0]), *map(_ptr, args), _ptr(out))
+    return out
 
 
-def _frame_function(problem) -> ca.Function:
+def _frame_function(problem, compiled: bool = True) -> ca.Function:
     """(t, t0, c) -> A_p, A_v, b, dA_p/dt, dA_v/dt, the quadratic forms of F U and 2𝒟 in (xi, xi')
     and the quasi-static deflection with its rates, at t = t0. The table enters as its values and
     first two t-derivatives at t0 (c, rows x 3, from numpy: Frame.raw), through the quadratic
     coef(t) = c0 + c1 (t - t0) + c2 (t - t0)^2 / 2, exact to the second t-derivative, which is all
     the outputs use: the Chebyshev sums of the table in the graph took 60-80 % of its time. The
-    graph depends on the model and the motion's expression only."""
+    graph depends on the model and the motion's expression only: compiled (C in the cache, keyed
+    by a digest of the graph), unless `compiled` is False."""
     n, m = problem.n, problem.model
     rows = m.n_dynamics
     t, t0 = ca.MX.sym("t"), ca.MX.sym("t0")
@@ -197,11 +163,15 @@ def _frame_function(problem) -> ca.Function:
     xs = -ca.solve(A_p, b)
     dxs = ca.jacobian(xs, t)
     ddxs = ca.jacobian(dxs, t)
-    f = ca.Function("frame", [t, t0, c], [A_p, A_v, b, ca.jacobian(A_p, t), ca.jacobian(A_v, t), *forms,
-                                           xs, dxs, ddxs])
-    # evaluated as a CasADi graph, not compiled: the run needs it only at the ~130 points of
-    # Frame._fit (~27 ms per 128 points on the paper runs; compiled C took 9 ms after 4 s of gcc)
-    return ca.Function("adiabatic_frame", [t, t0, c], f.call([t, t0, c]))
+    outs = [A_p, A_v, b, ca.jacobian(A_p, t), ca.jacobian(A_v, t), *forms, xs, dxs, ddxs]
+    f = ca.Function("frame", [t, t0, c], outs)
+    if not compiled or n > COMPILE_FRAME_MAX_N:
+        return ca.Function("adiabatic_frame", [t, t0, c], f.call([t, t0, c]))
+    # compiled: 27 -> 9 ms per 128 points on the paper runs (the run needs ~130), for 4 s of gcc once
+    # per model and motion expression; the C grows with the Hessians (gcc 12 s at 8 states)
+    digest = hashlib.sha256(f.serialize().encode()).hexdigest()[:10]
+    name = f"axb_{problem.model.key.rsplit('-', 1)[-1]}_adframe_{digest}"
+    return ca.external(name, str(build_library(name, [ca.Function(name, [t, t0, c], outs)])))
 
 
 def _quadratic(H, g, c):
@@ -214,7 +184,37 @@ def _quadratic(H, g, c):
     return Q
 
 
-_FRAMES: dict = {}     # (frame function, its maps by size) by (model, motion expression)
+def _real_times(A, X):
+    """A @ X for real A and complex X (..., k, columns) as one real product on (re, im) pairs."""
+    return (A @ np.ascontiguousarray(X, complex).view(float)).view(complex)
+
+
+def _patterns(fn: ca.Function) -> list:
+    """(shape, rows, columns) of each output's nonzeros."""
+    sp = [fn.sparsity_out(i) for i in range(fn.n_out())]
+    return [(s.shape, np.array(s.row(), int), np.array(s.get_col(), int)) for s in sp]
+
+
+def _dense_outputs(fn: ca.Function, patterns, args) -> list[np.ndarray]:
+    """fn's outputs at dense numpy inputs as dense numpy arrays, written by CasADi into numpy
+    memory (a DM's conversion goes through Python lists: 2 ms a fit on the paper runs)."""
+    ins = [np.ascontiguousarray(np.asarray(a, float).ravel(order="F")) for a in args]
+    outs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+    buf, run = fn.buffer()
+    for i, a in enumerate(ins):
+        buf.set_arg(i, memoryview(a))
+    for i, r in enumerate(outs):
+        buf.set_res(i, memoryview(r))
+    run()
+    dense = []
+    for r, (shape, row, col) in zip(outs, patterns):
+        D = np.zeros(shape)
+        D[row, col] = r
+        dense.append(D)
+    return dense
+
+
+_FRAMES: dict = {}     # (frame function, maps by size, their output patterns) by (model, motion expression)
 
 
 class Frame:
@@ -228,17 +228,20 @@ class Frame:
         # comes in as numbers): kept per process (building them took ~35 ms)
         motion = problem.scene.motion.l
         key = (problem.model.key, motion.text)
-        if problem.motion_table is not None:
-            self.f, self.maps = _frame_function(problem), {}
+        if problem.motion_table is not None:             # a graph with numbers in: not compiled
+            self.f, self.maps, self.patterns = _frame_function(problem, compiled=False), {}, {}
         else:
             if key not in _FRAMES:
-                _FRAMES[key] = (_frame_function(problem), {})
-            self.f, self.maps = _FRAMES[key]
+                _FRAMES[key] = (_frame_function(problem), {}, {})
+            self.f, self.maps, self.patterns = _FRAMES[key]
         self.motion, self.table, self.rows = problem.motion, problem.table, problem.model.n_dynamics
         self.component = None
+        self.table_rows = None
         self.span = (float(problem.t_out[0]), float(problem.t_out[-1]))
         self.cheb = None
         self.shapes = None
+        self.columns = {}                  # entries(): the columns of each request
+        self.kernel_rows = None            # _step_maps: the entries its kernel reads
 
     def raw(self, t: np.ndarray) -> np.ndarray:
         """The frame function's outputs at the times t, one row per time (fixed column layout)."""
@@ -247,7 +250,8 @@ class Frame:
             return np.concatenate([self.raw(t[i:i + self.CHUNK]) for i in range(0, P, self.CHUNK)])
         if P not in self.maps:               # building a map costs ~0.1-0.5 s: few sizes, kept
             self.maps[P] = self.f.map(P)
-        out = [np.asarray(o) for o in self.maps[P](t, t, self._table_rates(t))]
+            self.patterns[P] = _patterns(self.maps[P])
+        out = _dense_outputs(self.maps[P], self.patterns[P], [t, t, self._table_rates(t)])
         sq = lambda M, k: M.reshape(k, P, k).transpose(1, 0, 2).reshape(P, k * k)
         vec = lambda M, k: M.reshape(k, k, P, order="F").transpose(2, 0, 1).reshape(P, k * k)
         cols = [sq(out[0], n), sq(out[1], n), out[2].reshape(n, P).T, vec(out[3], n), vec(out[4], n)]
@@ -260,8 +264,14 @@ class Frame:
         """The table's first rows and their first two t-derivatives at t, as the map's c input
         (rows, 3 P): with s = ln l, c' = c_s s', c'' = c_ss s'^2 + c_s s'', s' = U/l, s'' = U'/l - s'^2."""
         l, U, Ud = self.motion(t)
-        c0 = np.atleast_2d(self.table(l)).T[:self.rows]                  # (rows, P)
-        cs, css = (np.atleast_2d(self.table.table(np.log(l), deriv=k)).T[:self.rows] for k in (1, 2))
+        if self.table_rows is None:        # the rows' Chebyshev coefficients in ln l and of their two derivatives
+            cheb = self.table.table
+            C = cheb.coefficients[:self.rows].T
+            D = [np.polynomial.chebyshev.chebder(C, k) * (2.0 / (cheb.b - cheb.a)) ** k for k in (1, 2)]
+            self.table_rows = np.concatenate([C] + [np.pad(d, ((0, C.shape[0] - d.shape[0]), (0, 0))) for d in D], 1)
+        x = self.table.table.x(self.table._checked(l))                   # (range-checked ln l)
+        T = np.polynomial.chebyshev.chebvander(x, self.table_rows.shape[0] - 1)
+        c0, cs, css = np.split((T @ self.table_rows).T, 3)               # (rows, P) each: value, d/ds, d2/ds2
         st = U / l
         c = np.stack([c0, cs * st, css * st ** 2 + cs * (Ud / l - st ** 2)], axis=2)
         return c.reshape(self.rows, 3 * t.size)
@@ -277,10 +287,11 @@ class Frame:
         self.shapes = {k: v.shape[1:] for k, v in q.items()}
         return np.concatenate([v.reshape(t.size, -1) for v in q.values()], axis=1)
 
-    def _fit(self, degree=32, tol=1e-13):
+    def _fit(self, degree=40, tol=1e-13):
         """Piecewise Chebyshev interpolants in t of the frame (eigenvalues, gauged eigenvectors,
         couplings, forms; smooth along the run): panels doubled until the interpolant matches a
-        direct evaluation to tol of each quantity's size at points between the nodes."""
+        direct evaluation to tol of each quantity's size at points between the nodes. Degree 40:
+        one panel on the shipped scenes, 54 evaluations (two panels of 32 took 129)."""
         a, b = self.span
         x = np.cos(np.pi * (np.arange(degree) + 0.5) / degree)        # Chebyshev points, 1st kind
         inv = np.linalg.inv(np.polynomial.chebyshev.chebvander(x, degree - 1))
@@ -290,16 +301,16 @@ class Frame:
             edges = np.linspace(a, b, panels + 1)
             mid, half = (edges[1:] + edges[:-1]) / 2, np.diff(edges) / 2
             values = self.evaluate((mid[:, None] + half[:, None] * x).ravel()).reshape(panels, degree, -1)
-            coef = np.einsum("ij,pjk->pik", inv, values)
+            coef = _real_times(inv, values)
             check = self.evaluate((mid[:, None] + half[:, None] * probe[::3]).ravel())
-            fit = np.einsum("qi,pik->pqk", np.polynomial.chebyshev.chebvander(probe[::3], degree - 1), coef)
+            fit = _real_times(np.polynomial.chebyshev.chebvander(probe[::3], degree - 1), coef)
             # error relative to the size of each quantity (a block of columns: A_p, A_v, ...)
             err, size = np.abs(fit.reshape(check.shape) - check), np.abs(values).max(axis=(0, 1))
             blocks = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])
             worst = max(err[:, a:b].max() / (size[a:b].max() or 1.0) for a, b in zip(blocks[:-1], blocks[1:]))
             # or at the rounding floor of the eigen-decomposition, which grows with the spread of the
             # frequencies (hermite-fe 4 / 16 / 32 / 64 elements: 1e-12 / 1e-9 / 2e-8 / 4e-7): the error
-            # stops falling as panels double, where a smooth fit gains ~2^32; evaluating at every
+            # stops falling as panels double, where a smooth fit gains ~2^degree; evaluating at every
             # node would carry the same rounding
             if worst < tol or (worst < NOISE_CAP and worst > previous / 4):
                 self.cheb = (edges, coef)
@@ -307,36 +318,63 @@ class Frame:
             previous = worst
         self.cheb = False               # not smooth enough at 64 panels: evaluate at every node
 
-    def interp(self, t: np.ndarray, keys) -> dict:
-        """The interpolants of the given quantities at t (identically zero ones, such as the
-        dissipation form of an undamped beam, are not interpolated)."""
+    def entries(self, t: np.ndarray, keys, wanted=None):
+        """The given quantities at t as the columns of one complex array (t.size, k), with
+        {key: (its first column, the flat indices of its entries)}. Entries that are identically
+        zero (such as the dissipation form of an undamped beam) or not in wanted[key] (a mask of
+        the quantity's shape) are left out: the interpolants are not evaluated for them."""
+        if self.cheb is None and self.span[1] > self.span[0]:
+            self._fit()
+        if not self.cheb:                  # evaluated directly
+            q = self.process(self.raw(t))
+            self.shapes = self.shapes or {k: v.shape[1:] for k, v in q.items()}
+            return self._pick({k: q[k].reshape(t.size, -1) for k in keys}, keys, wanted)
         edges, coef = self.cheb
         k = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(edges) - 2)
         x = (2 * t - edges[k] - edges[k + 1]) / (edges[k + 1] - edges[k])
         T = np.polynomial.chebyshev.chebvander(x, coef.shape[1] - 1)
-        starts = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])
-        where = dict(zip(self.shapes, zip(starts[:-1], starts[1:])))
-        live = [key for key in keys if np.any(coef[:, :, slice(*where[key])])]
-        cols = np.concatenate([np.arange(*where[key]) for key in live]) if live else np.zeros(0, int)
-        out = np.empty((t.size, cols.size), coef.dtype)
-        for p in np.unique(k):
-            sel = k == p
-            out[sel] = T[sel] @ coef[p][:, cols]
-        result, at = {}, 0
-        for key in keys:
-            shape = self.shapes[key]
-            if key in live:
-                size = int(np.prod(shape))
-                result[key] = out[:, at:at + size].reshape(t.size, *shape)
-                at += size
-            else:
-                result[key] = np.zeros((t.size, *shape), coef.dtype)
-        return result
+        tag = (tuple(keys), None if wanted is None else id(wanted))
+        if tag not in self.columns:        # the same few requests every batch: kept
+            starts = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])
+            blocks = {key: coef[:, :, a:a + int(np.prod(self.shapes[key]))] for key, a in zip(self.shapes, starts)}
+            _, layout = self._pick(blocks, keys, wanted, axis=2)
+            cols = np.concatenate([layout[key][1] + starts[list(self.shapes).index(key)] for key in keys])
+            # the basis is real: one real product on the (re, im) pairs, not a complex one
+            self.columns[tag] = (layout, [np.ascontiguousarray(c[:, cols], complex).view(float) for c in coef],
+                                 wanted)          # (wanted kept alive: its id is in the tag)
+        layout, coefs, _ = self.columns[tag]
+        out = np.empty((t.size, coefs[0].shape[1] // 2), complex)
+        cuts = np.r_[0, np.flatnonzero(np.diff(k)) + 1, t.size]          # runs of one panel
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            out[a:b] = (T[a:b] @ coefs[k[a]]).view(complex)
+        return out, layout
 
-    def __call__(self, t: np.ndarray, keys=("d", "B", "V", "W", "ys", "power", "dissipation")) -> dict:
-        if self.cheb is None and self.span[1] > self.span[0]:
-            self._fit()
-        return self.interp(t, keys) if self.cheb else self.process(self.raw(t))
+    @staticmethod
+    def _pick(values: dict, keys, wanted, axis=1):
+        """(the chosen columns of values[key] side by side, layout as entries() gives it): along
+        `axis`, the entries not identically zero and in wanted[key]."""
+        layout, parts, at = {}, [], 0
+        for key in keys:
+            v = values[key]
+            mask = np.any(v != 0, axis=tuple(i for i in range(v.ndim) if i != axis))
+            if wanted is not None and key in wanted:
+                mask &= wanted[key].ravel()
+            idx = np.flatnonzero(mask)
+            layout[key] = (at, idx)
+            parts.append(np.take(v, idx, axis=axis))
+            at += idx.size
+        return np.concatenate(parts, axis=axis).astype(complex), layout
+
+    def __call__(self, t: np.ndarray, keys=("d", "B", "V", "W", "ys", "power", "dissipation"), wanted=None) -> dict:
+        """The quantities at t, each (t.size, *shape); the entries left out by entries() are 0."""
+        values, layout = self.entries(t, keys, wanted)
+        result = {}
+        for key in keys:
+            at, idx = layout[key]
+            r = np.zeros((t.size, int(np.prod(self.shapes[key]))), complex)
+            r[:, idx] = values[:, at:at + idx.size]
+            result[key] = r.reshape(t.size, *self.shapes[key])
+        return result
 
     def process(self, r: np.ndarray) -> dict:
         """Eigen-decomposition, gauge, couplings and forms from raw() rows."""
@@ -366,6 +404,10 @@ class Frame:
         order = np.concatenate([order[:, n:], order[:, :n][:, ::-1]], axis=1)   # +w_1..+w_n, -w_1..-w_n
         lam = np.take_along_axis(lam, order, 1)
         V = np.take_along_axis(V, order[:, None, :], 2)
+        # the step kernel computes one mode of each pair and mirrors the other: they must pair up
+        if np.max(np.abs(lam[:, n:] - lam[:, :n].conj())) > 1e-12 * np.max(np.abs(lam)):
+            raise SolverError("adiabatic: the modes' eigenvalues do not come in conjugate pairs ordered "
+                              "alike (two equal frequencies?): use \"auto\"")
         if self.component is None:
             self.component = np.argmax(np.abs(V[0]), axis=0)
         c = self.component
@@ -399,115 +441,86 @@ class Frame:
                 "power": G_pow, "dissipation": G_dis}
 
 
-def expm(X: np.ndarray) -> np.ndarray:
-    """exp of a stack of small matrices (norms ~ U h / l): Taylor after scaling, then squaring
-    (scipy's expm is slow on stacks of complex 9x9 here: 16 ms each)."""
-    norm = np.max(np.sum(np.abs(X), axis=1))
-    k = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
-    Y = X / 2.0 ** k
-    E = np.eye(X.shape[1]) + Y
-    T = Y
-    for j in range(2, 13):
-        T = T @ Y / j
-        E = E + T
-    for _ in range(k):
-        E = E @ E
-    return E
+STEP_CHUNK = 128                 # steps per batch at 9 states (the batch's interpolated frame)
 
 
-def _series_S(Oz, Ow, terms=5):
-    """S with ∫ (lifted flow) = z0^T S z0: Σ_k (K^T)^k Ow / (k+1)!, K^T(M) = Oz^T M + M Oz."""
-    S, M, fact = Ow.copy(), Ow, 1.0
-    OzT = np.swapaxes(Oz, 1, 2)
-    for k in range(1, terms):
-        M = OzT @ M + M @ Oz
-        fact *= k + 1
-        S = S + M / fact
-    return S
-
-
-STEP_CHUNK = 128                 # steps per batch at 9 states: larger stacks fall out of cache (1.6-1.9x slower)
-
-
-def step_maps(frame: Frame, t_edges: np.ndarray):
+def step_maps(frame: Frame, t_edges: np.ndarray, forms: bool = True):
     """Per step the real (m+1) matrices P (y_{n+1} = P y_n, y augmented with 1) and the quadratic
-    forms S_W, S_D of the work and dissipation over the step, built in batches of STEP_CHUNK steps
-    (each step's maps depend on the prescribed motion only, not on the state)."""
+    forms S_W, S_D of the work and dissipation over the step (zero with forms=False: half the
+    kernel's work), built in batches of STEP_CHUNK steps (each step's maps depend on the
+    prescribed motion only, not on the state)."""
     N = t_edges.size - 1
     # the batch's arrays grow as states^2 (a fine FEM has 257): keep them near the 9-state size
     chunk = max(2, min(STEP_CHUNK, int(STEP_CHUNK * (9 / (2 * frame.n + 1)) ** 2)))
-    parts = [_step_maps(frame, t_edges[i:i + chunk + 1]) for i in range(0, N, chunk)]
+    parts = [_step_maps(frame, t_edges[i:i + chunk + 1], forms) for i in range(0, N, chunk)]
     P, SW, SD = (np.concatenate([q[i] for q in parts]) for i in range(3))
     return P, SW, SD, np.concatenate([parts[0][3][:1]] + [q[3][1:] for q in parts])
 
 
-def _step_maps(frame: Frame, t_edges: np.ndarray):
+class _Cols(ctypes.Structure):
+    """The kernel's view of some columns of an entries() array: row r's value of entry idx[c]
+    is v[r ld + c]."""
+    _fields_ = [("v", ctypes.c_void_p), ("ld", ctypes.c_long), ("n", ctypes.c_int), ("idx", ctypes.c_void_p)]
+
+
+def _cols(values, layout, key, keep):
+    at, idx = layout[key]
+    if not idx.size:
+        return None                      # identically zero (no damping: D stays 0)
+    idx = np.ascontiguousarray(idx, np.intc)
+    cols = _Cols(values.ctypes.data + 16 * at, values.shape[1], idx.size, idx.ctypes.data)
+    keep += [idx, cols]
+    return ctypes.byref(cols)
+
+
+def _step_maps(frame: Frame, t_edges: np.ndarray, forms: bool):
     N = t_edges.size - 1
     h = np.diff(t_edges)
     nodes = (t_edges[:-1, None] + h[:, None] * (0.5 + S_NODES)).ravel()
-    fr_e = frame(t_edges, ("V", "W", "ys"))
-    fr = frame(nodes, ("d", "B", "power", "dissipation"))
-    K = K_NODES
-    d = fr["d"].reshape(N, K, -1)                                  # (N, K, m)
-    e = np.einsum("q,nqj->nj", _MID, d) * h[:, None]               # kappa h at the midpoint
-    phi = np.einsum("iq,nqj->nij", _PHASE_NODES, d) * h[:, None, None]   # Phi(node) - Phi(mid)
-    half = np.einsum("q,nqj->nj", _PHASE_HALF, d) * h[:, None]     # Phi(mid) - Phi(start)
-    total = np.einsum("q,nqj->nj", S_WEIGHTS, d) * h[:, None]      # Phi(end) - Phi(start)
-    psi = phi - e[:, None, :] * S_NODES[None, :, None]             # non-linear rest of the phase
-    # amplitudes at the nodes (N, K, m, m), as monomials in s
-    ePsi = np.exp(psi)
-    Bq = fr["B"].reshape(N, K, *fr["B"].shape[1:]) * ePsi[:, :, None, :] / ePsi[:, :, :, None]
-    fB = Freq(-e, e)                                               # kappa_jk = e_k - e_j
-    aB = np.einsum("pq,nqjk->pnjk", _VAND_INV, Bq)
-    muB = mu(fB, K - 1)
-    O1 = h[:, None, None] * np.einsum("pnjk,njkp->njk", aB, muB)
-    O2 = 0.5 * h[:, None, None] ** 2 * triple(aB[0], aB[1], fB, muB, aB[0], aB[1], fB, muB, muB)
-    Oz = O1 + O2
-    Pz = expm(Oz)
-    m1 = Oz.shape[1]
-    Dstart, Dend = np.exp(half), np.exp(total - half)
-    Va_e, Wa_e = fr_e["V"], fr_e["W"]
-    step = (Va_e[1:] * Dend[:, None, :]) @ Pz @ (Wa_e[:-1] * Dstart[:, :, None])
-    P = step.real
-    fW = Freq(e, e)
-    muW = mu(fW, K - 1)
-    forms = []
-    for name in ("power", "dissipation"):
-        if not np.any(fr[name]):               # no damping: D stays 0
-            forms.append(np.zeros((N, m1, m1)))
-            continue
-        Gq = fr[name].reshape(N, K, m1, m1) * ePsi[:, :, None, :] * ePsi[:, :, :, None]
-        aG = np.einsum("pq,nqjk->pnjk", _VAND_INV, Gq)
-        W1 = h[:, None, None] * np.einsum("pnjk,njkp->njk", aG, muW)
-        # the second term, -triple(B^T, Gw), is X^T: T_qp(b, a) = -T_pq(a, b) and Gw is symmetric
-        X = triple(aG[0], aG[1], fW, muW, aB[0], aB[1], fB, muB, muW)
-        W2 = 0.5 * h[:, None, None] ** 2 * (X + np.swapaxes(X, 1, 2))
-        S = _series_S(Oz, W1 + W2)
-        S = 0.5 * (S + np.swapaxes(S, 1, 2))
-        Sy = np.swapaxes(Wa_e[:-1] * Dstart[:, :, None], 1, 2) @ S @ (Wa_e[:-1] * Dstart[:, :, None])
-        forms.append(Sy.real)
-    return P, forms[0], forms[1], np.real(fr_e["ys"])
+    # the kernel reads one mode of each conjugate pair: the rows of those (and the constant's) of
+    # d, B and the forms, their columns of V
+    m1 = 2 * frame.n + 1
+    if frame.kernel_rows is None:
+        rows = np.zeros(m1, bool)
+        rows[:frame.n] = rows[-1] = True
+        square = np.broadcast_to(rows[:, None], (m1, m1))
+        frame.kernel_rows = ({"V": square.T}, {"d": rows, "B": square, "power": square, "dissipation": square})
+    ve, le = frame.entries(t_edges, ("V", "W", "ys"), frame.kernel_rows[0])
+    keys = ("d", "B", "power", "dissipation") if forms else ("d", "B")
+    vn, ln = frame.entries(nodes, keys, frame.kernel_rows[1])
+    keep = []                            # the index arrays and views, alive through the call
+    Gp, Gd = (_cols(vn, ln, k, keep) if k in keys else None for k in ("power", "dissipation"))
+    P, SW, SD = (np.empty((N, m1, m1)) for _ in range(3))
+    if _kernels().adiabatic_step_maps(ctypes.c_int(N), ctypes.c_int(m1), _ptr(_c(h, float)), _cols(vn, ln, "d", keep),
+                                      _cols(vn, ln, "B", keep), Gp, Gd, _cols(ve, le, "V", keep),
+                                      _cols(ve, le, "W", keep), _ptr(_CONSTS), _ptr(P), _ptr(SW), _ptr(SD)):
+        raise MemoryError("adiabatic: the step kernel could not allocate its work space")
+    at, idx = le["ys"]
+    ys = np.zeros((N + 1, m1 - 1))
+    ys[:, idx] = ve[:, at:at + idx.size].real
+    return P, SW, SD, ys
 
 
-def run(problem, x0: np.ndarray, frame: Frame, steps_per_output: int, stride: int = 1) -> np.ndarray:
+def run(problem, x0: np.ndarray, frame: Frame, steps_per_output: int, stride: int = 1,
+        forms: bool = True) -> np.ndarray:
     """States (xi, xi', W, D) at problem.t_out with `steps_per_output` steps per output interval;
-    with stride 2 one step per two output intervals, the rows in between left NaN."""
+    with stride 2 one step per two output intervals, the rows in between left NaN; with
+    forms=False W and D stay at their initial values."""
     t = problem.t_out
     edges = np.linspace(t[0], t[-1], (t.size - 1) * steps_per_output // stride + 1)
-    P, SW, SD, ys = step_maps(frame, edges)
+    P, SW, SD, ys = step_maps(frame, edges, forms)
     m = 2 * problem.n
     y = np.r_[x0[:m] - ys[0], 1.0]
-    W, D = float(x0[m]), float(x0[m + 1])
+    N = P.shape[0]
+    Y = np.empty((N, m + 3))                           # (y, 1, W, D) after each step
+    _kernels().adiabatic_run(ctypes.c_int(N), ctypes.c_int(m + 1), _ptr(P), _ptr(SW), _ptr(SD), _ptr(y),
+                             ctypes.c_double(x0[m]), ctypes.c_double(x0[m + 1]), _ptr(Y))
     X = np.full((t.size, m + 2), np.nan)
     X[0] = x0
-    for k in range(P.shape[0]):
-        W += y @ SW[k] @ y
-        D += y @ SD[k] @ y
-        y = P[k] @ y
-        if (k + 1) % steps_per_output == 0:
-            row = X[(k + 1) // steps_per_output * stride]
-            row[:m] = y[:m] + ys[k + 1]
-            row[m], row[m + 1] = W, D
+    rows = Y[steps_per_output - 1::steps_per_output]
+    at = np.arange(1, rows.shape[0] + 1) * stride
+    X[at, :m] = rows[:, :m] + ys[steps_per_output::steps_per_output]
+    X[at, m:] = rows[:, m + 1:]
     return X
 
 
@@ -521,10 +534,11 @@ def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tupl
     per output interval, as CVODES' max_num_steps does."""
     frame = Frame(problem)
     n, intervals = problem.n, problem.t_out.size - 1
+    # the first, coarse run is only compared on xi: no work and dissipation forms
     if intervals % 2 == 0:
-        coarse, s, r, total = run(problem, x0, frame, 1, stride=2), 1, 2, intervals // 2
+        coarse, s, r, total = run(problem, x0, frame, 1, stride=2, forms=False), 1, 2, intervals // 2
     else:
-        coarse, s, r, total = run(problem, x0, frame, 1), 2, 2, intervals
+        coarse, s, r, total = run(problem, x0, frame, 1, forms=False), 2, 2, intervals
     while True:
         fine = run(problem, x0, frame, s)
         total += s * intervals
