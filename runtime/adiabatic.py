@@ -47,6 +47,7 @@ import numpy as np
 from ..build import compile_library
 from ..errors import SolverError
 from .compiled import build_library
+from .table import buffer_call
 
 NOISE_CAP = 1e-5                 # Frame._fit: a rounding floor below this is accepted (see there)
 COMPILE_FRAME_MAX_N = 4          # _frame_function: larger models keep the (uncompiled) CasADi graph
@@ -198,14 +199,7 @@ def _patterns(fn: ca.Function) -> list:
 def _dense_outputs(fn: ca.Function, patterns, args) -> list[np.ndarray]:
     """fn's outputs at dense numpy inputs as dense numpy arrays, written by CasADi into numpy
     memory (a DM's conversion goes through Python lists: 2 ms a fit on the paper runs)."""
-    ins = [np.ascontiguousarray(np.asarray(a, float).ravel(order="F")) for a in args]
-    outs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
-    buf, run = fn.buffer()
-    for i, a in enumerate(ins):
-        buf.set_arg(i, memoryview(a))
-    for i, r in enumerate(outs):
-        buf.set_res(i, memoryview(r))
-    run()
+    outs = buffer_call(fn, [np.ascontiguousarray(np.asarray(a, float).ravel(order="F")) for a in args])
     dense = []
     for r, (shape, row, col) in zip(outs, patterns):
         D = np.zeros(shape)

@@ -49,4 +49,4 @@ def simulate_many(scenes, method: str | None = None, *, rtol: float | None = Non
                              else os.cpu_count() or 1)
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         runs = list(pool.map(lambda a: _integrate(a[1], a[0], a[2], a[3]), started))
-    return [_finish(problem, scene, x0, *run) for (scene, problem, m, x0), run in zip(started, runs)]
+    return [_finish(problem, scene, x0, *run) for (scene, problem, _, x0), run in zip(started, runs)]

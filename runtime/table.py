@@ -54,7 +54,13 @@ def _call(fn: ca.Function, args) -> np.ndarray:
         a = np.asarray(a, float).reshape(shape[0], -1, order="F")
         return np.ascontiguousarray(np.tile(a, (1, shape[1] // a.shape[1])).ravel(order="F"))
 
-    ins = [dense(a, fn.size_in(i)) for i, a in enumerate(args)]
+    outs = buffer_call(fn, [dense(a, fn.size_in(i)) for i, a in enumerate(args)])
+    return outs[0].reshape(fn.size_out(0), order="F")
+
+
+def buffer_call(fn: ca.Function, ins: list[np.ndarray]) -> list[np.ndarray]:
+    """fn's output nonzeros for its inputs' nonzeros (contiguous float arrays), written by CasADi
+    into numpy memory through a FunctionBuffer."""
     outs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
     buf, run = fn.buffer()
     for i, a in enumerate(ins):
@@ -62,7 +68,7 @@ def _call(fn: ca.Function, args) -> np.ndarray:
     for i, r in enumerate(outs):
         buf.set_res(i, memoryview(r))
     run()
-    return outs[0].reshape(fn.size_out(0), order="F")
+    return outs
 
 
 @dataclass
