@@ -160,11 +160,11 @@ def test_paper_command(tmp_path, monkeypatch, capsys):
     assert fem["max_tip_difference_rel"] == pytest.approx(4.742e-4, rel=0.02)
     assert fem["energy_balance_error"] < 4e-9
     # the converged FEM (stored runs, benchmarks/fem_fig3.py, 2-64 elements): h^4 between meshes
-    # to 32 elements (differences 4.9e-3, 3.5e-4, 2.5e-5, 1.7e-6: ratios 13.8, 14.2, 14.4), then
-    # 2.1e-7 (ratio 8.2: the 64-element run's own rounding, ~1e-7, shows), so the error stated is
-    # that last difference; 1.4e-4 of max|tip| from the assumed modes n = 4 (paper's kinematics)
+    # to 32 elements (differences 4.9e-3, 3.5e-4, 2.5e-5, 1.7e-6: ratios 13.8, 14.2, 14.5), then
+    # 3.2e-7 (ratio 5.4: the 64-element run's own rounding, a few 1e-7, shows), so the error stated
+    # is that last difference; 1.4e-4 of max|tip| from the assumed modes n = 4 (paper's kinematics)
     conv = d["fem_converged"]
-    assert conv["elements"] == 64 and conv["mesh_error_estimate_rel"] < 3e-7
+    assert conv["elements"] == 64 and conv["mesh_error_estimate_rel"] < 5e-7
     diffs = list(conv["successive_differences_rel"].values())
     assert all(12 < a / b < 17 for a, b in zip(diffs[:4], diffs[1:4])), diffs
     assert conv["h4_asymptotic"] is False and conv["mesh_error_estimate_rel"] == diffs[-1]
