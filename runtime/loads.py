@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..models import effective_tip
+from .table import map_chunks
 
 ROUTES = ("momentum", "modal")
 
@@ -33,13 +34,13 @@ def accelerations(problem, t, X):
         l, U, Udot = problem.motion(t)
         xi, xid = X[:, :n], X[:, n:2 * n]
         coef = np.atleast_2d(problem.table(l)).T
-        ode = np.asarray(m["rhs_prescribed"].map(N)(U, Udot, xi.T, xid.T, coef)[0])
+        ode = map_chunks(m["rhs_prescribed"], [U, Udot, xi.T, xid.T, coef], N)[0]
         xidd = ode[n:2 * n].T
     else:
         l, xi, U, xid = X[:, 0], X[:, 1:n + 1], X[:, n + 1], X[:, n + 2:2 * n + 2]
         coef = np.atleast_2d(problem.table(l)).T
         F = np.asarray(problem.scene.motion.F(t), float) * np.ones(N)
-        ode = np.asarray(m["rhs_force"].map(N)(X[:, :2 * n + 2].T, F, coef)[0])
+        ode = map_chunks(m["rhs_force"], [X[:, :2 * n + 2].T, F, coef], N)[0]
         Udot, xidd = ode[n + 1], ode[n + 2:2 * n + 2].T
     return l, U, Udot, xi, xid, xidd
 

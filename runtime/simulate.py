@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import SceneError, SolverError
 from ..models import Model, ensure_model, parameter_vector, scene_basis, scene_spec
 from .compiled import CFunction, build_library, cached_library
-from .table import DEGREE_STEP, CoefficientTable, _call, _mapped
+from .table import DEGREE_STEP, CoefficientTable, map_chunks
 
 _GLUES: dict = {}     # glue graphs by (model, motion, degree): a scene with new numbers reuses them
 
@@ -314,14 +314,14 @@ class Problem:
             l, U, Udot = self.motion(t)
             xi, xid = X[:, :n], X[:, n:2 * n]
             coef = np.atleast_2d(self.table(l)).T
-            F = _call(_mapped(m.key, m["force_prescribed"], len(t)), [U, Udot, xi.T, xid.T, coef]).ravel()
+            F = map_chunks(m["force_prescribed"], [U, Udot, xi.T, xid.T, coef], len(t), m.key)[0].ravel()
         else:
             l, xi, U, xid = X[:, 0], X[:, 1:n + 1], X[:, n + 1], X[:, n + 2:2 * n + 2]
             coef = np.atleast_2d(self.table(l)).T
             F = np.asarray(self.scene.motion.F(t), float) * np.ones(len(t))
         q, qd = np.vstack([l, xi.T]), np.vstack([U, xid.T])
-        tip = _call(_mapped(m.key, m["tip"], len(t)), [q, coef]).ravel()
-        E = _call(_mapped(m.key, m["energy"], len(t)), [q, qd, coef]).ravel()
+        tip = map_chunks(m["tip"], [q, coef], len(t), m.key)[0].ravel()
+        E = map_chunks(m["energy"], [q, qd, coef], len(t), m.key)[0].ravel()
         return np.column_stack([l, U, F, tip, E])
 
     @property
@@ -343,7 +343,7 @@ class Problem:
             U = ca.jacobian(l, ts)
             self._motion = ca.Function("motion", [ts], [l, U, ca.jacobian(U, ts)])
         t = np.atleast_1d(np.asarray(t, float))
-        return tuple(np.asarray(v).ravel() for v in self._motion.map(t.size)(t))
+        return tuple(v.ravel() for v in map_chunks(self._motion, [t], t.size))
 
     def initial_state(self) -> np.ndarray:
         s = self.scene

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..errors import SceneError
 from .simulate import Problem
+from .table import map_chunks
 
 
 
@@ -30,11 +31,11 @@ def frozen_eigenvalues(problem: Problem, result) -> np.ndarray:
     """Eigenvalues of [[0, I], [-A_p, -A_v]] at each output time: array (len(t), 2n)."""
     n, N = problem.n, result.t.size
     t, _, _, Udot = _kinematics(problem)
-    Udot = ca.Function("Udot", [t], [Udot]).map(N)
+    Udot = map_chunks(ca.Function("Udot", [t], [Udot]), [result.t], N)[0]
     coef = np.atleast_2d(problem.table(result.l))
-    A_p, A_v, _ = problem.model["linearized"].map(N)(result.U, Udot(result.t), coef.T)
-    A_p = np.asarray(A_p).reshape(n, N, n).transpose(1, 0, 2)     # (N, n, n)
-    A_v = np.asarray(A_v).reshape(n, N, n).transpose(1, 0, 2)
+    A_p, A_v, _ = map_chunks(problem.model["linearized"], [result.U, Udot, coef.T], N)
+    A_p = A_p.reshape(n, N, n).transpose(1, 0, 2)     # (N, n, n)
+    A_v = A_v.reshape(n, N, n).transpose(1, 0, 2)
     S = np.zeros((N, 2 * n, 2 * n))
     S[:, :n, n:] = np.eye(n)
     S[:, n:, :n], S[:, n:, n:] = -A_p, -A_v

@@ -44,6 +44,35 @@ def _mapped(key: str, fn: ca.Function, N: int) -> ca.Function:
     return f
 
 
+MAP_BLOCK = 1024       # instances per map() of a per-output-row function (see map_chunks)
+
+
+def _chunks(fn: ca.Function, args, N: int, block: int):
+    """(k, chunk): N instances' inputs in chunks of `block` (each input (rows, N * width), or given
+    once), the last padded; an input given once is passed as it is (the map repeats it)."""
+    arrays = [np.atleast_2d(np.asarray(a, float)) for a in args]
+    widths = [fn.size_in(i)[1] for i in range(fn.n_in())]
+    for i in range(0, N, block):
+        k = min(block, N - i)
+        yield k, [a if a.shape[1] == w else np.pad(a[:, i * w:(i + k) * w], ((0, 0), (0, (block - k) * w)), mode="edge")
+                  for a, w in zip(arrays, widths)]
+
+
+def map_chunks(fn: ca.Function, args, N: int, key: str | None = None, block: int = MAP_BLOCK) -> list[np.ndarray]:
+    """fn's outputs at N instances (as fn.map(N) gives them: N blocks side by side), through one
+    map of at most `block` instances reused per chunk: a map of 8e5 instances (a long run's output
+    rows) took over 10 s to build, in one C call that a signal cannot interrupt. key: keep the map
+    per model key (_mapped); the first output only, through a FunctionBuffer (_call)."""
+    size = min(N, block)
+    f = _mapped(key, fn, size) if key else fn.map(size)
+    pieces = []
+    for k, chunk in _chunks(fn, args, N, size):
+        outs = [_call(f, chunk)] if key else f(*chunk)
+        outs = outs if isinstance(outs, (list, tuple)) else [outs]
+        pieces.append([np.asarray(o)[:, :k * fn.size_out(j)[1]] for j, o in enumerate(outs)])
+    return [np.concatenate(col, axis=1) for col in zip(*pieces)]
+
+
 def _call(fn: ca.Function, args) -> np.ndarray:
     """The first output of fn at dense numpy inputs, as a numpy array, through CasADi's
     FunctionBuffer: the outputs are written into numpy memory (a DM's conversion to numpy goes

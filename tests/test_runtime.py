@@ -550,3 +550,19 @@ def test_max_steps_honoured_by_scipy_methods(method):
     """max_steps bounds the steps between two output times, as CVODES' max_num_steps does."""
     r = axbeam.simulate(scene_of("paper-retraction", ("solver.max_steps=3", "time.t_end=1")), method=method)
     assert r.status != 0 and "max_steps" in r.message, r.message
+
+
+def test_per_row_functions_in_chunks_equal_one_map(monkeypatch):
+    """Outputs, accelerations, frozen eigenvalues and the motion at 4001 rows through maps of 1024
+    instances (runtime/table.map_chunks: a map of 8e5 instances took > 10 s to build, deaf to
+    signals) are the ones a single map of every row gives, bit for bit."""
+    from axbeam.runtime import table
+    from axbeam.runtime.loads import accelerations
+    from axbeam.runtime.stability import frozen_eigenvalues
+    r = axbeam.simulate(axbeam.load_scene(SCENES / "paper-retraction.toml", ["time.dt_out=0.001"]))
+    pb, X = r.problem, np.column_stack([r.xi, r.xidot])
+    every = lambda: [pb.outputs(r.t, X), *accelerations(pb, r.t, X), frozen_eigenvalues(pb, r), *pb.motion(r.t)]
+    chunked = every()
+    monkeypatch.setattr(table.map_chunks, "__defaults__", (None, 10 ** 9))
+    assert r.t.size > 2 * table.MAP_BLOCK
+    assert all(np.array_equal(a, b) for a, b in zip(chunked, every()))
