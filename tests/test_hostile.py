@@ -442,9 +442,12 @@ def test_signal_to_a_running_process(user, sig, code):
     nothing left in --out or beside it."""
     before = snapshot(user)
     env = dict(os.environ, MPLBACKEND="Agg")
+    # a shell without job control starts background jobs with SIGINT ignored, and Python then
+    # keeps it ignored: the run under test gets the default disposition, as in a terminal
     proc = subprocess.Popen([sys.executable, "-m", "axbeam", "run", str(FREE), "--out", str(user / "out"),
                              "--quiet", "--set", "time.t_end=400"], env=env, cwd=user,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60          # until main() has installed its SIGTERM handler
     while time.monotonic() < deadline and proc.poll() is None and not _catches_sigterm(proc.pid):
         time.sleep(0.05)
