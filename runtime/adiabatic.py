@@ -525,7 +525,10 @@ def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tupl
     (r^4 - 1) at their common output times. It starts with one step per two output intervals
     against one per interval, then jumps to the step count that the estimate predicts (a power of
     2 per output interval) and compares with the previous fine run. `max_steps` bounds the steps
-    per output interval, as CVODES' max_num_steps does."""
+    per output interval, as CVODES' max_num_steps does. When refining stops reducing the difference
+    (by less than 4x where the order gives r^4), the runs differ by the frame's rounding, not by the
+    steps (hermite-fe at 64 elements: a few 1e-7): the fine run is returned, with stats
+    "rounding_limited" saying so, instead of refining without end."""
     frame = Frame(problem)
     n, intervals = problem.n, problem.t_out.size - 1
     # the first, coarse run is only compared on xi: no work and dissipation forms
@@ -533,6 +536,7 @@ def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tupl
         coarse, s, r, total = run(problem, x0, frame, 1, stride=2, forms=False), 1, 2, intervals // 2
     else:
         coarse, s, r, total = run(problem, x0, frame, 1, forms=False), 2, 2, intervals
+    previous = None
     while True:
         fine = run(problem, x0, frame, s)
         total += s * intervals
@@ -541,10 +545,16 @@ def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tupl
         # on xi against max|xi| (W and D converge at the same order with a larger constant: their
         # balance is reported, as for every method, not controlled; README "adiabatic")
         scale = max(float(np.max(np.abs(fine[:, :n]))), 1e-300)
-        err = float(np.max(np.abs(fine[both, :n] - coarse[both, :n]))) / scale / (r ** 4 - 1)
+        diff = float(np.max(np.abs(fine[both, :n] - coarse[both, :n]))) / scale
+        err = diff / (r ** 4 - 1)
+        stats = {"nsteps": s * intervals, "steps_per_output": s, "error_estimate": err, "nsteps_total": total}
         if err <= rtol and ok:
-            return fine, {"nsteps": s * intervals, "steps_per_output": s, "error_estimate": err,
-                          "nsteps_total": total}
+            return fine, stats
+        if ok and previous is not None and diff > previous / 4:
+            stats["rounding_limited"] = (f"the difference between refinements stopped falling at {diff:.2g} of "
+                                         f"max|xi| (rtol = {rtol:g}): the frame's rounding")
+            return fine, stats
+        previous = diff
         grow = 2 ** max(1, math.ceil(math.log2(1.2 * (err / rtol) ** 0.25))) if np.isfinite(err) else 2
         if s * grow > max_steps:
             raise SolverError(f"adiabatic: error estimate {err:.3g} > rtol = {rtol:g} with {s} steps per "

@@ -198,3 +198,27 @@ def test_adiabatic_frame_graph_is_shared_and_keeps_no_numbers():
     for a, b in zip(shared(t, t, second._table_rates(t)), fresh):
         assert np.array_equal(np.asarray(a), np.asarray(b))
     assert not np.allclose(first.raw(t), second.raw(t))
+
+
+def test_adiabatic_error_control_stops_at_a_rounding_floor(monkeypatch):
+    """Runs whose differences stop falling on refinement (as the frame's rounding makes them at
+    hermite-fe 64 elements) end the refinement with `rounding_limited` in the stats; runs that
+    converge at 4th order go on to rtol as before."""
+    from types import SimpleNamespace
+    t = np.linspace(0.0, 1.0, 11)
+    pb = SimpleNamespace(n=1, t_out=t)
+    monkeypatch.setattr(ad, "Frame", lambda problem: None)
+
+    def runs(floor):
+        def run(problem, x0, frame, s, stride=1, forms=True):
+            k = 2 * s // stride                     # steps per two output intervals
+            X = np.zeros((t.size, 4))
+            X[:, 0] = np.sin(t) + 1e-7 / k ** 4 + floor * (-1) ** k.bit_length()
+            return X
+        return run
+    monkeypatch.setattr(ad, "run", runs(1e-6))
+    X, stats = ad.adiabatic_flow(pb, np.zeros(4), 1e-12, 10 ** 6)
+    assert "rounding_limited" in stats and stats["steps_per_output"] < 1000, stats
+    monkeypatch.setattr(ad, "run", runs(0.0))
+    X, stats = ad.adiabatic_flow(pb, np.zeros(4), 1e-12, 10 ** 6)
+    assert "rounding_limited" not in stats and stats["error_estimate"] <= 1e-12, stats
