@@ -37,7 +37,6 @@ accepted at rtol max|xi|; the coarse run builds no forms (W and D are not compar
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import math
 from pathlib import Path
 
@@ -46,7 +45,7 @@ import numpy as np
 
 from ..build import compile_library
 from ..errors import SolverError
-from .compiled import build_library
+from .compiled import build_library, graph_digest
 from .table import buffer_call
 
 NOISE_CAP = 1e-5                 # Frame._fit: a rounding floor below this is accepted (see there)
@@ -170,7 +169,7 @@ def _frame_function(problem, compiled: bool = True) -> ca.Function:
         return ca.Function("adiabatic_frame", [t, t0, c], f.call([t, t0, c]))
     # compiled: 27 -> 9 ms per 128 points on the paper runs (the run needs ~130), for 4 s of gcc once
     # per model and motion expression; the C grows with the Hessians (gcc 12 s at 8 states)
-    digest = hashlib.sha256(f.serialize().encode()).hexdigest()[:10]
+    digest = graph_digest(f, 10)
     name = f"axb_{problem.model.key.rsplit('-', 1)[-1]}_adframe_{digest}"
     return ca.external(name, str(build_library(name, [ca.Function(name, [t, t0, c], outs)])))
 

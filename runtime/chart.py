@@ -75,9 +75,10 @@ class Chart:
         ode = ca.vec(P * ca.mtimes(J, Phi))
         # compiled C (as Problem does): the table's recurrences and the model's Jacobian per step
         from .compiled import build_library
-        from .simulate import _dae_jacobian, _digest
+        from .compiled import graph_digest
+        from .simulate import _dae_jacobian
         z, u, empty = ca.MX.sym("z", 0), ca.MX.sym("u", 0), ca.MX(0, 1)
-        name = f"axb_chart_{p.model.key.rsplit('-', 1)[-1]}_" + _digest(ca.Function("probe", [tau, x, par], [ode]))
+        name = f"axb_chart_{p.model.key.rsplit('-', 1)[-1]}_" + graph_digest(ca.Function("probe", [tau, x, par], [ode]))
         f = ca.Function(name, [tau, x, z, par, u], [ode, empty, empty, empty], ca.dyn_in(), ca.dyn_out())
         jac = _dae_jacobian(f, [tau, x, z, par, u], ca.jacobian(ode, x))
         lib = build_library(name, [f, jac], link=(p.model.library(),))

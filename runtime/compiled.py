@@ -24,6 +24,11 @@ _INT = ctypes.c_longlong          # casadi_int in generated code
 _DBL_P = ctypes.POINTER(ctypes.c_double)
 
 
+def graph_digest(f: ca.Function, size: int = 8) -> str:
+    """A short hash of a CasADi graph, naming the library compiled from it in the cache."""
+    return hashlib.sha256(f.serialize().encode()).hexdigest()[:size]
+
+
 def _index(name: str, link) -> Path:
     return cache_dir() / "index" / (name + "-" + hashlib.sha256(
         " ".join([CC, *CFLAGS, *map(str, link)]).encode()).hexdigest()[:10])

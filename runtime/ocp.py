@@ -142,6 +142,14 @@ def collocation(f: ca.Function, degree: int = 3, scheme: str = "radau") -> ca.Fu
                        ["x0", "Xc", "F", "h"], ["x_end", "defects"])
 
 
+def omega_max(scene, l: float) -> float:
+    """The highest modal frequency at length l [rad/s] (RK4 step sizes): beta_n^2 sqrt(EI/rho_A)/l^2
+    from the basis' roots; hermite-fe has none, and takes the continuum's (n + 1/2) pi."""
+    beta = scene_basis(scene).roots(l)
+    beta_n = beta[-1] if beta is not None else (scene.modes.n + 0.5) * np.pi
+    return float(beta_n ** 2 * np.sqrt(scene.beam.EI / scene.beam.rho_A) / l ** 2)
+
+
 def rest_to_rest(scene, l_target: float, T: float, intervals: int = 40, steps: int | None = None,
                  F_max: float | None = None) -> dict:
     """Move the beam from static equilibrium at l_init to static equilibrium at l_target, at rest
@@ -157,11 +165,7 @@ def rest_to_rest(scene, l_target: float, T: float, intervals: int = 40, steps: i
     f, l_range = fm.dynamics(), fm.l_range
     x0, xT = fm.static_state(l_init), fm.static_state(l_target)
     if steps is None:
-        l_short = min(l_init, l_target)
-        beta = scene_basis(scene).roots(l_short)
-        beta_n = beta[-1] if beta is not None else (n + 0.5) * np.pi   # hermite-fe: its FE spectrum is lower
-        omega_max = beta_n**2 * np.sqrt(scene.beam.EI / scene.beam.rho_A) / l_short**2
-        steps = max(1, int(np.ceil(T / intervals * omega_max / 0.5)))
+        steps = max(1, int(np.ceil(T / intervals * omega_max(scene, min(l_init, l_target)) / 0.5)))
     step = rk4(f, T / intervals, steps)
     opti = ca.Opti()
     X = opti.variable(2 * n + 2, intervals + 1)

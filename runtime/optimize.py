@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import SceneError
 from ..scene import load_scene, scene_from_dict
-from .ocp import ForceModel, rk4
+from .ocp import ForceModel, omega_max, rk4
 from .outputs import _clean, check_out, staging
 
 __all__ = ["optimize", "optimize_cli", "baseline_profile", "OCP_FILES"]
@@ -53,13 +53,6 @@ def _mass(scene) -> float:
 def _l_start(scene) -> float:
     m = scene.motion
     return float(np.asarray(m.l(0.0))) if m.axial == "prescribed" else float(m.l_init)
-
-
-def _omega_max(scene, l: float) -> float:
-    from ..models import scene_basis
-    beta = scene_basis(scene).roots(l)
-    beta_n = beta[-1] if beta is not None else (scene.modes.n + 0.5) * np.pi
-    return float(beta_n ** 2 * np.sqrt(scene.beam.EI / scene.beam.rho_A) / l ** 2)
 
 
 def _necessary(scene, fm, l0: float, l1: float) -> None:
@@ -229,7 +222,7 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
     fm = ForceModel(scene, (min(l0, l1) / 2, scene.beam.l0))
     _necessary(scene, fm, l0, l1)
     limits = {"F_max": o.F_max, "U_max": o.U_max, "tip_max": o.tip_max}
-    steps = max(1, int(math.ceil(o.T / o.intervals * _omega_max(scene, min(l0, l1)) / H_OMEGA)))
+    steps = max(1, int(math.ceil(o.T / o.intervals * omega_max(scene, min(l0, l1)) / H_OMEGA)))
     r = _solve(scene, fm, l0, l1, limits, steps, progress)
     if not r["ok"]:
         culprit = _which_limit(scene, fm, l0, l1, limits, steps) if r["status"] in (

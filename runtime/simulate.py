@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import SceneError, SolverError
 from ..models import Model, ensure_model, parameter_vector, scene_basis, scene_spec
-from .compiled import CFunction, build_library, cached_library
+from .compiled import CFunction, build_library, cached_library, graph_digest
 from .table import DEGREE_STEP, CoefficientTable, map_chunks
 
 _GLUES: dict = {}     # glue graphs by (model, motion, degree): a scene with new numbers reuses them
@@ -261,7 +261,7 @@ class Problem:
             if name:
                 rows, tag = self.model.n_dynamics, self.model.key.rsplit("-", 1)[-1]
                 base = f"axb_{tag}_{'pre' if self.prescribed else 'frc'}_d{D}_r{rows}"
-                _GLUES[key] = base + "_" + _digest(self._make_glue(D, probe_rows=1))
+                _GLUES[key] = base + "_" + graph_digest(self._make_glue(D, probe_rows=1))
             else:
                 _GLUES[key] = self._make_glue(D)
         return _GLUES[key]
@@ -433,11 +433,6 @@ def _dae_jacobian(dae: ca.Function, ins: list, jac) -> ca.Function:
             blocks.append(jac if (o, nm) == ("ode", "x") else ca.MX(ca.Sparsity(*shape)))
     return ca.Function("jac_" + dae.name(), ins + outs, blocks,
                        dae.name_in() + [f"out_{nm}" for nm in dae.name_out()], names)
-
-
-def _digest(f: ca.Function) -> str:
-    import hashlib
-    return hashlib.sha256(f.serialize().encode()).hexdigest()[:8]
 
 
 def simulate(scene, method: str | None = None, problem: Problem | None = None, log=None, *,
