@@ -24,18 +24,34 @@ def cache_dir() -> Path:
     return Path(root)
 
 
-def compile_library(c_file: Path, link: tuple[Path, ...] = ()) -> Path:
-    """Compile a C file into cache/<stem>-<hash>.so, linked against `link` (other cached libraries)."""
+def _cpu() -> str:
+    """What -march=native compiles for: the CPU's feature flags (a cache shared by machines with
+    other CPUs must not load a library built for this one)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith(("flags", "Features")):
+                return line
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def compile_library(c_file: Path, link: tuple[Path, ...] = (), native: bool = False) -> Path:
+    """Compile a C file into cache/<stem>-<hash>.so, linked against `link` (other cached libraries).
+    native: -O3 -march=native, for hand-written kernels with small dense loops (the adiabatic step:
+    20 % faster); the key then includes this CPU."""
     source = Path(c_file).read_bytes()
+    flags = CFLAGS + (["-O3", "-march=native"] if native else [])
     extra = [str(p) for p in link] + [f"-Wl,-rpath,{Path(p).parent}" for p in link]
-    digest = hashlib.sha256(source + " ".join([CC, *CFLAGS, *extra, platform.machine()]).encode()).hexdigest()[:16]
+    key = [CC, *flags, *extra, platform.machine()] + ([_cpu()] if native else [])
+    digest = hashlib.sha256(source + " ".join(key).encode()).hexdigest()[:16]
     out = cache_dir() / f"{Path(c_file).stem}-{digest}.so"
     if verified(out):
         os.utime(out)                    # marks it used, for `axbeam cache --older-than`
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(f".{os.getpid()}.tmp")
-    cmd = [CC, *CFLAGS, str(c_file), "-o", str(tmp), *extra, "-lm"]
+    cmd = [CC, *flags, str(c_file), "-o", str(tmp), *extra, "-lm"]
     # the compiler's temp files go into a folder of ours, removed whatever happens (SIGTERM included)
     with tempfile.TemporaryDirectory(prefix=".cc-", dir=out.parent) as scratch:
         try:

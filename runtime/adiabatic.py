@@ -95,7 +95,7 @@ _LIB = None
 def _kernels():
     global _LIB
     if _LIB is None:
-        lib = ctypes.CDLL(str(compile_library(Path(__file__).with_name("adiabatic_kernels.c"))))
+        lib = ctypes.CDLL(str(compile_library(Path(__file__).with_name("adiabatic_kernels.c"), native=True)))
         lib.adiabatic_step_maps.restype = ctypes.c_int
         _LIB = lib
     return _LIB
