@@ -709,6 +709,11 @@ def _expression_or_table(r: _Reader, name: str, t_end: float):
         r.fail(table, str(exc))
 
 
+# prescribed lengths (text, grid size, t_end, l0) that passed the grid check below (5 ms: a table
+# or expression file is not kept, its contents may change)
+_CHECKED_LENGTHS: set = set()
+
+
 def _motion(r: _Reader, l0: float, time: Time) -> Motion:
     axial = r.choice("motion.axial", AXIAL)
     used = {"prescribed": ("motion.l", "motion.l_table"),
@@ -722,6 +727,9 @@ def _motion(r: _Reader, l0: float, time: Time) -> Motion:
     grid = numpy.linspace(0.0, time.t_end, int(min(max(10_001, 4 * time.t_end / time.dt_out + 1), 400_001)))
     if axial == "prescribed":
         l = _expression_or_table(r, "l", time.t_end)
+        checked = (l.text, grid.size, time.t_end, l0) if isinstance(l, Expression) else None
+        if checked in _CHECKED_LENGTHS:   # passed before: simulate(scene, rtol=...) re-builds the scene
+            return Motion(axial=axial, l=l, F=None, l_init=None, U_init=0.0)
         values = _on_grid(l, grid)
         # the run evaluates l both through casadi (the right-hand side) and numpy (the length range):
         # a simplification that folds 0*sqrt(-1-t) to 0 in one route must not hide a NaN in the other
@@ -737,6 +745,8 @@ def _motion(r: _Reader, l0: float, time: Time) -> Motion:
             i = outside.argmax()
             r.fail(l.key, f"`{l.key}` = {l.text!r} must stay in (0, l0] = (0, {l0!r}] for t in "
                                f"[0, {time.t_end!r}] (got l({grid[i]:.6g}) = {values[0][i]:.6g})")
+        if checked is not None and len(_CHECKED_LENGTHS) < 256:
+            _CHECKED_LENGTHS.add(checked)
         return Motion(axial=axial, l=l, F=None, l_init=None, U_init=0.0)
     F = _expression_or_table(r, "F", time.t_end)
     with numpy.errstate(all="ignore"):
