@@ -1,18 +1,25 @@
-"""The adiabatic integrator against cvodes-adams: tip error against steps and time (issue 12 item 2).
+"""The adiabatic integrator against cvodes-adams: tip error against time, at equal accuracy (issue 12).
 
-    python benchmarks/adiabatic.py [SCENE ...] [--repeat 3]
+    python benchmarks/adiabatic.py [SCENE ...] [--repeat 5] [--out out/adiabatic]
 
 Per scene (default: the paper runs and the two -material runs): a cvodes-adams reference at
-rtol 1e-12, then cvodes-adams and the adiabatic method (with its error control) at rtol 1e-8 and
-1e-10, and the adiabatic step at a fixed number of steps per output interval (1, 2, 4, 8: the
-error against steps and the fitted order). Times are the best of --repeat runs in this process
-(integration only: the Problem, its table and compiled code are shared), so the ratios compare
-like with like on a loaded machine. Prints markdown tables.
+rtol 1e-12, then cvodes-adams and the adiabatic method (with its error control) at rtol 1e-6 …
+1e-11, and the adiabatic step at fixed steps per output interval (1, 2, 4, 8: the error against
+steps and the fitted order). Times are the best of --repeat runs in this process (integration
+only: the Problem, its table and compiled code are shared), so the ratios compare like with like
+on a loaded machine.
+
+"× Adams, equal tip" is Adams' time at the adiabatic run's tip error, interpolated on Adams'
+own time-against-error curve (log-log; "-" outside it), divided by the adiabatic run's time;
+"× Adams, same rtol" divides the times at the same rtol. Prints markdown tables; writes
+adiabatic.json and the work-precision plot adiabatic.png into --out.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import time
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
@@ -22,6 +29,8 @@ from axbeam.runtime import adiabatic as ad
 from axbeam.runtime.simulate import Problem, simulate
 
 DEFAULT = ("paper-retraction", "paper-extension", "paper-retraction-material", "paper-extension-material")
+RTOLS = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
 
 
 def best(f, repeat):
@@ -33,47 +42,92 @@ def best(f, repeat):
     return min(times), out
 
 
+def time_at(err, curve):
+    """Time at tip error err on a (error, time) curve, log-log interpolated; None outside it."""
+    e, t = (np.log(np.asarray(v)) for v in zip(*sorted(curve)))
+    if not e[0] <= np.log(err) <= e[-1]:
+        return None
+    return float(np.exp(np.interp(np.log(err), e, t)))
+
+
+def measure(name, repeat):
+    scene = axbeam.load_scene(SCENES / f"{name}.toml")
+    pb = Problem(scene)
+    ref = simulate(scene, problem=pb, method="cvodes-adams", rtol=1e-12, atol=1e-14)
+    scale = np.max(np.abs(ref.tip))
+    err = lambda tip: float(np.max(np.abs(tip - ref.tip)) / scale)
+    runs = []
+    for method in ("cvodes-adams", "adiabatic"):
+        for rtol in RTOLS:
+            s, r = best(lambda: simulate(scene, problem=pb, method=method, rtol=rtol, atol=rtol * 1e-2), repeat)
+            runs.append({"method": method, "rtol": rtol, "steps": r.stats["nsteps"],
+                         "steps_total": r.stats.get("nsteps_total", r.stats["nsteps"]), "tip_error": err(r.tip),
+                         "energy_error": r.energy_error, "seconds": s})
+    adams = {r["rtol"]: r for r in runs if r["method"] == "cvodes-adams"}
+    curve = [(r["tip_error"], r["seconds"]) for r in adams.values()]
+    for r in runs:
+        if r["method"] == "adiabatic":
+            equal = time_at(r["tip_error"], curve)
+            r["x_adams_equal_tip"] = equal / r["seconds"] if equal else None
+            r["x_adams_same_rtol"] = adams[r["rtol"]]["seconds"] / r["seconds"]
+    frame, x0, fixed = ad.Frame(pb), pb.initial_state(), []
+    for spo in (1, 2, 4, 8):
+        s, X = best(lambda: ad.run(pb, x0, frame, spo), repeat)
+        fixed.append({"steps": spo * (pb.t_out.size - 1), "tip_error": err(pb.outputs(pb.t_out, X)[:, 3]),
+                      "seconds": s})
+    order = -np.polyfit(np.log([f["steps"] for f in fixed]), np.log([f["tip_error"] for f in fixed]), 1)[0]
+    return {"scene": name, "runs": runs, "fixed": fixed, "fixed_order": float(order)}
+
+
+def plot(results, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 3.8), squeeze=False)
+    for ax, res in zip(axes[0], results):
+        for method, style in (("cvodes-adams", "o-"), ("adiabatic", "s-")):
+            pts = [(r["tip_error"], 1e3 * r["seconds"]) for r in res["runs"] if r["method"] == method]
+            ax.loglog(*zip(*pts), style, label=method)
+        ax.loglog([f["tip_error"] for f in res["fixed"]], [1e3 * f["seconds"] for f in res["fixed"]], "^:",
+                  label="adiabatic, fixed steps")
+        ax.set_title(res["scene"], fontsize=9)
+        ax.set_xlabel("tip error (of max |tip|)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].set_ylabel("integration time [ms]")
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenes", nargs="*", default=DEFAULT)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--out", default="out/adiabatic", help="folder for adiabatic.json and adiabatic.png")
     a = ap.parse_args(argv)
-    rows, order_rows = [], []
-    for name in tqdm(a.scenes, desc="scenes"):
-        scene = axbeam.load_scene(f"scenes/{name}.toml")
-        pb = Problem(scene)
-        ref = simulate(scene, problem=pb, method="cvodes-adams", rtol=1e-12, atol=1e-14)
-        scale = np.max(np.abs(ref.tip))
-        err = lambda tip: float(np.max(np.abs(tip - ref.tip)) / scale)
-        for rtol in (1e-8, 1e-10):
-            for method in ("cvodes-adams", "adiabatic"):
-                s, r = best(lambda: simulate(scene, problem=pb, method=method, rtol=rtol, atol=rtol * 1e-2),
-                            a.repeat)
-                rows.append((name, method, rtol, r.stats["nsteps"], err(r.tip), r.energy_error,
-                             r.stats["integration_s"], s))
-        frame = ad.Frame(pb)
-        x0 = pb.initial_state()
-        errs, steps = [], []
-        for spo in (1, 2, 4, 8):
-            s, X = best(lambda: ad.run(pb, x0, frame, spo), a.repeat)
-            out = pb.outputs(pb.t_out, X)
-            steps.append(spo * (pb.t_out.size - 1))
-            errs.append(err(out[:, 3]))
-            order_rows.append((name, steps[-1], errs[-1], s))
-        slope = -np.polyfit(np.log(steps), np.log(errs), 1)[0]
-        order_rows.append((name, "order", slope, None))
-    print("| scene | method | rtol | steps | tip error | energy error | integration [ms] | best of runs [ms] |")
-    print("|---|---|---|---|---|---|---|---|")
-    for name, m, rtol, n, e, b, s1, s in rows:
-        print(f"| {name} | {m} | {rtol:g} | {n} | {e:.1e} | {b:.1e} | {1e3 * s1:.0f} | {1e3 * s:.0f} |")
+    results = [measure(name, a.repeat) for name in tqdm(a.scenes, desc="scenes")]
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "adiabatic.json").write_text(json.dumps(results, indent=1))
+    plot(results, out / "adiabatic.png")
+    x = lambda v: f"{v:.1f}" if v else "-"
+    print("| scene | rtol | adams: ms, tip | adiabatic: ms, tip, steps (total) | × Adams same rtol | × Adams equal tip |")
+    print("|---|---|---|---|---|---|")
+    for res in results:
+        adams = {r["rtol"]: r for r in res["runs"] if r["method"] == "cvodes-adams"}
+        for r in (r for r in res["runs"] if r["method"] == "adiabatic"):
+            c = adams[r["rtol"]]
+            print(f"| {res['scene']} | {r['rtol']:g} | {1e3 * c['seconds']:.0f}, {c['tip_error']:.1e} | "
+                  f"{1e3 * r['seconds']:.1f}, {r['tip_error']:.1e}, {r['steps']} ({r['steps_total']}) | "
+                  f"{x(r['x_adams_same_rtol'])} | {x(r['x_adams_equal_tip'])} |")
     print()
     print("| scene | adiabatic steps (fixed) | tip error | time [ms] |")
     print("|---|---|---|---|")
-    for name, n, e, s in order_rows:
-        if n == "order":
-            print(f"| {name} | fitted order | {e:.2f} | |")
-        else:
-            print(f"| {name} | {n} | {e:.1e} | {1e3 * s:.0f} |")
+    for res in results:
+        for f in res["fixed"]:
+            print(f"| {res['scene']} | {f['steps']} | {f['tip_error']:.1e} | {1e3 * f['seconds']:.1f} |")
+        print(f"| {res['scene']} | fitted order | {res['fixed_order']:.2f} | |")
+    print(f"\nwrote {out / 'adiabatic.json'} and {out / 'adiabatic.png'}")
 
 
 if __name__ == "__main__":

@@ -30,9 +30,10 @@ steps are built in batches (STEP_CHUNK at 9 states, fewer for more) by a C kerne
 (adiabatic_kernels.c: moments, Omega_1 + Omega_2, its exponential, the forms, ~20 us a step at 9
 states), which computes one mode of each conjugate pair and mirrors the other.
 
-Error control (adiabatic_flow): a coarse and a fine run (one step per two output intervals, one
-per interval, then the step count the estimate predicts), err ~ max|xi_f - xi_c| / (r^4 - 1),
-accepted at rtol max|xi|; the coarse run builds no forms (W and D are not compared).
+Error control (adiabatic_flow): two probes without the forms (one step per four and per two output
+intervals) predict the step count; the run at that count (with the forms) is compared with the
+finer probe, err ~ max|xi_f - xi_c| / (r^4 - 1), accepted at rtol max|xi| or refined (W and D are
+not compared).
 """
 from __future__ import annotations
 
@@ -42,6 +43,7 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from scipy.optimize import brentq
 
 from ..build import compile_library
 from ..errors import SolverError
@@ -49,6 +51,7 @@ from .compiled import build_library, graph_digest
 from .table import buffer_call
 
 NOISE_CAP = 1e-5                 # Frame._fit: a rounding floor below this is accepted (see there)
+ROUNDING_DIFF = 1e-4             # adiabatic_flow: differences below this that do not fall are rounding
 COMPILE_FRAME_MAX_N = 4          # _frame_function: larger models keep the (uncompiled) CasADi graph
 K_NODES = 4                      # Gauss-Legendre nodes per step (cubic amplitudes)
 SMALL = 1.0                      # |kappa h| below which the exponentials are treated as smooth
@@ -517,46 +520,88 @@ def run(problem, x0: np.ndarray, frame: Frame, steps_per_output: int, stride: in
     return X
 
 
+def _difference(fine: np.ndarray, coarse: np.ndarray, n: int) -> float:
+    """max|xi_f - xi_c| at the output times of the coarse run (a strided run leaves the others NaN),
+    relative to max|xi_f|; NaN if the fine run is not finite there."""
+    both = np.all(np.isfinite(coarse), axis=1)
+    if not np.all(np.isfinite(fine[both])):
+        return math.nan
+    scale = max(float(np.max(np.abs(fine[both, :n]))), 1e-300)
+    return float(np.max(np.abs(fine[both, :n] - coarse[both, :n]))) / scale
+
+
+def _steps_for(err: float, spo: float, rtol: float, order: float = 4.0) -> int:
+    """Steps per output interval (a power of 2, at least 1) that bring an error err at spo steps
+    per interval to rtol at the given order, with a 1.2 margin on the step."""
+    if not np.isfinite(err):
+        return max(1, int(2 * spo))
+    return max(1, int(spo * 2 ** math.ceil(math.log2(1.2 * (err / rtol) ** (1 / order)))))
+
+
+def _observed_order(levels, diffs) -> float:
+    """The order p that relates the last two differences between runs at the last three levels
+    (steps per output interval a0 < a1 < a2): (a0^-p - a1^-p) / (a1^-p - a2^-p) = d01 / d12, within
+    [1, 4]. Before the asymptotic range the errors fall more slowly than at the method's order 4
+    (paper retraction, 100 / 200 / 400 steps: p = 3.1) and r^4 - 1 would underestimate."""
+    (a0, a1, a2), (d01, d12) = levels[-3:], diffs[-2:]
+    if not (np.isfinite(d01) and np.isfinite(d12) and d12 > 0):
+        return 4.0
+    gap = lambda p: (a0 ** -p - a1 ** -p) / (a1 ** -p - a2 ** -p) - d01 / d12     # rises with p
+    if gap(1.0) >= 0 or gap(4.0) <= 0:
+        return 1.0 if gap(1.0) >= 0 else 4.0
+    return float(brentq(gap, 1.0, 4.0, xtol=1e-3))
+
+
 def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tuple[np.ndarray, dict]:
     """States at problem.t_out with the estimated global error at most rtol max|xi| of the run.
 
-    Fourth order: from a coarse and a fine run with step ratio r, err(fine) ~ max|xi_f - xi_c| /
-    (r^4 - 1) at their common output times. It starts with one step per two output intervals
-    against one per interval, then jumps to the step count that the estimate predicts (a power of
-    2 per output interval) and compares with the previous fine run. `max_steps` bounds the steps
-    per output interval, as CVODES' max_num_steps does. When refining stops reducing the difference
-    (by less than 4x where the order gives r^4), the runs differ by the frame's rounding, not by the
-    steps (hermite-fe at 64 elements: a few 1e-7): the fine run is returned, with stats
-    "rounding_limited" saying so, instead of refining without end."""
+    Runs are compared in a chain of step counts (steps per output interval), each a power of 2:
+    two probes without the work and dissipation forms (one step per four and per two output
+    intervals, when the intervals divide so) predict the step count s at the method's order 4; the
+    run with the forms at s is compared with a run at s/2 (the probe, the previous run, or one
+    without the forms), err ~ max|xi_s - xi_s/2| / (2^p - 1), where p is the order the chain's
+    last two differences show (_observed_order, at most 4: the errors fall more slowly before the
+    asymptotic range and 2^4 - 1 would underestimate them). Accepted at rtol, or refined further.
+    `max_steps` bounds the steps per output interval, as CVODES' max_num_steps does. When refining
+    stops reducing the difference (order < 2 between runs with the forms, or between any runs when
+    the difference is below ROUNDING_DIFF), the runs differ by the frame's rounding, not by the
+    steps (hermite-fe at 16 / 64 elements: ~2e-10 / a few 1e-7): the fine run is returned, with
+    stats "rounding_limited" saying so, instead of refining without end."""
     frame = Frame(problem)
     n, intervals = problem.n, problem.t_out.size - 1
-    # the first, coarse run is only compared on xi: no work and dissipation forms
-    if intervals % 2 == 0:
-        coarse, s, r, total = run(problem, x0, frame, 1, stride=2, forms=False), 1, 2, intervals // 2
-    else:
-        coarse, s, r, total = run(problem, x0, frame, 1, forms=False), 2, 2, intervals
-    previous = None
+    # (steps per output interval, states) from coarse to fine, compared on xi only
+    chain = [(1 / k, run(problem, x0, frame, 1, stride=k, forms=False)) for k in (4, 2) if intervals % k == 0]
+    if not chain:                       # an odd number of intervals: one step per interval, then two
+        chain = [(1, run(problem, x0, frame, 1, forms=False))]
+    diffs = [_difference(chain[i + 1][1], chain[i][1], n) for i in range(len(chain) - 1)]
+    s = 2 if chain[-1][0] >= 1 else 1
+    if diffs:                           # the probes' difference: r = 2
+        s = max(s, _steps_for(diffs[0] / 15, chain[-1][0], rtol))
+    err = math.nan
     while True:
-        fine = run(problem, x0, frame, s)
-        total += s * intervals
-        both = np.all(np.isfinite(coarse), axis=1)
-        ok = np.all(np.isfinite(fine))
+        if s > max_steps:
+            raise SolverError(f"adiabatic: error estimate {err:.3g} > rtol = {rtol:g} with {chain[-1][0]:g} steps per "
+                              f"output interval; {s} would exceed `solver.max_steps` = {max_steps}: raise it, "
+                              f"loosen `solver.rtol` or use \"auto\"")
+        for spo, forms in ((s // 2, False), (s, True)):
+            if spo > chain[-1][0]:          # the partner at s/2 when the chain has none
+                chain.append((spo, run(problem, x0, frame, spo, forms=forms)))
+                diffs.append(_difference(chain[-1][1], chain[-2][1], n))
+        fine = chain[-1][1]
+        levels = [spo for spo, _ in chain]
+        order = _observed_order(levels, diffs) if len(diffs) >= 2 else 4.0
+        err = diffs[-1] / (2 ** order - 1)
+        total = sum(levels) * intervals
+        stats = {"nsteps": s * intervals, "steps_per_output": s, "error_estimate": err, "nsteps_total": int(total),
+                 "observed_order": order}
         # on xi against max|xi| (W and D converge at the same order with a larger constant: their
         # balance is reported, as for every method, not controlled; README "adiabatic")
-        scale = max(float(np.max(np.abs(fine[:, :n]))), 1e-300)
-        diff = float(np.max(np.abs(fine[both, :n] - coarse[both, :n]))) / scale
-        err = diff / (r ** 4 - 1)
-        stats = {"nsteps": s * intervals, "steps_per_output": s, "error_estimate": err, "nsteps_total": total}
-        if err <= rtol and ok:
+        if err <= rtol and np.all(np.isfinite(fine)):
             return fine, stats
-        if ok and previous is not None and diff > previous / 4:
-            stats["rounding_limited"] = (f"the difference between refinements stopped falling at {diff:.2g} of "
+        # differences that do not fall (order < 2) among runs with the forms, or at any level once
+        # they are small (a run far from converged differs by O(1), not by 1e-4 of max|xi|)
+        if np.isfinite(diffs[-1]) and order < 2 and (min(levels[-3:]) >= 1 or diffs[-1] < ROUNDING_DIFF):
+            stats["rounding_limited"] = (f"the difference between refinements stopped falling at {diffs[-1]:.2g} of "
                                          f"max|xi| (rtol = {rtol:g}): the frame's rounding")
             return fine, stats
-        previous = diff
-        grow = 2 ** max(1, math.ceil(math.log2(1.2 * (err / rtol) ** 0.25))) if np.isfinite(err) else 2
-        if s * grow > max_steps:
-            raise SolverError(f"adiabatic: error estimate {err:.3g} > rtol = {rtol:g} with {s} steps per "
-                              f"output interval; {s * grow} would exceed `solver.max_steps` = {max_steps}: "
-                              f"raise it, loosen `solver.rtol` or use \"auto\"")
-        coarse, s, r = fine, s * grow, grow
+        s = max(2 * s, _steps_for(err, s, rtol, order))

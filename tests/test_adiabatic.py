@@ -18,19 +18,20 @@ from axbeam.runtime.simulate import Problem, simulate
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 # measured at rtol 1e-8 (steps, tip error, F error, energy-balance error): extension 800, 8.8e-10,
-# 4.5e-9, 2.3e-8; retraction 400, 1.3e-8, 3.1e-8, 1.3e-6; extension-material 800, 8.8e-10, 2.2e-9,
-# 2.3e-8; retraction-material 400, 1.3e-8, 4.3e-8, 1.3e-6; gravity-damping-inertia 400, 4.0e-10,
-# 7.1e-10, 6.8e-7; free-vibration (t_end 0.5) 100, 1.2e-11, 1.1e-10, 1.4e-13 (rounding). The error control is
+# 4.1e-9, 2.3e-8; retraction 800, 1.0e-9, 4.3e-9, 9.5e-8; extension-material 800, 8.8e-10, 2.3e-9,
+# 2.3e-8; retraction-material 800, 1.0e-9, 2.8e-9, 9.3e-8; gravity-damping-inertia 400, 4.1e-10,
+# 7.4e-10, 6.8e-7 (the BDF reference's own tip error: 4.1e-10 against the adiabatic run at 3200
+# steps); free-vibration (t_end 0.5) 100, 1.2e-11, 1.1e-10, 1.3e-13 (rounding). The error control is
 # on xi; W and D converge at the same order with a larger constant (the balance is reported).
 MOVING = {"paper-extension": {}, "paper-retraction": {}, "paper-extension-material": {},
           "paper-retraction-material": {}, "gravity-damping-inertia": {},
           "free-vibration": {"time.t_end": 0.5, "time.dt_out": 0.005}}
 # (tip, F) bounds ~10x the measured errors above
-TIP_F = {"paper-extension": (1e-8, 5e-8), "paper-retraction": (1.3e-7, 3e-7),
-         "paper-extension-material": (1e-8, 3e-8), "paper-retraction-material": (1.3e-7, 4e-7),
+TIP_F = {"paper-extension": (1e-8, 5e-8), "paper-retraction": (1e-8, 5e-8),
+         "paper-extension-material": (1e-8, 3e-8), "paper-retraction-material": (1e-8, 3e-8),
          "gravity-damping-inertia": (4e-9, 7e-9), "free-vibration": (1.2e-10, 1.1e-9)}
-BALANCE = {"paper-extension": 2e-7, "paper-retraction": 1e-5, "paper-extension-material": 2e-7,
-           "paper-retraction-material": 1e-5, "gravity-damping-inertia": 5e-6, "free-vibration": 1e-12}
+BALANCE = {"paper-extension": 2e-7, "paper-retraction": 1e-6, "paper-extension-material": 2e-7,
+           "paper-retraction-material": 1e-6, "gravity-damping-inertia": 5e-6, "free-vibration": 1e-12}
 
 
 @functools.lru_cache(maxsize=None)
@@ -66,9 +67,34 @@ def test_adiabatic_matches_cvodes_on_shipped_prescribed_scenes(name):
         assert r.D[-1] > 0 and np.max(np.abs(r.D - ref.D)) < BALANCE[name] * np.max(np.abs(ref.E))
     # far fewer steps than the fastest mode asks of Adams
     assert r.stats["nsteps"] <= (pb.t_out.size - 1) * 2
-    # the estimate is honest: tip error / estimate measured 1.1-2.0 on the paper runs, 9.4 on
-    # gravity-damping-inertia; free-vibration sits at the reference's own error (~1e-11)
-    assert rel(r.tip, ref.tip) < 20 * r.stats["error_estimate"] + 5e-11, (rel(r.tip, ref.tip), r.stats)
+    # the estimate is honest: tip error / estimate measured 0.6-1.1 on the paper runs; the damped
+    # scene's and free-vibration's tip errors are their references' own (4.1e-10, ~1e-11)
+    assert rel(r.tip, ref.tip) < 2 * r.stats["error_estimate"] + 5e-10, (rel(r.tip, ref.tip), r.stats)
+
+
+def test_adiabatic_estimate_is_not_optimistic_before_the_asymptotic_range():
+    """On the paper retraction 100 / 200 / 400 steps are not yet in the 4th-order range (the errors
+    fall 8.8x per doubling, not 16x): the 2^4 - 1 estimate took 400 steps at rtol 1e-8 with a tip
+    error of 1.3e-8 > rtol. With the observed order (measured 3.08) the run goes on to 800 steps:
+    tip error 1.0e-9, estimate 1.7e-9."""
+    pb, ref = problem("paper-retraction"), reference("paper-retraction")
+    r = simulate(pb.scene, problem=pb, method="adiabatic", rtol=1e-8)
+    assert r.stats["nsteps"] == 800 and 2.8 < r.stats["observed_order"] < 3.4, r.stats
+    assert rel(r.tip, ref.tip) < 1e-8 and r.stats["error_estimate"] > rel(r.tip, ref.tip) / 2
+
+
+@pytest.mark.parametrize("p", [1.5, 2.0, 3.0, 3.7])
+@pytest.mark.parametrize("levels", [(0.25, 0.5, 1), (0.5, 2, 4), (1, 2, 4)])
+def test_observed_order_recovers_a_planted_order(levels, p):
+    """Errors C a^-p at three step levels a: _observed_order returns p (to 1e-3); orders above 4
+    are clipped to the method's 4, and differences that do not fall give 1 (no convergence)."""
+    e = lambda a: 3e-5 * a ** -p
+    diffs = [e(levels[0]) - e(levels[1]), e(levels[1]) - e(levels[2])]
+    assert abs(ad._observed_order(levels, diffs) - p) < 1e-3
+    high = [e(levels[0]) ** 2 - e(levels[1]) ** 2, e(levels[1]) ** 2 - e(levels[2]) ** 2]   # order 2p
+    assert ad._observed_order(levels, high) == (4.0 if 2 * p > 4 else pytest.approx(2 * p, abs=1e-3))
+    assert ad._observed_order(levels, [1e-6, 2e-6]) == 1.0
+    assert ad._observed_order(levels, [1e-6, float("nan")]) == 4.0
 
 
 def test_adiabatic_error_falls_at_fourth_order():
