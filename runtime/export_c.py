@@ -128,11 +128,10 @@ def _motion_function(prefix: str, scene) -> ca.Function:
 
 def _default_substeps(P) -> int:
     """RK4 steps per output interval so that h * omega_max <= RK4_H_OMEGA at the shortest length."""
+    from .ocp import omega_max
     try:
-        from ..modes import modes_report
-        b = P.scene.beam
-        omega = max(modes_report(P.basis, P.table.l_range[0], b.EI, b.rho_A)["omega"])
-    except Exception:        # a basis without a closed-form report: the mass and stiffness's eigenvalues
+        omega = omega_max(P.scene, P.table.l_range[0])
+    except Exception:        # no frequencies at that length (a root search that failed): a fixed count
         omega = None
     dt = P.scene.time.t_end / max(1, len(P.t_out) - 1)
     if omega is None or not math.isfinite(omega) or omega <= 0:

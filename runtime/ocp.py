@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 
 from ..models import ensure_model, parameter_vector, scene_basis, scene_spec
+from ..modes import modes_report
 from .table import CoefficientTable
 
 
@@ -143,11 +144,11 @@ def collocation(f: ca.Function, degree: int = 3, scheme: str = "radau") -> ca.Fu
 
 
 def omega_max(scene, l: float) -> float:
-    """The highest modal frequency at length l [rad/s] (RK4 step sizes): beta_n^2 sqrt(EI/rho_A)/l^2
-    from the basis' roots; hermite-fe has none, and takes the continuum's (n + 1/2) pi."""
-    beta = scene_basis(scene).roots(l)
-    beta_n = beta[-1] if beta is not None else (scene.modes.n + 0.5) * np.pi
-    return float(beta_n ** 2 * np.sqrt(scene.beam.EI / scene.beam.rho_A) / l ** 2)
+    """The highest modal frequency at length l [rad/s] (RK4 step sizes), from modes_report: the
+    roots' beta_n^2 sqrt(EI/rho_A)/l^2, or hermite-fe's discrete spectrum (whose top lies above
+    the continuum's (n + 1/2) pi estimate used before: 18 % / 23 % at n = 16 / 32)."""
+    b = scene.beam
+    return float(max(modes_report(scene_basis(scene), l, b.EI, b.rho_A)["omega"]))
 
 
 def rest_to_rest(scene, l_target: float, T: float, intervals: int = 40, steps: int | None = None,

@@ -57,3 +57,17 @@ def test_optimal_force_leaves_far_less_vibration_than_a_rigid_body_plan(deployme
     assert residual_rigid > 5e-5, residual_rigid             # measured 2.2e-4 J
     # measured 2.4e-13 J
     assert residual_optimal < 1e-3 * residual_rigid, (residual_optimal, residual_rigid)
+
+
+@pytest.mark.parametrize("basis, n", [("clamped-mass", 4), ("hermite-fe", 16)])
+def test_omega_max_is_the_models_highest_frequency(basis, n):
+    """The RK4 step counts rest on omega_max: it must be the top of the generated model's own
+    spectrum, sqrt(max eig A_p) of the flexible rows at rest (U = U' = 0) at that length, not an
+    estimate (measured 1e-14; for hermite-fe the continuum's (n + 1/2) pi was 15 % low at n = 16)."""
+    from axbeam.runtime.simulate import Problem
+    scene = axbeam.load_scene(SCENE.parent / "paper-retraction.toml", [f"modes.basis={basis}", f"modes.n={n}"])
+    pb = Problem(scene)
+    for l in (0.6, 2.0):
+        A_p = np.asarray(pb.model["linearized"](0.0, 0.0, pb.table(l))[0])
+        top = float(np.sqrt(np.max(np.linalg.eigvals(A_p).real)))
+        assert abs(ocp.omega_max(scene, l) / top - 1) < 1e-8, (l, ocp.omega_max(scene, l), top)
