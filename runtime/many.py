@@ -5,7 +5,8 @@ and table degree); each gets its own coefficient table, which is its integrator'
 vector. The integrations run in a pool of threads, one CVODES integrator per scene: CasADi's
 integrator call is C with the GIL released, so the threads run on both cores with no Python per
 step (scipy's methods step in Python and gain nothing from the threads, but give the same
-results). Everything else (tables, outputs) runs in the calling thread, in order.
+results). Everything else (tables, outputs) runs in the calling thread, in order, while the
+integrations already submitted run.
 """
 from __future__ import annotations
 
@@ -32,21 +33,28 @@ def simulate_many(scenes, method: str | None = None, *, rtol: float | None = Non
     from ..scene import apply_overrides, load_scene
     options = {f"solver.{k}": v for k, v in (("rtol", rtol), ("atol", atol), ("max_steps", max_steps))
                if v is not None}
-    started, model, first = [], None, None
-    for i, scene in enumerate(scenes):
-        scene = apply_overrides(scene if hasattr(scene, "modes") else load_scene(scene), overrides, options)
-        spec = scene_spec(scene)
-        if model is None:
-            model, first = ensure_model(spec, log=log), spec
-        elif spec != first:
-            raise SceneError(f"simulate_many: scene {i} ({scene.name}) needs another model than scene 0 "
-                             f"({spec['basis']}, n = {spec['n']}, effects {list(spec['effects'])} against "
-                             f"{first['basis']}, n = {first['n']}, effects {list(first['effects'])}); "
-                             f"run it with simulate")
-        scene, problem, m = _start(scene, method, Problem(scene, model=model), log, None, None, None, None)
-        started.append((scene, problem, m, problem.initial_state()))
-    workers = workers or min(len(started), len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+    workers = workers or min(len(scenes), len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
                              else os.cpu_count() or 1)
+    # each integration starts as soon as its scene is set up, and results are finished in order
+    # while later ones integrate: the calling thread's Python overlaps the workers' C
+    started, model, first = [], None, None
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        runs = list(pool.map(lambda a: _integrate(a[1], a[0], a[2], a[3]), started))
-    return [_finish(problem, scene, x0, *run) for (scene, problem, _, x0), run in zip(started, runs)]
+        try:
+            for i, scene in enumerate(scenes):
+                scene = apply_overrides(scene if hasattr(scene, "modes") else load_scene(scene), overrides, options)
+                spec = scene_spec(scene)
+                if model is None:
+                    model, first = ensure_model(spec, log=log), spec
+                elif spec != first:
+                    raise SceneError(f"simulate_many: scene {i} ({scene.name}) needs another model than scene 0 "
+                                     f"({spec['basis']}, n = {spec['n']}, effects {list(spec['effects'])} against "
+                                     f"{first['basis']}, n = {first['n']}, effects {list(first['effects'])}); "
+                                     f"run it with simulate")
+                scene, problem, m = _start(scene, method, Problem(scene, model=model), log, None, None, None, None)
+                x0 = problem.initial_state()
+                started.append((scene, problem, x0, pool.submit(_integrate, problem, scene, m, x0)))
+            return [_finish(problem, scene, x0, *run.result()) for scene, problem, x0, run in started]
+        except BaseException:
+            for *_, run in started:          # a bad scene (or Ctrl-C): the queued runs are not started
+                run.cancel()
+            raise
