@@ -153,13 +153,17 @@ def _frame_function(problem, compiled: bool = True) -> ca.Function:
     tau = t - t0
     coef = ca.vertcat(c[:, 0] + c[:, 1] * tau + c[:, 2] * (tau ** 2 / 2), ca.MX(m.n_coef - rows, 1))
     A_p, A_v, b = m["linearized"](U, Ud, coef)
+    # F U and 2𝒟 are quadratic in x = (xi, xi'): their Hessians are the x-Jacobians of the model's
+    # own gradient rows (jac_rhs_prescribed, linear in x), not ca.hessian through the xi'' solve
+    # (which took 80 % of the graph's time; they agree to 7e-15)
     x = ca.MX.sym("x", 2 * n)
     out = m["rhs_prescribed"](U, Ud, x[:n], x[n:], coef)
-    power, dis = out[2], out[3]
+    jac = m["jac_rhs_prescribed"](U, Ud, x[:n], x[n:], coef)
     forms = []
-    for f in (power, dis):
-        H, g = ca.hessian(f, x)
-        forms += [H, g, f]
+    for row, f in ((2 * n, out[2]), (2 * n + 1, out[3])):
+        g = jac[row, :].T
+        H = ca.jacobian(g, x)
+        forms += [(H + H.T) / 2, g, f]
     probe = ca.Function("probe", [t, t0, c, x], forms)
     forms = probe(t, t0, c, ca.DM.zeros(2 * n))
     # the quasi-static deflection xs = -A_p^-1 b and its rates: the frame carries y - (xs, xs')
@@ -283,29 +287,28 @@ class Frame:
         self.shapes = {k: v.shape[1:] for k, v in q.items()}
         return np.concatenate([v.reshape(t.size, -1) for v in q.values()], axis=1)
 
-    def _fit(self, degree=40, tol=1e-13):
+    def _fit(self, degree=40, tol=1e-13, tail=3):
         """Piecewise Chebyshev interpolants in t of the frame (eigenvalues, gauged eigenvectors,
-        couplings, forms; smooth along the run): panels doubled until the interpolant matches a
-        direct evaluation to tol of each quantity's size at points between the nodes. Degree 40:
-        one panel on the shipped scenes, 54 evaluations (two panels of 32 took 129)."""
+        couplings, forms; smooth along the run): panels doubled until the last `tail` Chebyshev
+        coefficients of every panel are below tol of each quantity's size (for an analytic
+        function they bound the interpolant's error, as chebfun uses them; points between the
+        nodes, checked directly before, agreed: 14 more evaluations). Degree 40: one panel on
+        the shipped scenes, 40 evaluations."""
         a, b = self.span
         x = np.cos(np.pi * (np.arange(degree) + 0.5) / degree)        # Chebyshev points, 1st kind
         inv = np.linalg.inv(np.polynomial.chebyshev.chebvander(x, degree - 1))
-        probe = np.linspace(-1, 1, 2 * degree + 1)[1::2] * 0.999
         previous = np.inf
         for panels in (1, 2, 4, 8, 16, 32, 64):
             edges = np.linspace(a, b, panels + 1)
             mid, half = (edges[1:] + edges[:-1]) / 2, np.diff(edges) / 2
             values = self.evaluate((mid[:, None] + half[:, None] * x).ravel()).reshape(panels, degree, -1)
             coef = _real_times(inv, values)
-            check = self.evaluate((mid[:, None] + half[:, None] * probe[::3]).ravel())
-            fit = _real_times(np.polynomial.chebyshev.chebvander(probe[::3], degree - 1), coef)
-            # error relative to the size of each quantity (a block of columns: A_p, A_v, ...)
-            err, size = np.abs(fit.reshape(check.shape) - check), np.abs(values).max(axis=(0, 1))
+            # the tail relative to the size of each quantity (a block of columns: A_p, A_v, ...)
+            last, size = np.abs(coef[:, -tail:]).max(axis=(0, 1)), np.abs(values).max(axis=(0, 1))
             blocks = np.cumsum([0] + [int(np.prod(v)) for v in self.shapes.values()])
-            worst = max(err[:, a:b].max() / (size[a:b].max() or 1.0) for a, b in zip(blocks[:-1], blocks[1:]))
+            worst = max(last[a:b].max() / (size[a:b].max() or 1.0) for a, b in zip(blocks[:-1], blocks[1:]))
             # or at the rounding floor of the eigen-decomposition, which grows with the spread of the
-            # frequencies (hermite-fe 4 / 16 / 32 / 64 elements: 1e-12 / 1e-9 / 2e-8 / 4e-7): the error
+            # frequencies (hermite-fe 4 / 16 / 32 / 64 elements: 1e-12 / 1e-9 / 2e-8 / 4e-7): the tail
             # stops falling as panels double, where a smooth fit gains ~2^degree; evaluating at every
             # node would carry the same rounding
             if worst < tol or (worst < NOISE_CAP and worst > previous / 4):

@@ -248,3 +248,19 @@ def test_adiabatic_error_control_stops_at_a_rounding_floor(monkeypatch):
     monkeypatch.setattr(ad, "run", runs(0.0))
     X, stats = ad.adiabatic_flow(pb, np.zeros(4), 1e-12, 10 ** 6)
     assert "rounding_limited" not in stats and stats["error_estimate"] <= 1e-12, stats
+
+
+@pytest.mark.parametrize("name", ["paper-retraction", "paper-extension-material", "gravity-damping-inertia"])
+def test_frame_interpolant_matches_direct_evaluation_between_its_nodes(name):
+    """Frame._fit accepts its Chebyshev interpolant on the size of the last coefficients (the
+    tail); at 41 points between the nodes the interpolant matches a direct evaluation of the frame
+    to 1e-12 of each quantity's largest entry (measured <= 3e-14 on these scenes)."""
+    pb = problem(name)
+    frame = ad.Frame(pb)
+    a, b = frame.span
+    t = a + (b - a) * (np.arange(41) + 0.37) / 41
+    keys = ("d", "B", "V", "W", "ys", "power", "dissipation")
+    fitted, direct = frame(t, keys), frame.process(frame.raw(t))
+    for key in keys:
+        size = np.max(np.abs(direct[key])) or 1.0
+        assert np.max(np.abs(fitted[key] - direct[key])) < 1e-12 * size, key
