@@ -5,9 +5,9 @@
 Per scene (default: the paper runs and the two -material runs): a cvodes-adams reference at
 rtol 1e-12, then cvodes-adams and the adiabatic method (with its error control) at rtol 1e-6 …
 1e-11, and the adiabatic step at fixed steps per output interval (1, 2, 4, 8: the error against
-steps and the fitted order). Times are the best of --repeat runs in this process (integration
-only: the Problem, its table and compiled code are shared), so the ratios compare like with like
-on a loaded machine.
+steps and the fitted order). Times are `simulate` on a built Problem (its table and compiled code
+shared), the best of --repeat runs in this process, the two methods alternating run by run, so
+the ratios compare like with like on a loaded machine.
 
 "× Adams, equal tip" is Adams' time at the adiabatic run's tip error, interpolated on Adams'
 own time-against-error curve (log-log; "-" outside it), divided by the adiabatic run's time;
@@ -57,12 +57,18 @@ def measure(name, repeat):
     scale = np.max(np.abs(ref.tip))
     err = lambda tip: float(np.max(np.abs(tip - ref.tip)) / scale)
     runs = []
-    for method in ("cvodes-adams", "adiabatic"):
-        for rtol in RTOLS:
-            s, r = best(lambda: simulate(scene, problem=pb, method=method, rtol=rtol, atol=rtol * 1e-2), repeat)
+    for rtol in RTOLS:
+        # the two methods alternate, run by run: a change of load on the machine hits both
+        times, last = {"cvodes-adams": [], "adiabatic": []}, {}
+        for _ in range(repeat):
+            for method in times:
+                s, last[method] = best(lambda: simulate(scene, problem=pb, method=method, rtol=rtol,
+                                                        atol=rtol * 1e-2), 1)
+                times[method].append(s)
+        for method, r in last.items():
             runs.append({"method": method, "rtol": rtol, "steps": r.stats["nsteps"],
                          "steps_total": r.stats.get("nsteps_total", r.stats["nsteps"]), "tip_error": err(r.tip),
-                         "energy_error": r.energy_error, "seconds": s})
+                         "energy_error": r.energy_error, "seconds": min(times[method])})
     adams = {r["rtol"]: r for r in runs if r["method"] == "cvodes-adams"}
     curve = [(r["tip_error"], r["seconds"]) for r in adams.values()]
     for r in runs:
@@ -89,11 +95,11 @@ def plot(results, path):
             pts = [(r["tip_error"], 1e3 * r["seconds"]) for r in res["runs"] if r["method"] == method]
             ax.loglog(*zip(*pts), style, label=method)
         ax.loglog([f["tip_error"] for f in res["fixed"]], [1e3 * f["seconds"] for f in res["fixed"]], "^:",
-                  label="adiabatic, fixed steps")
+                  label="adiabatic, fixed steps (run only: no fit, no error control)")
         ax.set_title(res["scene"], fontsize=9)
         ax.set_xlabel("tip error (of max |tip|)")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0][0].set_ylabel("integration time [ms]")
+    axes[0][0].set_ylabel("simulate on a built Problem [ms]")
     axes[0][0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -25,7 +25,7 @@ y - y_s, y_s = (xs, xs'), xs = -A_p^-1 b the quasi-static deflection (gravity): 
 The frame (eigen-decomposition, gauge, couplings, forms) is computed at the points of piecewise
 Chebyshev interpolants in t (one panel of 40 points on the shipped scenes) from a CasADi graph of
 A_p, A_v, b, their t-derivatives and the Hessians of F U and 2𝒟 (the table's values and t-rates
-come from numpy; the graph compiled to C for up to 4 states), and interpolated to the steps. The
+come from numpy), and interpolated to the steps. The
 steps are built in batches (STEP_CHUNK at 9 states, fewer for more) by a C kernel
 (adiabatic_kernels.c: moments, Omega_1 + Omega_2, its exponential, the forms, ~20 us a step at 9
 states), which computes one mode of each conjugate pair and mirrors the other.
@@ -47,12 +47,10 @@ from scipy.optimize import brentq
 
 from ..build import compile_library
 from ..errors import SolverError
-from .compiled import build_library, graph_digest
 from .table import buffer_call
 
 NOISE_CAP = 1e-5                 # Frame._fit: a rounding floor below this is accepted (see there)
 ROUNDING_DIFF = 1e-4             # adiabatic_flow: differences below this that do not fall are rounding
-COMPILE_FRAME_MAX_N = 4          # _frame_function: larger models keep the (uncompiled) CasADi graph
 K_NODES = 4                      # Gauss-Legendre nodes per step (cubic amplitudes)
 SMALL = 1.0                      # |kappa h| below which the exponentials are treated as smooth
 _gs, _gw = np.polynomial.legendre.leggauss(K_NODES)
@@ -134,14 +132,15 @@ def triple(L0, L1, uL, wL, R0, R1, uR, wR, uS, wS) -> np.ndarray:
     return out
 
 
-def _frame_function(problem, compiled: bool = True) -> ca.Function:
+def _frame_function(problem) -> ca.Function:
     """(t, t0, c) -> A_p, A_v, b, dA_p/dt, dA_v/dt, the quadratic forms of F U and 2𝒟 in (xi, xi')
     and the quasi-static deflection with its rates, at t = t0. The table enters as its values and
     first two t-derivatives at t0 (c, rows x 3, from numpy: Frame.raw), through the quadratic
     coef(t) = c0 + c1 (t - t0) + c2 (t - t0)^2 / 2, exact to the second t-derivative, which is all
     the outputs use: the Chebyshev sums of the table in the graph took 60-80 % of its time. The
-    graph depends on the model and the motion's expression only: compiled (C in the cache, keyed
-    by a digest of the graph), unless `compiled` is False."""
+    graph depends on the model and the motion's expression only. It is not compiled: C saved
+    2-3 ms a run (fit 5.4 -> 3.4 ms on the paper retraction) for 2.3 s of gcc per model and motion
+    expression, which ~1000 runs would pay back."""
     n, m = problem.n, problem.model
     rows = m.n_dynamics
     t, t0 = ca.MX.sym("t"), ca.MX.sym("t0")
@@ -171,14 +170,7 @@ def _frame_function(problem, compiled: bool = True) -> ca.Function:
     dxs = ca.jacobian(xs, t)
     ddxs = ca.jacobian(dxs, t)
     outs = [A_p, A_v, b, ca.jacobian(A_p, t), ca.jacobian(A_v, t), *forms, xs, dxs, ddxs]
-    f = ca.Function("frame", [t, t0, c], outs)
-    if not compiled or n > COMPILE_FRAME_MAX_N:
-        return ca.Function("adiabatic_frame", [t, t0, c], f.call([t, t0, c]))
-    # compiled: 27 -> 9 ms per 128 points on the paper runs (the run needs ~130), for 4 s of gcc once
-    # per model and motion expression; the C grows with the Hessians (gcc 12 s at 8 states)
-    digest = graph_digest(f, 10)
-    name = f"axb_{problem.model.key.rsplit('-', 1)[-1]}_adframe_{digest}"
-    return ca.external(name, str(build_library(name, [ca.Function(name, [t, t0, c], outs)])))
+    return ca.Function("adiabatic_frame", [t, t0, c], outs)
 
 
 def _quadratic(H, g, c):
@@ -228,8 +220,8 @@ class Frame:
         # comes in as numbers): kept per process (building them took ~35 ms)
         motion = problem.scene.motion.l
         key = (problem.model.key, motion.text)
-        if problem.motion_table is not None:             # a graph with numbers in: not compiled
-            self.f, self.maps, self.patterns = _frame_function(problem, compiled=False), {}, {}
+        if problem.motion_table is not None:             # a graph with the table's numbers in: not kept
+            self.f, self.maps, self.patterns = _frame_function(problem), {}, {}
         else:
             if key not in _FRAMES:
                 _FRAMES[key] = (_frame_function(problem), {}, {})
