@@ -151,6 +151,31 @@ def omega_max(scene, l: float) -> float:
     return float(max(modes_report(scene_basis(scene), l, b.EI, b.rho_A)["omega"]))
 
 
+def shooting(fm, x0, x1, intervals: int, h, steps: int, F_max: float | None = None, opti=None):
+    """The multiple-shooting NLP both optimal-control routes share (rest_to_rest, axbeam
+    optimize): states X (2n + 2, intervals + 1) from x0 to x1, RK4 intervals of `steps` steps over
+    h (a number, or an expression of `opti`'s variables for a free final time) with the force Fu
+    (1, intervals) held, l inside the coefficient table at the nodes, |F| <= F_max. Returns opti
+    (a new one unless given), X, Fu and the RK4 states of every interval (nx x steps each: the
+    check points for path limits)."""
+    interval = rk4(fm.dynamics(), None, steps)
+    opti = ca.Opti() if opti is None else opti
+    X = opti.variable(x0.size, intervals + 1)
+    Fu = opti.variable(1, intervals)
+    opti.subject_to(X[:, 0] == x0)
+    opti.subject_to(X[:, -1] == x1)
+    stages = []
+    for k in range(intervals):
+        x_next, inside = interval(X[:, k], Fu[k], h)
+        opti.subject_to(X[:, k + 1] == x_next)
+        stages.append(inside)
+    lo, hi = fm.l_range
+    opti.subject_to(opti.bounded(lo, X[0, :], hi))          # inside the coefficient table (nodes)
+    if F_max is not None:
+        opti.subject_to(opti.bounded(-F_max, Fu, F_max))
+    return opti, X, Fu, stages
+
+
 def rest_to_rest(scene, l_target: float, T: float, intervals: int = 40, steps: int | None = None,
                  F_max: float | None = None) -> dict:
     """Move the beam from static equilibrium at l_init to static equilibrium at l_target, at rest
@@ -160,24 +185,12 @@ def rest_to_rest(scene, l_target: float, T: float, intervals: int = 40, steps: i
     `static(l)` (the equilibrium state at l). `steps` RK4 steps per interval default to
     h * omega_max <= 0.5 (omega_max: the highest mode at the shorter length), well inside
     RK4's stability limit of 2.8. Returns t, x, F, status."""
-    n = scene.modes.n
     l_init = scene.motion.l_init
     fm = ForceModel(scene, (min(l_init, l_target) / 2, scene.beam.l0))
-    f, l_range = fm.dynamics(), fm.l_range
     x0, xT = fm.static_state(l_init), fm.static_state(l_target)
     if steps is None:
         steps = max(1, int(np.ceil(T / intervals * omega_max(scene, min(l_init, l_target)) / 0.5)))
-    step = rk4(f, T / intervals, steps)
-    opti = ca.Opti()
-    X = opti.variable(2 * n + 2, intervals + 1)
-    Fu = opti.variable(1, intervals)
-    opti.subject_to(X[:, 0] == x0)
-    for k in range(intervals):
-        opti.subject_to(X[:, k + 1] == step(X[:, k], Fu[k])[0])
-    opti.subject_to(X[:, -1] == xT)
-    opti.subject_to(opti.bounded(l_range[0], X[0, :], l_range[1]))    # stay inside the table
-    if F_max is not None:
-        opti.subject_to(opti.bounded(-F_max, Fu, F_max))
+    opti, X, Fu, _ = shooting(fm, x0, xT, intervals, T / intervals, steps, F_max)
     opti.minimize(ca.sumsqr(Fu) * T / intervals)
     ramp = np.linspace(0, 1, intervals + 1)
     opti.set_initial(X, x0[:, None] + (xT - x0)[:, None] * (3 * ramp**2 - 2 * ramp**3))
@@ -188,5 +201,5 @@ def rest_to_rest(scene, l_target: float, T: float, intervals: int = 40, steps: i
     except RuntimeError as e:
         status, Xv, Fv = f"failed: {e}", opti.debug.value(X), opti.debug.value(Fu)
     return {"t": np.linspace(0, T, intervals + 1), "x": np.asarray(Xv), "F": np.atleast_1d(Fv),
-            "x0": x0, "xT": xT, "status": status, "dynamics": f, "steps": steps,
+            "x0": x0, "xT": xT, "status": status, "dynamics": fm.dynamics(), "steps": steps,
             "static": fm.static_state, "energy": fm.energy()}

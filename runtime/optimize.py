@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import SceneError
 from ..scene import load_scene, scene_from_dict
-from .ocp import ForceModel, omega_max, rk4
+from .ocp import ForceModel, omega_max, shooting
 from .outputs import _clean, check_out, staging
 
 __all__ = ["optimize", "optimize_cli", "baseline_profile", "OCP_FILES"]
@@ -84,30 +84,19 @@ def _transcription(scene, fm, l0, l1, limits, steps):
     """The NLP (casadi.Opti) and its variables, started from the baseline rigid-body profile."""
     o, n, N = scene.ocp, scene.modes.n, scene.ocp.intervals
     f = fm.dynamics()
-    interval = rk4(f, None, steps)
     tip, e_vib = fm.tip(), fm.vibration_energy()
     x0, x1 = fm.static_state(l0), fm.static_state(l1)
-    opti = ca.Opti()
-    X = opti.variable(2 * n + 2, N + 1)
-    Fu = opti.variable(1, N)
     free = o.objective == "time"
+    opti = ca.Opti()
     T = opti.variable() if free else o.T
     h = T / N
-    opti.subject_to(X[:, 0] == x0)
-    opti.subject_to(X[:, -1] == x1)
-    checks, cost_vib = [X[:, 0]], 0
-    for k in range(N):
-        x_next, stages = interval(X[:, k], Fu[k], h)
-        opti.subject_to(X[:, k + 1] == x_next)
-        checks.append(stages)
-        if o.objective == "vibration":        # trapezoid over the RK4 check points
-            ev = ca.horzcat(e_vib(X[:, k]), *[e_vib(stages[:, j]) for j in range(steps)])
+    opti, X, Fu, stages = shooting(fm, x0, x1, N, h, steps, limits.get("F_max"), opti)
+    cost_vib = 0
+    if o.objective == "vibration":            # trapezoid over the RK4 check points
+        for k in range(N):
+            ev = ca.horzcat(e_vib(X[:, k]), *[e_vib(stages[k][:, j]) for j in range(steps)])
             cost_vib += h / steps * (ca.sum2(ev) - (ev[0] + ev[-1]) / 2)
-    P = ca.horzcat(*checks)                   # every node and RK4 check point
-    lo, hi = fm.l_range
-    opti.subject_to(opti.bounded(lo, X[0, :], hi))          # inside the coefficient table (nodes)
-    if limits.get("F_max") is not None:
-        opti.subject_to(opti.bounded(-limits["F_max"], Fu, limits["F_max"]))
+    P = ca.horzcat(X[:, 0], *stages)          # every node and RK4 check point
     if limits.get("U_max") is not None:
         opti.subject_to(opti.bounded(-limits["U_max"], P[n + 1, :], limits["U_max"]))
     if limits.get("tip_max") is not None:
