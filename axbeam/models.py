@@ -91,6 +91,15 @@ class Model(Mapping):      # dataclass __eq__ (key, folder, manifest), not Mappi
     def prefix(self) -> str:
         return self.manifest["c_prefix"]
 
+    def static_xi(self, l, coef):
+        """The static deflection xi_s = -K^-1 k(l, 0) at length l from the stiffness rows (affine in
+        xi; gravity the constant part), as a CasADi expression: of l and coef when they are
+        symbols (the optimal-control costs), a number for numbers (ca.evalf)."""
+        xi = ca.MX.sym("xi", self.n)
+        k = self["stiffness"](ca.vertcat(l, xi), coef)[1:]
+        zero = ca.DM.zeros(self.n)
+        return -ca.solve(ca.substitute(ca.jacobian(k, xi), xi, zero), ca.substitute(k, xi, zero))
+
     @property
     def c_file(self) -> Path:
         return self.folder / (self.prefix + "model.c")

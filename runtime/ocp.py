@@ -70,14 +70,9 @@ class ForceModel:
 
     def static_xi(self, l):
         """ξ_s(l), the static deflection at length l, as a CasADi expression of l (symbolic or a
-        number): the stiffness rows k(l, ξ) are affine in ξ, ξ_s = −K⁻¹k(l, 0)."""
-        xi = ca.MX.sym("xi", self.n)
+        number), through the table's CasADi expression (Model.static_xi)."""
         L = ca.MX.sym("l")
-        k = self.model["stiffness"](ca.vertcat(L, xi), self.table.expression(L))[1:]
-        K = ca.jacobian(k, xi)
-        f = ca.Function("static_xi", [L], [-ca.solve(ca.substitute(K, xi, ca.DM.zeros(self.n)),
-                                                      ca.substitute(k, xi, ca.DM.zeros(self.n)))])
-        return f(l)
+        return ca.Function("static_xi", [L], [self.model.static_xi(L, self.table.expression(L))])(l)
 
     def vibration_energy(self) -> ca.Function:
         """E_vib(x) = E(l, ξ, 0, ξ̇) − E(l, ξ_s(l), 0, 0) = ½ξ̇ᵀMξ̇ + ½(ξ − ξ_s)ᵀK(ξ − ξ_s) [J]: the
@@ -92,11 +87,9 @@ class ForceModel:
         return self._function(build)
 
     def static_state(self, l: float) -> np.ndarray:
-        """x at rest in static equilibrium at length l: xi solves k_f(l, xi) = 0 (k is affine in xi)."""
-        xi = ca.MX.sym("xi", self.n)
-        k = self.model["stiffness"](ca.vertcat(l, xi), self.table(l))[1:]
-        K, k0 = ca.Function("K", [xi], [ca.jacobian(k, xi), k])(np.zeros(self.n))
-        return np.r_[l, -np.linalg.solve(np.asarray(K), np.asarray(k0).ravel()), np.zeros(self.n + 1)]
+        """x at rest in static equilibrium at length l (Model.static_xi at the table's numbers)."""
+        xi = np.asarray(ca.evalf(self.model.static_xi(l, self.table(l)))).ravel()
+        return np.r_[l, xi, np.zeros(self.n + 1)]
 
 
 def dynamics(scene, l_range: tuple[float, float] | None = None) -> ca.Function:

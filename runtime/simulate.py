@@ -365,11 +365,7 @@ class Problem:
 
     def static_deflection(self, l: float) -> np.ndarray:
         """xi solving dV/dxi = 0 at length l (V is quadratic in xi, affine with gravity)."""
-        coef, n = self.table(l), self.n
-        k = lambda xi: np.asarray(self.model["stiffness"](np.r_[l, xi], coef)).ravel()[1:]
-        k0 = k(np.zeros(n))
-        K = np.column_stack([k(e) - k0 for e in np.eye(n)])
-        return -np.linalg.solve(K, k0)
+        return np.asarray(ca.evalf(self.model.static_xi(l, self.table(l)))).ravel()
 
     def _mode1_for_energy(self, l0: float, V0: float, direction=None) -> np.ndarray:
         """xi = s * mode 1 with V(xi) - V(0) = V0, s > 0 (V is quadratic, affine with gravity).
