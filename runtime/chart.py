@@ -93,17 +93,12 @@ class Chart:
         return np.asarray(xf).reshape(2 * self.n, 2 * self.n, order="F")
 
     def frozen_stable(self, a: float, Omega: float, samples: int = 64) -> bool:
-        p, n, w = self.problem, self.n, Omega * self.omega[0]
+        from .stability import frozen_spectrum
+        w = Omega * self.omega[0]
         tau = np.arange(samples) / samples
         l = self.lm - a * np.cos(2 * np.pi * tau)
         U, Udot = a * w * np.sin(2 * np.pi * tau), a * w ** 2 * np.cos(2 * np.pi * tau)
-        A_p, A_v, _ = p.model["linearized"].map(samples)(U, Udot, np.atleast_2d(p.table(l)).T)
-        A_p = np.asarray(A_p).reshape(n, samples, n).transpose(1, 0, 2)
-        A_v = np.asarray(A_v).reshape(n, samples, n).transpose(1, 0, 2)
-        S = np.zeros((samples, 2 * n, 2 * n))
-        S[:, :n, n:] = np.eye(n)
-        S[:, n:, :n], S[:, n:, n:] = -A_p, -A_v
-        lam = np.linalg.eigvals(S)
+        lam = frozen_spectrum(self.problem, l, U, Udot)
         return bool(np.max(lam.real) <= 1e-9 * np.max(np.abs(lam)))
 
     def point(self, a: float, Omega: float) -> tuple:

@@ -29,16 +29,20 @@ def _kinematics(problem: Problem):
 
 def frozen_eigenvalues(problem: Problem, result) -> np.ndarray:
     """Eigenvalues of [[0, I], [-A_p, -A_v]] at each output time: array (len(t), 2n)."""
-    n, N = problem.n, result.t.size
     t, _, _, Udot = _kinematics(problem)
-    Udot = map_chunks(ca.Function("Udot", [t], [Udot]), [result.t], N)[0]
-    coef = np.atleast_2d(problem.table(result.l))
-    A_p, A_v, _ = map_chunks(problem.model["linearized"], [result.U, Udot, coef.T], N)
-    A_p = A_p.reshape(n, N, n).transpose(1, 0, 2)     # (N, n, n)
-    A_v = A_v.reshape(n, N, n).transpose(1, 0, 2)
+    Udot = map_chunks(ca.Function("Udot", [t], [Udot]), [result.t], result.t.size)[0]
+    return frozen_spectrum(problem, result.l, result.U, Udot)
+
+
+def frozen_spectrum(problem: Problem, l, U, Udot) -> np.ndarray:
+    """Eigenvalues of the flexible rows' [[0, I], [-A_p, -A_v]] frozen at each (l, U, U'): (N, 2n)."""
+    n, N = problem.n, np.size(l)
+    coef = np.atleast_2d(problem.table(np.asarray(l)))
+    A_p, A_v, _ = map_chunks(problem.model["linearized"], [np.asarray(U), np.asarray(Udot), coef.T], N)
     S = np.zeros((N, 2 * n, 2 * n))
     S[:, :n, n:] = np.eye(n)
-    S[:, n:, :n], S[:, n:, n:] = -A_p, -A_v
+    S[:, n:, :n] = -A_p.reshape(n, N, n).transpose(1, 0, 2)
+    S[:, n:, n:] = -A_v.reshape(n, N, n).transpose(1, 0, 2)
     return np.linalg.eigvals(S)
 
 
