@@ -67,28 +67,13 @@ def _vectors(basis, l: float) -> np.ndarray:
 
 
 def shape_vectors(problem, l) -> np.ndarray:
-    """_vectors at each length in l: (len(l), 14, n); a Chebyshev table over the run's range when
-    the basis changes with l and the lengths are many (tolerance 1e-10: far below the routes'
-    truncation in n), else exact per distinct length."""
-    basis, l = problem.basis, np.asarray(l, float)
-    if not getattr(basis, "depends_on_l", False):
-        v = _vectors(basis, float(l[0]))
-        return np.broadcast_to(v, (l.size, *v.shape))
-    ls, inverse = np.unique(l, return_inverse=True)
-    cached = getattr(problem, "_load_table", None)
-    if ls.size > 64 and (cached is None or (cached and not cached[0].a <= ls[0] <= ls[-1] <= cached[0].b)):
-        from ..modes import ChebTable
-        a, b = ls[0], ls[-1]                 # the lengths the run visited
-        shape = _vectors(basis, a).shape
-        try:
-            problem._load_table = (ChebTable.fit(lambda xs: np.array([_vectors(basis, x).ravel() for x in xs]),
-                                                 a, b, tol=1e-10, atol=1e-12), shape)
-        except ValueError:          # not reached: exact per length below
-            problem._load_table = False
-    if ls.size <= 64 or not problem._load_table:
-        return np.array([_vectors(basis, x) for x in ls])[inverse]
-    table, shape = problem._load_table
-    return np.asarray(table(l)).reshape(l.size, *shape)
+    """_vectors at each length in l: (len(l), 14, n), exact per length or from a Chebyshev table
+    over the run's range (modes.per_length; tolerance 1e-10: far below the routes' truncation in
+    n), kept on the problem for later calls."""
+    from ..modes.table import per_length
+    if not hasattr(problem, "_load_tables"):
+        problem._load_tables = {}
+    return per_length(problem.basis, l, lambda x: _vectors(problem.basis, x), 1e-10, 1e-12, problem._load_tables)
 
 
 def root_loads(problem, t, X, route: str = "momentum", section: float = 0.0):

@@ -15,29 +15,15 @@ def deflection(result, eta=ETA) -> np.ndarray:
     over the run's lengths (tolerance 1e-12 of each shape's size, 1e-13 absolute; exact per
     length if the fit fails)."""
     from ..models import scene_basis
-    from ..modes import ChebTable
+    from ..modes.table import per_length
     basis, eta = scene_basis(result.scene), np.atleast_1d(np.asarray(eta, float))
     l, xi = np.asarray(result.l, float), np.asarray(result.xi, float)
     ok = np.isfinite(l) & np.all(np.isfinite(xi), axis=1)
     w = np.full((l.size, eta.size), np.nan)
     if not ok.any():
         return w
-    shapes = lambda x: basis.shapes(eta, x)                  # (n, len(eta))
-    if not getattr(basis, "depends_on_l", False):
-        P = np.broadcast_to(shapes(float(l[ok][0])), (int(ok.sum()), basis.n, eta.size))
-    else:
-        ls, inverse = np.unique(l[ok], return_inverse=True)
-        table = None
-        if ls.size > 64:
-            try:        # shapes are O(1): an absolute floor covers the columns that vanish (eta = 0)
-                table = ChebTable.fit(lambda xs: np.array([shapes(x).ravel() for x in xs]), ls[0], ls[-1],
-                                      tol=1e-12, atol=1e-13)
-            except ValueError:
-                table = None
-        if table is None:
-            P = np.array([shapes(x) for x in ls])[inverse]
-        else:
-            P = np.asarray(table(l[ok])).reshape(-1, basis.n, eta.size)
+    # shapes are O(1): an absolute floor covers the columns that vanish (eta = 0)
+    P = per_length(basis, l[ok], lambda x: basis.shapes(eta, x), 1e-12, 1e-13)      # (k, n, len(eta))
     w[ok] = np.einsum("kij,ki->kj", P, xi[ok])
     return w
 

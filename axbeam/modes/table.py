@@ -99,3 +99,31 @@ class ChebTable:
         # loop over (k, points) arrays at the output rows
         y = (C.chebvander(self.x(l).ravel(), c.shape[0] - 1) @ c).reshape(l.shape + c.shape[1:])
         return y[..., 0] if self.scalar else y
+
+
+EXACT_LENGTHS = 64      # per_length: up to this many distinct lengths are evaluated one by one
+
+
+def per_length(basis, l, f, tol: float, atol: float, cache: dict | None = None) -> np.ndarray:
+    """f(x) (an array of fixed shape) at each length in l: (len(l), *shape). Once when the basis
+    does not change with l; exactly per distinct length for up to EXACT_LENGTHS of them; else
+    through a Chebyshev table of f over the lengths' range (tol, atol; exact per length if the
+    fit fails). `cache` (a dict) keeps the table for later calls within its range."""
+    l = np.asarray(l, float)
+    if not getattr(basis, "depends_on_l", False):
+        v = f(float(l[0]))
+        return np.broadcast_to(v, (l.size, *v.shape))
+    ls, inverse = np.unique(l, return_inverse=True)
+    cache = {} if cache is None else cache
+    found = cache.get("table")
+    if ls.size > EXACT_LENGTHS and (found is None or (found and not found[0].a <= ls[0] <= ls[-1] <= found[0].b)):
+        shape = f(ls[0]).shape
+        try:
+            cache["table"] = (ChebTable.fit(lambda xs: np.array([f(x).ravel() for x in xs]), ls[0], ls[-1],
+                                            tol=tol, atol=atol), shape)
+        except ValueError:
+            cache["table"] = False
+    if ls.size <= EXACT_LENGTHS or not cache["table"]:
+        return np.array([f(x) for x in ls])[inverse]
+    table, shape = cache["table"]
+    return np.asarray(table(l)).reshape(l.size, *shape)
