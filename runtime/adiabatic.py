@@ -31,9 +31,9 @@ steps are built in batches (STEP_CHUNK at 9 states, fewer for more) by a C kerne
 states), which computes one mode of each conjugate pair and mirrors the other.
 
 Error control (adiabatic_flow): two probes without the forms (one step per four and per two output
-intervals) predict the step count; the run at that count (with the forms) is compared with the
-finer probe, err ~ max|xi_f - xi_c| / (r^4 - 1), accepted at rtol max|xi| or refined (W and D are
-not compared).
+intervals) predict the step count; the run at that count (with the forms) is compared with a run
+at half its steps, err ~ max|xi_s - xi_s/2| / (2^p - 1) with p the order the runs show (at most 4),
+accepted at rtol max|xi| or refined (W and D are not compared).
 """
 from __future__ import annotations
 
@@ -139,7 +139,7 @@ def _frame_function(problem) -> ca.Function:
     coef(t) = c0 + c1 (t - t0) + c2 (t - t0)^2 / 2, exact to the second t-derivative, which is all
     the outputs use: the Chebyshev sums of the table in the graph took 60-80 % of its time. The
     graph depends on the model and the motion's expression only. It is not compiled: C saved
-    2-3 ms a run (fit 5.4 -> 3.4 ms on the paper retraction) for 2.3 s of gcc per model and motion
+    2 ms a run (fit 5.2 -> 3.4 ms on the paper retraction) for 2.3 s of gcc per model and motion
     expression, which ~1000 runs would pay back."""
     n, m = problem.n, problem.model
     rows = m.n_dynamics
