@@ -46,7 +46,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ..build import compile_library
-from ..errors import SolverError
+from ..errors import BuildError, SolverError
 from .table import buffer_call
 
 NOISE_CAP = 1e-5                 # Frame._fit: a rounding floor below this is accepted (see there)
@@ -96,7 +96,12 @@ _LIB = None
 def _kernels():
     global _LIB
     if _LIB is None:
-        lib = ctypes.CDLL(str(compile_library(Path(__file__).with_name("adiabatic_kernels.c"), native=True)))
+        source = Path(__file__).with_name("adiabatic_kernels.c")
+        try:
+            built = compile_library(source, native=True)
+        except BuildError:               # a compiler without -march=native: the portable build
+            built = compile_library(source)
+        lib = ctypes.CDLL(str(built))
         lib.adiabatic_step_maps.restype = ctypes.c_int
         _LIB = lib
     return _LIB
