@@ -30,6 +30,9 @@ MOVING = {"paper-extension": {}, "paper-retraction": {}, "paper-extension-materi
 TIP_F = {"paper-extension": (1e-8, 5e-8), "paper-retraction": (1e-8, 5e-8),
          "paper-extension-material": (1e-8, 3e-8), "paper-retraction-material": (1e-8, 3e-8),
          "gravity-damping-inertia": (4e-9, 7e-9), "free-vibration": (1.2e-10, 1.1e-9)}
+# tip errors of the references themselves, where they exceed the adiabatic run's: the damped
+# scene's BDF reference is 4.1e-10 from the adiabatic run at 3200 steps; free-vibration ~1e-11
+REFERENCE_ERROR = {"gravity-damping-inertia": 6e-10, "free-vibration": 2e-11}
 BALANCE = {"paper-extension": 2e-7, "paper-retraction": 1e-6, "paper-extension-material": 2e-7,
            "paper-retraction-material": 1e-6, "gravity-damping-inertia": 5e-6, "free-vibration": 1e-12}
 
@@ -67,9 +70,10 @@ def test_adiabatic_matches_cvodes_on_shipped_prescribed_scenes(name):
         assert r.D[-1] > 0 and np.max(np.abs(r.D - ref.D)) < BALANCE[name] * np.max(np.abs(ref.E))
     # far fewer steps than the fastest mode asks of Adams
     assert r.stats["nsteps"] <= (pb.t_out.size - 1) * 2
-    # the estimate is honest: tip error / estimate measured 0.6-1.1 on the paper runs; the damped
-    # scene's and free-vibration's tip errors are their references' own (4.1e-10, ~1e-11)
-    assert rel(r.tip, ref.tip) < 2 * r.stats["error_estimate"] + 5e-10, (rel(r.tip, ref.tip), r.stats)
+    # the estimate is honest: tip error / estimate measured 0.6-1.1 on the paper runs; where the
+    # reference's own error is larger (REFERENCE_ERROR) the tip error is that
+    floor = REFERENCE_ERROR.get(name, 5e-11)
+    assert rel(r.tip, ref.tip) < 2 * r.stats["error_estimate"] + floor, (rel(r.tip, ref.tip), r.stats)
 
 
 def test_adiabatic_estimate_is_not_optimistic_before_the_asymptotic_range():
