@@ -162,7 +162,7 @@ KEY_DOCS: dict[str, KeyDoc] = {
                                "+ J_L ψ'(1)w'(1)/l²), the same physical state for every basis"),
     "solver.method": KeyDoc("auto", "-", " \\| ".join(METHODS), "integrator; auto: exact at a fixed length, "
                             "else cvodes-adams, or cvodes-bdf when damping makes the problem stiff, or adiabatic "
-                            "for undamped hermite-fe from 4 elements under prescribed motion; adiabatic: "
+                            "for undamped hermite-fe under prescribed motion; adiabatic: "
                             "prescribed motion only, steps not limited by the fastest mode (runtime/adiabatic.py)"),
     "solver.rtol": KeyDoc("1e-8", "-", "> 0", "relative tolerance"),
     "solver.atol": KeyDoc("1e-10", "state units (m, m/s, J)", "> 0", "absolute tolerance"),

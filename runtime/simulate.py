@@ -403,14 +403,13 @@ class Problem:
         damping every Re λ is O(|U|/l), and a high-n spectrum (ω_n ~ n²) is imaginary: BDF then
         resolves the same oscillations as Adams, at a higher cost per step (hermite-fe n = 16:
         265k BDF steps against 159k Adams steps), so Adams stays the choice, except for hermite-fe
-        from 4 elements under prescribed motion: its fastest element mode grows as elements^2 and
-        sets Adams' steps, while the adiabatic method's do not depend on the mesh (l = 2 -> 1 m at
-        rtol 1e-9: 2.7x / 3.7x faster at 4 / 8 elements; at 2 elements Adams is 1.9x faster)."""
+        under prescribed motion: its fastest element mode grows as elements^2 and sets Adams'
+        steps, while the adiabatic method's do not depend on the mesh (l = 2 -> 1 m at rtol 1e-9:
+        1.7x / 5.0x / 10x faster at 2 / 4 / 8 elements)."""
         if self.fixed_length:
             return "exact"
         if not self.scene.effects.damping:
-            fine_mesh = not self.basis.is_eigen and self.n >= 8
-            return "adiabatic" if self.prescribed and fine_mesh else "cvodes-adams"
+            return "adiabatic" if self.prescribed and not self.basis.is_eigen else "cvodes-adams"
         x0 = self.initial_state()
         times = [0.0] if not self.prescribed else [0.0, self.scene.time.t_end / 2, self.scene.time.t_end]
         rate = max(np.max(np.abs(np.linalg.eigvals(self.jac_c(t, x0, self.params)[0]).real)) for t in times)

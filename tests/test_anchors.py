@@ -484,18 +484,21 @@ def test_auto_method_choice(kv, t_end, method):
 
 
 def test_auto_takes_adiabatic_for_hermite_fe_under_prescribed_motion(monkeypatch):
-    """hermite-fe, 4 elements, a retraction at 0.5 m/s: auto runs the adiabatic method (800 steps
-    against Adams' 105 000 at rtol 1e-9), whose tip agrees with Adams at rtol 1e-11 (measured
-    2.5e-9 of max|tip|); 2 elements stay with Adams; when the method cannot follow the frame, auto
-    runs Adams and says why."""
+    """hermite-fe, 4 elements, a retraction at 0.5 m/s: auto runs the adiabatic method (1600 steps
+    against Adams' 157 000 at rtol 1e-11), whose tip agrees with Adams at rtol 1e-11 (measured
+    3.5e-10 of max|tip|); so does 2 elements (1.7x faster than Adams at rtol 1e-9, 3.4e-9 apart),
+    while the eigen bases stay with Adams; when the method cannot follow the frame, auto runs
+    Adams and says why."""
     scene = _scene(l="2 - 0.5*t", n=8, basis="hermite-fe", xi=(0.01,) + (0.0,) * 7, t_end=2.0, rtol=1e-9)
     r = axbeam.simulate(scene)
     ref = axbeam.simulate(scene, method="cvodes-adams", rtol=1e-11, atol=1e-13)
     assert r.success and r.method == "adiabatic", r.message
-    assert np.abs(r.tip - ref.tip).max() / np.abs(ref.tip).max() < 2.5e-8
+    assert np.abs(r.tip - ref.tip).max() / np.abs(ref.tip).max() < 3.5e-9
     assert r.stats["nsteps"] * 50 < ref.stats["nsteps"]
     coarse = _scene(l="2 - 0.5*t", n=4, basis="hermite-fe", xi=(0.01, 0.0, 0.0, 0.0), t_end=0.1)
-    assert axbeam.simulate(coarse).method == "cvodes-adams"
+    assert axbeam.simulate(coarse).method == "adiabatic"
+    modes = _scene(l="2 - 0.5*t", n=4, xi=(0.01, 0.0, 0.0, 0.0), t_end=0.1)
+    assert axbeam.simulate(modes).method == "cvodes-adams"
 
     def cannot(*a, **k):
         raise SolverError("adiabatic: needs oscillatory modes (planted)")
