@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 import axbeam
-from axbeam.data import FEM_DIR
+from axbeam.data import FEM_DIR, fem_settings
 from axbeam.runtime.paper import mesh_convergence
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,9 +27,7 @@ SCENE = ROOT / "scenes" / "paper-retraction.toml"
 DATA = FEM_DIR / "paper-retraction-hermite-fe.csv"
 
 
-def settings(elements: int, method: str = "adiabatic") -> list[str]:
-    return ["initial.xi_basis=clamped-mass", "modes.basis=hermite-fe", f"modes.n={2 * elements}",
-            f"solver.method={method}", "solver.rtol=1e-9", "solver.atol=1e-11", "solver.max_steps=1000000"]
+settings = fem_settings
 
 
 def main() -> None:

@@ -156,17 +156,23 @@ def test_static_sag_hermite_fe_is_exact(l):
     loads), so one element (n = 2) and two (n = 4) must give the closed form. g acts along
     -X, the deflection w along +X: the tip goes negative. Measured |tip/closed form + 1| (rtol
     1e-12, atol 1e-15; at the scenes' 1e-10/1e-12 the settled state is only good to ~1e-12):
-    l = 1: 6.7e-16 (n = 2), 1.0e-15 (n = 4); l = 2.5: 5.6e-16, 3.1e-15. Asserted 3e-14. At l = 2.5 the
-    two terms are 0.1497 m and 0.0639 m, at l = 1 0.0061 m and 0.0041 m: a wrong power of l,
-    a lost tip term or a lost 1/8 fails by far."""
+    l = 1: 6.7e-16 (n = 2), 1.0e-15 (n = 4); l = 2.5: 5.6e-16, 3.1e-15 (another CPU: 3.35e-14 at
+    l = 2.5, n = 4). The settled state solves K xi = f in floating point: a backward-stable
+    solve's relative error is bounded by about cond(K) eps, so the bound is 2 cond(K) eps from
+    the model's own stiffness matrix (cond 19.3 at n = 2, 420 at n = 4: 8.6e-15 and 1.9e-13),
+    not one machine's rounding. At l = 2.5 the two terms are 0.1497 m and 0.0639 m, at l = 1
+    0.0061 m and 0.0041 m: a wrong power of l, a lost tip term or a lost 1/8 fails by far."""
+    from axbeam.models import scene_basis
     exact = _sag(l)
     for n in (2, 4):
+        _, K = scene_basis(_scene(l=l, n=n, basis="hermite-fe")).matrices(l)
+        bound = 2 * np.linalg.cond(K) * np.finfo(float).eps
         tip, settled = _static_tip(l, n, "hermite-fe")
         print(f"hermite-fe l={l} n={n}: tip {tip:.15g}, closed form {-exact:.15g}, "
               f"rel {tip / exact + 1:.1e}, settled {settled:.1e}")
         assert settled < 1e-9
         assert tip < 0
-        assert abs(tip / exact + 1) < 3e-14, (l, n, tip, exact)
+        assert abs(tip / exact + 1) < bound, (l, n, tip, exact, bound)
 
 
 # measured |static tip| / closed form - 1 of the clamped-mass modes, n = 1, 2, 4, 6

@@ -173,16 +173,21 @@ def test_paper_command(tmp_path, monkeypatch, capsys):
 
 def test_stored_converged_fem_is_what_its_settings_give():
     """The stored 4-element run (axbeam/data/fem) is reproduced by a live run with the settings
-    benchmarks/fem_fig3.py states (the same steps: rounding only), and agrees with Adams at rtol
-    1e-11 over the first 0.5 s (measured 3.6e-10 of max|tip| over the whole run)."""
-    import sys
-    sys.path.insert(0, str(SCENES.parent / "benchmarks"))
-    from fem_fig3 import DATA, SCENE, settings
-    stored = np.genfromtxt(DATA, delimiter=",", names=True)
-    r = axbeam.simulate(axbeam.load_scene(SCENE, settings(4)))
+    that made it (axbeam.data.fem_settings), to the accuracy the run claims: two runs each within
+    the adiabatic method's error estimate of the truth (1.0e-10 of max|tip| here) differ by at
+    most twice it. On the CPU that made it the steps are the same and only rounding differs
+    (measured 2.7e-14); another CPU's kernel (-march=native) gave 2.2e-11 (issue 20), so a
+    bit-level bound would test the CPU, not the model. Also agrees with Adams at rtol 1e-11 over
+    the first 0.5 s (measured 3.6e-10 of max|tip| over the whole run)."""
+    from axbeam.data import FEM_DIR, fem_settings
+    stored = np.genfromtxt(FEM_DIR / "paper-retraction-hermite-fe.csv", delimiter=",", names=True)
+    scene = SCENES / "paper-retraction.toml"
+    r = axbeam.simulate(axbeam.load_scene(scene, fem_settings(4)))
     assert r.method == "adiabatic" and np.array_equal(stored["t"], r.t)
-    assert np.abs(stored["tip_fe4"] - r.tip).max() / np.abs(r.tip).max() < 1e-12
-    adams = axbeam.simulate(axbeam.load_scene(SCENE, settings(4, "cvodes-adams") + ["time.t_end=0.5"]),
+    claimed = r.stats["error_estimate"]
+    assert 0 < claimed < 3e-10
+    assert np.abs(stored["tip_fe4"] - r.tip).max() / np.abs(r.tip).max() < 2 * claimed
+    adams = axbeam.simulate(axbeam.load_scene(scene, fem_settings(4, "cvodes-adams") + ["time.t_end=0.5"]),
                             rtol=1e-11, atol=1e-13)
     k = adams.t.size
     assert np.abs(stored["tip_fe4"][:k] - adams.tip).max() / np.abs(adams.tip).max() < 3e-9
