@@ -1,7 +1,6 @@
 """`axbeam sweep` (runtime/sweep.py): batches, in-process, worker processes and a 2-worker Dask
 LocalCluster give the same rows, and every row is the run `axbeam.simulate` gives."""
 import csv
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -43,8 +42,6 @@ def test_processes_equal_serial(serial):
     assert par["workers"] == 2 and par["rows"] and _same(par, serial)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("distributed") is None,
-                    reason="dask.distributed is not installed (pip install '.[dask]')")
 def test_dask_local_two_workers_equal_serial(serial):
     d = sweep(axbeam.load_scene(SCENE, SET), parse_grid(GRID), jobs=2, dask="local", progress=False)
     assert d["workers"] == 2 and d["backend"] == "dask local" and _same(d, serial)
