@@ -69,7 +69,8 @@ def _vectors(basis, l: float) -> np.ndarray:
 def shape_vectors(problem, l) -> np.ndarray:
     """_vectors at each length in l: (len(l), 14, n), exact per length or from a Chebyshev table
     over the run's range (modes.per_length; tolerance 1e-10: far below the routes' truncation in
-    n), kept on the problem for later calls."""
+    n), kept on the problem for later calls. They change with l even where the shapes do not (the
+    1/l of the convected derivative and of the tip slope), so never once for all lengths."""
     from ..modes.table import per_length
     if not hasattr(problem, "_load_tables"):
         problem._load_tables = {}

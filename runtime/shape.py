@@ -23,7 +23,7 @@ def deflection(result, eta=ETA) -> np.ndarray:
     if not ok.any():
         return w
     # shapes are O(1): an absolute floor covers the columns that vanish (eta = 0)
-    P = per_length(basis, l[ok], lambda x: basis.shapes(eta, x), 1e-12, 1e-13)      # (k, n, len(eta))
+    P = per_length(basis, l[ok], lambda x: basis.shapes(eta, x), 1e-12, 1e-13, through_basis=True)      # (k, n, len(eta))
     w[ok] = np.einsum("kij,ki->kj", P, xi[ok])
     return w
 

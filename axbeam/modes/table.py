@@ -104,13 +104,15 @@ class ChebTable:
 EXACT_LENGTHS = 64      # per_length: up to this many distinct lengths are evaluated one by one
 
 
-def per_length(basis, l, f, tol: float, atol: float, cache: dict | None = None) -> np.ndarray:
-    """f(x) (an array of fixed shape) at each length in l: (len(l), *shape). Once when the basis
-    does not change with l; exactly per distinct length for up to EXACT_LENGTHS of them; else
-    through a Chebyshev table of f over the lengths' range (tol, atol; exact per length if the
-    fit fails). `cache` (a dict) keeps the table for later calls within its range."""
+def per_length(basis, l, f, tol: float, atol: float, cache: dict | None = None,
+               through_basis: bool = False) -> np.ndarray:
+    """f(x) (an array of fixed shape) at each length in l: (len(l), *shape). Once when f depends on
+    l only through the basis (through_basis) and the basis does not change with l; exactly per
+    distinct length for up to EXACT_LENGTHS of them; else through a Chebyshev table of f over the
+    lengths' range (tol, atol; exact per length if the fit fails). `cache` (a dict) keeps the
+    table for later calls within its range."""
     l = np.asarray(l, float)
-    if not getattr(basis, "depends_on_l", False):
+    if through_basis and not getattr(basis, "depends_on_l", False):
         v = f(float(l[0]))
         return np.broadcast_to(v, (l.size, *v.shape))
     ls, inverse = np.unique(l, return_inverse=True)
