@@ -6,12 +6,12 @@ convection or shape_rate, method, rtol), every run from the same physical initia
 clamped-mass run; its own error is estimated from an independent converged route (hermite-fe
 at the finest mesh that ran) and from the clamped-mass self-convergence (n_max − 1 against n_max).
 Error of a run: max over the output times of |tip − tip_ref| / max|tip_ref| (F likewise).
-Files: accuracy.csv, accuracy.json, accuracy.md, accuracy.png (all or nothing, via staging).
+Files: accuracy.csv, accuracy.json, accuracy.md, accuracy.png (all or nothing, via staging; the
+folder's rule is outputs.OutputFolder: accuracy.json, "axbeam": "accuracy", lists them).
 """
 from __future__ import annotations
 
 import csv
-import json
 import math
 import sys
 import time
@@ -21,12 +21,14 @@ import numpy as np
 
 from ..errors import SceneError
 from ..scene import load_scene
-from .outputs import check_out, staging
+from .outputs import OutputFolder
 from .simulate import Problem, simulate
 
 __all__ = ["default_grid", "accuracy", "accuracy_cli", "FAMILIES"]
 
 FAMILIES = ("clamped-mass", "hermite-fe", "effects", "method", "rtol")
+FILES = ("accuracy.csv", "accuracy.json", "accuracy.md", "accuracy.png")
+FOLDER = OutputFolder("accuracy", "accuracy.json", FILES)
 BASE = ["initial.xi_basis=clamped-mass"]
 COLUMNS = ("family", "settings", "tip_error", "tip_rms_error", "F_error", "energy_error",
            "setup_s", "run_s", "wall_s", "steps", "success")
@@ -196,7 +198,7 @@ def write(report, out) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     runs = report["runs"]
-    with staging(out) as tmp:
+    with FOLDER.staging(out) as tmp:
         with open(tmp / "accuracy.csv", "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(COLUMNS)
@@ -205,7 +207,6 @@ def write(report, out) -> Path:
         clean = lambda x: None if isinstance(x, float) and not math.isfinite(x) else x
         js = {**{k: v for k, v in report.items() if k != "runs"},
               "runs": [{k: clean(v) for k, v in r.items() if k != "_result"} for r in runs]}
-        (tmp / "accuracy.json").write_text(json.dumps(js, indent=1) + "\n")
         (tmp / "accuracy.md").write_text(markdown(report))
         fig, ax = plt.subplots(figsize=(7, 4.5))
         for fam in dict.fromkeys(r["family"] for r in runs[1:]):
@@ -225,6 +226,7 @@ def write(report, out) -> Path:
         fig.tight_layout()
         fig.savefig(tmp / "accuracy.png", dpi=110)
         plt.close(fig)
+        FOLDER.write_record(tmp, js)                 # last: it lists the files
     return Path(out)
 
 
@@ -235,7 +237,7 @@ def accuracy_cli(args) -> int:
     grid = default_grid(args.grid)
     for _, ov in grid:                           # bad input (scene, --set, grid): before any work
         load_scene(args.scene, BASE + ov + list(args.set))
-    check_out(args.out, False)
+    FOLDER.check(args.out)                       # its own files, before any work
     report = accuracy(args.scene, args.set, grid, args.budget)
     write(report, args.out)
     ref = report["reference"]

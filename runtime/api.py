@@ -40,7 +40,7 @@ def run(scene_or_path, out=None, overrides=None, method: str | None = None, plot
     """
     scene = load(scene_or_path, overrides if overrides is not None else set)
     if out is not None:
-        check_out(out, plots)                 # before any work
+        check_out(out, plots, animate=False)  # before any work
     result, wall, problem = _simulate(scene, method, progress)
     if out is not None and result.success:
         write_outputs(result, scene, out, plots=plots, extra=_extra(problem, wall))
@@ -95,7 +95,7 @@ def _extra(problem: Problem, wall: float) -> dict:
 def run_scene_cli(args) -> int:
     """`axbeam run SCENE --out DIR [--set K=V ...] [--no-plots] [--quiet]`."""
     scene = load_scene(args.scene, args.set)          # bad input raises before DIR exists
-    check_out(args.out, not args.no_plots)            # and so does an unusable DIR, before any work
+    check_out(args.out, not args.no_plots, getattr(args, "animate", False))   # and an unusable DIR, before any work
     quiet = getattr(args, "quiet", False)
     result, wall, problem = _simulate(scene, None, False if quiet else None, quiet=quiet)
     if not result.success:

@@ -2,6 +2,11 @@
 
 Everything is written into a temporary sibling of DIR and moved into place at the
 end, so a run that fails part-way leaves nothing in DIR.
+
+The output-folder rule of every command that writes a folder (OutputFolder, below): refuse
+before any work an entry that the command would write and that is not its own by its own
+record; never follow a symbolic link; delete only the regular files that the record lists and
+that the command writes; all or nothing through staging.
 """
 from __future__ import annotations
 
@@ -10,14 +15,17 @@ import json
 import math
 import os
 import shutil
+import signal
 import stat
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 __all__ = ["write_outputs", "write_csv", "summary", "plot_result", "staging", "COLUMNS", "units",
-           "column_reference", "sampling_warning", "earlier_run_files", "RUN_FILES", "check_out"]
+           "column_reference", "sampling_warning", "earlier_run_files", "RUN_FILES", "check_out",
+           "check_folder", "check_new_or_empty", "OutputFolder", "RUN"]
 
 # The columns of trajectory.csv: (name, unit, meaning); `_i` stands for i = 1 … n. summary.json's
 # "units" and the column table of docs/scenes.md (tests/test_docs.py) come from here.
@@ -57,25 +65,45 @@ RUN_FILES = ("trajectory.csv", "summary.json", "tip.png", "modes.png", "force.pn
              "loads.png", "shape.csv", "shape.png", "shape.gif")
 
 
-def check_out(out_dir, plots: bool = True) -> Path:
-    """Refuse (SceneError, one line) an output folder the run could not write, or could only write
-    by touching what the user put there; called before any work, and again before writing.
+def check_out(out_dir, plots: bool = True, animate: bool = True) -> Path:
+    """`axbeam run`'s check of its output folder (check_folder, then RUN.check for the files this
+    run would write): called before any work, and again before writing.
 
-    Refused: an empty name or one too long, a symbolic link, something that is not a folder (or a
-    path under a file), a folder or its parent that cannot be written, and a folder holding an
-    entry named like an output (RUN_FILES) that an earlier run did not write: axbeam never
-    deletes or overwrites a user's file, it asks for another folder instead."""
+    An entry named like an output (RUN_FILES) that an earlier run did not write is refused:
+    axbeam never deletes or overwrites a user's file, it asks for another folder instead."""
+    return RUN.check(out_dir, run_files(plots, animate))
+
+
+def run_files(plots: bool = True, animate: bool = True) -> tuple[str, ...]:
+    """The files a run with these options may write (RUN_FILES without the plots or the GIF)."""
+    plots_ = {"tip.png", "modes.png", "force.png", "energy.png", "beta.png", "loads.png", "shape.png"}
+    return tuple(n for n in RUN_FILES if (plots or n not in plots_) and (animate or n != "shape.gif"))
+
+
+def _shown(text: str) -> str:
+    return text if len(text) <= 100 else text[:80] + f"... ({len(text)} characters)"
+
+
+def check_folder(out_dir) -> Path:
+    """The absolute path of an output folder a command can write, or SceneError (one line).
+
+    Refused: an empty name or one too long, a symbolic link (never followed, not even to a
+    folder), something that is not a folder (or a path under a file), a folder or its parent
+    that cannot be written. The files in it are OutputFolder.check's business."""
     from ..errors import SceneError
     if not isinstance(out_dir, (str, os.PathLike)):
         raise SceneError(f"out must be a folder's path (got {out_dir!r:.60} of type {type(out_dir).__name__})")
     text = os.fspath(out_dir)
+    if isinstance(text, bytes):
+        text = os.fsdecode(text)
     if not text.strip():
         raise SceneError("`--out` must name a folder (got an empty path)")
+    if "\0" in text:
+        raise SceneError("`--out` must not contain a NUL character")
     out = Path(os.path.abspath(os.path.expanduser(text)))
 
     def fail(why: str):
-        shown = text if len(text) <= 100 else text[:80] + f"... ({len(text)} characters)"
-        raise SceneError(f"`--out {shown}` {why}")
+        raise SceneError(f"`--out {_shown(text)}` {why}")
 
     try:
         name_max = os.pathconf(out.parent if out.parent.exists() else "/", "PC_NAME_MAX")
@@ -99,14 +127,150 @@ def check_out(out_dir, plots: bool = True) -> Path:
     for folder in ([parent, out] if out.is_dir() else [parent]):
         if not os.access(folder, os.W_OK | os.X_OK) or not _can_write(folder):
             fail(f"cannot be written: no write permission in {folder}")
-    if out.is_dir():
-        ours = {p.name for p in earlier_run_files(out)}
-        names = RUN_FILES if plots else ("trajectory.csv", "summary.json", "shape.csv")
-        clash = [name for name in names if os.path.lexists(out / name) and name not in ours]
-        if clash:
-            fail(f"holds {', '.join(clash)}, which axbeam did not write (no summary.json of an earlier "
-                 f"run lists it); axbeam never replaces a user's file: move it or choose another folder")
     return out
+
+
+def check_new_or_empty(out_dir, command: str) -> Path:
+    """check_folder, and the folder new or empty (`axbeam export`: its file names depend on the
+    model, so it replaces nothing)."""
+    from ..errors import SceneError
+    out = check_folder(out_dir)
+    if out.is_dir() and any(out.iterdir()):
+        raise SceneError(f"`--out {_shown(os.fspath(out_dir))}` is not empty; `axbeam {command}` writes "
+                         f"into a new or empty folder only: give one")
+    return out
+
+
+RECORD_MAX_BYTES = 64 << 20     # a record of ours is far smaller; a bigger file is not ours
+
+
+def read_record(path: Path):
+    """The JSON value of a regular file (never through a symbolic link, never a FIFO or device,
+    at most RECORD_MAX_BYTES), else None."""
+    try:
+        st = os.lstat(path)
+        if not stat.S_ISREG(st.st_mode) or st.st_size > RECORD_MAX_BYTES:
+            return None
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+        with os.fdopen(fd, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                return None
+            data = fh.read(RECORD_MAX_BYTES + 1)
+        if len(data) > RECORD_MAX_BYTES:
+            return None
+        return json.loads(data.decode("utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return None
+
+
+def _kind(path: Path) -> str | None:
+    """None (absent), "file" (a regular file), or what else is there."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return None
+    except OSError:
+        return "entry that cannot be read"
+    if stat.S_ISREG(mode):
+        return "file"
+    return "symbolic link" if stat.S_ISLNK(mode) else "folder" if stat.S_ISDIR(mode) else "special file"
+
+
+@dataclass(frozen=True)
+class OutputFolder:
+    """One command's output-folder rule.
+
+    command: its name (`axbeam <command>`), written as "axbeam" into its record;
+    record: the JSON file it writes into DIR that lists its "outputs" (summary.json, sweep.json, ...);
+    files: every file name the command may ever write, the record among them;
+    legacy: recognises a record written before records carried "axbeam" (None: no such records);
+    legacy_files: what an old record without "outputs" stands for.
+
+    A file in DIR is ours when DIR holds a record of this command (a JSON object whose "axbeam"
+    is `command`, or an old record `legacy` recognises) that lists the file's name, and the name
+    is one of `files` (a record is data, not a licence). check() refuses any entry the command
+    would write that is not a regular file of ours; staging() replaces the earlier run's files
+    (ours, regular files only) as a whole and keeps everything else byte for byte."""
+    command: str
+    record: str
+    files: tuple[str, ...]
+    legacy: object = None
+    legacy_files: tuple[str, ...] = ()
+
+    def ours(self, out) -> set[str]:
+        """The names in DIR that an earlier run of this command wrote, by its own record."""
+        info = read_record(Path(out) / self.record)
+        if not isinstance(info, dict):
+            return set()
+        if "axbeam" in info:
+            if info["axbeam"] != self.command:
+                return set()
+            names = info.get("outputs")
+        elif self.legacy is not None and self.legacy(info):
+            names = info.get("outputs", list(self.legacy_files))
+        else:
+            return set()
+        names = names if isinstance(names, list) else []
+        return {n for n in names if isinstance(n, str) and n in self.files} | {self.record}
+
+    def earlier(self, out) -> list[Path]:
+        """The earlier run's files to replace: regular files (not links) that are ours."""
+        out = Path(out)
+        return [out / n for n in sorted(self.ours(out)) if _kind(out / n) == "file"]
+
+    def check(self, out_dir, writes=None) -> Path:
+        """check_folder, and no entry named like one of `writes` (default: all files) that is not
+        a regular file of an earlier run of this command; SceneError (one line) naming them."""
+        from ..errors import SceneError
+        out = check_folder(out_dir)
+        writes = self.files if writes is None else tuple(writes)
+        stray = sorted(set(writes) - set(self.files))
+        if stray:
+            raise ValueError(f"{self.command} writes {stray}, which are not among its files {self.files}")
+        if not out.is_dir():
+            return out
+        ours = self.ours(out)
+        clash = []
+        for name in dict.fromkeys((*writes, self.record)):
+            kind = _kind(out / name)
+            if kind is None or (kind == "file" and name in ours):
+                continue
+            clash.append(name if kind == "file" else f"{name} (a {kind})")
+        if clash:
+            raise SceneError(
+                f"`--out {_shown(os.fspath(out_dir))}` holds {', '.join(clash)}: not a file that "
+                f"`axbeam {self.command}` wrote there by the {self.record} of an earlier run; axbeam never "
+                f"replaces, deletes or follows a user's entry: move it or choose another folder")
+        return out
+
+    @contextlib.contextmanager
+    def staging(self, out_dir, writes=None):
+        """check(), then a temporary sibling folder to write into; on success its files replace
+        the earlier run's (checked again first), else nothing in DIR changes."""
+        out = self.check(out_dir, writes)
+        with staging(out, previous=self.earlier) as tmp:
+            yield tmp
+            written = sorted(p.name for p in tmp.iterdir())
+            stray = sorted(set(written) - set(self.files))
+            if stray:
+                raise ValueError(f"{self.command} wrote {stray}, which are not among its files {self.files}")
+            self.check(out, written)             # the folder may have changed during the run
+
+    def write_record(self, tmp: Path, info: dict) -> dict:
+        """The record into the staging folder: info with "axbeam" and "outputs" (the files staged
+        so far and the record; write it last). Returns what was written."""
+        names = sorted({p.name for p in Path(tmp).iterdir()} | {self.record})
+        info = {"axbeam": self.command, **{k: v for k, v in info.items() if k not in ("axbeam", "outputs")},
+                "outputs": names}
+        (Path(tmp) / self.record).write_text(json.dumps(_clean(info), indent=1) + "\n", encoding="utf-8")
+        return info
+
+
+def _old_run_summary(info: dict) -> bool:
+    return {"scene", "model", "energy_balance_error"} <= set(info) and "residual_vibration_energy_J" not in info
+
+
+RUN = OutputFolder("run", "summary.json", RUN_FILES, legacy=_old_run_summary, legacy_files=RUN_FILES)
 
 
 def _can_write(folder: Path) -> bool:
@@ -127,8 +291,7 @@ def write_outputs(result, scene, out_dir, plots: bool = True, extra: dict | None
     An earlier run's outputs in out_dir (see earlier_run_files) are removed as a whole, so a
     --no-plots run leaves no old PNGs; files the user put there are kept, and a folder holding a
     file named like an output that no earlier run wrote is refused (check_out)."""
-    check_out(out_dir, plots)
-    with staging(out_dir, previous=earlier_run_files) as tmp:
+    with RUN.staging(out_dir, run_files(plots, animate)) as tmp:
         write_csv(result, tmp / "trajectory.csv")
         from .shape import write_animation, write_shape_csv
         write_shape_csv(result, tmp / "shape.csv")
@@ -136,40 +299,31 @@ def write_outputs(result, scene, out_dir, plots: bool = True, extra: dict | None
             plot_result(plot_sampling(result, scene), tmp, title=scene.name)
         if animate:
             write_animation(result, tmp / "shape.gif", title=scene.name)
-        info = summary(result, scene, extra)
-        info["outputs"] = sorted([p.name for p in tmp.iterdir()] + ["summary.json"])
-        text = json.dumps(_clean(info), indent=1) + "\n"
-        (tmp / "summary.json").write_text(text, encoding="utf-8")
+        RUN.write_record(tmp, summary(result, scene, extra))
     return Path(out_dir)
 
 
 def earlier_run_files(out: Path) -> list[Path]:
-    """The files an earlier `axbeam run` wrote into out: only if out holds a summary.json of ours
-    (a JSON object with "scene", "model" and "energy_balance_error"); then the names its "outputs"
-    lists, or (older summaries) the names in RUN_FILES. Plain file names only, never a folder."""
-    try:
-        info = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return []
-    if not (isinstance(info, dict) and {"scene", "model", "energy_balance_error"} <= set(info)):
-        return []
-    names = info.get("outputs")
-    names = names if isinstance(names, list) else list(RUN_FILES)
-    names = {n for n in names if isinstance(n, str) and n in RUN_FILES} | {"summary.json"}
-    return [out / n for n in sorted(names) if (out / n).is_file() and not (out / n).is_symlink()]
+    """The files an earlier `axbeam run` wrote into out (RUN.earlier): only if out holds a
+    summary.json of ours ("axbeam": "run", or an older one with "scene", "model" and
+    "energy_balance_error"); then the names its "outputs" lists (older summaries: RUN_FILES) that
+    are in RUN_FILES. Regular files only, never a link or a folder."""
+    return RUN.earlier(out)
 
 
 @contextlib.contextmanager
 def staging(out_dir, previous=None):
     """A temporary sibling folder of out_dir; its files go into out_dir only when the block succeeds.
 
-    A missing or empty out_dir is replaced by the folder; a non-empty one receives
-    the files one by one (other files in it are kept). previous(out_dir), if given, lists
-    an earlier run's files, removed (on success only) before the new ones move in."""
+    A missing out_dir is replaced by the folder; an existing one receives the files one by one
+    (other files in it are kept; never through a symbolic link). previous(out_dir), if given,
+    lists an earlier run's files: the new files may replace them, and those not replaced are
+    removed (on success only, after the new ones are in place). Use OutputFolder.staging, which
+    checks the folder first."""
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
         from ..errors import SceneError
-        raise SceneError(f"`--out {out}` exists and is not a folder")
+        raise SceneError(f"`--out {out}` is a symbolic link or not a folder")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:
@@ -177,10 +331,8 @@ def staging(out_dir, previous=None):
         os.umask(umask)
         os.chmod(tmp, 0o777 & ~umask)           # mkdtemp makes it 0700
         yield tmp
-        if previous is not None and out.is_dir():
-            for path in previous(out):
-                path.unlink(missing_ok=True)
-        _move_into_place(tmp, out)
+        earlier = previous(out) if previous is not None and out.is_dir() and not out.is_symlink() else []
+        _move_into_place(tmp, out, earlier)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -305,21 +457,38 @@ def _clean(x):
     return x
 
 
-def _move_into_place(tmp: Path, out: Path) -> None:
-    if not out.exists():
+def _move_into_place(tmp: Path, out: Path, earlier=()) -> None:
+    """tmp's files into out: a missing out becomes tmp; into an existing folder (kept itself: its
+    permissions, owner and inode) each file replaces only an absent name or a regular file of
+    `earlier`, all checked before anything moves; then the files of `earlier` not replaced are
+    removed. SIGINT and SIGTERM wait until the moves are done (all or nothing)."""
+    from ..errors import SceneError
+    if not os.path.lexists(out):
         os.replace(tmp, out)
         return
-    if not any(out.iterdir()):
-        os.chmod(tmp, stat.S_IMODE(out.stat().st_mode))     # the replaced folder's permissions kept
-        out.rmdir()
-        os.replace(tmp, out)
-        return
-    for item in tmp.iterdir():              # a non-empty DIR: replace our files only
-        target = out / item.name
-        if target.is_dir() and not target.is_symlink():
-            from ..errors import SceneError     # never a user's folder (check_out refuses it first)
-            raise SceneError(f"`--out {out}` holds a folder {item.name}, which axbeam did not write")
-        os.replace(item, target)
+    if out.is_symlink() or not out.is_dir():
+        raise SceneError(f"`--out {out}` is a symbolic link or not a folder")
+    earlier = {Path(p).name for p in earlier}
+    items = sorted(tmp.iterdir())
+    for item in items:                      # nothing moves unless every target may be replaced
+        kind = _kind(out / item.name)
+        if kind is not None and not (kind == "file" and item.name in earlier):
+            raise SceneError(f"`--out {out}` holds {item.name}" + ("" if kind == "file" else f" (a {kind})")
+                             + ", which axbeam did not write; move it or choose another folder")
+    blocked = {signal.SIGINT, signal.SIGTERM}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, blocked)
+    except (AttributeError, OSError, ValueError):
+        old = None
+    try:
+        for item in items:
+            os.replace(item, out / item.name)
+        for name in sorted(earlier - {item.name for item in items}):
+            if _kind(out / name) == "file":
+                (out / name).unlink(missing_ok=True)
+    finally:
+        if old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 # ----------------------------------------------------------------------------- plots

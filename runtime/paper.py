@@ -9,7 +9,6 @@ drawn dashed.
 """
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -20,7 +19,7 @@ import numpy as np
 import axbeam
 from ..errors import SolverError
 from ..scene import load_scene
-from .outputs import _clean, _figure, staging
+from .outputs import OutputFolder, _figure
 from .stability import frozen_eigenvalues
 from .simulate import Problem, simulate
 
@@ -28,6 +27,8 @@ __all__ = ["paper_figures", "paper_cli", "frozen_eigenvalues"]
 
 REPO = Path(axbeam.__file__).resolve().parent.parent
 CASES = ("extension", "retraction")
+# the output-folder rule (outputs.OutputFolder): paper.json ("axbeam": "paper") lists the figures
+FOLDER = OutputFolder("paper", "paper.json", tuple(f"fig{k}.png" for k in range(2, 9)) + ("paper.json",))
 FEM = {"modes.basis": "hermite-fe", "modes.n": 8}   # 4 cubic elements: a minute to build, seconds to run
 DT_OUT = 0.001        # denser than the scenes' 0.01 s: the 114 rad/s end of the retraction needs it
 
@@ -90,6 +91,7 @@ def _signs(x: np.ndarray) -> str:
 
 def paper_figures(out_dir, scenes_dir=None, n: int | None = None, fem: bool = True, log=None) -> dict:
     """Run both paper scenes, write fig2.png ... fig8.png and paper.json into out_dir; return the numbers."""
+    FOLDER.check(out_dir)                        # before any work
     log = log or (lambda msg: print(msg, file=sys.stderr))
     scenes_dir = Path(scenes_dir or REPO / "scenes")
     over = [f"time.dt_out={DT_OUT}"] + ([f"modes.n={n}"] if n else [])
@@ -152,9 +154,9 @@ def paper_figures(out_dir, scenes_dir=None, n: int | None = None, fem: bool = Tr
             "last_zero_crossing_s": {"fem": _last_crossing(converged["t"], finest),
                                      "assumed_modes": _last_crossing(converged["t"], r.tip[k])}}
 
-    with staging(out_dir) as tmp:
+    with FOLDER.staging(out_dir) as tmp:
         _figures(runs, fem_run, converged, tmp)
-        (tmp / "paper.json").write_text(json.dumps(_clean(numbers), indent=1) + "\n", encoding="utf-8")
+        FOLDER.write_record(tmp, numbers)            # last: it lists the figures
     return numbers
 
 

@@ -1,61 +1,43 @@
 """Studies on a scene (issue 13): the output-folder rules they share, and `axbeam linearize`.
 
-Every study writes its files through outputs.staging (all or nothing) into a folder checked by
-outputs.check_out; a file in DIR named like one of the study's outputs is replaced only when the
-study's own manifest (its JSON file, which lists "outputs") says an earlier run of it wrote it.
+Every study writes its files by the output-folder rule of outputs.OutputFolder (all or nothing,
+through staging): a file in DIR named like one of the study's outputs is replaced only when the
+study's own manifest (its JSON file, "axbeam": the command, listing "outputs") says an earlier run
+of it wrote it; links and folders are never replaced, followed or deleted.
 """
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SceneError
-from .outputs import _clean, check_out, staging
+from .outputs import OutputFolder
 
 
 # ----------------------------------------------------------------------------- output folders
 
-def _ours(out: Path, manifest: str, command: str) -> set[str]:
-    try:
-        info = json.loads((out / manifest).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return set()
-    if not (isinstance(info, dict) and info.get("axbeam") == command and isinstance(info.get("outputs"), list)):
-        return set()
-    return {n for n in info["outputs"] if isinstance(n, str) and "/" not in n and n not in ("", ".", "..")}
+def study_folder(command: str, manifest: str, names) -> OutputFolder:
+    """The output-folder rule of a study: its manifest and the files `names` (outputs.OutputFolder)."""
+    return OutputFolder(command, manifest, tuple(dict.fromkeys([*names, manifest])))
 
 
 def check_study_out(out, command: str, manifest: str, names) -> Path:
-    """check_out's rules, and no file named like one of `names` that an earlier `command` did not write."""
-    path = check_out(out, plots=False)
-    if path.is_dir():
-        ours = _ours(path, manifest, command)
-        clash = [n for n in names if (path / n).exists() and n not in ours]
-        if clash:
-            raise SceneError(f"`--out {out}` holds {', '.join(clash)}, which `axbeam {command}` did not write "
-                             f"(no {manifest} of an earlier run lists it); axbeam never replaces a user's file: "
-                             f"move it or choose another folder")
-    return path
+    """check_out's rules, and no entry named like one of `names` that is not a regular file an
+    earlier `command` wrote by its manifest (outputs.OutputFolder.check)."""
+    return study_folder(command, manifest, names).check(out)
 
 
 def write_study(out, command: str, manifest: str, info: dict, writers: dict) -> Path:
     """writers: file name -> callable(path) writing it; info goes into the manifest (JSON) with
-    "axbeam": command and "outputs". An earlier run's listed files are removed, others kept."""
-    names = sorted([*writers, manifest])
-    check_study_out(out, command, manifest, names)
-
-    def previous(o: Path):
-        return [o / n for n in sorted(_ours(o, manifest, command) | {manifest})
-                if (o / n).is_file() and not (o / n).is_symlink()]
-
-    with staging(out, previous=previous) as tmp:
+    "axbeam": command and "outputs". An earlier run's files (those its manifest lists among
+    `writers`) are replaced, all else in the folder is kept."""
+    rule = study_folder(command, manifest, writers)
+    with rule.staging(out) as tmp:
         for name, write in writers.items():
             write(tmp / name)
-        info = {"axbeam": command, **info, "outputs": names}
-        (tmp / manifest).write_text(json.dumps(_clean(info), indent=1) + "\n", encoding="utf-8")
+        rule.write_record(tmp, info)
     return Path(out)
 
 
@@ -65,11 +47,13 @@ def save_figure(fig):
 
 # ----------------------------------------------------------------------------- linearize
 
+MAX_LENGTHS = 2000      # `linearize --lengths` count: one mode computation each (hermite-fe n = 512: ~0.1 s)
+
+
 def frozen_scene(scene, L: float):
     """The scene made force-driven at rest at length L with F = 0 (the axial motion is then free)."""
-    from ..scene import scene_from_dict
-    if not (math.isfinite(L) and 0 < L <= scene.beam.l0):
-        raise SceneError(f"`--l` must be in (0, l0] = (0, {scene.beam.l0!r}] (got {L!r})")
+    from ..scene import check_length, scene_from_dict
+    check_length(L, scene, "--l")              # (0, l0], >= 1e-6 l0, the tip ratios
     d = scene.to_dict()
     d["motion"] = {"axial": "force", "F": "0", "l_init": float(L), "U_init": 0.0}
     d["initial"] = {"xi": [], "xidot": []}
@@ -157,6 +141,11 @@ def linearize_cli(args) -> int:
     lo, hi, count = parse_range(args.lengths, "--lengths") if args.lengths else (0.2 * l0, l0, 25)
     if not (0 < lo <= hi <= l0 and count >= 1):
         raise SceneError(f"`--lengths` must be LO:HI:COUNT with 0 < LO <= HI <= l0 = {l0!r} (got {args.lengths})")
+    if count > MAX_LENGTHS:
+        raise SceneError(f"`--lengths` asks for {count} lengths; at most {MAX_LENGTHS} are allowed (a mode "
+                         f"computation each; the plot resolves far fewer) (got {args.lengths})")
+    from ..scene import check_length
+    check_length(lo, scene, "--lengths LO")
     frozen_scene(scene, args.l)                              # checks --l
     names = ["A.csv", "B.csv", "C.csv", "D.csv", "bode.png", "frequencies.csv", "frequencies.png"]
     check_study_out(args.out, "linearize", "linearize.json", names + ["linearize.json"])
