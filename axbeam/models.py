@@ -21,7 +21,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .build import cache_dir, compile_library, file_hash
+from .build import cache_dir, cache_failure, cache_subdir, compile_library, file_hash
 from .errors import BuildError
 from .modes import make_basis
 from .spec import model_key, model_spec
@@ -228,16 +228,25 @@ def ensure_model(spec: dict, force: bool = False, log=None, into: Path | None = 
                                  f"--force` (or restore it with git)")
             folder = None              # a shipped model for other versions: build a current one in the cache
     reason = reason or "not generated yet"
-    root = Path(into or (folder.parent if folder else cache_dir() / "models"))
+    root = Path(into or (folder.parent if folder else cache_subdir("models")))
     root.mkdir(parents=True, exist_ok=True)
-    with open(root / f".{key}.lock", "w") as lock:
+    # the lock lives in the cache, never beside the model: `axbeam derive` leaves the source tree
+    # (generated/) with nothing but the model itself
+    try:
+        lock = open(cache_subdir("locks") / f"{key}.lock", "w")
+    except OSError as exc:
+        raise cache_failure(cache_dir() / "locks", exc) from None
+    with lock:
         fcntl.flock(lock, fcntl.LOCK_EX)           # concurrent builders of one model: one builds
         if not force and (root / key / "manifest.json").exists():
             manifest, again = _check(root / key, spec)
             if again is None:
                 return Model(key, root / key, manifest)
         log(f"axbeam: generating model {key} ({reason}) ...")
-        return _generate(spec, key, root)
+        try:
+            return _generate(spec, key, root)
+        except OSError as exc:           # a read-only or full folder: one line, not a traceback
+            raise cache_failure(root, exc, "write a model into") from None
 
 
 def _copy_model(folder: Path, root: Path, log) -> Path | None:

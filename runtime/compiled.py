@@ -18,7 +18,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..build import CC, CFLAGS, cache_dir, compile_library, verified
+from ..errors import BuildError
+from ..build import CC, CFLAGS, cache_dir, cache_subdir, compile_library, index_library, index_text, verified
 
 _INT = ctypes.c_longlong          # casadi_int in generated code
 _DBL_P = ctypes.POINTER(ctypes.c_double)
@@ -36,11 +37,9 @@ def _index(name: str, link) -> Path:
 
 def cached_library(name: str, link=()) -> Path | None:
     """The library built earlier under this name and link set, if it is still there."""
-    index = _index(name, link)
-    if index.exists():
-        built = Path(index.read_text())
-        if verified(built):
-            return built
+    built = index_library(_index(name, link))      # None for a missing, damaged or foreign index
+    if built is not None and verified(built):
+        return built
     return None
 
 
@@ -60,10 +59,13 @@ def build_library(name: str, functions: list[ca.Function], link=()) -> Path:
         cg.generate(tmp + "/")
         src = Path(tmp) / f"{name}.c"
         built = compile_library(src, link=tuple(link))
-    index.parent.mkdir(parents=True, exist_ok=True)
-    tmp_index = index.with_suffix(f".{os.getpid()}.tmp")
-    tmp_index.write_text(str(built))
-    os.replace(tmp_index, index)
+    tmp_index = index.parent / f"{index.name}.{os.getpid()}.tmp"
+    try:
+        cache_subdir("index")
+        tmp_index.write_text(index_text(built))
+        os.replace(tmp_index, index)
+    except (OSError, BuildError):   # the index only saves regenerating the C next time (a read-only cache)
+        tmp_index.unlink(missing_ok=True)
     return built
 
 
