@@ -35,13 +35,18 @@ COLUMNS = ("family", "settings", "tip_error", "tip_rms_error", "F_error", "energ
 
 
 def _ints(text: str, key: str) -> list[int]:
+    from ..scene import MAX_ACCURACY_VALUES
     out = []
     for part in text.split(","):
         a, _, b = part.partition("-")
         try:
-            out += list(range(int(a), int(b) + 1)) if b else [int(a)]
+            lo, hi = int(a), int(b) if b else int(a)
         except ValueError:
-            raise SceneError(f"`--grid {key}=...` expects integers such as 1-8 or 2,4,8 (got {text!r})") from None
+            raise SceneError(f"`--grid {key}=...` expects integers such as 1-8 or 2,4,8 (got {text[:100]!r})") from None
+        if len(out) + max(0, hi - lo + 1) > MAX_ACCURACY_VALUES:      # before the list is made
+            raise SceneError(f"`--grid {key}=...` has more than {MAX_ACCURACY_VALUES} values, the most a family "
+                             f"may have (docs/scenes.md, Limits)")
+        out += list(range(lo, hi + 1))
     if not out or min(out) < 1:
         raise SceneError(f"`--grid {key}=...` expects integers >= 1 (got {text!r})")
     return out
@@ -155,21 +160,25 @@ def accuracy(path, set_=(), grid=None, budget: float = 300.0, progress=None) -> 
         estimate.update(self_settings=c["settings"], self_tip_difference=c["tip_error"],
                         self_F_difference=c["F_error"])
     diffs = [estimate.get(k) for k in ("route_tip_difference", "self_tip_difference") if estimate.get(k) is not None]
-    estimate["tip_error_estimate"] = min(diffs) if diffs else None
-    estimate["note"] = ("the reference's tip error is at most about the smaller of its difference from the "
-                        "independent converged route and from clamped-mass at n_max - 1 (both converge "
-                        "towards it: the differences bound the error of the coarser of each pair)")
+    # the larger of the two: a smaller one can hide a disagreement (a route that starts elsewhere)
+    estimate["tip_error_estimate"] = max(diffs) if diffs else None
+    estimate["note"] = ("the reference's tip error is estimated as the larger of its difference from the "
+                        "independent converged route (finest hermite-fe) and from clamped-mass at n_max - 1")
+    if len(diffs) == 2 and max(diffs) > 10 * min(diffs) and max(diffs) > 1e-8:
+        estimate["note"] += (f"; the two differ by {max(diffs) / min(diffs):.0f}x: the reference or the route is "
+                             f"not converged, or they do not model the same run")
     return {"scene": str(path), "budget_s": budget, "skipped": skipped, "total_s": time.perf_counter() - t_start,
             "runs": runs, "reference": estimate}
 
 
 def pareto(runs) -> list[tuple[int, dict]]:
-    """The cheapest run reaching each tip-error decade 1e-1 … 1e-10."""
+    """The cheapest run reaching each tip-error decade 1e-1 … 1e-10, by run_s: setup_s holds the
+    one-time generation of a model (seconds per new n), which a user's later runs do not pay."""
     out = []
     for k in range(1, 11):
         ok = [r for r in runs[1:] if r["success"] and r["tip_error"] <= 10.0 ** -k]
         if ok:
-            out.append((k, min(ok, key=lambda r: r["wall_s"])))
+            out.append((k, min(ok, key=lambda r: r["run_s"])))
     return out
 
 
@@ -188,8 +197,9 @@ def markdown(report) -> str:
         lines.append(f"| `{r['settings']}` | {_fmt(r['tip_error'])} | {_fmt(r['tip_rms_error'])} | "
                      f"{_fmt(r['F_error'])} | {_fmt(r['energy_error'])} | {r['setup_s']:.2f} | "
                      f"{r['run_s']:.2f} | {r['steps']} |")
-    lines += ["", "Cheapest settings per tip-error decade:", "", "| tip error ≤ | settings | wall_s |", "|---|---|---|"]
-    lines += [f"| 1e-{k} | `{r['settings']}` | {r['wall_s']:.2f} |" for k, r in pareto(report["runs"])]
+    lines += ["", "Cheapest settings per tip-error decade (by run_s: setup_s includes generating a model once):",
+              "", "| tip error ≤ | settings | run_s | setup_s |", "|---|---|---|---|"]
+    lines += [f"| 1e-{k} | `{r['settings']}` | {r['run_s']:.2f} | {r['setup_s']:.2f} |" for k, r in pareto(report["runs"])]
     return "\n".join(lines) + "\n"
 
 

@@ -113,3 +113,25 @@ def test_hermite_fe_from_clamped_mass_modes_on_a_moving_beam():
         assert fe.energy_error < 1e-8
         errors.append(np.abs(fe.tip - cm.tip).max() / np.abs(cm.tip).max())
     assert errors[1] < 6e-7 and 12 < errors[0] / errors[1] < 22, errors
+
+
+@pytest.mark.parametrize("basis,n", [("hermite-fe", 8), ("clamped-free", 4)])
+def test_a_static_start_is_kept_when_xi_basis_is_set(basis, n):
+    """`axbeam accuracy` adds initial.xi_basis = clamped-mass to every run; with initial.static the
+    start is the static deflection in the run's own basis, not a projection of zero coordinates
+    (which once started hermite-fe undeflected: every row had the same error 2.6e-3). The tip at
+    t = 0 against the closed form rho_A g l^4/(8 EI) + M_L g l^3/(3 EI): hermite-fe's cubic
+    elements give the nodal deflections of a uniform load exactly (measured 2.5e-14; bound 1e-12,
+    the solve's rounding cond(K) eps at 4 elements); clamped-free's 4 modes (measured 2.7e-4;
+    bound 2e-3)."""
+    from axbeam.runtime.simulate import Problem
+    scene = "scenes/gravity-damping-inertia.toml"     # gravity, M_L, J_L, kv; l(0) = 1 m
+    sets = {"modes.basis": basis, "modes.n": n, "initial.static": True, "initial.xi": []}
+    plain = Problem(load_scene(scene, sets))
+    projected = Problem(load_scene(scene, {**sets, "initial.xi_basis": "clamped-mass"}))
+    x0 = projected.initial_state()
+    assert np.array_equal(x0, plain.initial_state())
+    b, l = plain.scene.beam, 1.0
+    sag = -(b.rho_A * b.g * l ** 4 / (8 * b.EI) + b.M_L * b.g * l ** 3 / (3 * b.EI))
+    tip = float(plain.model["tip"](np.r_[l, x0[:n]], plain.table(l)))
+    assert abs(tip - sag) < (1e-12 if basis == "hermite-fe" else 2e-3) * abs(sag)
