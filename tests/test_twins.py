@@ -177,3 +177,50 @@ def test_root_moment_is_the_same_on_every_basis(fast_deployments):
     scale = np.max(np.abs(M["clamped-mass"]))
     for basis in ("hermite-fe", "clamped-free"):
         assert np.max(np.abs(M[basis] - M["clamped-mass"])) < 2e-4 * scale, basis
+
+
+def _loads_by_differences(p, r, t0, h=5e-4, points=48):
+    """(M_root, Q_root) at t0 from the computed shape alone: w(s, t) = sum psi_i(s/l, l) xi_i at
+    the states r.sol gives at t0 + k h (k = -2..2), followed along material paths s(t) = s0 +
+    l(t) - l(t0) (w = 0 inside the joint), their accelerations by the 5-point second difference,
+    and the balance of the outer beam by its own Gauss quadrature of rho_A (w_tt + g) along s
+    (no shape integrals, no right-hand side, no convected derivative)."""
+    b, n = p.scene.beam, p.n
+    M_L, J_L = axbeam.models.effective_tip(p.scene)
+    ks, weights = np.arange(-2, 3), np.array([-1, 16, -30, 16, -1]) / (12 * h * h)
+    ts = t0 + ks * h
+    ls = p.motion(ts)[0]
+    xi = r.sol(ts)[:n]                                  # (n, 5)
+    x, wq = np.polynomial.legendre.leggauss(points)
+    s0, wq = ls[2] * (x + 1) / 2, wq * ls[2] / 2
+
+    def w(s, k, d=0):                                   # w or w_s at arclength s, time ts[k]
+        eta = s / ls[k]
+        inside = eta >= 0
+        out = np.zeros_like(s)
+        out[inside] = p.basis.shapes(eta[inside], ls[k], d_eta=d).T @ xi[:, k] / ls[k] ** d
+        return out
+
+    W = np.array([w(s0 + ls[k] - ls[2], k) for k in range(5)])
+    tipW = np.array([w(np.array([ls[k]]), k)[0] for k in range(5)])
+    slope = np.array([w(np.array([ls[k]]), k, 1)[0] for k in range(5)])
+    a, a_tip, theta_dd = weights @ W, weights @ tipW, weights @ slope
+    Q = -M_L * (a_tip + b.g) - b.rho_A * wq @ (a + b.g)
+    M = -J_L * theta_dd - ls[2] * M_L * (a_tip + b.g) - b.rho_A * wq @ (s0 * (a + b.g))
+    return M, Q
+
+
+@pytest.mark.parametrize("basis", ["clamped-mass", "clamped-free", "hermite-fe"])
+def test_root_loads_against_a_momentum_balance_of_the_computed_shape(fast_deployments, basis):
+    """The M_root, Q_root columns against the balance of the computed shape by differences along
+    material paths (_loads_by_differences) at three times of the deployment, U = 2.0, 4.0, 2.0 m/s.
+    Measured (h = 5e-4 s) at most 1.0e-6 (M, hermite-fe; 1e-8 on the eigen bases) and 1.9e-6 (Q)
+    of max|M|, max|Q|; asserted 1e-5 and 2e-5. The differences' rounding (state error / h^2)
+    dominates: at h = 1e-4 hermite-fe's rises to 2e-5. The once-wrong l-independent bases: 4e-2."""
+    p, r = fast_deployments[basis]
+    M, Q = root_loads(p, r.t, r.y.T)
+    for t0 in (0.25, 0.5, 0.75):
+        k = int(np.argmin(np.abs(r.t - t0)))
+        Md, Qd = _loads_by_differences(p, r, r.t[k])
+        assert abs(M[k] - Md) < 1e-5 * np.max(np.abs(M)), (t0, M[k], Md)
+        assert abs(Q[k] - Qd) < 2e-5 * np.max(np.abs(Q)), (t0, Q[k], Qd)
