@@ -20,7 +20,7 @@ import numpy
 
 from axbeam.errors import SceneError
 from axbeam.expr import Expression, parse_expression
-from axbeam.tables import INTERP, MAX_TABLE_BYTES, Tabulated, load_tabulated
+from axbeam.tables import INTERP, MAX_TABLE_BYTES, Tabulated, decode_text, load_tabulated, read_bounded
 
 __all__ = ["Beam", "Modes", "Effects", "Motion", "Initial", "Solver", "Time", "Scene",
            "load_scene", "scene_from_dict", "apply_overrides", "key_reference", "KEY_DOCS", "BASES", "AXIAL", "METHODS", "TRACKING", "EFFECTS"]
@@ -60,6 +60,20 @@ MAX_SCENE_BYTES = 1_000_000     # scene file size
 MAX_DEPTH = 8                   # nesting of tables and arrays in a scene
 MAX_INT = 2**63 - 1             # |integer literal|: TOML's 64-bit integers
 MAX_STEPS = 10**9               # solver.max_steps
+MIN_LENGTH = 1e-6               # every length a run visits is >= MIN_LENGTH * l0
+MAX_TIP_RATIO = {"M": 1e6, "J": 1e8}   # M_L/(rho_A l), J_L/(rho_A l^3) at the run's shortest length (eigen bases)
+BEAM_RANGE = (1e-30, 1e30)      # |beam number| (nonzero ones): products of a few stay far inside float64
+MAX_SWEEP_POINTS = 10_000       # `axbeam sweep --grid`: runs (the product of the counts)
+MAX_CHART_POINTS = 100_000      # `axbeam floquet --chart`: a count x Omega count (one monodromy each)
+MAX_ACCURACY_VALUES = 64        # `axbeam accuracy --grid clamped-mass=...,hermite-fe=...`: values per family
+MAX_LENGTHS = 2000              # `axbeam linearize --lengths` count: one mode computation each
+MAX_DATA_BYTES = MAX_TABLE_BYTES   # `axbeam fit --data`: bytes (and at most MAX_TABLE_ROWS rows)
+
+
+def _n(count: int) -> str:
+    """10000 -> "10 000" (the docs' digit grouping)."""
+    return f"{count:_}".replace("_", " ")
+
 
 LIMITS = (
     ("`modes.n`", "≤ 60 for clamped-mass, clamped-free and frozen; ≤ 512 for hermite-fe",
@@ -71,6 +85,23 @@ LIMITS = (
      "not a scene (and would be read whole into memory)"),
     ("`motion.F_table`, `motion.l_table`", f"≤ {MAX_TABLE_BYTES // 10**6} MB and ≤ 10⁶ rows",
      "a million rows of two full-precision numbers are ~40 MB; the table is read whole into memory"),
+    ("lengths", "every length a run visits (`motion.l`, `motion.l_table`, `motion.l_init`, `modes.l_ref`, "
+     "`ocp.l_end`, `--l`, `--lengths`) ≥ 10⁻⁶ l0", "the model carries l⁻³ (stiffness) and ω ∝ l⁻²: at 10⁻⁶ l0 the "
+     "frequencies are 10¹² times those at l0, beyond any integration; below, an underflowing length (1e-300) "
+     "makes the frequency equation NaN"),
+    ("tip ratios", "clamped-mass and frozen bases: M = M_L/(ρA l) ≤ 10⁶ and J = J_L/(ρA l³) ≤ 10⁸ at the run's "
+     "shortest length (frozen: at l_ref)", "the roots of the frequency equation lose digits as the tip outweighs "
+     "the beam (measured against 80-digit roots: relative error ≤ 6e-12 within the limits; 3e-11 at M = 10¹⁰, "
+     "6e-10 at M = J = 10⁸, 3e-3 at M = 10²⁰)"),
+    ("beam numbers", "`beam.rho_A`, `beam.EI`, `beam.l0` in [10⁻³⁰, 10³⁰]; `beam.M_L`, `beam.J_L`, `beam.kv`, "
+     "`beam.g`: 0 or of magnitude in [10⁻³⁰, 10³⁰]", "the model multiplies a few of them with powers of l: within 10^±30 every "
+     "product stays far inside double precision (10^±308), beyond they overflow to inf or NaN"),
+    ("counts", f"`sweep --grid`: ≤ {_n(MAX_SWEEP_POINTS)} runs (the product of the counts); `floquet --chart`: "
+     f"a count × Omega count ≤ {_n(MAX_CHART_POINTS)}; `accuracy --grid`: ≤ {MAX_ACCURACY_VALUES} values per "
+     f"family; `linearize --lengths`: COUNT ≤ {_n(MAX_LENGTHS)}", "each point is a run, a monodromy "
+     "integration or a mode computation (0.01–10 s); the grids are held in memory before the first one starts"),
+    ("`fit --data`", f"≤ {MAX_DATA_BYTES // 10**6} MB and ≤ 10⁶ rows", "as a table: the file is read whole "
+     "into memory (a stream such as /dev/zero is cut at the limit)"),
     ("nesting", f"tables and arrays ≤ {MAX_DEPTH} levels deep", "a scene needs 3 (section, key, list); deeper "
      "input would exhaust the parser's recursion"),
     ("numbers", "integers within ±(2⁶³ − 1) (TOML's 64-bit range), floats finite; "
@@ -116,7 +147,7 @@ KEY_DOCS: dict[str, KeyDoc] = {
     "modes.n": KeyDoc("required", "-", "integer >= 1; even for hermite-fe (n = 2 × elements); "
                       "≤ 60 (≤ 512 for hermite-fe): see Limits",
                       "number of modes"),
-    "modes.l_ref": KeyDoc("l0", "m", "(0, l0]", "reference length of the frozen basis (checked, unused, "
+    "modes.l_ref": KeyDoc("l0", "m", "(0, l0], ≥ 10⁻⁶ l0", "reference length of the frozen basis (checked, unused, "
                           "for the others)"),
     "modes.tracking": KeyDoc("table", "-", " \\| ".join(TRACKING), "how the beta_i output columns are "
                              "computed: Chebyshev table of exact roots, Newton from the previous root, or "
@@ -128,8 +159,9 @@ KEY_DOCS: dict[str, KeyDoc] = {
                                  _EFFECT_MEANING[name]) for name in EFFECTS},
     "motion.axial": KeyDoc("required", "-", " \\| ".join(AXIAL), "prescribed: l(t) given, F(t) computed; "
                            "force: F(t) given, l(t) integrated"),
-    "motion.l": KeyDoc("required (prescribed)", "m", "expression in t, twice differentiable, in (0, l0] "
-                       "for t in [0, t_end]", "the length outside the hub, l(t)"),
+    "motion.l": KeyDoc("required (prescribed)", "m", "expression in t, twice differentiable (a jump is "
+                       "refused), in (0, l0] and ≥ 10⁻⁶ l0 for t in [0, t_end] (checked on a grid and, by interval bounds, between "
+                       "its points; and again at the run's own times)", "the length outside the hub, l(t)"),
     "motion.F": KeyDoc("required (force)", "N", "expression in t, finite on [0, t_end]",
                        "the axial force the joint applies, F(t) (positive pushes the beam out)"),
     "motion.F_table": KeyDoc("not set", "s, N", "CSV file (path relative to the scene file's folder) with "
@@ -144,7 +176,7 @@ KEY_DOCS: dict[str, KeyDoc] = {
                              "(0, l0]; not with motion.l", "instead of motion.l: the length as a table, "
                              "interpolated by a C² cubic spline (not-a-knot); U and dU/dt are its exact "
                              "derivatives"),
-    "motion.l_init": KeyDoc("required (force)", "m", "(0, l0]", "l(0) of a force-driven run"),
+    "motion.l_init": KeyDoc("required (force)", "m", "(0, l0], ≥ 10⁻⁶ l0", "l(0) of a force-driven run"),
     "motion.U_init": KeyDoc("0", "m/s", "any number", "U(0) = dl/dt at t = 0 of a force-driven run"),
     "initial.xi": KeyDoc("zeros", "m", "list of at most n numbers (padded with zeros)",
                          "modal coordinates ξ_i(0) (w = Σ ψ_i ξ_i, ∫ψ_i² dη = 1)"),
@@ -170,7 +202,7 @@ KEY_DOCS: dict[str, KeyDoc] = {
     "time.t_end": KeyDoc("required", "s", "> 0", "end of the run (it starts at t = 0)"),
     "time.dt_out": KeyDoc("t_end / 1000", "s", "(0, t_end], at most 1e6 rows (see Limits)", "spacing of the output times (rows of "
                           "trajectory.csv); a warning says when it under-samples the highest excited mode"),
-    "ocp.l_end": KeyDoc("required (optimize)", "m", "(0, l0], ≠ l(0)", "`axbeam optimize`: the length to "
+    "ocp.l_end": KeyDoc("required (optimize)", "m", "(0, l0], ≥ 10⁻⁶ l0, ≠ l(0)", "`axbeam optimize`: the length to "
                         "reach, at rest in static equilibrium (it starts at rest in static equilibrium at l(0))"),
     "ocp.T": KeyDoc("required (optimize)", "s", "> 0", "duration of the move; the upper bound of it for "
                     "objective = \"time\""),
@@ -377,20 +409,24 @@ def load_scene(path, overrides: Sequence[str] | Mapping | None = ()) -> Scene:
         raise SceneError(f"a scene must be a path or a Scene (got {_short(path)} of type {type(path).__name__})")
     path = Path(os.fsdecode(path))
     try:
-        with open(path, "rb") as f:
-            raw = f.read(MAX_SCENE_BYTES + 1)        # never more: /dev/zero or a huge file
+        raw = read_bounded(path, MAX_SCENE_BYTES, f"scene file {path}")   # never more: /dev/zero, a huge file
         if len(raw) > MAX_SCENE_BYTES:
             raise SceneError(f"scene file {path} is larger than {MAX_SCENE_BYTES} bytes (1 MB), the most "
                              f"a scene may be (see docs/scenes.md, Limits)")
-        text = raw.decode("utf-8")
+        text = decode_text(raw)                     # a leading BOM is dropped; NUL bytes are binary
     except FileNotFoundError:
         raise SceneError(f"scene file not found: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SceneError(f"cannot read scene file {path}: {exc}") from None
+    except UnicodeDecodeError:          # the codec's message quotes a byte of the file: not shown
+        raise SceneError(f"scene file {path} is not a UTF-8 text file (a TOML scene, docs/scenes.md)") from None
+    except OSError as exc:
+        raise SceneError(f"cannot read scene file {path}: {exc.strerror or type(exc).__name__}") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"{path.name} is not valid TOML: {exc}") from None
+        # the position only: tomllib's reasons can quote the file's text (a key, a character)
+        at = __import__("re").search(r"\(at (line \d+, column \d+|end of document)\)", str(exc))
+        raise SceneError(f"{path.name} is not valid TOML ({at.group(1) if at else 'a syntax error'}; "
+                         f"scene files: docs/scenes.md): {path}") from None
     except RecursionError:
         raise SceneError(f"{path.name} nests tables or arrays too deeply; at most {MAX_DEPTH} levels are "
                          f"allowed") from None
@@ -578,9 +614,52 @@ class _Reader:
 
     def in_length_range(self, key: str, l0: float, default: Any = _MISSING) -> float:
         value = self.get(key, default)
-        if value is not None and not 0 < value <= l0:
-            self.fail(key, f"`{key}` must be in (0, l0] = (0, {l0!r}] (got {value!r})")
+        if value is not None:
+            message = length_problem(value, l0, key)
+            if message:
+                self.fail(key, message)
         return value
+
+
+def length_problem(value, l0: float, key: str) -> str | None:
+    """Why `value` is not a length a run may visit (the message names key, value and the range), or None:
+    in (0, l0] and >= MIN_LENGTH * l0 (docs/scenes.md, Limits)."""
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and 0 < value <= l0):
+        return f"`{key}` must be in (0, l0] = (0, {l0!r}] (got {value!r})"
+    if value < MIN_LENGTH * l0:
+        return (f"`{key}` must be >= 1e-6 l0 = {MIN_LENGTH * l0:.6g} m, the shortest length a run may visit "
+                f"(got {value!r}; docs/scenes.md, Limits)")
+    return None
+
+
+def check_length(value, scene: "Scene", key: str) -> float:
+    """value, a length for `scene` (`modes --l`, `linearize --l`, ...): in (0, l0], >= 1e-6 l0, and
+    within the tip-ratio limits of the scene's basis; else a SceneError naming key."""
+    message = length_problem(value, scene.beam.l0, key)
+    if message:
+        raise SceneError(message)
+    message = tip_ratio_problem(scene.beam, scene.modes, scene.effects, float(value), key)
+    if message:
+        raise SceneError(message)
+    return float(value)
+
+
+def tip_ratio_problem(beam: "Beam", modes: "Modes", effects: "Effects", l_min: float, key: str) -> str | None:
+    """Why the tip ratios M = M_L/(rho_A l), J = J_L/(rho_A l^3) of an eigen basis at the shortest
+    length l_min (frozen: at l_ref) are beyond MAX_TIP_RATIO (the roots lose digits), or None."""
+    if modes.basis not in ("clamped-mass", "frozen"):
+        return None
+    l, at = (modes.l_ref, "modes.l_ref") if modes.basis == "frozen" else (l_min, key)
+    M_L = beam.M_L if effects.tip_mass else 0.0
+    J_L = beam.J_L if effects.rotary_inertia else 0.0
+    for name, value, formula in (("M", M_L / (beam.rho_A * l), "beam.M_L/(beam.rho_A l)"),
+                                 ("J", J_L / (beam.rho_A * l ** 3), "beam.J_L/(beam.rho_A l^3)")):
+        if not value <= MAX_TIP_RATIO[name]:
+            return (f"the tip ratio {name} = {formula} = {value:.3g} at l = {l:.6g} m ({at}) must be <= "
+                    f"{MAX_TIP_RATIO[name]:.0e} for basis {modes.basis}: beyond, the roots of the frequency "
+                    f"equation lose digits (beam.M_L = {beam.M_L!r}, beam.J_L = {beam.J_L!r}, beam.rho_A = "
+                    f"{beam.rho_A!r}; docs/scenes.md, Limits)")
+    return None
 
 
 def _clip(text: str, most: int = 100) -> str:
@@ -603,6 +682,14 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
     beam = Beam(rho_A=r.positive("beam.rho_A"), EI=r.positive("beam.EI"), l0=r.positive("beam.l0"),
                 M_L=r.nonnegative("beam.M_L"), J_L=r.nonnegative("beam.J_L"),
                 kv=r.nonnegative("beam.kv"), g=r.get("beam.g", 0.0))
+    lo, hi = BEAM_RANGE
+    for name in ("rho_A", "EI", "l0", "M_L", "J_L", "kv", "g"):
+        value = abs(getattr(beam, name))
+        floor = lo if name in ("rho_A", "EI", "l0") else 0.0
+        if value > hi or (value < lo and value != floor):
+            allowed = "in [1e-30, 1e30]" if floor else "0 or of magnitude in [1e-30, 1e30]"
+            r.fail(f"beam.{name}", f"`beam.{name}` must be {allowed} (got {getattr(beam, name)!r}): beyond, the "
+                                   f"model's products overflow or underflow double precision (docs/scenes.md, Limits)")
 
     basis = r.choice("modes.basis", BASES)
     n = r.get("modes.n")
@@ -640,7 +727,11 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
                               f"dt_out >= {t_end / (most - 1):.3g})")
     time = Time(t_end=t_end, dt_out=dt_out)
 
-    motion = _motion(r, beam.l0, time)
+    motion, l_min = _motion(r, beam.l0, time)
+    problem = tip_ratio_problem(beam, modes, effects, l_min, "motion.l" if motion.axial == "prescribed" else
+                                "motion.l_init")
+    if problem:
+        r.fail("beam.M_L", problem)
     initial = _initial(r, n)
     if r.has("initial.xi_basis"):
         xi_basis = r.choice("initial.xi_basis", tuple(dict.fromkeys(("clamped-mass", "clamped-free", basis))))
@@ -711,10 +802,58 @@ def _expression_or_table(r: _Reader, name: str, t_end: float):
 
 # prescribed lengths (text, grid size, t_end, l0) that passed the grid check below (5 ms: a table
 # or expression file is not kept, its contents may change)
-_CHECKED_LENGTHS: set = set()
+_CHECKED_LENGTHS: dict = {}     # -> the shortest length on the grid
 
 
-def _motion(r: _Reader, l0: float, time: Time) -> Motion:
+def check_grid(time: Time) -> numpy.ndarray:
+    """The times at which a prescribed motion is checked (and its length range taken, runtime/simulate.py):
+    at least 10 001 points, 4 per output interval, at most 400 001."""
+    return numpy.linspace(0.0, time.t_end, int(min(max(10_001, 4 * time.t_end / time.dt_out + 1), 400_001)))
+
+
+def _between_points(l, grid: numpy.ndarray, low: float, high: float):
+    """(t, l(t)) of a prescribed length outside [low, high] between the grid's points, or None: an
+    expression by interval bounds on each grid step (axbeam/bounds.py), a table's spline at its
+    knots and at the extrema of each cubic piece."""
+    if isinstance(l, Expression):
+        from axbeam.bounds import find_outside
+        return find_outside(l, grid, low, high)
+    ts = numpy.r_[l.t, l.spline.derivative().roots(extrapolate=False)] if l.kind == "spline" else l.t
+    ts = ts[(ts >= 0) & (ts <= grid[-1])]
+    v = l.derivatives(ts)[0]
+    bad = ~((v >= low) & (v <= high))
+    return (float(ts[bad.argmax()]), float(v[bad.argmax()])) if bad.any() else None
+
+
+def _jump(l: Expression, grid: numpy.ndarray, values, l0: float):
+    """(t, dl) of a jump in a prescribed l (where(t < a, 2, 1): U = dl/dt = 0 on both sides), or None.
+
+    On each grid interval the change of l is compared with its Hermite quadrature from U and dU/dt
+    at the ends, exact to O(h^5) for a smooth l; an interval whose change exceeds what U and dU/dt
+    allow (h (|U_k| + |U_k+1|) + h^2 (|dU_k| + |dU_k+1|) + 1e-9 l0) is sampled again 256 times finer: a
+    jump keeps its size there, a smooth but fast l (a false alarm) does not."""
+    l_, U, Ud = values
+    h = numpy.diff(grid)
+
+    def excess(l_, U, Ud, h):
+        with numpy.errstate(all="ignore"):
+            rest = numpy.abs(numpy.diff(l_) - h * (U[1:] + U[:-1]) / 2 - h * h * (Ud[:-1] - Ud[1:]) / 12)
+            allowed = h * (numpy.abs(U[1:]) + numpy.abs(U[:-1])) + h * h * (numpy.abs(Ud[1:]) + numpy.abs(Ud[:-1]))
+        return rest, rest > allowed + 1e-9 * l0
+
+    rest, flagged = excess(l_, U, Ud, h)
+    for k in numpy.nonzero(flagged)[0][numpy.argsort(-rest[flagged])][:8]:
+        fine = numpy.linspace(grid[k], grid[k + 1], 257)
+        v = _on_grid(l, fine)
+        sub, bad = excess(*v, numpy.diff(fine))
+        if bad.any() and sub[bad].max() >= 0.5 * rest[k]:
+            i = int(numpy.nonzero(bad)[0][numpy.argmax(sub[bad])])
+            return float(fine[i]), float(v[0][i + 1] - v[0][i])
+    return None
+
+
+def _motion(r: _Reader, l0: float, time: Time) -> tuple[Motion, float]:
+    """The motion and the shortest length the run visits (prescribed), or its table starts at (force)."""
     axial = r.choice("motion.axial", AXIAL)
     used = {"prescribed": ("motion.l", "motion.l_table"),
             "force": ("motion.F", "motion.F_table", "motion.F_interp", "motion.l_init", "motion.U_init")}[axial]
@@ -724,12 +863,12 @@ def _motion(r: _Reader, l0: float, time: Time) -> Motion:
             r.fail(key, f"`{key}` does not apply to motion.axial = {axial!r} (it uses {', '.join(used)})")
     if r.has("motion.F_interp") and not r.has("motion.F_table"):
         r.fail("motion.F_interp", "`motion.F_interp` applies to `motion.F_table` only (not given)")
-    grid = numpy.linspace(0.0, time.t_end, int(min(max(10_001, 4 * time.t_end / time.dt_out + 1), 400_001)))
+    grid = check_grid(time)
     if axial == "prescribed":
         l = _expression_or_table(r, "l", time.t_end)
         checked = (l.text, grid.size, time.t_end, l0) if isinstance(l, Expression) else None
         if checked in _CHECKED_LENGTHS:   # passed before: simulate(scene, rtol=...) re-builds the scene
-            return Motion(axial=axial, l=l, F=None, l_init=None, U_init=0.0)
+            return Motion(axial=axial, l=l, F=None, l_init=None, U_init=0.0), _CHECKED_LENGTHS[checked]
         values = _on_grid(l, grid)
         # the run evaluates l both through casadi (the right-hand side) and numpy (the length range):
         # a simplification that folds 0*sqrt(-1-t) to 0 in one route must not hide a NaN in the other
@@ -740,22 +879,43 @@ def _motion(r: _Reader, l0: float, time: Time) -> Motion:
             if bad.any():
                 r.fail(l.key, f"`{l.key}` = {l.text!r} must be twice differentiable on [0, t_end]: "
                                    f"{name} is not finite at t = {grid[bad.argmax()]:.6g}")
-        outside = (values[0] <= 0) | (values[0] > l0 * (1 + 1e-12))
+        lengths = values[0]
+        outside = (lengths <= 0) | (lengths > l0 * (1 + 1e-12))
         if outside.any():
             i = outside.argmax()
             r.fail(l.key, f"`{l.key}` = {l.text!r} must stay in (0, l0] = (0, {l0!r}] for t in "
-                               f"[0, {time.t_end!r}] (got l({grid[i]:.6g}) = {values[0][i]:.6g})")
+                               f"[0, {time.t_end!r}] (got l({grid[i]:.6g}) = {lengths[i]:.6g})")
+        short = lengths < MIN_LENGTH * l0
+        if short.any():
+            i = short.argmax()
+            r.fail(l.key, f"`{l.key}` = {l.text!r} must stay >= 1e-6 l0 = {MIN_LENGTH * l0:.6g} m, the shortest "
+                          f"length a run may visit (got l({grid[i]:.6g}) = {lengths[i]:.6g}; docs/scenes.md, Limits)")
+        between = _between_points(l, grid, MIN_LENGTH * l0, l0 * (1 + 1e-12))
+        if between is not None:
+            r.fail(l.key, f"`{l.key}` = {_clip(l.text)!r} leaves [1e-6 l0, l0] = [{MIN_LENGTH * l0:.6g}, {l0!r}] m "
+                          f"between the check points: l({between[0]:.9g}) = {between[1]:.6g} (found by bounding l "
+                          f"between the points of the check grid, step {grid[1] - grid[0]:.3g} s; docs/scenes.md, Limits)")
+        jump = None
+        if isinstance(l, Expression):           # a spline is C²; a step centred on a grid point looks like a
+            shifted = grid[:-1] + 0.381966 * (grid[1] - grid[0])      # steep slope there: a shifted grid too
+            jump = _jump(l, grid, values, l0) or _jump(l, shifted, _on_grid(l, shifted), l0)
+        if jump is not None:
+            r.fail(l.key, f"`{l.key}` = {_clip(l.text)!r} jumps by {jump[1]:.6g} m near t = {jump[0]:.6g} s: a prescribed "
+                          f"length must be continuous (twice differentiable), its change matching U = dl/dt")
+        l_min = float(lengths.min())
         if checked is not None and len(_CHECKED_LENGTHS) < 256:
-            _CHECKED_LENGTHS.add(checked)
-        return Motion(axial=axial, l=l, F=None, l_init=None, U_init=0.0)
+            _CHECKED_LENGTHS[checked] = l_min
+        return Motion(axial=axial, l=l, F=None, l_init=None, U_init=0.0), l_min
     F = _expression_or_table(r, "F", time.t_end)
     with numpy.errstate(all="ignore"):
         values = numpy.broadcast_to(F(grid, numpy), grid.shape)
     bad = ~numpy.isfinite(values)
     if bad.any():
         r.fail(F.key, f"`{F.key}` = {F.text!r} is not finite at t = {grid[bad.argmax()]:.6g}")
-    return Motion(axial=axial, l=None, F=F, l_init=r.in_length_range("motion.l_init", l0),
-                  U_init=r.get("motion.U_init", 0.0))
+    l_init = r.in_length_range("motion.l_init", l0)
+    # the coefficient table of a force-driven run starts at min(l_init/2, l0/20) (runtime/simulate.py)
+    return Motion(axial=axial, l=None, F=F, l_init=l_init, U_init=r.get("motion.U_init", 0.0)), \
+        min(0.5 * l_init, 0.05 * l0)
 
 
 def _on_grid(expr: Expression, grid: numpy.ndarray) -> list[numpy.ndarray]:

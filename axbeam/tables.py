@@ -14,17 +14,63 @@ Interpolation:
 from __future__ import annotations
 
 import io
+import os
+import re
+import stat
 from pathlib import Path
 
 import numpy
 
 from axbeam.errors import SceneError
 
-__all__ = ["Tabulated", "read_table", "INTERP", "MAX_TABLE_BYTES", "MAX_TABLE_ROWS"]
+__all__ = ["Tabulated", "read_table", "read_bounded", "decode_text", "INTERP", "MAX_TABLE_BYTES", "MAX_TABLE_ROWS"]
 
 INTERP = ("linear", "zoh")
 MAX_TABLE_BYTES = 50_000_000    # a table file (a million rows of two full-precision numbers)
 MAX_TABLE_ROWS = 1_000_000
+
+
+class NotAFile(SceneError):
+    """A path that names a FIFO, socket or folder (read_bounded)."""
+
+
+def read_bounded(path, most: int, what: str) -> bytes:
+    """At most most + 1 bytes of the file at path (a caller refuses more than `most`).
+
+    Opened without blocking and checked with fstat first: a FIFO (which would block until a
+    writer comes, or forever), a socket or a folder is refused with a NotAFile (a SceneError)
+    whose message starts with `what` (e.g. "scene file x.toml"); a character device (/dev/zero)
+    is read as far as the bound. FileNotFoundError and other OSErrors propagate."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    try:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise NotAFile(f"{what} is a folder, not a file")
+        if not (stat.S_ISREG(mode) or stat.S_ISCHR(mode) or stat.S_ISBLK(mode)):
+            kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode)
+                    else "not a regular file")
+            raise NotAFile(f"{what} is {kind}, not a regular file (save its contents to a file and give that)")
+        os.set_blocking(fd, True)
+        chunks, size = [], 0
+        while size <= most:
+            chunk = os.read(fd, min(1 << 20, most + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
+
+
+def decode_text(raw: bytes) -> str:
+    """UTF-8 text with a leading byte-order mark dropped (as Python's "utf-8-sig" codec and careful
+    CSV and TOML readers do: Windows editors write one); UnicodeDecodeError for anything else,
+    and for a NUL byte (a binary file, not text)."""
+    text = raw.decode("utf-8-sig")
+    if "\x00" in text:
+        raise UnicodeDecodeError("utf-8", raw, text.index("\x00"), text.index("\x00") + 1, "a NUL byte: not text")
+    return text
 
 
 class Tabulated:
@@ -102,8 +148,7 @@ def read_table(path: Path, key: str, column: str) -> tuple[numpy.ndarray, numpy.
     fewer than 2 rows or times that do not strictly increase."""
     header = f"t,{column}"
     try:
-        with open(path, "rb") as f:
-            raw = f.read(MAX_TABLE_BYTES + 1)
+        raw = read_bounded(path, MAX_TABLE_BYTES, f"`{key}`: {Path(path).name}")
     except FileNotFoundError:
         raise SceneError(f"`{key}`: file not found: {path}") from None
     except OSError as exc:
@@ -112,20 +157,21 @@ def read_table(path: Path, key: str, column: str) -> tuple[numpy.ndarray, numpy.
         raise SceneError(f"`{key}`: {path.name} is larger than {MAX_TABLE_BYTES} bytes, the most a table may be "
                          f"(docs/scenes.md, Limits)")
     try:
-        text = raw.decode("utf-8")
+        text = decode_text(raw)
     except UnicodeDecodeError:
         raise SceneError(f"`{key}`: {path.name} is not a UTF-8 text file (a CSV with header {header!r})") from None
     first, _, body = text.partition("\n")
     if first.strip().replace(" ", "") != header:
-        raise SceneError(f"`{key}`: {path.name} must start with the header line {header!r} "
-                         f"(got {first.strip()[:60]!r})")
+        raise SceneError(f"`{key}`: {path} must start with the header line {header!r} "
+                         f"(its first line is something else; the file's contents are not shown)")
     if body.count("\n") > MAX_TABLE_ROWS:
         raise SceneError(f"`{key}`: {path.name} has more than {MAX_TABLE_ROWS} rows, the most a table may have")
     try:
         data = numpy.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=float)
     except ValueError as exc:
-        detail = str(exc).splitlines()[0][:120]
-        raise SceneError(f"`{key}`: {path.name} must hold two numbers per row, t,{column} ({detail})") from None
+        found = re.search(r"at row (\d+)", str(exc))          # numpy's message quotes the text: only the row
+        where = f" (row {int(found.group(1)) + 1} is not)" if found else ""
+        raise SceneError(f"`{key}`: {path} must hold two numbers per row, t,{column}{where}") from None
     if data.shape[0] < 2 or data.shape[1] != 2:
         raise SceneError(f"`{key}`: {path.name} must hold at least 2 rows of two numbers t,{column} "
                          f"(got {data.shape[0]} rows of {data.shape[1] if data.size else 0})")

@@ -14,8 +14,10 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .. import interrupt
 from ..errors import SceneError, SolverError
 from ..models import Model, ensure_model, parameter_vector, scene_basis, scene_spec
+from ..scene import MIN_LENGTH
 from .compiled import CFunction, build_library, cached_library, graph_digest
 from .table import DEGREE_STEP, CoefficientTable, map_chunks
 
@@ -177,12 +179,12 @@ class Problem:
     def __init__(self, scene, model: Model | None = None, log=None):
         self.scene = scene
         self.basis = scene_basis(scene)
-        self.model = model or ensure_model(scene_spec(scene), log=log)
-        self.p = parameter_vector(scene)
         self.n = scene.modes.n
         self.prescribed = scene.motion.axial == "prescribed"
         self.t_out = np.linspace(0.0, scene.time.t_end, int(round(scene.time.t_end / scene.time.dt_out)) + 1)
-        a, b = self.l_range = self.length_range()
+        a, b = self.l_range = self.length_range()        # checked before the model is built
+        self.model = model or ensure_model(scene_spec(scene), log=log)
+        self.p = parameter_vector(scene)
         t0 = time.perf_counter()
         self.table = CoefficientTable.build(self.model, self.basis, self.p, a, b)
         self.beta_table = None
@@ -208,7 +210,17 @@ class Problem:
         checked the motion finite on [0, t_end] through both the numpy and casadi routes."""
         s = self.scene
         if self.prescribed:
-            ls = np.asarray(s.motion.l(np.linspace(0, s.time.t_end, 20001)), float) * np.ones(20001)
+            # the run's own times too (the outputs; the validator's grid is another): l must stay in
+            # [1e-6 l0, l0] wherever the run looks, or the table would be built on lengths it refuses
+            ts = np.union1d(np.linspace(0, s.time.t_end, 20001), self.t_out)
+            ls = np.asarray(s.motion.l(ts), float) * np.ones(ts.size)
+            l0 = s.beam.l0
+            bad = ~((ls >= MIN_LENGTH * l0) & (ls <= l0 * (1 + 1e-12)))
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise SceneError(f"`motion.l` leaves [1e-6 l0, l0] = [{MIN_LENGTH * l0:.6g}, {l0!r}] m at t = "
+                                 f"{ts[i]:.9g} s (l = {ls[i]:.6g} m), between the validator's check points: "
+                                 f"the run is stopped (docs/scenes.md, Limits)")
             lo, hi = float(ls.min()), float(ls.max())
             pad = 1e-9 * hi
             return lo - pad if hi - lo > pad else lo, hi + pad if hi - lo > pad else lo
@@ -350,15 +362,15 @@ class Problem:
         xi = np.array(s.initial.xi, float)
         xid = np.array(s.initial.xidot, float)
         l0 = float(np.asarray(s.motion.l(0.0))) if self.prescribed else s.motion.l_init
-        if s.initial.xi_basis is not None:      # another basis's coordinates: runtime/projection.py
+        if s.initial.static:                    # a physical state: the same in every basis, no projection
+            xi = self.static_deflection(l0)
+        elif s.initial.xi_basis is not None:    # another basis's coordinates: runtime/projection.py
             from .projection import project_initial
             U0 = float(self.motion(0.0)[1][0]) if self.prescribed else s.motion.U_init
             size = None if s.initial.V0 is None else (lambda d: self._mode1_for_energy(l0, s.initial.V0, d))
             xi, xid = project_initial(s, self.basis, l0, U0, size)
         elif s.initial.V0 is not None:
             xi = self._mode1_for_energy(l0, s.initial.V0)
-        elif s.initial.static:
-            xi = self.static_deflection(l0)
         if self.prescribed:
             return np.concatenate([xi, xid, [0.0, 0.0]])
         return np.concatenate([[l0], xi, [s.motion.U_init], xid, [0.0, 0.0]])
@@ -448,6 +460,8 @@ def _start(scene, method, problem, log, rtol, atol, max_steps, overrides):
     options = {f"solver.{k}": v for k, v in (("rtol", rtol), ("atol", atol), ("max_steps", max_steps))
                if v is not None}
     scene = apply_overrides(scene, overrides, options)
+    if problem is not None:
+        _check_problem_scene(problem, scene)
     problem = problem or Problem(scene, log=log)
     method = method or scene.solver.method
     if method not in METHODS:
@@ -455,6 +469,35 @@ def _start(scene, method, problem, log, rtol, atol, max_steps, overrides):
     if method == "auto":
         method = "auto:" + problem.choose_method()
     return scene, problem, method
+
+
+def _scene_difference(a, b) -> str | None:
+    """The first scene key (dotted) whose value differs between scenes a and b, apart from [solver]
+    (a run's own settings) and the name, description and source; None if there is none."""
+    skip = {"solver", "name", "description", "source"}
+    da, db = a.to_dict(), b.to_dict()
+    for section in sorted((set(da) | set(db)) - skip):
+        va, vb = da.get(section), db.get(section)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            for key in sorted(set(va) | set(vb)):
+                if va.get(key) != vb.get(key):
+                    return f"{section}.{key}: {va.get(key)!r} against {vb.get(key)!r}"
+        elif va != vb:
+            return f"{section}: {va!r} against {vb!r}"
+    return None
+
+
+def _check_problem_scene(problem, scene) -> None:
+    """Refuse a `problem` built from another scene than the one to run (it would integrate its
+    own scene's system and report this one's name and settings)."""
+    if not isinstance(problem, Problem):
+        raise SceneError(f"`problem` must be a Problem (got {type(problem).__name__})")
+    if problem.scene is scene:
+        return
+    diff = _scene_difference(scene, problem.scene)
+    if diff is not None:
+        raise SceneError(f"`problem` was built from another scene ({problem.scene.name!r}) than the one to run "
+                         f"({scene.name!r}): {diff[:200]}; pass problem=Problem(scene) of this scene, or none")
 
 
 def _integrate(problem: Problem, scene, method: str, x0):
@@ -480,6 +523,7 @@ def _integrate(problem: Problem, scene, method: str, x0):
             try:
                 X, stats = adiabatic_flow(problem, x0, rtol, scene.solver.max_steps)
             except SolverError as e:
+                interrupt.check()      # not a frame to fall back from: the user stopped the run
                 if not chosen:
                     raise _Failed(str(e)) from None
                 # a frame the method cannot follow (a real eigenvalue: a buckling load; a mode
@@ -584,6 +628,7 @@ def _cvodes(problem: Problem, x0, method, rtol, atol, max_steps):
             params = problem.params if problem.prescribed else np.r_[t_out[k], problem.params[1:]]
             res = integ(x0=X[-1], p=params)
         except RuntimeError as e:
+            interrupt.check()          # a SIGINT / SIGTERM that CVODES turned into "rhs failed": no retry
             if problem.prescribed and chunk == t_out.size - 1 and t_out.size > 21:
                 chunk = max(1, -(-(t_out.size - 1) // 20))          # locate the failure
                 continue

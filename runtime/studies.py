@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SceneError
+from ..scene import MAX_LENGTHS     # `linearize --lengths` count (docs/scenes.md, Limits)
 from .outputs import OutputFolder
 
 
@@ -46,9 +47,6 @@ def save_figure(fig):
 
 
 # ----------------------------------------------------------------------------- linearize
-
-MAX_LENGTHS = 2000      # `linearize --lengths` count: one mode computation each (hermite-fe n = 512: ~0.1 s)
-
 
 def frozen_scene(scene, L: float):
     """The scene made force-driven at rest at length L with F = 0 (the axial motion is then free)."""

@@ -171,12 +171,15 @@ def clamped_mass_roots(n, M=0.0, J=0.0, h=0.05):
     (f(0) = 2 > 0), plus cells where f' changes sign but f does not (two roots
     in one cell: the extremum is located and checked).
     """
-    if M < 0 or J < 0:
-        raise ValueError("M and J must be >= 0")
+    _check_tip(M, J)
     top = (n + 1.0) * np.pi   # beta_i(M, J) <= clamped-free beta_i < (i - 1/2) pi + 0.32
-    while True:
+    for _ in range(_MAX_GROWTH + 1):
         g = np.arange(0.0, top + h, h)
-        f, fp = freq_eq(g, M, J, deriv=True)
+        with np.errstate(over="ignore", invalid="ignore"):
+            f, fp = freq_eq(g, M, J, deriv=True)
+        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(fp))):
+            raise ValueError(f"the frequency equation is not finite on [0, {top:.4g}] at M = {M!r}, J = {J!r} "
+                             f"(tip mass and inertia ratios too large for double precision)")
         sf, sp = np.signbit(f), np.signbit(fp)
         lo, hi = list(g[:-1][sf[:-1] != sf[1:]]), list(g[1:][sf[:-1] != sf[1:]])
         # cells with no sign change of f but a local minimum of |f| inside (f f' < 0 at
@@ -201,6 +204,23 @@ def clamped_mass_roots(n, M=0.0, J=0.0, h=0.05):
             lo, hi = np.asarray(lo)[order][:n], np.asarray(hi)[order][:n]
             return _refine(lo, hi, M, J)
         top *= 1.5
+    # beta_n < (n - 1/2) pi + 0.32 < top for any M, J >= 0: more grid than that is a broken equation
+    raise ValueError(f"fewer than {n} roots of the frequency equation found below beta = {top / 1.5:.4g} at "
+                     f"M = {M!r}, J = {J!r}")
+
+
+_MAX_GROWTH = 4     # grid extensions (x 1.5 each) before giving up: the first grid already holds n roots
+
+
+def _check_tip(M, J) -> None:
+    """M = M_L/(rho_A l) and J = J_L/(rho_A l^3) must be finite and >= 0 (a NaN from 0/0 at an
+    underflowed length, or an overflowed ratio, would leave the root search without a bracket)."""
+    M, J = np.asarray(M, float), np.asarray(J, float)
+    if not (np.all(np.isfinite(M)) and np.all(np.isfinite(J))):
+        raise ValueError(f"the tip ratios M = M_L/(rho_A l) and J = J_L/(rho_A l^3) must be finite "
+                         f"(got M = {M.ravel()[:3]}, J = {J.ravel()[:3]}: a length that under- or overflows?)")
+    if np.any(M < 0) or np.any(J < 0):
+        raise ValueError("M and J must be >= 0")
 
 
 def clamped_mass_roots_many(n, M, J, h=0.05):
@@ -210,8 +230,7 @@ def clamped_mass_roots_many(n, M, J, h=0.05):
     through clamped_mass_roots itself (with its own grid step)."""
     M, J = np.broadcast_arrays(np.atleast_1d(np.asarray(M, float)), np.atleast_1d(np.asarray(J, float)))
     M, J = M.ravel(), J.ravel()
-    if np.any(M < 0) or np.any(J < 0):
-        raise ValueError("M and J must be >= 0")
+    _check_tip(M, J)
     g = np.arange(0.0, (n + 1.0) * np.pi + h, h)
     f, fp = freq_eq(g[None, :], M[:, None], J[:, None], deriv=True)
     sf, ff = np.signbit(f), np.signbit(f * fp)
