@@ -9,10 +9,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import signal
 import sys
 from typing import Sequence
 
+from axbeam import interrupt
 from axbeam.errors import AxbeamError, SceneError
 
 __all__ = ["main", "build_parser"]
@@ -20,19 +20,20 @@ __all__ = ["main", "build_parser"]
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 
 
-class _Terminated(KeyboardInterrupt):
-    """SIGTERM, raised like Ctrl-C so that every `finally` (staging folders, .gen-* folders,
-    compiler temp files) runs before the exit (status 143)."""
+_Terminated = interrupt.Terminated     # SIGTERM, raised like Ctrl-C (status 143): axbeam/interrupt.py
 
 
 def _on_sigterm(signum, frame):
-    raise _Terminated()
+    interrupt.handler(signum, frame)
 
 
 def _interrupt_in(exc: BaseException):
     """The KeyboardInterrupt (SIGINT, or SIGTERM as _Terminated) behind exc, or None. A signal that
     lands inside a C extension's callback (casadi's SWIG layer) surfaces as a SystemError whose
-    cause is the interrupt."""
+    cause is the interrupt; one that the C code turned into its own error (CVODES' "right-hand side
+    failed", IPOPT's NonIpopt_Exception_Thrown) is known from the record in axbeam.interrupt."""
+    if interrupt.received() is not None:
+        return interrupt.exception()
     seen = set()
     while exc is not None and id(exc) not in seen:
         if isinstance(exc, KeyboardInterrupt):
@@ -162,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                      "`local` for a LocalCluster of --jobs workers)")
     p.set_defaults(handler=_lazy("axbeam.runtime.sweep", "sweep_cli"))
 
-    p = sub.add_parser("fit", help="estimate beam numbers from a measured tip signal (least squares, 95 % intervals)",
+    p = sub.add_parser("fit", help="estimate beam numbers from a measured tip signal (least squares, 95 %% intervals)",
                        description="Least squares on the tip deflection of a prescribed-motion scene, sensitivities "
                                    "by CVODES through CasADi; fit.json ({NAME: {value, ci95}}) and fit.png in DIR. "
                                    "The scene's values (and --set) are the starting point.")
@@ -195,14 +196,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    try:                                # SIGTERM unwinds like Ctrl-C (main thread only)
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
-    except ValueError:
-        previous = None
+    restore = interrupt.install()       # SIGTERM and SIGINT unwind like Ctrl-C and are recorded
     try:
         args = parser.parse_args(argv)
-        return int(args.handler(args) or EXIT_OK)
+        code = int(args.handler(args) or EXIT_OK)
+        interrupt.check()               # a signal that C code swallowed on the way
+        return code
     except (_UsageError, AxbeamError) as exc:
+        if interrupt.received() is not None:     # an error that a swallowed signal caused
+            return _interrupted(interrupt.exception())
         message = " | ".join(line.strip() for line in str(exc).splitlines() if line.strip())
         print(f"axbeam: error: {message}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -213,14 +215,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:          # --help
         return exc.code if isinstance(exc.code, int) else EXIT_OK
     except (KeyboardInterrupt, Exception) as exc:   # SIGINT 130, SIGTERM 143: nothing half-written is left
-        interrupt = _interrupt_in(exc)
-        if interrupt is None:
+        stop = _interrupt_in(exc)
+        if stop is None:
             raise
-        print("axbeam: interrupted", file=sys.stderr)
-        return 143 if isinstance(interrupt, _Terminated) else 130
+        return _interrupted(stop)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        restore()
+
+
+def _interrupted(stop: KeyboardInterrupt) -> int:
+    interrupt.say()                    # the one line, after whatever C code wrote since the signal is dropped
+    return 143 if isinstance(stop, _Terminated) else 130
 
 
 # ----------------------------------------------------------------------------- handlers
@@ -264,8 +269,8 @@ def _modes(args) -> int:
     scene = load_scene(args.scene, overrides)
     beam, m = scene.beam, scene.motion
     l = args.l if args.l is not None else (float(m.l(0.0)) if m.axial == "prescribed" else m.l_init)
-    if not (math.isfinite(l) and 0 < l <= beam.l0):
-        raise SceneError(f"`--l` must be in (0, l0] = (0, {beam.l0!r}] (got {l!r})")
+    from axbeam.scene import check_length
+    check_length(l, scene, "--l")      # (0, l0], >= 1e-6 l0 and the tip ratios (docs/scenes.md, Limits)
 
     from axbeam.modes import modes_report
     from axbeam.models import effective_tip, scene_basis

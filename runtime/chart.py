@@ -31,10 +31,13 @@ def parse_chart(text: str) -> dict:
     parts = dict(p.split("=", 1) for p in str(text).split(",") if "=" in p)
     if set(parts) != {"a", "Omega"} or len(str(text).split(",")) != 2:
         raise SceneError(f"`--chart` must be \"a=START:STOP:COUNT,Omega=START:STOP:COUNT\" (got {text!r})")
-    out = {}
-    for k in ("a", "Omega"):
-        lo, hi, c = parse_range(parts[k], f"--chart {k}")
-        out[k] = np.linspace(lo, hi, c)
+    from ..scene import MAX_CHART_POINTS
+    ranges = {k: parse_range(parts[k], f"--chart {k}") for k in ("a", "Omega")}
+    points = ranges["a"][2] * ranges["Omega"][2]
+    if points > MAX_CHART_POINTS:                  # before any grid is made
+        raise SceneError(f"`--chart` asks for {ranges['a'][2]} x {ranges['Omega'][2]} = {points} points; at most "
+                         f"{MAX_CHART_POINTS} are allowed (a monodromy each; docs/scenes.md, Limits)")
+    out = {k: np.linspace(lo, hi, c) for k, (lo, hi, c) in ranges.items()}
     if out["a"][0] < 0 or out["Omega"][0] <= 0:
         raise SceneError(f"`--chart`: a must be >= 0 and Omega > 0 (got {text!r})")
     return out
@@ -142,10 +145,14 @@ def stability_chart(scene, lm: float, grid: dict, jobs: int | None = None, progr
         chart = Chart(scene, lm, a_max)        # builds (and caches) the model and glue once, here
         setup = time.perf_counter() - t0
         from .sweep import single_threaded_children
+        from functools import partial
+
+        from .. import interrupt
+        # workers: Ctrl-C ignored, SIGTERM unwinds their task; an interrupt here ends them at once
         with single_threaded_children(), ProcessPoolExecutor(
-                jobs, mp_context=mp.get_context("spawn"), initializer=_init,
-                initargs=(scene.to_dict(), scene.source, lm, a_max)) as pool:
-            for part in pool.map(_row, tasks):
+                jobs, mp_context=mp.get_context("spawn"), initializer=interrupt.worker_init,
+                initargs=(_init, scene.to_dict(), scene.source, lm, a_max)) as pool, interrupt.stopping(pool):
+            for part in pool.map(partial(interrupt.run_task, _row), tasks):
                 rows += part
                 bar.update(len(part))
     bar.close()

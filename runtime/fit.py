@@ -28,11 +28,27 @@ STEP = 1e-5
 def read_tip(path) -> tuple[np.ndarray, np.ndarray]:
     """(t, tip) from a CSV with a header naming columns t and tip (trajectory.csv qualifies)."""
     import csv
+    import io
+
+    from ..scene import MAX_DATA_BYTES
+    from ..tables import MAX_TABLE_ROWS, decode_text, read_bounded
     try:
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
+        raw = read_bounded(path, MAX_DATA_BYTES, f"`--data {path}`")      # /dev/zero, a FIFO: refused
+    except FileNotFoundError:
+        raise SceneError(f"`--data {path}`: file not found") from None
     except OSError as e:
-        raise SceneError(f"`--data {path}` cannot be read ({e.strerror})") from None
+        raise SceneError(f"`--data {path}` cannot be read ({e.strerror or type(e).__name__})") from None
+    if len(raw) > MAX_DATA_BYTES:
+        raise SceneError(f"`--data {path}` is larger than {MAX_DATA_BYTES} bytes ({MAX_DATA_BYTES // 10**6} MB), "
+                         f"the most a data file may be (docs/scenes.md, Limits)")
+    try:
+        text = decode_text(raw)
+    except UnicodeDecodeError:
+        raise SceneError(f"`--data {path}` is not a UTF-8 text file (a CSV with columns t and tip)") from None
+    if text.count("\n") > MAX_TABLE_ROWS + 1:
+        raise SceneError(f"`--data {path}` has more than {MAX_TABLE_ROWS} rows, the most a data file may have "
+                         f"(docs/scenes.md, Limits)")
+    rows = list(csv.reader(io.StringIO(text, newline="")))
     if not rows or "t" not in rows[0] or "tip" not in rows[0]:
         raise SceneError(f"`--data {path}` must be a CSV whose header names the columns t and tip")
     it, ip = rows[0].index("t"), rows[0].index("tip")

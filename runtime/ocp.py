@@ -14,6 +14,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from .. import interrupt
 from ..models import ensure_model, parameter_vector, scene_basis, scene_spec
 from ..modes import modes_report
 from .table import CoefficientTable
@@ -110,6 +111,7 @@ def rk4(f: ca.Function, h: float | None, steps: int = 1) -> ca.Function:
     H = ca.MX.sym("h") if h is None else h
     y, dt, X = x, H / steps, []
     for _ in range(steps):
+        interrupt.check()              # casadi's SWIG overloads swallow a KeyboardInterrupt
         k1 = f(y, F)
         k2 = f(y + dt / 2 * k1, F)
         k3 = f(y + dt / 2 * k2, F)
@@ -159,6 +161,7 @@ def shooting(fm, x0, x1, intervals: int, h, steps: int, F_max: float | None = No
     opti.subject_to(X[:, -1] == x1)
     stages = []
     for k in range(intervals):
+        interrupt.check()
         x_next, inside = interval(X[:, k], Fu[k], h)
         opti.subject_to(X[:, k + 1] == x_next)
         stages.append(inside)
@@ -189,9 +192,11 @@ def rest_to_rest(scene, l_target: float, T: float, intervals: int = 40, steps: i
     opti.set_initial(X, x0[:, None] + (xT - x0)[:, None] * (3 * ramp**2 - 2 * ramp**3))
     opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "tol": 1e-10})
     try:
-        sol = opti.solve()
+        with interrupt.watched():
+            sol = opti.solve()
         status, Xv, Fv = "solved", sol.value(X), sol.value(Fu)
     except RuntimeError as e:
+        interrupt.check()
         status, Xv, Fv = f"failed: {e}", opti.debug.value(X), opti.debug.value(Fu)
     return {"t": np.linspace(0, T, intervals + 1), "x": np.asarray(Xv), "F": np.atleast_1d(Fv),
             "x0": x0, "xT": xT, "status": status, "dynamics": fm.dynamics(), "steps": steps,

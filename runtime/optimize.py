@@ -16,7 +16,6 @@ static equilibrium) go into summary.json.
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 import tempfile
@@ -26,17 +25,27 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .. import interrupt
 from ..errors import SceneError
 from ..scene import load_scene, scene_from_dict
 from .ocp import ForceModel, omega_max, shooting
-from .outputs import _clean, check_out, staging
+from .outputs import OutputFolder
 
 __all__ = ["optimize", "optimize_cli", "baseline_profile", "OCP_FILES"]
 
 OCP_FILES = ("control.csv", "trajectory.csv", "baseline.csv", "summary.json", "optimize.png")
+# the output-folder rule (outputs.OutputFolder); summaries written before "axbeam" was recorded
+# are recognised by their residual vibration energy and "outputs"
+OCP = OutputFolder("optimize", "summary.json", OCP_FILES,
+                   legacy=lambda info: "residual_vibration_energy_J" in info and isinstance(info.get("outputs"), list))
 VIBRATION_REGULARISATION = 1e-6      # J/N²: the ∫F² weight beside ∫E_vib in objective "vibration"
 IPOPT_EXTRA: dict = {}              # more IPOPT options (benchmarks try hessian_approximation here)
 H_OMEGA = 0.5                        # RK4 step × highest modal frequency (stability limit 2.8)
+# intervals × RK4 steps per interval (= the RK4 steps over T, ≈ T ω_max / H_OMEGA): the NLP's size.
+# Measured (n = 2, 2 loaded cores): 1 020 steps 1.3 s of IPOPT set-up and 0.25 s per iteration,
+# 5 060 steps 6.5 s and 2 s, 20 200 steps 47 s, +81 MB, 8 s per iteration; ocp.T = 1e6 asked for
+# 3e8 steps and grew without end while the graph was built
+MAX_RK4_STEPS = 20_000
 
 
 def baseline_profile(l_start: float, l_end: float, T: float) -> str:
@@ -152,10 +161,13 @@ def _solve(scene, fm, l0, l1, limits, steps, progress):
         opti.callback(lambda i: progress(i))
     t0 = time.perf_counter()
     try:
-        sol = opti.solve()
+        with interrupt.watched():           # IPOPT's set-up is one C call; signals land in its iterations
+            sol = opti.solve()
         ok, value = True, sol.value
     except RuntimeError:
+        interrupt.check()                   # a signal IPOPT turned into NonIpopt_Exception_Thrown
         ok, value = False, opti.debug.value
+    interrupt.check()
     stats = opti.debug.stats() if not ok else opti.stats()
     wall = time.perf_counter() - t0
     return {"ok": ok, "status": stats.get("return_status", "unknown"), "iterations": max(-1, int(stats.get("iter_count", -1))),
@@ -201,6 +213,8 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
     if o is None:
         raise SceneError(f"{Path(scene.source).name} has no [ocp] table (keys ocp.l_end, ocp.T, ...: "
                          f"docs/scenes.md)")
+    if out is not None:
+        check_ocp_out(out, plots)                        # before any work
     l0, l1 = _l_start(scene), o.l_end
     if abs(l1 - l0) < 1e-9 * scene.beam.l0:
         raise SceneError(f"`ocp.l_end` = {l1!r} m is the start length l(0): there is nothing to move")
@@ -211,7 +225,18 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
     fm = ForceModel(scene, (min(l0, l1) / 2, scene.beam.l0))
     _necessary(scene, fm, l0, l1)
     limits = {"F_max": o.F_max, "U_max": o.U_max, "tip_max": o.tip_max}
-    steps = max(1, int(math.ceil(o.T / o.intervals * omega_max(scene, min(l0, l1)) / H_OMEGA)))
+    w_max = omega_max(scene, min(l0, l1))
+    total = o.T * w_max / H_OMEGA
+    if not total <= MAX_RK4_STEPS:             # before any of the transcription is built
+        raise SceneError(f"`ocp.T` = {o.T!r} s is too long for this beam: RK4 steps of {H_OMEGA} / omega_max "
+                         f"({H_OMEGA / w_max:.3g} s, omega_max = {w_max:.4g} rad/s at l = {min(l0, l1):.6g} m) over "
+                         f"T give ≈ {total:.3g} steps (`ocp.intervals` × steps per interval); the limit is "
+                         f"{MAX_RK4_STEPS}: shorten ocp.T or lower modes.n")
+    steps = max(1, int(math.ceil(o.T / o.intervals * w_max / H_OMEGA)))
+    if o.intervals * steps > MAX_RK4_STEPS:
+        raise SceneError(f"`ocp.intervals` = {o.intervals} with {steps} RK4 steps each (ocp.T = {o.T!r} s) gives "
+                         f"{o.intervals * steps} RK4 steps; the limit is {MAX_RK4_STEPS}: fewer intervals or a "
+                         f"shorter ocp.T")
     r = _solve(scene, fm, l0, l1, limits, steps, progress)
     if not r["ok"]:
         culprit = _which_limit(scene, fm, l0, l1, limits, steps) if r["status"] in (
@@ -265,41 +290,29 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
 
 
 def _earlier(out: Path) -> list[Path]:
-    """An earlier `axbeam optimize` run's files in out (its summary.json lists them)."""
-    try:
-        info = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return []
-    if not (isinstance(info, dict) and "residual_vibration_energy_J" in info and isinstance(info.get("outputs"), list)):
-        return []
-    names = {n for n in info["outputs"] if isinstance(n, str) and n in OCP_FILES}
-    return [out / n for n in sorted(names) if (out / n).is_file() and not (out / n).is_symlink()]
+    """An earlier `axbeam optimize` run's files in out (its summary.json lists them; regular files
+    among OCP_FILES only)."""
+    return OCP.earlier(out)
+
+
+def _writes(plots: bool) -> tuple[str, ...]:
+    return tuple(n for n in OCP_FILES if plots or n != "optimize.png")
 
 
 def check_ocp_out(out_dir, plots: bool = True) -> Path:
-    """check_out's rules, for this command's file names too."""
-    out = check_out(out_dir, plots)
-    if out.is_dir():
-        ours = {p.name for p in _earlier(out)}
-        clash = [n for n in OCP_FILES if (out / n).exists() and n not in ours and (plots or n != "optimize.png")]
-        if clash:
-            raise SceneError(f"`--out {out_dir}` holds {', '.join(clash)}, which axbeam optimize did not write "
-                             f"(no summary.json of an earlier run lists it); axbeam never replaces a user's "
-                             f"file: move it or choose another folder")
-    return out
+    """check_out's rules, for this command's file names (outputs.OutputFolder.check)."""
+    return OCP.check(out_dir, _writes(plots))
 
 
 def _write(out, info, control, opt, base, plots):
     from .outputs import write_csv
-    check_ocp_out(out, plots)
-    with staging(out, previous=_earlier) as tmp:
+    with OCP.staging(out, _writes(plots)) as tmp:
         (tmp / "control.csv").write_bytes(control.read_bytes())
         write_csv(opt, tmp / "trajectory.csv")
         write_csv(base, tmp / "baseline.csv")
         if plots:
             _plot(info, opt, base, tmp / "optimize.png")
-        info["outputs"] = sorted([p.name for p in tmp.iterdir()] + ["summary.json"])
-        (tmp / "summary.json").write_text(json.dumps(_clean(info), indent=1) + "\n", encoding="utf-8")
+        info.update(OCP.write_record(tmp, info))
 
 
 def _plot(info, opt, base, path):

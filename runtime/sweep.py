@@ -46,8 +46,9 @@ def single_threaded_children():
 
 def parse_grid(text: str) -> dict:
     """"beam.EI=50:200:16,beam.M_L=0:0.5:11" -> {"beam.EI": values, "beam.M_L": values}."""
+    from ..scene import MAX_SWEEP_POINTS
     from .studies import parse_range
-    grid = {}
+    grid, runs = {}, 1
     for part in str(text).split(","):
         key, sep, rng = part.partition("=")
         key = key.strip()
@@ -56,6 +57,10 @@ def parse_grid(text: str) -> dict:
         if key in grid:
             raise SceneError(f"`--grid` names {key} twice")
         lo, hi, c = parse_range(rng, f"--grid {key}")
+        runs *= c
+        if runs > MAX_SWEEP_POINTS:             # before any grid is made
+            raise SceneError(f"`--grid` asks for {runs} runs or more (up to {key}, COUNT {c}); at most "
+                             f"{MAX_SWEEP_POINTS} are allowed, the product of the counts (docs/scenes.md, Limits)")
         grid[key] = np.linspace(lo, hi, c)
     return grid
 
@@ -131,8 +136,12 @@ def sweep(scene, grid: dict, jobs: int | None = None, dask: str | None = None, p
         else:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor, as_completed
-            with single_threaded_children(), ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-                futures = [pool.submit(run_batch, *args, b) for b in tasks]
+            from .. import interrupt
+            # workers: Ctrl-C ignored, SIGTERM unwinds their task; an interrupt here ends them at once
+            with single_threaded_children(), ProcessPoolExecutor(
+                    workers, mp_context=mp.get_context("spawn"), initializer=interrupt.worker_init) as pool, \
+                    interrupt.stopping(pool):
+                futures = [pool.submit(interrupt.run_task, run_batch, *args, b) for b in tasks]
                 for fut in as_completed(futures):
                     results.append(fut.result())
                     bar.update(len(results[-1]["rows"]))
