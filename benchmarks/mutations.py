@@ -1,10 +1,20 @@
-"""Mutation study (issue 14, item 6): plant one physics bug at a time and see whether the tests notice.
+"""Mutation study (issues 14, 26): plant one physics bug at a time and see whether the tests notice.
+
+The mutants are data, benchmarks/mutants.toml (its header says the format), read here and by
+tests/test_mutants.py (which checks, in a second, that every mutant still applies to the working
+tree). A mutant names its target by its exact text only (and optionally globs of where to look):
+the study finds the one file of the tracked tree that holds it, and the text must occur exactly
+once in all the searched files (tests/ and benchmarks/ are never searched), so moving code
+between files or folders keeps the mutant, and editing the text stops the study loudly. Its
+catching tests are named by test name (`test_against_reference[paper-retraction]`), resolved to
+node ids by one `pytest --collect-only -q` of the copy's test files that mention them; a name
+matching zero or several tests stops the study.
 
 The repository at HEAD (`git archive HEAD`: committed files only, never the working tree or
-its uncommitted edits) is unpacked into a temporary directory. For each mutant, one exact
-string in one file of that copy is replaced (the target must occur exactly once, so the
-study fails loudly when the code moves), the tests chosen for that mutant run there with
-`python -m pytest -x -q <test ids>`, and the file is restored. Each run has its own fresh
+its uncommitted edits; --overlay copies named working-tree files over it, e.g. a test not yet
+committed, and the JSON records them) is unpacked into a temporary directory. For each mutant
+the target in the copy is replaced, the tests chosen for that mutant run there with
+`python -m pytest -x -q <node ids>`, and the file is restored. Each run has its own fresh
 AXBEAM_CACHE, so no compiled model or glue is ever reused across mutants (a mutant in
 derive/ also changes the model key, which hashes derive/*.py, so its models regenerate).
 
@@ -18,10 +28,15 @@ Before the mutants, a control run of every selected test on the unmutated copy m
 A test that fails (or errors) under a mutant catches it; the first failing test id is
 recorded. A mutant that is not caught is a finding, not something to weaken.
 
-Writes DIR/mutations.json ({"mutants": [{"id", "where", "description", "caught_by", ...}],
-"caught": K, "total": N, ...}) and DIR/mutations.md (the table, also printed).
+A mutant marked `equivalent = true` has been shown to change no number beyond rounding (its
+description says how); it is run and reported but not counted in K of N.
 
-    python benchmarks/mutations.py --out out/mutations [--only ID,ID] [--no-control] [--keep] [--all]
+Writes DIR/mutations.json ({"mutants": [{"id", "where", "description", "caught_by", ...}],
+"caught": K, "total": N (equivalent mutants excluded), "equivalent": [ids], ...}) and
+DIR/mutations.md (the table, also printed).
+
+    python benchmarks/mutations.py --out out/mutations [--only ID,ID] [--overlay FILE,FILE]
+        [--mutants FILE] [--no-control] [--keep] [--all]
 
 --all runs every selected test of each mutant instead of stopping at the first failure
 (slower; shows which mutants only one test sees).
@@ -31,11 +46,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,159 +60,78 @@ from tqdm import tqdm
 
 ROOT = Path(__file__).resolve().parent.parent
 
-T_DERIVE = "tests/test_derive.py"
-T_ANCHORS = "tests/test_anchors.py"
-T_RUNTIME = "tests/test_runtime.py"
-T_MODES = "tests/test_modes.py"
-T_GENERATED = "tests/test_generated.py"
-
-
-def mhk(case: str) -> str:
-    return f"{T_DERIVE}::test_M_h_k_against_quadrature[{case}]"
+MUTANTS_FILE = ROOT / "benchmarks" / "mutants.toml"
+NEVER_SEARCHED = ("tests/", "benchmarks/")    # a mutant plants a bug in the code, not in its checks
+MUTANT_KEYS = {"id", "old", "new", "where", "description", "tests", "equivalent"}
 
 
 @dataclass(frozen=True)
 class Mutant:
     id: str
-    file: str            # path in the repository
-    old: str             # exact text, must occur exactly once
+    old: str             # exact text; exactly one occurrence in the searched files
     new: str
     description: str
-    tests: tuple         # pytest node ids, run in this order with -x
+    tests: tuple         # test names ("test_x[param]"), resolved to node ids by collection
+    where: tuple = ("**/*.py",)     # globs of repository paths to search
+    equivalent: bool = False        # shown to change no number (beyond rounding): run, not counted
 
 
-MUTANTS = [
-    # ---------------------------------------------------------------- a sign in each effect's terms
-    Mutant("convection-sign", "derive/lagrangian.py",
-           "w.d_eta().scale(U * c / l)", "w.d_eta().scale(-U * c / l)",
-           "convection: v gets -U c/l w_eta instead of +U c/l w_eta",
-           (mhk("cm2-convection"), f"{T_RUNTIME}::test_against_reference[paper-extension-material]")),
-    Mutant("shape-rate-sign", "derive/lagrangian.py",
-           "f.d_l_shapes().scale(a * U)", "f.d_l_shapes().scale(-a * U)",
-           "shape_rate: D_t w gets -a U dpsi/dl xi",
-           (mhk("cm2-shape_rate"), f"{T_RUNTIME}::test_against_reference[paper-retraction-material]")),
-    Mutant("tip-mass-ke-sign", "derive/lagrangian.py",
-           'T += P["M_L"] / 2 * vt.T * vt', 'T -= P["M_L"] / 2 * vt.T * vt',
-           "tip_mass: kinetic energy of the tip mass' transverse velocity enters T with a minus",
-           (mhk("cm2-tip_mass"), f"{T_DERIVE}::test_paper_closed_forms_with_tip_mass",
-            f"{T_RUNTIME}::test_against_reference[paper-retraction]")),
-    Mutant("rotary-inertia-sign", "derive/lagrangian.py",
-           'T += P["J_L"] / 2 * rate.T * rate', 'T -= P["J_L"] / 2 * rate.T * rate',
-           "rotary_inertia: J_L theta'^2/2 enters T with a minus",
-           (mhk("cm2-rotary_inertia"), f"{T_ANCHORS}::test_rotary_inertia_frequencies[1.5]")),
-    Mutant("gravity-sign", "derive/lagrangian.py",
-           'V += P["g"] * P["rho_A"] * l * w.integral()', 'V -= P["g"] * P["rho_A"] * l * w.integral()',
-           "gravity: the beam's weight potential with a minus",
-           (mhk("cm2-gravity"), f"{T_ANCHORS}::test_static_sag_hermite_fe_is_exact[1.0]")),
-    Mutant("damping-sign", "derive/lagrangian.py",
-           'dissipation = P["kv"] * P["EI"]', 'dissipation = -P["kv"] * P["EI"]',
-           "damping: Rayleigh function 𝒟 with a minus (force and D output consistently wrong)",
-           (mhk("cm2-damping"), f"{T_ANCHORS}::test_damped_decay_modal_ratios[0.002]")),
-    Mutant("damping-row-sign", "derive/lagrangian.py",
-           "row_xi += gradient(dissipation, xid)", "row_xi -= gradient(dissipation, xid)",
-           "damping: d𝒟/dxi' enters Lagrange's rows with a minus (D output still right)",
-           (mhk("cm2-damping"), f"{T_ANCHORS}::test_damped_decay_modal_ratios[0.002]")),
-    # ---------------------------------------------------------------- dropped tip terms
-    Mutant("tip-mass-ke-dropped", "derive/lagrangian.py",
-           '        T += P["M_L"] / 2 * vt.T * vt\n', "        pass  # mutant: tip-mass kinetic energy dropped\n",
-           "tip_mass: transverse kinetic energy of the tip mass dropped",
-           (mhk("cm2-tip_mass"), f"{T_DERIVE}::test_paper_closed_forms_with_tip_mass",
-            f"{T_RUNTIME}::test_against_reference[paper-retraction]")),
-    Mutant("tip-axial-mass-dropped", "derive/lagrangian.py",
-           '+ (P["M_L"] if "tip_mass" in on else 0)', "+ 0",
-           "tip_mass: M_L dropped from the rigid axial mass (M_L U^2/2)",
-           (mhk("cm2-tip_mass"), f"{T_DERIVE}::test_paper_closed_forms_with_tip_mass")),
-    Mutant("tip-weight-dropped", "derive/lagrangian.py",
-           '            V += P["g"] * P["M_L"] * w.at_tip()\n', "            pass  # mutant: tip weight dropped\n",
-           "gravity + tip_mass: the tip mass' weight potential g M_L w(1) dropped",
-           (mhk("cm4-all"), f"{T_ANCHORS}::test_static_sag_hermite_fe_is_exact[1.0]")),
-    Mutant("rotary-rate-dropped", "derive/lagrangian.py",
-           "rate = D_t(w.d_eta().scale(1 / l)).at_tip()", "rate = D_t(w.d_eta()).scale(1 / l).at_tip()",
-           "rotary_inertia: theta' = d/dt(w_eta(1)/l) loses the -U w_eta/l^2 term",
-           (mhk("cm2-rotary_inertia"),)),
-    # ---------------------------------------------------------------- Christoffel / time-derivative rule
-    Mutant("ddt-atom-dropped", "derive/fields.py",
-           "return U * atom_d_l(X, l_dependent)", "return sp.ZeroMatrix(*X.shape)",
-           "d/dt rule: shape atoms held constant in time (U dA/dl dropped: Christoffel terms lost)",
-           (mhk("cm4-paper"), f"{T_RUNTIME}::test_against_reference[paper-retraction]")),
-    Mutant("ddt-scalar-dropped", "derive/fields.py",
-           "lambda s: sp.diff(s, l) * U + sp.diff(s, U) * Udot", "lambda s: sp.diff(s, U) * Udot",
-           "d/dt rule: scalar factors' l-dependence ignored (U ds/dl dropped)",
-           (mhk("cm4-paper"), f"{T_RUNTIME}::test_against_reference[paper-retraction]")),
-    # ---------------------------------------------------------------- emitted functions (derive/emit.py)
-    Mutant("force-drops-Mrf-xidd", "derive/emit.py",
-           "F_pre = M_UU * Udot + ca.mtimes(M_Ux, xidd) + r_U", "F_pre = M_UU * Udot + r_U",
-           "prescribed axial force F loses M_rf xi'' (issue 14's example)",
-           (f"{T_ANCHORS}::test_prescribed_force_and_energy_against_quadrature",
-            f"{T_RUNTIME}::test_energy_balance_every_shipped_scene[paper-retraction]")),
-    Mutant("power-drops-Mrf-xidd", "derive/emit.py",
-           "[ode_p, F_pre, F_pre * U, 2 * Dis]", "[ode_p, F_pre, (M_UU * Udot + r_U) * U, 2 * Dis]",
-           "W integrated wrong: the prescribed run's power F U without M_rf xi'' (F output right)",
-           (f"{T_ANCHORS}::test_work_and_dissipation_against_their_integrands",
-            f"{T_RUNTIME}::test_energy_balance_every_shipped_scene[paper-retraction]")),
-    Mutant("dissipation-factor", "derive/emit.py",
-           "[ode_p, F_pre, F_pre * U, 2 * Dis]", "[ode_p, F_pre, F_pre * U, Dis]",
-           "D integrated wrong: prescribed run integrates 𝒟 instead of 2𝒟",
-           (f"{T_ANCHORS}::test_work_and_dissipation_against_their_integrands",
-            f"{T_RUNTIME}::test_energy_balance_every_shipped_scene[gravity-damping-inertia]")),
-    Mutant("force-power-factor", "derive/emit.py",
-           "power_f = F * U\n", "power_f = F * U * (1 + 1e-6)\n",
-           "W integrated wrong: force-driven power F U scaled by 1 + 1e-6",
-           (f"{T_ANCHORS}::test_force_driven_outputs",
-            f"{T_RUNTIME}::test_energy_balance_every_shipped_scene[force-deployment]")),
-    Mutant("force-jacobian", "derive/emit.py",
-           "fixed = terms_at(qdd[1:], qdd[0], with_d=True)", "fixed = terms_at(ca.MX(n, 1), 0.0, with_d=True)",
-           "force-driven Jacobian M^-1(dr/dx - dM/dx q'') loses the dM/dx q'' part",
-           (f"{T_DERIVE}::test_rhs_jacobians_against_differences[cm4-paper]",)),
-    # ---------------------------------------------------------------- runtime
-    Mutant("table-scaled", "runtime/table.py",
-           "    @property\n    def a(self) -> float:\n",
-           "    def __post_init__(self):  # mutant\n"
-           "        self.table = ChebTable(self.table.a, self.table.b, self.table.coefficients * (1 + 1e-6))\n\n"
-           "    @property\n    def a(self) -> float:\n",
-           "coefficient table: every Chebyshev coefficient of every table scaled by 1 + 1e-6",
-           (f"{T_ANCHORS}::test_tip_output_is_the_basis_tip_times_xi",
-            f"{T_RUNTIME}::test_against_reference[paper-retraction]")),
-    Mutant("table-dl", "runtime/table.py",
-           "dx_dl = 2 / ((sb - sa) * l)", "dx_dl = 1 / ((sb - sa) * l)",
-           "force table: d coef/dl of the table (the force-driven Jacobian's dcoef) halved",
-           (f"{T_RUNTIME}::test_energy_balance_every_shipped_scene[force-deployment]",
-            f"{T_ANCHORS}::test_force_driven_outputs",
-            f"{T_RUNTIME}::test_force_deployment_rigid_limit_and_vibration_scaling",
-            f"{T_RUNTIME}::test_integrator_jacobian_against_differences[force-deployment]")),
-    Mutant("tip-output-scaled", "runtime/simulate.py",
-           'tip = _call(_mapped(m.key, m["tip"], len(t)), [q, coef]).ravel()',
-           'tip = _call(_mapped(m.key, m["tip"], len(t)), [q, coef]).ravel() * 1.001',
-           "reported tip deflection scaled by 1.001 (outputs)",
-           (f"{T_ANCHORS}::test_tip_output_is_the_basis_tip_times_xi",
-            f"{T_RUNTIME}::test_against_reference[paper-retraction]")),
-    Mutant("F-output-scaled", "runtime/simulate.py",
-           'F = _call(_mapped(m.key, m["force_prescribed"], len(t)), [U, Udot, xi.T, xid.T, coef]).ravel()',
-           'F = _call(_mapped(m.key, m["force_prescribed"], len(t)), [U, Udot, xi.T, xid.T, coef]).ravel() * 1.001',
-           "reported prescribed axial force F scaled by 1.001 (outputs)",
-           (f"{T_ANCHORS}::test_prescribed_force_and_energy_against_quadrature",
-            f"{T_RUNTIME}::test_against_reference[paper-retraction]")),
-    # ---------------------------------------------------------------- mode bases
-    Mutant("shape-dJ-dl", "axbeam/modes/eigen.py",
-           "Jet(J, -3.0 * J / l, 12.0 * J / l ** 2)", "Jet(J, -2.0 * J / l, 12.0 * J / l ** 2)",
-           "shape l-derivative: dJ/dl of J = J_L/(rho_A l^3) with factor 2 instead of 3 (d_l jet)",
-           (f"{T_DERIVE}::test_basis_l_derivatives_the_routes_share", f"{T_MODES}::test_shape_l_derivatives_fd[0]")),
-    Mutant("shape-d2M-dl2", "axbeam/modes/eigen.py",
-           "Jet(M, -M / l, 2.0 * M / l ** 2)", "Jet(M, -M / l, M / l ** 2)",
-           "shape l-derivative: d2M/dl2 of M = M_L/(rho_A l) loses its factor 2 (second d_l jet)",
-           (f"{T_DERIVE}::test_basis_l_derivatives_the_routes_share", f"{T_MODES}::test_shape_l_derivatives_fd[0]")),
-    Mutant("hermite-H4-sign", "axbeam/modes/hermite.py",
-           "[0.0, 0.0, -h, h]]", "[0.0, 0.0, h, -h]]",
-           "hermite-fe: local cubic of the right slope dof with its sign flipped (slope discontinuous at nodes)",
-           (f"{T_ANCHORS}::test_hermite_fe_frequencies_converge_h4[0.7]",
-            f"{T_ANCHORS}::test_static_sag_hermite_fe_is_exact[1.0]")),
-    # ---------------------------------------------------------------- the model key
-    Mutant("cache-key-names-only", "axbeam/spec.py",
-           'h.update(path.name.encode() + b"\\0" + path.read_bytes() + b"\\0")',
-           'h.update(path.name.encode() + b"\\0")',
-           "model key: generator version hashes derive/*.py names, not their contents (stale models reused)",
-           (f"{T_GENERATED}::test_model_key_covers_the_derivation_code",)),
-]
+def glob_regex(pattern: str) -> re.Pattern:
+    """A repository-path glob as a regex: "**/" any folders (or none), "**" anything, "*" and
+    "?" within one name. (tests/test_mutants.py holds the same rule.)"""
+    out, i = "", 0
+    while i < len(pattern):
+        if pattern.startswith("**/", i):
+            out, i = out + "(?:.*/)?", i + 3
+        elif pattern.startswith("**", i):
+            out, i = out + ".*", i + 2
+        elif pattern[i] == "*":
+            out, i = out + "[^/]*", i + 1
+        elif pattern[i] == "?":
+            out, i = out + "[^/]", i + 1
+        else:
+            out, i = out + re.escape(pattern[i]), i + 1
+    return re.compile(out + r"\Z")
+
+
+def searched(paths, where) -> list[str]:
+    """The repository paths a mutant's target is looked for in (tests/ and benchmarks/ never)."""
+    rx = [glob_regex(w) for w in where]
+    return sorted(p for p in paths if not p.startswith(NEVER_SEARCHED) and any(r.match(p) for r in rx))
+
+
+def load_mutants(path: Path = MUTANTS_FILE) -> list[Mutant]:
+    """The [[mutant]] tables of the data file, checked (keys, types, unique ids, new != old)."""
+    data = tomllib.loads(path.read_text(encoding="utf-8"))
+    rows, problems = data.get("mutant", []), []
+    if set(data) - {"mutant"}:
+        problems.append(f"unknown top-level keys {sorted(set(data) - {'mutant'})}")
+    out = []
+    for k, row in enumerate(rows):
+        name = row.get("id", f"#{k + 1}")
+        missing, unknown = {"id", "old", "new", "description", "tests"} - set(row), set(row) - MUTANT_KEYS
+        if missing or unknown:
+            problems.append(f"{name}: missing keys {sorted(missing)}, unknown keys {sorted(unknown)}")
+            continue
+        where = row.get("where", "**/*.py")
+        where = (where,) if isinstance(where, str) else tuple(where)
+        tests = row["tests"]
+        if not (isinstance(tests, list) and tests and all(isinstance(t, str) and t for t in tests)):
+            problems.append(f"{name}: tests must be a non-empty list of test names")
+            continue
+        if row["new"] == row["old"] or not row["old"]:
+            problems.append(f"{name}: old must be non-empty and new must differ from it")
+        if not isinstance(row.get("equivalent", False), bool):
+            problems.append(f"{name}: equivalent must be true or false")
+        out.append(Mutant(row["id"], row["old"], row["new"], row["description"], tuple(tests), where,
+                          row.get("equivalent", False)))
+    ids = [m.id for m in out]
+    dup = sorted({i for i in ids if ids.count(i) > 1})
+    if dup:
+        problems.append(f"duplicate ids {dup}")
+    if problems:
+        raise SystemExit(f"mutations: {path} is not a valid mutant list:\n  " + "\n  ".join(problems))
+    return out
 
 
 SITECUSTOMIZE = '''\
@@ -265,15 +201,25 @@ def git(*args, **kw) -> str:
     return subprocess.run(["git", "-C", str(ROOT), *args], check=True, capture_output=True, text=True, **kw).stdout
 
 
-def make_copy(work: Path) -> tuple[Path, str]:
-    """HEAD's committed files, unpacked into work/src (the working tree is never read or written)."""
+def make_copy(work: Path, overlay=()) -> tuple[Path, str, list[str]]:
+    """HEAD's committed files, unpacked into work/src (the working tree is never written), and
+    the repository paths of the copy. overlay: working-tree files copied over the archive
+    (a test written for a mutant but not committed yet); recorded in the study's JSON."""
     commit = git("rev-parse", "HEAD").strip()
     src = work / "src"
     src.mkdir()
     archive = subprocess.run(["git", "-C", str(ROOT), "archive", "--format=tar", commit],
                              check=True, capture_output=True).stdout
     subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
-    return src, commit
+    paths = set(git("ls-tree", "-r", "--name-only", commit).splitlines())
+    for rel in overlay:
+        source = ROOT / rel
+        if not source.is_file():
+            raise SystemExit(f"mutations: --overlay {rel}: no such file in the working tree")
+        (src / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(source, src / rel)
+        paths.add(rel)
+    return src, commit, sorted(paths)
 
 
 class Study:
@@ -307,6 +253,21 @@ class Study:
         if bad or len(out) != 5:
             raise SystemExit(f"mutations: imports do not come from the copy {self.src}: {out}")
 
+    def collect(self, files) -> list[str]:
+        """The node ids `pytest --collect-only -q` finds in these test files of the copy (once:
+        the result is kept)."""
+        key = tuple(files)
+        if getattr(self, "_collected", (None,))[0] != key:
+            cmd = [sys.executable, "-m", "pytest", "--collect-only", "-q", "-o", "addopts=", "-p", "no:cacheprovider", *files]
+            proc = subprocess.run(cmd, cwd=self.src, env=self.env("collect"), capture_output=True, text=True,
+                                  timeout=self.timeout)
+            if proc.returncode != 0:
+                print((proc.stdout + proc.stderr)[-4000:], file=sys.stderr)
+                raise SystemExit(f"mutations: collecting the tests failed (exit {proc.returncode})")
+            ids = [ln.strip() for ln in proc.stdout.splitlines() if "::" in ln and not ln.startswith(" ")]
+            self._collected = (key, ids)
+        return self._collected[1]
+
     def pytest(self, tag: str, tests, stop_first: bool = True) -> dict:
         for cache in self.src.rglob("__pycache__"):
             shutil.rmtree(cache, ignore_errors=True)
@@ -332,28 +293,69 @@ def line_of(text: str, old: str) -> int:
     return text[:text.index(old)].count("\n") + 1
 
 
-def check_targets(src: Path, mutants) -> dict:
-    """Every target string occurs exactly once in its file (else stop: the code has moved)."""
-    where, problems = {}, []
+def find_targets(src: Path, paths, mutants) -> dict:
+    """Each mutant's file: the one searched file that holds its text, exactly once (else stop:
+    the code has moved or the text is ambiguous). {id: (path, line)}."""
+    found, problems, texts = {}, [], {}
     for m in mutants:
-        text = (src / m.file).read_text()
-        count = text.count(m.old)
-        if count != 1:
-            problems.append(f"{m.id}: {m.file} contains the target {count} times (need exactly 1): {m.old!r}")
+        hits = []
+        for rel in searched(paths, m.where):
+            if rel not in texts:
+                try:
+                    texts[rel] = (src / rel).read_text(encoding="utf-8")
+                except (UnicodeDecodeError, FileNotFoundError):
+                    texts[rel] = ""
+            count = texts[rel].count(m.old)
+            if count:
+                hits.append((rel, count))
+        total = sum(c for _, c in hits)
+        if total != 1:
+            places = ", ".join(f"{rel} ({c}x)" for rel, c in hits) or "nowhere"
+            problems.append(f"{m.id}: the target occurs {total} times in {', '.join(m.where)} "
+                            f"(need exactly 1; found in {places}): {m.old!r}")
         else:
-            where[m.id] = f"{m.file}:{line_of(text, m.old)}"
+            rel = hits[0][0]
+            found[m.id] = (rel, line_of(texts[rel], m.old))
     if problems:
-        raise SystemExit("mutations: the code has moved; update the mutants:\n  " + "\n  ".join(problems))
-    return where
+        raise SystemExit("mutations: the code has moved; update benchmarks/mutants.toml:\n  " + "\n  ".join(problems))
+    return found
 
 
-def run_mutant(study: Study, m: Mutant, stop_first: bool = True) -> dict:
-    path = study.src / m.file
+def resolve_tests(study: "Study", names) -> dict:
+    """{test name: node id}, from one `pytest --collect-only -q` of the copy's test files that
+    mention the names' functions (cached for the study). A name matches a node id whose last
+    `::` part equals it; "part::name" also needs `part` in the node id's file path. Zero or
+    several matches stop the study."""
+    bases = {n.rsplit("::", 1)[-1].split("[", 1)[0] for n in names}
+    rx = re.compile(r"\b(" + "|".join(map(re.escape, sorted(bases))) + r")\b")
+    files = sorted(str(p.relative_to(study.src)) for p in (study.src / "tests").rglob("*.py")
+                   if rx.search(p.read_text(encoding="utf-8", errors="replace")))
+    if not files:
+        raise SystemExit(f"mutations: no test file mentions any of {sorted(bases)}")
+    ids = study.collect(files)
+    out, problems = {}, []
+    for name in names:
+        part, _, test = name.rpartition("::")
+        match = [i for i in ids if i.rsplit("::", 1)[-1] == test and part in i.split("::", 1)[0]]
+        if len(match) != 1:
+            problems.append(f"{name!r} names {len(match)} collected tests{': ' + ', '.join(match) if match else ''}")
+        else:
+            out[name] = match[0]
+    if problems:
+        raise SystemExit("mutations: test names that do not resolve to exactly one test (renamed? "
+                         "update benchmarks/mutants.toml):\n  " + "\n  ".join(problems))
+    return out
+
+
+def run_mutant(study: Study, m: Mutant, file: str, tests, stop_first: bool = True) -> dict:
+    path = study.src / file
     original = path.read_bytes()
     stat = path.stat()
     try:
-        path.write_text(original.decode().replace(m.old, m.new, 1))
-        res = study.pytest(m.id, m.tests, stop_first=stop_first)
+        text = original.decode("utf-8")
+        assert text.count(m.old) == 1
+        path.write_bytes(text.replace(m.old, m.new, 1).encode("utf-8"))
+        res = study.pytest(m.id, tests, stop_first=stop_first)
     finally:
         path.write_bytes(original)
         os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))
@@ -365,6 +367,8 @@ def fmt_table(rows) -> str:
     out = ["| # | mutant | where | bug planted | caught by | s |", "|---|---|---|---|---|---|"]
     for i, r in enumerate(rows, 1):
         caught = f"`{r['caught_by']}`" if r["caught_by"] else f"**not caught**{' (' + r['note'] + ')' if r.get('note') else ''}"
+        if r.get("equivalent"):
+            caught = f"equivalent, not counted ({'failed: ' + caught if r['caught_by'] else 'not caught, as expected'})"
         out.append(f"| {i} | {r['id']} | `{r['where']}` | {r['description']} | {caught} | {r['seconds']:.0f} |")
     return "\n".join(out)
 
@@ -380,34 +384,41 @@ def main():
     ap.add_argument("--no-control", action="store_true", help="skip the control run on the unmutated copy")
     ap.add_argument("--keep", action="store_true", help="keep the temporary copy (its path is printed)")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds per pytest run (default 600)")
+    ap.add_argument("--mutants", default=str(MUTANTS_FILE), help="the mutant list (default benchmarks/mutants.toml)")
+    ap.add_argument("--overlay", help="comma-separated working-tree files copied over HEAD's (tests not yet "
+                                      "committed); recorded in mutations.json")
     ap.add_argument("--all", action="store_true",
                     help="run every selected test of a mutant (no -x) and record all that fail")
     args = ap.parse_args()
 
-    mutants = MUTANTS
+    everything = load_mutants(Path(args.mutants))
+    mutants = everything
     if args.only:
         wanted = args.only.split(",")
-        unknown = set(wanted) - {m.id for m in MUTANTS}
+        unknown = set(wanted) - {m.id for m in everything}
         if unknown:
-            ap.error(f"unknown mutants {sorted(unknown)}; known: {', '.join(m.id for m in MUTANTS)}")
-        mutants = [m for m in MUTANTS if m.id in wanted]
-    ids = [m.id for m in MUTANTS]
-    assert len(ids) == len(set(ids)), "mutant ids must be unique"
+            ap.error(f"unknown mutants {sorted(unknown)}; known: {', '.join(m.id for m in everything)}")
+        mutants = [m for m in everything if m.id in wanted]
+    overlay = [p for p in (args.overlay or "").split(",") if p]
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     work = Path(tempfile.mkdtemp(prefix="axbeam-mutations-"))
     try:
-        src, commit = make_copy(work)
-        where = check_targets(src, mutants)
+        src, commit, paths = make_copy(work, overlay)
+        where = find_targets(src, paths, mutants)
         study = Study(work, src, args.timeout)
         study.check_imports()
-        print(f"mutations: HEAD {commit[:10]} copied to {src}; {len(mutants)} mutants", file=sys.stderr)
+        t0 = time.perf_counter()
+        node = resolve_tests(study, list(dict.fromkeys(t for m in mutants for t in m.tests)))
+        print(f"mutations: HEAD {commit[:10]} copied to {src}{' with ' + ', '.join(overlay) if overlay else ''}; "
+              f"{len(mutants)} mutants; {len(node)} test names resolved in {time.perf_counter() - t0:.1f} s",
+              file=sys.stderr)
 
         control = None
         if not args.no_control:
-            union = list(dict.fromkeys(t for m in mutants for t in m.tests))
+            union = list(dict.fromkeys(node[t] for m in mutants for t in m.tests))
             print(f"mutations: control run of the {len(union)} selected tests on the unmutated copy ...",
                   file=sys.stderr)
             res = study.pytest("control", union, stop_first=False)
@@ -421,7 +432,7 @@ def main():
         bar = tqdm(mutants, desc="mutants", unit="mutant", file=sys.stderr)
         for m in bar:
             bar.set_postfix_str(m.id)
-            res = run_mutant(study, m, stop_first=not args.all)
+            res = run_mutant(study, m, where[m.id][0], [node[t] for t in m.tests], stop_first=not args.all)
             first = res["failed"][0] if res["failed"] else None
             note = None
             if res["rc"] is None:
@@ -430,25 +441,33 @@ def main():
                 print(res["output"][-4000:], file=sys.stderr)
                 raise SystemExit(f"mutations: pytest exited {res['rc']} for {m.id} without a failing test "
                                  "(a test id not found?)")
-            row = {"id": m.id, "where": where[m.id], "description": m.description,
+            row = {"id": m.id, "where": "{}:{}".format(*where[m.id]), "description": m.description,
+                   "old": m.old, "new": m.new, "equivalent": m.equivalent,
                    "caught_by": first["nodeid"] if first else None,
                    "failure": first["message"] if first else None,
                    "failed_tests": list(dict.fromkeys(f["nodeid"] for f in res["failed"])),
-                   "tests": list(m.tests), "seconds": round(res["seconds"], 1)}
+                   "tests": [node[t] for t in m.tests], "seconds": round(res["seconds"], 1)}
             if note:
                 row["note"] = note
             rows.append(row)
             status = f"caught by {short_id(first['nodeid'])}" if first else "NOT CAUGHT"
+            status += " (equivalent: not counted)" if m.equivalent else ""
             tqdm.write(f"{m.id:24s} {res['seconds']:6.1f} s  {status}", file=sys.stderr)
 
         total_s = time.perf_counter() - t_start
-        caught = sum(r["caught_by"] is not None for r in rows)
-        result = {"mutants": rows, "caught": caught, "total": len(rows), "commit": commit,
+        counted = [r for r in rows if not r["equivalent"]]
+        caught = sum(r["caught_by"] is not None for r in counted)
+        equivalent = [r["id"] for r in rows if r["equivalent"]]
+        result = {"mutants": rows, "caught": caught, "total": len(counted), "equivalent": equivalent,
+                  "commit": commit, "overlay": overlay,
                   "seconds": round(total_s, 1), "control": control,
                   "command": "python benchmarks/mutations.py " + " ".join(sys.argv[1:])}
         (out / "mutations.json").write_text(json.dumps(result, indent=1) + "\n")
         table = fmt_table([r | {"caught_by": short_id(r["caught_by"]) if r["caught_by"] else None} for r in rows])
-        summary = (f"{caught} of {len(rows)} mutants caught; HEAD {commit[:10]}; total {total_s / 60:.1f} min"
+        summary = (f"{caught} of {len(counted)} mutants caught"
+                   + (f" ({len(equivalent)} equivalent, run but not counted: {', '.join(equivalent)})" if equivalent else "")
+                   + f"; HEAD {commit[:10]}"
+                   + (f" + {', '.join(overlay)}" if overlay else "") + f"; total {total_s / 60:.1f} min"
                    + (f" (control run {control['seconds']:.0f} s)" if control else ""))
         (out / "mutations.md").write_text(table + "\n\n" + summary + "\n")
         print(table)

@@ -336,3 +336,29 @@ def test_table_build_speed():
                 b.integral(l, k, a, c)
             b.tip(l, 0, 1), b.moment(l, 1, (0, 1))
         assert time.perf_counter() - t0 < limit
+
+
+@pytest.mark.parametrize("n", [8, 40])
+def test_hermite_element_matrices_against_the_closed_forms(n):
+    """hermite-fe's quadrature integrals against the textbook element matrices of cubic Hermite
+    elements (length h, dofs w, w' per node), assembled: mass h/420 [[156, 22h, 54, -13h],
+    [22h, 4h^2, 13h, -3h^2], [54, 13h, 156, -22h], [-13h, -3h^2, -22h, 4h^2]], stiffness
+    1/h^3 [[12, 6h, -12, 6h], [6h, 4h^2, -6h, 2h^2], [-12, -6h, 12, -6h], [6h, 2h^2, -6h, 4h^2]],
+    node 0 clamped. Measured 3e-16 (mass), 1.5e-16 (stiffness) of max|entry| at n = 8, 3.0e-15 and
+    4.1e-15 at n = 40 (rounding); asserted 3e-14. Fewer Gauss points per
+    element than the degree-6 products need (3) are 3.8e-3 off in the mass."""
+    from axbeam.modes.hermite import HermiteBasis
+    b = HermiteBasis(n, 0.5)
+    N, h = n // 2, 1.0 / (n // 2)
+    me = h / 420 * np.array([[156, 22 * h, 54, -13 * h], [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+                             [54, 13 * h, 156, -22 * h], [-13 * h, -3 * h * h, -22 * h, 4 * h * h]])
+    ke = np.array([[12, 6 * h, -12, 6 * h], [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+                   [-12, -6 * h, 12, -6 * h], [6 * h, 2 * h * h, -6 * h, 4 * h * h]]) / h ** 3
+    Mg, Kg = np.zeros((n + 2, n + 2)), np.zeros((n + 2, n + 2))
+    for e in range(N):
+        Mg[2 * e:2 * e + 4, 2 * e:2 * e + 4] += me
+        Kg[2 * e:2 * e + 4, 2 * e:2 * e + 4] += ke
+    Mq, Kq = b.integral(1.0, 0, (0, 0), (0, 0)), b.integral(1.0, 0, (2, 0), (2, 0))
+    eM = np.max(np.abs(Mq - Mg[2:, 2:])) / np.max(np.abs(Mg))
+    eK = np.max(np.abs(Kq - Kg[2:, 2:])) / np.max(np.abs(Kg))
+    assert eM < 3e-14 and eK < 3e-14

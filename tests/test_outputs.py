@@ -280,3 +280,22 @@ def test_plots_of_an_under_sampled_run_come_from_a_finer_grid():
     assert np.abs(p.tip[::k] - r.tip).max() / np.abs(r.tip).max() < 2e-9
     fine = axbeam.simulate(s, overrides={"time.dt_out": 0.001})
     assert plot_sampling(fine, s) is fine
+
+
+def test_trajectory_root_load_columns_against_the_static_closed_forms(tmp_path):
+    """gravity-damping-inertia.toml at rest in static equilibrium at l = 1.5 m: the M_root and
+    Q_root columns of trajectory.csv against M_root = -(rho_A g l^2/2 + M_L g l) = -7.357 N m and
+    Q_root = -(rho_A g l + M_L g) = -8.584 N (the momentum route is exact at any n). Measured
+    2.2e-16 relative (one rounding: the static state stays static); asserted 4e-15. With the two
+    columns swapped: 0.17 and 0.14."""
+    out = tmp_path / "static"
+    code = main(["run", str(SCENES / "gravity-damping-inertia.toml"), "--out", str(out), "--quiet", "--no-plots",
+                 "--set", "motion.l=1.5", "--set", "initial.xi=[]", "--set", "initial.static=true",
+                 "--set", "time.t_end=0.1"])
+    assert code == 0
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
+    rho_A, M_L, g, l = 0.5, 0.125, 9.81, 1.5
+    M = data[:, header.index("M_root")] / -(rho_A * g * l ** 2 / 2 + M_L * g * l) - 1
+    Q = data[:, header.index("Q_root")] / -(rho_A * g * l + M_L * g) - 1
+    assert np.max(np.abs(M)) < 4e-15 and np.max(np.abs(Q)) < 4e-15

@@ -133,6 +133,31 @@ def test_modal_route_with_damping_against_momentum_balance(damped_fixed_length):
     assert np.max(np.abs(elastic - Mp)) / scale > 1e-2          # the kv part is what closes the gap
 
 
+def test_modal_route_differs_from_momentum_by_the_static_truncation_only(damped_fixed_length):
+    """At U = 0 each clamped-mass mode's EI psi''(0)/l^2 and -EI psi'''(0)/l^3 are its moment and
+    shear of inertia times omega^2 (the eigenfunctions carry the tip), and Kelvin-Voigt damping is
+    stiffness-proportional; so with xi'' from the model, the modal route (w_ss + kv w_sst, shear
+    w_sss + kv w_ssst) and the momentum balance differ only in how n modes expand the weight: a
+    constant, the modal route's error in static equilibrium (M -(rho_A g l^2/2 + M_L g l), Q
+    -(rho_A g l + M_L g)). Measured at n = 12: Mm - Mp and Qm - Qp minus that constant 3.4e-15 and
+    3.7e-14 of max|M|, max|Q| (the constant itself 2.7e-4, 1.4e-2). Asserted 3e-14 and 3e-13. The
+    Kelvin-Voigt parts span 2.5e-2 (M) and 3.0e-2 (Q) of the range: an error in either, or in the
+    shear's alone (which the test above does not see), fails by far."""
+    p, r = damped_fixed_length
+    Mm, Qm = root_loads(p, r.t, r.y.T, "modal")
+    Mp, Qp = root_loads(p, r.t, r.y.T, "momentum")
+    sc = axbeam.load_scene(SCENES / "gravity-damping-inertia.toml",
+                           {"modes.n": 12, "motion.l": "1.2", "initial.xi": [], "initial.static": True,
+                            "time.t_end": 0.1})
+    ps = Problem(sc)
+    b, l = sc.beam, 1.2
+    Ms, Qs = root_loads(ps, np.zeros(1), ps.initial_state()[None, :], "modal")
+    dM = Ms[0] + (b.rho_A * b.g * l ** 2 / 2 + b.M_L * b.g * l)
+    dQ = Qs[0] + (b.rho_A * b.g * l + b.M_L * b.g)
+    assert np.max(np.abs(Mm - Mp - dM)) < 3e-14 * np.max(np.abs(Mp))
+    assert np.max(np.abs(Qm - Qp - dQ)) < 3e-13 * np.max(np.abs(Qp))
+
+
 DEPLOY = {"motion.l": "where(t < 1, 1 + 2*(t - sin(2*pi*t)/(2*pi)), 3)", "time.t_end": 1.2,
           "time.dt_out": 0.005, "initial.static": True, "initial.xi": []}
 
