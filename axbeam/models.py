@@ -27,7 +27,9 @@ from .modes import make_basis
 from .spec import model_key, model_spec
 
 # generated/ is mapped to axbeam.generated (next to axbeam/ in a checkout, inside it when installed)
-GENERATED_DIR = Path(importlib.util.find_spec("axbeam.generated").submodule_search_locations[0])
+_generated = importlib.util.find_spec("axbeam.generated")
+assert _generated is not None and _generated.submodule_search_locations, "axbeam.generated is not installed"
+GENERATED_DIR = Path(list(_generated.submodule_search_locations)[0])
 
 
 def effective_tip(scene) -> tuple[float, float]:
@@ -276,8 +278,9 @@ def _check(folder: Path, spec: dict):
         return None, f"has a damaged manifest.json ({type(e).__name__})"
     if manifest.get("spec") != spec:
         return None, f"manifest spec differs: {manifest.get('spec')} != {spec}"
-    if manifest.get("versions", {}).get("casadi") != ca.__version__:
-        return None, f"casadi {manifest['versions'].get('casadi')} -> {ca.__version__}"
+    casadi_version = getattr(ca, "__version__", None)
+    if manifest.get("versions", {}).get("casadi") != casadi_version:
+        return None, f"casadi {manifest['versions'].get('casadi')} -> {casadi_version}"
     for name, digest in manifest.get("files", {}).items():
         path = folder / name
         if not path.exists() or file_hash(path) != digest:
@@ -292,7 +295,7 @@ def _generate(spec: dict, key: str, root: Path) -> Model:
     # a stage bar on a terminal, once generation has taken 2 s
     with tqdm(total=4, delay=2, disable=None, leave=False, file=sys.stderr,
               bar_format="{desc:<28} {n}/{total} [{elapsed}]") as bar:
-        started = []
+        started: list[str] = []
 
         def stage(name):
             bar.update(1 if started else 0)

@@ -649,7 +649,7 @@ def tip_ratio_problem(beam: "Beam", modes: "Modes", effects: "Effects", l_min: f
     length l_min (frozen: at l_ref) are beyond MAX_TIP_RATIO (the roots lose digits), or None."""
     if modes.basis not in ("clamped-mass", "frozen"):
         return None
-    l, at = (modes.l_ref, "modes.l_ref") if modes.basis == "frozen" else (l_min, key)
+    l, at = (modes.l_ref, "modes.l_ref") if modes.basis == "frozen" and modes.l_ref is not None else (l_min, key)
     M_L = beam.M_L if effects.tip_mass else 0.0
     J_L = beam.J_L if effects.rotary_inertia else 0.0
     for name, value, formula in (("M", M_L / (beam.rho_A * l), "beam.M_L/(beam.rho_A l)"),
@@ -845,7 +845,7 @@ def _jump(l: Expression, grid: numpy.ndarray, values, l0: float):
     for k in numpy.nonzero(flagged)[0][numpy.argsort(-rest[flagged])][:8]:
         fine = numpy.linspace(grid[k], grid[k + 1], 257)
         v = _on_grid(l, fine)
-        sub, bad = excess(*v, numpy.diff(fine))
+        sub, bad = excess(v[0], v[1], v[2], numpy.diff(fine))
         if bad.any() and sub[bad].max() >= 0.5 * rest[k]:
             i = int(numpy.nonzero(bad)[0][numpy.argmax(sub[bad])])
             return float(fine[i]), float(v[0][i + 1] - v[0][i])
@@ -908,8 +908,8 @@ def _motion(r: _Reader, l0: float, time: Time) -> tuple[Motion, float]:
         return Motion(axial=axial, l=l, F=None, l_init=None, U_init=0.0), l_min
     F = _expression_or_table(r, "F", time.t_end)
     with numpy.errstate(all="ignore"):
-        values = numpy.broadcast_to(F(grid, numpy), grid.shape)
-    bad = ~numpy.isfinite(values)
+        forces = numpy.broadcast_to(F(grid, numpy), grid.shape)
+    bad = ~numpy.isfinite(forces)
     if bad.any():
         r.fail(F.key, f"`{F.key}` = {F.text!r} is not finite at t = {grid[bad.argmax()]:.6g}")
     l_init = r.in_length_range("motion.l_init", l0)

@@ -143,3 +143,13 @@ def test_model_key_covers_the_derivation_code(tmp_path, monkeypatch):
     monkeypatch.undo()
     spec_mod.generator_version.cache_clear()
     assert before != after
+
+
+def test_no_orphan_model_folders():
+    """generated/ holds exactly the shipped scenes' models: a folder no shipped scene selects (a
+    stale key after a change to derive/, or a model derived by hand) is refused, so the source
+    tree never carries code that nothing tests."""
+    wanted = {model_key(spec) for spec, _ in shipped_specs()}
+    present = {p.name for p in GENERATED_DIR.iterdir() if p.is_dir() and not p.name.startswith("__")}
+    assert present == wanted, (f"orphans: {sorted(present - wanted)} (delete them); "
+                               f"missing: {sorted(wanted - present)} (axbeam derive SCENE --force)")
