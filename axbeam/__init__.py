@@ -13,12 +13,23 @@ Pipeline (one module per stage):
 
 Scene keys, outputs and units: docs/scenes.md; the physics: docs/model.md.
 """
+
 from .errors import AxbeamError, BuildError, SceneError, SolverError
 from .scene import apply_overrides, load_scene, scene_from_dict
 
 __version__ = "0.1.0"
-__all__ = ["load_scene", "scene_from_dict", "simulate", "simulate_many", "run", "model", "AxbeamError", "SceneError",
-           "BuildError", "SolverError"]
+__all__ = [
+    "load_scene",
+    "scene_from_dict",
+    "simulate",
+    "simulate_many",
+    "run",
+    "model",
+    "AxbeamError",
+    "SceneError",
+    "BuildError",
+    "SolverError",
+]
 
 
 def simulate(scene, method=None, *, rtol=None, atol=None, max_steps=None, overrides=None, **kw):
@@ -26,31 +37,40 @@ def simulate(scene, method=None, *, rtol=None, atol=None, max_steps=None, overri
 
     method, rtol, atol, max_steps: the [solver] keys for this run; overrides: any scene keys, as
     a dict {"modes.n": 8} or a list ["modes.n=8"] (as load_scene and run take them)."""
-    from .runtime.simulate import simulate as _simulate
+    from axbeam.runtime.integrate.simulate import simulate as _simulate
+
     scene = load_scene(scene, overrides) if not hasattr(scene, "modes") else apply_overrides(scene, overrides)
     return _simulate(scene, method=method, rtol=rtol, atol=atol, max_steps=max_steps, **kw)
 
 
 def simulate_many(scenes, method=None, *, rtol=None, atol=None, max_steps=None, overrides=None, workers=None):
     """Integrate many scenes of one model (same basis, n, effects; Scenes or paths) in one call, on
-    both cores; returns their Results in order, equal to a loop of simulate (runtime/many.py)."""
-    from .runtime.many import simulate_many as _many
-    return _many(scenes, method=method, rtol=rtol, atol=atol, max_steps=max_steps, overrides=overrides,
-                 workers=workers)
+    both cores; returns their Results in order, equal to a loop of simulate (runtime/integrate/many.py)."""
+    from axbeam.runtime.integrate.many import simulate_many as _many
+
+    return _many(scenes, method=method, rtol=rtol, atol=atol, max_steps=max_steps, overrides=overrides, workers=workers)
 
 
 def run(scene_or_path, out=None, overrides=None, method=None, plots=True, progress=None, set=None):
     """Load a scene (with overrides: a dict or a "KEY=VALUE" list), simulate, and write the outputs
     into `out` (trajectory.csv, summary.json, PNGs). `set` is the older name of `overrides`."""
-    from .runtime.api import run as _run
-    return _run(scene_or_path, out=out, overrides=overrides if overrides is not None else set, method=method,
-                plots=plots, progress=progress)
+    from axbeam.runtime.api import run as _run
+
+    return _run(
+        scene_or_path,
+        out=out,
+        overrides=overrides if overrides is not None else set,
+        method=method,
+        plots=plots,
+        progress=progress,
+    )
 
 
 def model(scene):
     """The generated model a scene uses, generated if needed: a read-only mapping from function
     name to CasADi Function (`model["mass"]`, `list(model)`)."""
     from .models import ensure_model, scene_spec
+
     if not hasattr(scene, "modes"):
         scene = load_scene(scene)
     return ensure_model(scene_spec(scene))

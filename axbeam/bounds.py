@@ -10,6 +10,7 @@ motion leaves the range (no false alarm); an interval still undecided after the 
 The enclosures use numpy's round-to-nearest arithmetic (not outward rounding): they may miss a
 range by a few ulps, far below the check's tolerance.
 """
+
 from __future__ import annotations
 
 import math
@@ -35,7 +36,7 @@ class _Maybe:
 class Interval:
     """lo <= x <= hi, elementwise over arrays (one entry per time interval)."""
 
-    __array_priority__ = 1000          # numpy scalars defer to Interval's reflected operators
+    __array_priority__ = 1000  # numpy scalars defer to Interval's reflected operators
 
     def __init__(self, lo, hi=None):
         self.lo, self.hi = _clean(lo, lo if hi is None else hi)
@@ -66,8 +67,10 @@ class Interval:
     def __mul__(self, o):
         o = Interval.of(o)
         p = np.stack(np.broadcast_arrays(self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi))
-        if np.isnan(p).any():         # 0 * inf: anything
-            return Interval(np.where(np.isnan(p).any(0), np.nan, p.min(0)), np.where(np.isnan(p).any(0), np.nan, p.max(0)))
+        if np.isnan(p).any():  # 0 * inf: anything
+            return Interval(
+                np.where(np.isnan(p).any(0), np.nan, p.min(0)), np.where(np.isnan(p).any(0), np.nan, p.max(0))
+            )
         return Interval(p.min(0), p.max(0))
 
     __rmul__ = __mul__
@@ -75,8 +78,10 @@ class Interval:
     def __truediv__(self, o):
         o = Interval.of(o)
         zero = (o.lo <= 0) & (o.hi >= 0)
-        inv = Interval(np.where(zero, -np.inf, 1 / np.where(zero, 1.0, o.hi)),
-                       np.where(zero, np.inf, 1 / np.where(zero, 1.0, o.lo)))
+        inv = Interval(
+            np.where(zero, -np.inf, 1 / np.where(zero, 1.0, o.hi)),
+            np.where(zero, np.inf, 1 / np.where(zero, 1.0, o.lo)),
+        )
         return self * inv
 
     def __rtruediv__(self, o):
@@ -88,20 +93,20 @@ class Interval:
             if k == 0:
                 return Interval(np.ones_like(self.lo))
             if k < 0:
-                return 1.0 / (self ** -k)
-            a, b = self.lo ** k, self.hi ** k
+                return 1.0 / (self**-k)
+            a, b = self.lo**k, self.hi**k
             if k % 2:
                 return Interval(a, b)
             inside = (self.lo <= 0) & (self.hi >= 0)
             return Interval(np.where(inside, 0.0, np.minimum(a, b)), np.maximum(a, b))
-        return exp(Interval.of(o) * log(self))          # x**y = exp(y log x), x > 0
+        return exp(Interval.of(o) * log(self))  # x**y = exp(y log x), x > 0
 
     def __rpow__(self, o):
         return Interval.of(o) ** self
 
     def _compare(self, o, strict: bool, less: bool) -> _Maybe:
         o = Interval.of(o)
-        a, b = (self, o) if less else (o, self)      # a < b (or <=)
+        a, b = (self, o) if less else (o, self)  # a < b (or <=)
         if strict:
             return _Maybe(a.hi < b.lo, a.lo < b.hi)
         return _Maybe(a.hi <= b.lo, a.lo <= b.hi)
@@ -153,7 +158,7 @@ def cos(x):
     with np.errstate(all="ignore"):
         a, b = np.cos(x.lo), np.cos(x.hi)
         lo, hi = np.minimum(a, b), np.maximum(a, b)
-        top = np.ceil(x.lo / (2 * math.pi)) * 2 * math.pi <= x.hi                 # a 2 pi k inside
+        top = np.ceil(x.lo / (2 * math.pi)) * 2 * math.pi <= x.hi  # a 2 pi k inside
         bottom = np.ceil((x.lo - math.pi) / (2 * math.pi)) * 2 * math.pi + math.pi <= x.hi
         wide = ~np.isfinite(x.lo) | ~np.isfinite(x.hi) | (x.hi - x.lo >= 2 * math.pi)
     return Interval(np.where(bottom | wide, -1.0, lo), np.where(top | wide, 1.0, hi))
@@ -195,8 +200,10 @@ def logic_and(c, d):
 
 class _Lib:
     """The `lib` that axbeam.expr's closures call (as they call numpy or casadi)."""
+
     exp, log, tanh, sqrt, cos, sin, fabs, fmin, fmax, if_else, logic_and = (
-        staticmethod(f) for f in (exp, log, tanh, sqrt, cos, sin, fabs, fmin, fmax, if_else, logic_and))
+        staticmethod(f) for f in (exp, log, tanh, sqrt, cos, sin, fabs, fmin, fmax, if_else, logic_and)
+    )
 
 
 LIB = _Lib()
@@ -215,7 +222,7 @@ def find_outside(expr, grid: np.ndarray, low: float, high: float, depth: int = 4
             try:
                 enc = Interval.of(expr(Interval(a, b), LIB))
             except (TypeError, ValueError, ArithmeticError):
-                return None                 # an expression the enclosure cannot follow: the grid check stands
+                return None  # an expression the enclosure cannot follow: the grid check stands
             lo, hi = np.broadcast_to(enc.lo, a.shape), np.broadcast_to(enc.hi, a.shape)
         excess = np.maximum(low - lo, hi - high)
         keep = np.nonzero(excess > 0)[0]
@@ -231,6 +238,6 @@ def find_outside(expr, grid: np.ndarray, low: float, high: float, depth: int = 4
         if bad.any():
             i = int(np.argmax(np.where(bad, np.where(np.isfinite(v), np.abs(v - np.clip(v, low, high)), np.inf), -1)))
             return float(m[i]), float(v[i])
-        split = (m > a) & (m < b)           # intervals as narrow as the float grid end here
+        split = (m > a) & (m < b)  # intervals as narrow as the float grid end here
         a, b = np.concatenate([a[split], m[split]]), np.concatenate([m[split], b[split]])
     return None

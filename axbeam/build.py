@@ -3,6 +3,7 @@
 Libraries are keyed by the hash of their source, compiler and flags, written to a
 temporary name and renamed into place, so a half-written library is never loaded.
 """
+
 from __future__ import annotations
 
 import errno
@@ -25,7 +26,8 @@ CFLAGS = ["-O2", "-fPIC", "-shared"]
 
 def cache_dir() -> Path:
     root = os.environ.get("AXBEAM_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "axbeam")
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "axbeam"
+    )
     return Path(root)
 
 
@@ -42,10 +44,15 @@ class CacheError(BuildError):
 def cache_failure(path, exc: OSError, doing: str = "write") -> CacheError:
     """One line for an OSError met in the cache, naming the path and what to do."""
     why = os.strerror(exc.errno) if exc.errno else type(exc).__name__
-    hint = {errno.ENOSPC: "free some space", errno.EDQUOT: "free some space",
-            errno.EROFS: "set AXBEAM_CACHE to a writable folder", errno.EACCES: "set AXBEAM_CACHE to a writable folder",
-            errno.EPERM: "set AXBEAM_CACHE to a writable folder", errno.ENOTDIR: "set AXBEAM_CACHE to a folder's path",
-            errno.EEXIST: "set AXBEAM_CACHE to a folder's path"}.get(exc.errno, "set AXBEAM_CACHE to a writable folder")
+    hint = {
+        errno.ENOSPC: "free some space",
+        errno.EDQUOT: "free some space",
+        errno.EROFS: "set AXBEAM_CACHE to a writable folder",
+        errno.EACCES: "set AXBEAM_CACHE to a writable folder",
+        errno.EPERM: "set AXBEAM_CACHE to a writable folder",
+        errno.ENOTDIR: "set AXBEAM_CACHE to a folder's path",
+        errno.EEXIST: "set AXBEAM_CACHE to a folder's path",
+    }.get(exc.errno, "set AXBEAM_CACHE to a writable folder")
     return CacheError(f"cannot {doing} the axbeam cache at {path}: {why} ({hint})")
 
 
@@ -103,8 +110,8 @@ def compile_library(c_file: Path, link: tuple[Path, ...] = (), native: bool = Fa
     out = cache_dir() / f"{Path(c_file).stem}-{digest}.so"
     if verified(out):
         try:
-            os.utime(out)                # marks it used, for `axbeam cache --older-than`
-        except OSError:                  # a read-only cache still serves what it holds
+            os.utime(out)  # marks it used, for `axbeam cache --older-than`
+        except OSError:  # a read-only cache still serves what it holds
             pass
         return out
     root = cache_root()
@@ -120,8 +127,10 @@ def compile_library(c_file: Path, link: tuple[Path, ...] = (), native: bool = Fa
                 raise
     except OSError as exc:
         if exc.filename == CC or shutil.which(CC) is None:
-            raise BuildError(f"no C compiler: `{CC}` cannot be run ({os.strerror(exc.errno or errno.ENOENT)}); "
-                             f"install gcc or set CC to a C compiler") from None
+            raise BuildError(
+                f"no C compiler: `{CC}` cannot be run ({os.strerror(exc.errno or errno.ENOENT)}); "
+                f"install gcc or set CC to a C compiler"
+            ) from None
         raise cache_failure(root, exc) from None
     if res.returncode != 0:
         tmp.unlink(missing_ok=True)
@@ -165,7 +174,7 @@ def verified(out: Path) -> bool:
     if _ours_by_name(out, LIBRARY):
         try:
             out.unlink()
-        except OSError:                  # a read-only cache: it is rebuilt elsewhere or the build fails
+        except OSError:  # a read-only cache: it is rebuilt elsewhere or the build fails
             pass
     return False
 
@@ -192,8 +201,10 @@ def _ours_by_name(path: Path, pattern: re.Pattern, folder: str | None = None) ->
     """path is cache_dir()[/folder]/<a name matching pattern> (compared without resolving links)."""
     root = cache_dir()
     parent = root / folder if folder else root
-    return (Path(os.path.abspath(path)).parent == Path(os.path.abspath(parent))
-            and pattern.fullmatch(Path(path).name) is not None)
+    return (
+        Path(os.path.abspath(path)).parent == Path(os.path.abspath(parent))
+        and pattern.fullmatch(Path(path).name) is not None
+    )
 
 
 def _regular(path: Path, most: int | None = None) -> bool:
@@ -258,7 +269,8 @@ def _timing_ok(path: Path) -> bool:
     except (OSError, ValueError):
         return False
     return isinstance(data, dict) and all(
-        isinstance(k, str) and k.endswith("_s") and isinstance(v, (int, float)) for k, v in data.items())
+        isinstance(k, str) and k.endswith("_s") and isinstance(v, (int, float)) for k, v in data.items()
+    )
 
 
 def _model_files(folder: Path) -> list[Path] | None:
@@ -307,12 +319,13 @@ def _entries() -> list[tuple[Path, list[Path]]]:
             return sorted(folder.iterdir()) if _real_dir(folder) else []
         except OSError:
             return []
+
     for p in listing(root):
         name = p.name
         if LIBRARY.fullmatch(name) and _library_ok(p):
             found.append((p, [p, Path(f"{p}.sha256")]))
-        elif RECORD.fullmatch(name) and not os.path.lexists(str(p)[:-len(".sha256")]) and _record_ok(p):
-            found.append((p, [p]))                               # a record whose library is gone
+        elif RECORD.fullmatch(name) and not os.path.lexists(str(p)[: -len(".sha256")]) and _record_ok(p):
+            found.append((p, [p]))  # a record whose library is gone
         elif marked and STAGING.fullmatch(name) and _regular(p):
             found.append((p, [p]))
         elif marked and SCRATCH.fullmatch(name) and _real_dir(p):
@@ -360,15 +373,17 @@ def prune_cache(older_than_days: float | None = None) -> tuple[int, int]:
     (entries removed, bytes freed). Only entries proven ours are touched, file by file (a folder
     is removed only once it is empty); symbolic links are never followed; anything else stays."""
     import time
+
     cutoff = None if older_than_days is None else time.time() - 86400.0 * older_than_days
     removed = freed = 0
     for entry, files in _entries():
         try:
             if cutoff is not None and entry.lstat().st_mtime > cutoff:
                 continue
-            size = entry_size(entry) + sum(f.lstat().st_size for f in files
-                                           if f != entry and f.parent == entry.parent and _regular(f))
-        except FileNotFoundError:          # another process removed or replaced it meanwhile
+            size = entry_size(entry) + sum(
+                f.lstat().st_size for f in files if f != entry and f.parent == entry.parent and _regular(f)
+            )
+        except FileNotFoundError:  # another process removed or replaced it meanwhile
             continue
         except OSError as exc:
             raise cache_failure(entry, exc, "read") from None
@@ -381,7 +396,7 @@ def prune_cache(older_than_days: float | None = None) -> tuple[int, int]:
             except FileNotFoundError:
                 continue
             except OSError as exc:
-                if exc.errno == errno.ENOTEMPTY:     # something appeared in it meanwhile: it stays
+                if exc.errno == errno.ENOTEMPTY:  # something appeared in it meanwhile: it stays
                     continue
                 raise cache_failure(f, exc, "remove from") from None
         removed, freed = removed + 1, freed + size

@@ -20,7 +20,7 @@ __all__ = ["main", "build_parser"]
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 
 
-_Terminated = interrupt.Terminated     # SIGTERM, raised like Ctrl-C (status 143): axbeam/interrupt.py
+_Terminated = interrupt.Terminated  # SIGTERM, raised like Ctrl-C (status 143): axbeam/interrupt.py
 
 
 def _on_sigterm(signum, frame):
@@ -45,9 +45,12 @@ def _interrupt_in(exc: BaseException):
 
 def _lazy(module: str, name: str):
     """A command handler imported only when its command runs (keeps `axbeam --help` fast)."""
+
     def handler(args):
         import importlib
+
         return getattr(importlib.import_module(module), name)(args)
+
     return handler
 
 
@@ -61,9 +64,11 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="axbeam", description="Flexible beams sliding through a prismatic joint.",
-                     epilog="Scene keys, outputs and units: docs/scenes.md (or `axbeam keys`); "
-                            "the physics: docs/model.md.")
+    parser = _Parser(
+        prog="axbeam",
+        description="Flexible beams sliding through a prismatic joint.",
+        epilog="Scene keys, outputs and units: docs/scenes.md (or `axbeam keys`); the physics: docs/model.md.",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def out_arg(p, help="output folder"):
@@ -72,15 +77,22 @@ def build_parser() -> argparse.ArgumentParser:
     def scene_args(p, overrides=True):
         p.add_argument("scene", metavar="SCENE.toml", help="scene file (docs/scenes.md; `axbeam keys` lists the keys)")
         if overrides:
-            p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                           help="override a scene key, e.g. --set modes.n=8 (repeatable)")
+            p.add_argument(
+                "--set",
+                action="append",
+                default=[],
+                metavar="KEY=VALUE",
+                help="override a scene key, e.g. --set modes.n=8 (repeatable)",
+            )
 
-    p = sub.add_parser("run", help="simulate one scene",
-                       description="Simulate one scene and write trajectory.csv, summary.json and PNG plots "
-                                   "into DIR.",
-                       epilog="Every scene key with its default, unit and allowed range, the expression "
-                              "grammar and the output columns with their units: docs/scenes.md in the "
-                              "repository, or `axbeam keys`. The physics and conventions: docs/model.md.")
+    p = sub.add_parser(
+        "run",
+        help="simulate one scene",
+        description="Simulate one scene and write trajectory.csv, summary.json and PNG plots into DIR.",
+        epilog="Every scene key with its default, unit and allowed range, the expression "
+        "grammar and the output columns with their units: docs/scenes.md in the "
+        "repository, or `axbeam keys`. The physics and conventions: docs/model.md.",
+    )
     scene_args(p)
     out_arg(p)
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -88,18 +100,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(handler=_lazy("axbeam.runtime.api", "run_scene_cli"))
 
-    p = sub.add_parser("accuracy", help="error against wall time over a grid of model knobs",
-                       description="Run the scene over a grid of knobs (basis, n, elements, effects, "
-                                   "method, rtol) from one physical initial state and write accuracy.csv, "
-                                   ".json, .md and .png into DIR (runtime/accuracy.py).")
+    p = sub.add_parser(
+        "accuracy",
+        help="error against wall time over a grid of model knobs",
+        description="Run the scene over a grid of knobs (basis, n, elements, effects, "
+        "method, rtol) from one physical initial state and write accuracy.csv, "
+        ".json, .md and .png into DIR (runtime/studies/accuracy.py).",
+    )
     scene_args(p)
     out_arg(p)
-    p.add_argument("--grid", action="append", default=None, metavar="FAMILY[=VALUES]",
-                   help="clamped-mass[=1-8], hermite-fe[=2,4,...,64 elements], effects, method, rtol "
-                        "(repeatable; default: all)")
-    p.add_argument("--budget", type=float, default=300.0, metavar="SECONDS",
-                   help="stop starting runs after this many seconds (default 300)")
-    p.set_defaults(handler=_lazy("axbeam.runtime.accuracy", "accuracy_cli"))
+    p.add_argument(
+        "--grid",
+        action="append",
+        default=None,
+        metavar="FAMILY[=VALUES]",
+        help="clamped-mass[=1-8], hermite-fe[=2,4,...,64 elements], effects, method, rtol (repeatable; default: all)",
+    )
+    p.add_argument(
+        "--budget",
+        type=float,
+        default=300.0,
+        metavar="SECONDS",
+        help="stop starting runs after this many seconds (default 300)",
+    )
+    p.set_defaults(handler=_lazy("axbeam.runtime.studies.accuracy", "accuracy_cli"))
 
     p = sub.add_parser("keys", help="list the scene keys: default, unit, allowed values (docs/scenes.md)")
     p.add_argument("--markdown", action="store_true", help="the Markdown tables of docs/scenes.md")
@@ -113,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("paper", help="regenerate the paper's figures from the shipped scenes")
     out_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.set_defaults(handler=_lazy("axbeam.runtime.paper", "paper_cli"))
+    p.set_defaults(handler=_lazy("axbeam.runtime.studies.paper", "paper_cli"))
 
     p = sub.add_parser("modes", help="mode roots and frequencies of a scene's basis at one length")
     scene_args(p)
@@ -126,95 +150,122 @@ def build_parser() -> argparse.ArgumentParser:
     scene_args(p)
     p.add_argument("--period", type=float, metavar="P", help="period of l(t) in s (one point)")
     p.add_argument("--json", action="store_true", help='print {"period", "modulus", "multipliers", ...}')
-    p.add_argument("--chart", metavar="a=A0:A1:NA,Omega=W0:W1:NW",
-                   help="a stability chart of l = LM - a cos(Omega t), Omega in units of omega_1(LM): "
-                        "chart.csv, chart.png, chart.json in --out DIR")
+    p.add_argument(
+        "--chart",
+        metavar="a=A0:A1:NA,Omega=W0:W1:NW",
+        help="a stability chart of l = LM - a cos(Omega t), Omega in units of omega_1(LM): "
+        "chart.csv, chart.png, chart.json in --out DIR",
+    )
     p.add_argument("--lm", type=float, metavar="LM", help="mean length of the chart [m]")
     p.add_argument("--out", metavar="DIR", help="output folder of the chart")
     p.add_argument("--jobs", type=int, metavar="J", help="worker processes of the chart (default: CPU count)")
     p.set_defaults(handler=_floquet)
 
-    p = sub.add_parser("cache", help="where the compile cache is and how big; --clear or --older-than DAYS prunes it",
-                       description="The compile cache ($AXBEAM_CACHE, default ~/.cache/axbeam) holds compiled "
-                                   "libraries and models that are rebuilt when missing; it only grows unless pruned.")
+    p = sub.add_parser(
+        "cache",
+        help="where the compile cache is and how big; --clear or --older-than DAYS prunes it",
+        description="The compile cache ($AXBEAM_CACHE, default ~/.cache/axbeam) holds compiled "
+        "libraries and models that are rebuilt when missing; it only grows unless pruned.",
+    )
     p.add_argument("--clear", action="store_true", help="remove every entry axbeam wrote")
     p.add_argument("--older-than", type=float, metavar="DAYS", help="remove entries unused for DAYS days")
     p.set_defaults(handler=_cache)
 
-    p = sub.add_parser("linearize", help="state-space (A, B, C, D) of the scene frozen at one length",
-                       description="Linearise the force-driven scene at rest (static equilibrium) at length L: "
-                                   "input F, outputs tip and M_root; writes linearize.json, A/B/C/D.csv, bode.png, "
-                                   "frequencies.csv/.png (natural frequencies against l) into DIR.")
+    p = sub.add_parser(
+        "linearize",
+        help="state-space (A, B, C, D) of the scene frozen at one length",
+        description="Linearise the force-driven scene at rest (static equilibrium) at length L: "
+        "input F, outputs tip and M_root; writes linearize.json, A/B/C/D.csv, bode.png, "
+        "frequencies.csv/.png (natural frequencies against l) into DIR.",
+    )
     scene_args(p)
     p.add_argument("--l", type=float, required=True, metavar="L", help="length in (0, l0] [m]")
     p.add_argument("--lengths", metavar="LO:HI:COUNT", help="lengths of the frequency plot (default 0.2 l0:l0:25)")
     out_arg(p)
-    p.set_defaults(handler=_lazy("axbeam.runtime.studies", "linearize_cli"))
+    p.set_defaults(handler=_lazy("axbeam.runtime.studies.linearize", "linearize_cli"))
 
-    p = sub.add_parser("sweep", help="run a grid of scenes: sweep.csv (max tip, root moment, energy error, time)",
-                       description="Run the scene at every point of a grid of keys (KEY=START:STOP:COUNT, comma "
-                                   "separated) on worker processes or a Dask cluster; writes sweep.csv, sweep.png, "
-                                   "sweep.json into DIR.")
+    p = sub.add_parser(
+        "sweep",
+        help="run a grid of scenes: sweep.csv (max tip, root moment, energy error, time)",
+        description="Run the scene at every point of a grid of keys (KEY=START:STOP:COUNT, comma "
+        "separated) on worker processes or a Dask cluster; writes sweep.csv, sweep.png, "
+        "sweep.json into DIR.",
+    )
     scene_args(p)
     p.add_argument("--grid", required=True, metavar="KEY=A:B:N[,KEY=A:B:N...]", help="the swept keys")
     out_arg(p)
     p.add_argument("--jobs", type=int, metavar="J", help="worker processes (default: CPU count; 1: in-process)")
-    p.add_argument("--dask", metavar="ADDRESS", help="run the tasks on a Dask scheduler (tcp://HOST:PORT, or "
-                                                     "`local` for a LocalCluster of --jobs workers)")
-    p.set_defaults(handler=_lazy("axbeam.runtime.sweep", "sweep_cli"))
+    p.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="run the tasks on a Dask scheduler (tcp://HOST:PORT, or `local` for a LocalCluster of --jobs workers)",
+    )
+    p.set_defaults(handler=_lazy("axbeam.runtime.studies.sweep", "sweep_cli"))
 
-    p = sub.add_parser("fit", help="estimate beam numbers from a measured tip signal (least squares, 95 %% intervals)",
-                       description="Least squares on the tip deflection of a prescribed-motion scene, sensitivities "
-                                   "by CVODES through CasADi; fit.json ({NAME: {value, ci95}}) and fit.png in DIR. "
-                                   "The scene's values (and --set) are the starting point.")
+    p = sub.add_parser(
+        "fit",
+        help="estimate beam numbers from a measured tip signal (least squares, 95 %% intervals)",
+        description="Least squares on the tip deflection of a prescribed-motion scene, sensitivities "
+        "by CVODES through CasADi; fit.json ({NAME: {value, ci95}}) and fit.png in DIR. "
+        "The scene's values (and --set) are the starting point.",
+    )
     scene_args(p)
-    p.add_argument("--data", required=True, metavar="TIP.csv", help="CSV with a header naming columns t [s] and tip [m]")
+    p.add_argument(
+        "--data", required=True, metavar="TIP.csv", help="CSV with a header naming columns t [s] and tip [m]"
+    )
     p.add_argument("--params", required=True, metavar="NAMES", help="comma-separated: EI, rho_A, kv, M_L, J_L, g")
     out_arg(p)
-    p.set_defaults(handler=_lazy("axbeam.runtime.fit", "fit_cli"))
+    p.set_defaults(handler=_lazy("axbeam.runtime.studies.fit", "fit_cli"))
 
-    p = sub.add_parser("export", aliases=["export-c"],
-                       help="the scene as C with no Python: model, table, motion, RK4 simulate.c",
-                       description="Write the model's C, the scene's coefficient table and motion as C, "
-                                   "simulate.c (fixed-step RK4, prints t and tip) and a Makefile into DIR.")
+    p = sub.add_parser(
+        "export",
+        aliases=["export-c"],
+        help="the scene as C with no Python: model, table, motion, RK4 simulate.c",
+        description="Write the model's C, the scene's coefficient table and motion as C, "
+        "simulate.c (fixed-step RK4, prints t and tip) and a Makefile into DIR.",
+    )
     scene_args(p)
     out_arg(p, "output folder (new or empty)")
-    p.set_defaults(handler=_lazy("axbeam.runtime.export_c", "export_c_cli"))
+    p.set_defaults(handler=_lazy("axbeam.runtime.export.c_program", "export_c_cli"))
 
-    p = sub.add_parser("optimize", help="rest-to-rest deployment by optimal control ([ocp] table), re-simulated",
-                       description="Solve the scene's [ocp] problem (multiple shooting, IPOPT) from static "
-                                   "equilibrium at l(0) to static equilibrium at ocp.l_end; re-run the optimal F "
-                                   "and the rigid-body baseline through the runtime; write control.csv, "
-                                   "trajectory.csv, baseline.csv, summary.json and optimize.png into DIR.")
+    p = sub.add_parser(
+        "optimize",
+        help="rest-to-rest deployment by optimal control ([ocp] table), re-simulated",
+        description="Solve the scene's [ocp] problem (multiple shooting, IPOPT) from static "
+        "equilibrium at l(0) to static equilibrium at ocp.l_end; re-run the optimal F "
+        "and the rigid-body baseline through the runtime; write control.csv, "
+        "trajectory.csv, baseline.csv, summary.json and optimize.png into DIR.",
+    )
     scene_args(p)
     out_arg(p)
     p.add_argument("--no-plots", action="store_true", help="skip optimize.png")
     p.add_argument("--quiet", action="store_true", help="no iteration display or summary")
-    p.set_defaults(handler=_lazy("axbeam.runtime.optimize", "optimize_cli"))
+    p.set_defaults(handler=_lazy("axbeam.runtime.control.optimize", "optimize_cli"))
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    restore = interrupt.install()       # SIGTERM and SIGINT unwind like Ctrl-C and are recorded
+    restore = interrupt.install()  # SIGTERM and SIGINT unwind like Ctrl-C and are recorded
     try:
         args = parser.parse_args(argv)
         code = int(args.handler(args) or EXIT_OK)
-        interrupt.check()               # a signal that C code swallowed on the way
+        interrupt.check()  # a signal that C code swallowed on the way
         return code
     except (_UsageError, AxbeamError) as exc:
-        if interrupt.received() is not None:     # an error that a swallowed signal caused
+        if interrupt.received() is not None:  # an error that a swallowed signal caused
             return _interrupted(interrupt.exception())
         message = " | ".join(line.strip() for line in str(exc).splitlines() if line.strip())
         print(f"axbeam: error: {message}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except BrokenPipeError:            # `axbeam ... | head`: the reader left; no traceback
+    except BrokenPipeError:  # `axbeam ... | head`: the reader left; no traceback
         import os
+
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
-    except SystemExit as exc:          # --help
+    except SystemExit as exc:  # --help
         return exc.code if isinstance(exc.code, int) else EXIT_OK
-    except (KeyboardInterrupt, Exception) as exc:   # SIGINT 130, SIGTERM 143: nothing half-written is left
+    except (KeyboardInterrupt, Exception) as exc:  # SIGINT 130, SIGTERM 143: nothing half-written is left
         stop = _interrupt_in(exc)
         if stop is None:
             raise
@@ -224,20 +275,22 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _interrupted(stop: KeyboardInterrupt) -> int:
-    interrupt.say()                    # the one line, after whatever C code wrote since the signal is dropped
+    interrupt.say()  # the one line, after whatever C code wrote since the signal is dropped
     return 143 if isinstance(stop, _Terminated) else 130
 
 
 # ----------------------------------------------------------------------------- handlers
 
+
 def _keys(args) -> int:
-    from axbeam.runtime.outputs import COLUMNS, column_reference
+    from axbeam.runtime.outputs.files import COLUMNS, column_reference
     from axbeam.scene import KEY_DOCS, SCHEMA, key_reference
+
     if args.markdown:
         print(key_reference() + "\n" + column_reference(), end="")
         return EXIT_OK
     for section, keys in SCHEMA.items():
-        for name, kind in keys.items():
+        for name in keys:
             key = f"{section}.{name}" if section else name
             d = KEY_DOCS[key]
             unit = "" if d.unit == "-" else f" [{d.unit}]"
@@ -250,6 +303,7 @@ def _keys(args) -> int:
 
 def _cache(args) -> int:
     from axbeam.build import entry_size, cache_dir, cache_entries, prune_cache
+
     if args.older_than is not None and not (math.isfinite(args.older_than) and args.older_than >= 0):
         raise SceneError(f"`--older-than` must be a number of days >= 0 (got {args.older_than!r})")
     if args.clear or args.older_than is not None:
@@ -257,8 +311,10 @@ def _cache(args) -> int:
         print(f"{cache_dir()}: removed {removed} entries, {freed / 1e6:.1f} MB")
         return EXIT_OK
     entries = cache_entries()
-    print(f"{cache_dir()}: {len(entries)} entries, {sum(map(entry_size, entries)) / 1e6:.1f} MB "
-          f"(`axbeam cache --clear` or `--older-than DAYS` prunes it; everything is rebuilt on demand)")
+    print(
+        f"{cache_dir()}: {len(entries)} entries, {sum(map(entry_size, entries)) / 1e6:.1f} MB "
+        f"(`axbeam cache --clear` or `--older-than DAYS` prunes it; everything is rebuilt on demand)"
+    )
     return EXIT_OK
 
 
@@ -270,7 +326,8 @@ def _modes(args) -> int:
     beam, m = scene.beam, scene.motion
     l = args.l if args.l is not None else (float(m.l(0.0)) if m.axial == "prescribed" else m.l_init)
     from axbeam.scene import check_length
-    check_length(l, scene, "--l")      # (0, l0], >= 1e-6 l0 and the tip ratios (docs/scenes.md, Limits)
+
+    check_length(l, scene, "--l")  # (0, l0], >= 1e-6 l0 and the tip ratios (docs/scenes.md, Limits)
 
     from axbeam.modes import modes_report
     from axbeam.models import effective_tip, scene_basis
@@ -285,8 +342,10 @@ def _modes(args) -> int:
     if args.json:
         print(json.dumps(out))
         return EXIT_OK
-    print(f"{scene.modes.basis} basis of {scene.name}: n = {scene.modes.n}, l = {out['l']:g} m, "
-          f"EI = {beam.EI:g} N m^2, rho_A = {beam.rho_A:g} kg/m, M_L = {M_L:g} kg, J_L = {J_L:g} kg m^2")
+    print(
+        f"{scene.modes.basis} basis of {scene.name}: n = {scene.modes.n}, l = {out['l']:g} m, "
+        f"EI = {beam.EI:g} N m^2, rho_A = {beam.rho_A:g} kg/m, M_L = {M_L:g} kg, J_L = {J_L:g} kg m^2"
+    )
     print(f"{'i':>3} {'beta_i':>16} {'omega_i [rad/s]':>18} {'f_i [Hz]':>16}")
     for i, (b, w, f) in enumerate(zip(out["beta"], out["omega"], out["f"]), start=1):
         print(f"{i:>3} {b:>16.10g} {w:>18.10g} {f:>16.10g}")
@@ -294,11 +353,12 @@ def _modes(args) -> int:
 
 
 def _floquet(args) -> int:
-    from axbeam.runtime.stability import UNSTABLE, floquet
+    from axbeam.runtime.studies.stability import UNSTABLE, floquet
     from axbeam.scene import load_scene
 
     if args.chart is not None:
-        from axbeam.runtime.chart import chart_cli
+        from axbeam.runtime.studies.chart import chart_cli
+
         return chart_cli(args)
     if args.period is None:
         raise SceneError("`axbeam floquet` needs `--period P` (one periodic l(t)) or `--chart ... --lm L --out DIR`")
@@ -309,14 +369,24 @@ def _floquet(args) -> int:
     r = floquet(scene, args.period)
     mu = r["multipliers"]
     if args.json:
-        print(json.dumps({"period": r["period"], "modulus": [float(x) for x in r["modulus"]],
-                          "multipliers": [[float(z.real), float(z.imag)] for z in mu],
-                          "determinant": r["determinant"], "growth_rate": r["growth_rate"]}))
+        print(
+            json.dumps(
+                {
+                    "period": r["period"],
+                    "modulus": [float(x) for x in r["modulus"]],
+                    "multipliers": [[float(z.real), float(z.imag)] for z in mu],
+                    "determinant": r["determinant"],
+                    "growth_rate": r["growth_rate"],
+                }
+            )
+        )
         return EXIT_OK
     verdict = "unstable" if r["modulus"][0] > 1 + UNSTABLE else f"stable (all |mu| = 1 to {UNSTABLE:g})"
     print(f"{scene.name}: Floquet multipliers over P = {r['period']:g} s (n = {scene.modes.n}): {verdict}")
-    print(f"max |mu| = {r['modulus'][0]:.10g}, growth rate ln(max|mu|)/P = {r['growth_rate']:.6g} 1/s, "
-          f"det = {r['determinant']:.10g}")
+    print(
+        f"max |mu| = {r['modulus'][0]:.10g}, growth rate ln(max|mu|)/P = {r['growth_rate']:.6g} 1/s, "
+        f"det = {r['determinant']:.10g}"
+    )
     for z in mu:
         print(f"  {z.real:+.10f} {z.imag:+.10f}i   |mu| = {abs(z):.10f}")
     return EXIT_OK

@@ -22,8 +22,10 @@ from axbeam.errors import SceneError
 
 __all__ = ["Expression", "parse_expression", "ALLOWED"]
 
-ALLOWED = ("numbers, t, pi, sin, cos, exp, sqrt, tanh, abs, min(a, b), max(a, b), "
-           "where(cond, a, b) with cond a comparison (< <= > >=), + - * / **, unary -, parentheses")
+ALLOWED = (
+    "numbers, t, pi, sin, cos, exp, sqrt, tanh, abs, min(a, b), max(a, b), "
+    "where(cond, a, b) with cond a comparison (< <= > >=), + - * / **, unary -, parentheses"
+)
 FUNCTIONS = {"sin": 1, "cos": 1, "exp": 1, "sqrt": 1, "tanh": 1, "abs": 1, "min": 2, "max": 2, "where": 3}
 # the names of the non-smooth functions in each library (the smooth ones have the same name in both)
 _NUMPY = {"abs": numpy.abs, "min": numpy.minimum, "max": numpy.maximum, "where": numpy.where}
@@ -31,14 +33,28 @@ _CASADI = {"abs": "fabs", "min": "fmin", "max": "fmax", "where": "if_else"}
 _COMPARE = {ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge}
 MAX_LENGTH = 2000
 
-_BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
-           ast.Div: operator.truediv, ast.Pow: operator.pow}
+_BINARY = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+    ast.Pow: operator.pow,
+}
 _UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos}
-_SYMBOLS = {ast.BitXor: "^ (use ** for powers)", ast.Mod: "%", ast.FloorDiv: "//", ast.MatMult: "@",
-            ast.LShift: "<<", ast.RShift: ">>", ast.BitOr: "|", ast.BitAnd: "&",
-            ast.Not: "not", ast.Invert: "~"}
+_SYMBOLS = {
+    ast.BitXor: "^ (use ** for powers)",
+    ast.Mod: "%",
+    ast.FloorDiv: "//",
+    ast.MatMult: "@",
+    ast.LShift: "<<",
+    ast.RShift: ">>",
+    ast.BitOr: "|",
+    ast.BitAnd: "&",
+    ast.Not: "not",
+    ast.Invert: "~",
+}
 
-Node = Callable[[Any, Any], Any]   # (t, lib) -> value
+Node = Callable[[Any, Any], Any]  # (t, lib) -> value
 
 
 class Expression:
@@ -58,7 +74,7 @@ class Expression:
             return numpy.full(t.shape, value)
         if isinstance(t, (int, float, numpy.number)):
             return float(value)
-        return value + 0 * t          # symbolic t (casadi): a constant expression
+        return value + 0 * t  # symbolic t (casadi): a constant expression
 
     def __repr__(self) -> str:
         return f"Expression({self.text!r})"
@@ -135,16 +151,22 @@ def _compile(node: ast.AST, key: str, text: str) -> tuple[Node, bool]:
             raise SceneError(f"`{key}`: `{name}` takes exactly {words} (in {text!r})")
         if name == "where":
             if not isinstance(node.args[0], ast.Compare):
-                raise SceneError(f"`{key}`: the first argument of `where` must be a comparison such as "
-                                 f"`t < 1` (< <= > >=) (in {text!r})")
+                raise SceneError(
+                    f"`{key}`: the first argument of `where` must be a comparison such as "
+                    f"`t < 1` (< <= > >=) (in {text!r})"
+                )
             parts = [_condition(node.args[0], key, text)] + [_compile(a, key, text) for a in node.args[1:]]
         else:
             parts = [_compile(a, key, text) for a in node.args]
         fns, uses = [f for f, _ in parts], any(u for _, u in parts)
         return _fold(lambda t, lib: _function(lib, name)(*(f(t, lib) for f in fns)), uses, node, key, text)
-    what = {ast.Attribute: "attribute access", ast.Subscript: "subscripts",
-            ast.Compare: "comparisons outside the first argument of where(cond, a, b)",
-            ast.BoolOp: "`and`/`or`", ast.Lambda: "lambda"}
+    what = {
+        ast.Attribute: "attribute access",
+        ast.Subscript: "subscripts",
+        ast.Compare: "comparisons outside the first argument of where(cond, a, b)",
+        ast.BoolOp: "`and`/`or`",
+        ast.Lambda: "lambda",
+    }
     raise _reject(key, text, what.get(type(node), f"`{type(node).__name__}`"))
 
 
@@ -170,6 +192,7 @@ def _condition(node: ast.Compare, key: str, text: str) -> tuple[Node, bool]:
             c = op(a, b)
             out = c if out is None else (numpy.logical_and(out, c) if lib is numpy else lib.logic_and(out, c))
         return out
+
     return cond, uses
 
 

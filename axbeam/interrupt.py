@@ -18,6 +18,7 @@ integrator's inputs; CasADi writes through sys.stderr). Under main() sys.stderr 
 `_Quiet` stream that drops everything written after the signal: the one line `say()` writes is
 the last thing on stderr.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -27,17 +28,30 @@ import sys
 import threading
 import time
 
-__all__ = ["Terminated", "handler", "install", "received", "check", "exception", "clear", "watched",
-           "worker_init", "run_task", "stopping", "say", "MESSAGE"]
+__all__ = [
+    "Terminated",
+    "handler",
+    "install",
+    "received",
+    "check",
+    "exception",
+    "clear",
+    "watched",
+    "worker_init",
+    "run_task",
+    "stopping",
+    "say",
+    "MESSAGE",
+]
 
 MESSAGE = "axbeam: interrupted"
 
-_received: int | None = None       # the first SIGINT / SIGTERM since install(), or None
-_raised_at = 0.0                   # time.monotonic() of the handler's last raise
-_installed = False                 # main() installed the handler (a library caller's process is left alone)
-AGAIN_AFTER = 1.0                  # s: a repeated signal raises again only after this (not inside cleanup)
-GRACE = 1.5                        # s: a C call under watched() that keeps a signal longer ends the process
-WORKER_GRACE = 1.0                 # s: worker processes asked to stop are killed after this
+_received: int | None = None  # the first SIGINT / SIGTERM since install(), or None
+_raised_at = 0.0  # time.monotonic() of the handler's last raise
+_installed = False  # main() installed the handler (a library caller's process is left alone)
+AGAIN_AFTER = 1.0  # s: a repeated signal raises again only after this (not inside cleanup)
+GRACE = 1.5  # s: a C call under watched() that keeps a signal longer ends the process
+WORKER_GRACE = 1.0  # s: worker processes asked to stop are killed after this
 
 
 class Terminated(KeyboardInterrupt):
@@ -154,6 +168,7 @@ def watched(grace: float = GRACE):
 
     def watch():
         import select
+
         while not done.is_set():
             if not select.select([r], [], [], 0.1)[0]:
                 continue
@@ -176,12 +191,12 @@ def watched(grace: float = GRACE):
         os.close(w)
 
 
-# worker processes (runtime/chart.py, runtime/sweep.py): the parent ends them when it is stopped
+# worker processes (runtime/studies/chart.py, runtime/studies/sweep.py): the parent ends them when it is stopped
 _in_task = False
 
 
 def _worker_handler(signum, frame):
-    if not _in_task:                  # idle between tasks: nothing is open, no traceback
+    if not _in_task:  # idle between tasks: nothing is open, no traceback
         os._exit(128 + signum)
     handler(signum, frame)
 
@@ -193,7 +208,7 @@ def worker_init(init=None, *args):
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _worker_handler)
     clear()
-    if sys.stderr is not None and not isinstance(sys.stderr, _Quiet):   # its C code's reports of the stop
+    if sys.stderr is not None and not isinstance(sys.stderr, _Quiet):  # its C code's reports of the stop
         _quiet = sys.stderr = _Quiet(sys.stderr)
     if init is not None:
         init(*args)
@@ -257,7 +272,7 @@ def install():
                 continue
             signal.signal(sig, handler)
             previous[sig] = old
-        except ValueError:                 # not the main thread
+        except ValueError:  # not the main thread
             pass
     _installed = bool(previous)
     wrapped = None
@@ -275,4 +290,5 @@ def install():
             _quiet = None
         _installed = False
         clear()
+
     return restore

@@ -5,6 +5,7 @@ effects and the generator (spec.model_key). Shipped models live in generated/,
 others are generated into the user cache. Nothing here imports sympy unless a
 model has to be (re)generated.
 """
+
 from __future__ import annotations
 
 import fcntl
@@ -57,7 +58,7 @@ def parameter_vector(scene) -> np.ndarray:
 
 
 @dataclass
-class Model(Mapping):      # dataclass __eq__ (key, folder, manifest), not Mapping's
+class Model(Mapping):  # dataclass __eq__ (key, folder, manifest), not Mapping's
     """A generated model: its manifest, CasADi Functions and compiled library.
 
     A read-only mapping from function name to CasADi Function: `model["mass"]`, `list(model)`,
@@ -140,8 +141,8 @@ class Model(Mapping):      # dataclass __eq__ (key, folder, manifest), not Mappi
             values, bounds = self._atoms_at(basis, ls[:1])
             rep = lambda a: np.repeat(a, ls.size, axis=-1)
             return [rep(v) for v in values], [rep(b) for b in bounds]
-        step = max(1, int(2e5 // (basis.n * basis.quadrature()[0].size)))   # bounded memory
-        parts = [self._atoms_at(basis, ls[i:i + step]) for i in range(0, ls.size, step)]
+        step = max(1, int(2e5 // (basis.n * basis.quadrature()[0].size)))  # bounded memory
+        parts = [self._atoms_at(basis, ls[i : i + step]) for i in range(0, ls.size, step)]
         join = lambda k: [np.concatenate(z, axis=-1) for z in zip(*(p[k] for p in parts))]
         return join(0), join(1)
 
@@ -149,7 +150,7 @@ class Model(Mapping):      # dataclass __eq__ (key, folder, manifest), not Mappi
         x, w = basis.quadrature()
         parsed = [_parse_atom(name) for name in self.manifest["atoms"]]
         orders = {P for _, P, _, _ in parsed} | {R for _, _, R, _ in parsed if R is not None}
-        nodal, tips = basis.evaluate(ls, sorted(orders))       # (L, n, nq) and (L, n)
+        nodal, tips = basis.evaluate(ls, sorted(orders))  # (L, n, nq) and (L, n)
         norms = {}
 
         def norm(P):
@@ -160,13 +161,13 @@ class Model(Mapping):      # dataclass __eq__ (key, folder, manifest), not Mappi
         values, bounds = [], []
         for kind, P, R, k in parsed:
             if kind == "I":
-                v = _products(nodal[P] * (w * x ** k), nodal[R])
+                v = _products(nodal[P] * (w * x**k), nodal[R])
                 b = norm(P)[:, :, None] * norm(R)[:, None, :]
             elif kind == "t":
                 v = tips[P]
                 b = np.maximum(np.abs(v), norm(P))
             else:
-                wk = w * x ** k
+                wk = w * x**k
                 v = (nodal[P][0] @ wk)[None] if len(ls) == 1 else np.einsum("lin,n->li", nodal[P], wk)
                 b = norm(P)
             values.append(np.moveaxis(v, 0, -1))
@@ -226,9 +227,11 @@ def ensure_model(spec: dict, force: bool = False, log=None, into: Path | None = 
             return Model(key, folder, manifest)
         if folder.parent == GENERATED_DIR and into is None:
             if "damaged" in reason:
-                raise BuildError(f"generated/{key} {reason}: regenerate it with `axbeam derive SCENE.toml "
-                                 f"--force` (or restore it with git)")
-            folder = None              # a shipped model for other versions: build a current one in the cache
+                raise BuildError(
+                    f"generated/{key} {reason}: regenerate it with `axbeam derive SCENE.toml "
+                    f"--force` (or restore it with git)"
+                )
+            folder = None  # a shipped model for other versions: build a current one in the cache
     reason = reason or "not generated yet"
     root = Path(into or (folder.parent if folder else cache_subdir("models")))
     root.mkdir(parents=True, exist_ok=True)
@@ -239,7 +242,7 @@ def ensure_model(spec: dict, force: bool = False, log=None, into: Path | None = 
     except OSError as exc:
         raise cache_failure(cache_dir() / "locks", exc) from None
     with lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)           # concurrent builders of one model: one builds
+        fcntl.flock(lock, fcntl.LOCK_EX)  # concurrent builders of one model: one builds
         if not force and (root / key / "manifest.json").exists():
             manifest, again = _check(root / key, spec)
             if again is None:
@@ -247,7 +250,7 @@ def ensure_model(spec: dict, force: bool = False, log=None, into: Path | None = 
         log(f"axbeam: generating model {key} ({reason}) ...")
         try:
             return _generate(spec, key, root)
-        except OSError as exc:           # a read-only or full folder: one line, not a traceback
+        except OSError as exc:  # a read-only or full folder: one line, not a traceback
             raise cache_failure(root, exc, "write a model into") from None
 
 
@@ -255,6 +258,7 @@ def _copy_model(folder: Path, root: Path, log) -> Path | None:
     """Copy a model folder into root atomically (None if another process got there first with a
     different result: then the caller generates)."""
     import shutil
+
     root.mkdir(parents=True, exist_ok=True)
     target = root / folder.name
     if target.exists():
@@ -292,14 +296,17 @@ def _generate(spec: dict, key: str, root: Path) -> Model:
     from tqdm import tqdm
 
     from .derive.codegen import generate
+
     # a stage bar on a terminal, once generation has taken 2 s
-    with tqdm(total=4, delay=2, disable=None, leave=False, file=sys.stderr,
-              bar_format="{desc:<28} {n}/{total} [{elapsed}]") as bar:
+    with tqdm(
+        total=4, delay=2, disable=None, leave=False, file=sys.stderr, bar_format="{desc:<28} {n}/{total} [{elapsed}]"
+    ) as bar:
         started: list[str] = []
 
         def stage(name):
             bar.update(1 if started else 0)
             started.append(name)
             bar.set_description_str(f"model {key}: {name}")
+
         gen = generate(spec, root, progress=stage)
     return Model(gen.key, gen.folder, gen.manifest)

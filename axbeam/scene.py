@@ -22,8 +22,26 @@ from axbeam.errors import SceneError
 from axbeam.expr import Expression, parse_expression
 from axbeam.tables import INTERP, MAX_TABLE_BYTES, Tabulated, decode_text, load_tabulated, read_bounded
 
-__all__ = ["Beam", "Modes", "Effects", "Motion", "Initial", "Solver", "Time", "Scene",
-           "load_scene", "scene_from_dict", "apply_overrides", "key_reference", "KEY_DOCS", "BASES", "AXIAL", "METHODS", "TRACKING", "EFFECTS"]
+__all__ = [
+    "Beam",
+    "Modes",
+    "Effects",
+    "Motion",
+    "Initial",
+    "Solver",
+    "Time",
+    "Scene",
+    "load_scene",
+    "scene_from_dict",
+    "apply_overrides",
+    "key_reference",
+    "KEY_DOCS",
+    "BASES",
+    "AXIAL",
+    "METHODS",
+    "TRACKING",
+    "EFFECTS",
+]
 
 BASES = ("clamped-mass", "clamped-free", "frozen", "hermite-fe")
 AXIAL = ("prescribed", "force")
@@ -36,17 +54,39 @@ EFFECT_PARAMETER = {"tip_mass": "M_L", "rotary_inertia": "J_L", "gravity": "g", 
 # The keys a scene may hold: section -> key -> kind. Top-level strings use section "".
 SCHEMA: dict[str, dict[str, str]] = {
     "": {"name": "str", "description": "str"},
-    "beam": {"rho_A": "float", "EI": "float", "l0": "float", "M_L": "float", "J_L": "float",
-             "kv": "float", "g": "float"},
+    "beam": {
+        "rho_A": "float",
+        "EI": "float",
+        "l0": "float",
+        "M_L": "float",
+        "J_L": "float",
+        "kv": "float",
+        "g": "float",
+    },
     "modes": {"basis": "str", "n": "int", "l_ref": "float", "tracking": "str"},
     "effects": {name: "bool" for name in EFFECTS},
-    "motion": {"axial": "str", "l": "expr", "F": "expr", "l_init": "float", "U_init": "float",
-               "F_table": "str", "F_interp": "str", "l_table": "str"},
+    "motion": {
+        "axial": "str",
+        "l": "expr",
+        "F": "expr",
+        "l_init": "float",
+        "U_init": "float",
+        "F_table": "str",
+        "F_interp": "str",
+        "l_table": "str",
+    },
     "initial": {"xi": "floats", "xidot": "floats", "V0": "float", "xi_basis": "str", "static": "bool"},
     "solver": {"method": "str", "rtol": "float", "atol": "float", "max_steps": "int"},
     "time": {"t_end": "float", "dt_out": "float"},
-    "ocp": {"l_end": "float", "T": "float", "objective": "str", "F_max": "float", "U_max": "float",
-            "tip_max": "float", "intervals": "int"},
+    "ocp": {
+        "l_end": "float",
+        "T": "float",
+        "objective": "str",
+        "F_max": "float",
+        "U_max": "float",
+        "tip_max": "float",
+        "intervals": "int",
+    },
 }
 OBJECTIVES = ("effort", "time", "vibration")
 MAX_INTERVALS = 2000
@@ -54,20 +94,20 @@ MAX_INTERVALS = 2000
 # Resource limits: a scene beyond one is refused before any work (exit 2, one line naming the key,
 # the value and the limit). Each is stated, with its reason, in docs/scenes.md (LIMITS below).
 MAX_N = {"clamped-mass": 60, "clamped-free": 60, "frozen": 60, "hermite-fe": 512}
-MAX_ROWS = 1_000_000            # output rows, t_end / dt_out + 1
-MAX_VALUES = 50_000_000         # output rows × columns (3 n + 8)
-MAX_SCENE_BYTES = 1_000_000     # scene file size
-MAX_DEPTH = 8                   # nesting of tables and arrays in a scene
-MAX_INT = 2**63 - 1             # |integer literal|: TOML's 64-bit integers
-MAX_STEPS = 10**9               # solver.max_steps
-MIN_LENGTH = 1e-6               # every length a run visits is >= MIN_LENGTH * l0
-MAX_TIP_RATIO = {"M": 1e6, "J": 1e8}   # M_L/(rho_A l), J_L/(rho_A l^3) at the run's shortest length (eigen bases)
-BEAM_RANGE = (1e-30, 1e30)      # |beam number| (nonzero ones): products of a few stay far inside float64
-MAX_SWEEP_POINTS = 10_000       # `axbeam sweep --grid`: runs (the product of the counts)
-MAX_CHART_POINTS = 100_000      # `axbeam floquet --chart`: a count x Omega count (one monodromy each)
-MAX_ACCURACY_VALUES = 64        # `axbeam accuracy --grid clamped-mass=...,hermite-fe=...`: values per family
-MAX_LENGTHS = 2000              # `axbeam linearize --lengths` count: one mode computation each
-MAX_DATA_BYTES = MAX_TABLE_BYTES   # `axbeam fit --data`: bytes (and at most MAX_TABLE_ROWS rows)
+MAX_ROWS = 1_000_000  # output rows, t_end / dt_out + 1
+MAX_VALUES = 50_000_000  # output rows × columns (3 n + 8)
+MAX_SCENE_BYTES = 1_000_000  # scene file size
+MAX_DEPTH = 8  # nesting of tables and arrays in a scene
+MAX_INT = 2**63 - 1  # |integer literal|: TOML's 64-bit integers
+MAX_STEPS = 10**9  # solver.max_steps
+MIN_LENGTH = 1e-6  # every length a run visits is >= MIN_LENGTH * l0
+MAX_TIP_RATIO = {"M": 1e6, "J": 1e8}  # M_L/(rho_A l), J_L/(rho_A l^3) at the run's shortest length (eigen bases)
+BEAM_RANGE = (1e-30, 1e30)  # |beam number| (nonzero ones): products of a few stay far inside float64
+MAX_SWEEP_POINTS = 10_000  # `axbeam sweep --grid`: runs (the product of the counts)
+MAX_CHART_POINTS = 100_000  # `axbeam floquet --chart`: a count x Omega count (one monodromy each)
+MAX_ACCURACY_VALUES = 64  # `axbeam accuracy --grid clamped-mass=...,hermite-fe=...`: values per family
+MAX_LENGTHS = 2000  # `axbeam linearize --lengths` count: one mode computation each
+MAX_DATA_BYTES = MAX_TABLE_BYTES  # `axbeam fit --data`: bytes (and at most MAX_TABLE_ROWS rows)
 
 
 def _n(count: int) -> str:
@@ -76,54 +116,90 @@ def _n(count: int) -> str:
 
 
 LIMITS = (
-    ("`modes.n`", "≤ 60 for clamped-mass, clamped-free and frozen; ≤ 512 for hermite-fe",
-     "generation time and memory grow with n (measured: clamped-mass n = 60 builds in ~3 s, hermite-fe "
-     "n = 512 in ~9 s and 0.3 GB); eigenfunctions beyond mode 60 (cosh β ≈ 1e81) are untested"),
-    ("output rows", "t_end / dt_out + 1 ≤ 10⁶, and rows × (3 n + 8) columns ≤ 5 × 10⁷",
-     "memory: the trajectory is held as float64 (≤ 0.4 GB) and written as CSV (a few GB at most)"),
-    ("scene file", "≤ 10⁶ bytes (1 MB)", "a scene is a few hundred bytes; a larger file is "
-     "not a scene (and would be read whole into memory)"),
-    ("`motion.F_table`, `motion.l_table`", f"≤ {MAX_TABLE_BYTES // 10**6} MB and ≤ 10⁶ rows",
-     "a million rows of two full-precision numbers are ~40 MB; the table is read whole into memory"),
-    ("lengths", "every length a run visits (`motion.l`, `motion.l_table`, `motion.l_init`, `modes.l_ref`, "
-     "`ocp.l_end`, `--l`, `--lengths`) ≥ 10⁻⁶ l0", "the model carries l⁻³ (stiffness) and ω ∝ l⁻²: at 10⁻⁶ l0 the "
-     "frequencies are 10¹² times those at l0, beyond any integration; below, an underflowing length (1e-300) "
-     "makes the frequency equation NaN"),
-    ("tip ratios", "clamped-mass and frozen bases: M = M_L/(ρA l) ≤ 10⁶ and J = J_L/(ρA l³) ≤ 10⁸ at the run's "
-     "shortest length (frozen: at l_ref)", "the roots of the frequency equation lose digits as the tip outweighs "
-     "the beam (measured against 80-digit roots: relative error ≤ 6e-12 within the limits; 3e-11 at M = 10¹⁰, "
-     "6e-10 at M = J = 10⁸, 3e-3 at M = 10²⁰)"),
-    ("beam numbers", "`beam.rho_A`, `beam.EI`, `beam.l0` in [10⁻³⁰, 10³⁰]; `beam.M_L`, `beam.J_L`, `beam.kv`, "
-     "`beam.g`: 0 or of magnitude in [10⁻³⁰, 10³⁰]", "the model multiplies a few of them with powers of l: within 10^±30 every "
-     "product stays far inside double precision (10^±308), beyond they overflow to inf or NaN"),
-    ("counts", f"`sweep --grid`: ≤ {_n(MAX_SWEEP_POINTS)} runs (the product of the counts); `floquet --chart`: "
-     f"a count × Omega count ≤ {_n(MAX_CHART_POINTS)}; `accuracy --grid`: ≤ {MAX_ACCURACY_VALUES} values per "
-     f"family; `linearize --lengths`: COUNT ≤ {_n(MAX_LENGTHS)}", "each point is a run, a monodromy "
-     "integration or a mode computation (0.01–10 s); the grids are held in memory before the first one starts"),
-    ("`fit --data`", f"≤ {MAX_DATA_BYTES // 10**6} MB and ≤ 10⁶ rows", "as a table: the file is read whole "
-     "into memory (a stream such as /dev/zero is cut at the limit)"),
-    ("nesting", f"tables and arrays ≤ {MAX_DEPTH} levels deep", "a scene needs 3 (section, key, list); deeper "
-     "input would exhaust the parser's recursion"),
-    ("numbers", "integers within ±(2⁶³ − 1) (TOML's 64-bit range), floats finite; "
-     "`solver.max_steps` ≤ 10⁹", "a larger integer is not a TOML integer and has no float; "
-     "inf and nan are never a physical value"),
+    (
+        "`modes.n`",
+        "≤ 60 for clamped-mass, clamped-free and frozen; ≤ 512 for hermite-fe",
+        "generation time and memory grow with n (measured: clamped-mass n = 60 builds in ~3 s, hermite-fe "
+        "n = 512 in ~9 s and 0.3 GB); eigenfunctions beyond mode 60 (cosh β ≈ 1e81) are untested",
+    ),
+    (
+        "output rows",
+        "t_end / dt_out + 1 ≤ 10⁶, and rows × (3 n + 8) columns ≤ 5 × 10⁷",
+        "memory: the trajectory is held as float64 (≤ 0.4 GB) and written as CSV (a few GB at most)",
+    ),
+    (
+        "scene file",
+        "≤ 10⁶ bytes (1 MB)",
+        "a scene is a few hundred bytes; a larger file is not a scene (and would be read whole into memory)",
+    ),
+    (
+        "`motion.F_table`, `motion.l_table`",
+        f"≤ {MAX_TABLE_BYTES // 10**6} MB and ≤ 10⁶ rows",
+        "a million rows of two full-precision numbers are ~40 MB; the table is read whole into memory",
+    ),
+    (
+        "lengths",
+        "every length a run visits (`motion.l`, `motion.l_table`, `motion.l_init`, `modes.l_ref`, "
+        "`ocp.l_end`, `--l`, `--lengths`) ≥ 10⁻⁶ l0",
+        "the model carries l⁻³ (stiffness) and ω ∝ l⁻²: at 10⁻⁶ l0 the "
+        "frequencies are 10¹² times those at l0, beyond any integration; below, an underflowing length (1e-300) "
+        "makes the frequency equation NaN",
+    ),
+    (
+        "tip ratios",
+        "clamped-mass and frozen bases: M = M_L/(ρA l) ≤ 10⁶ and J = J_L/(ρA l³) ≤ 10⁸ at the run's "
+        "shortest length (frozen: at l_ref)",
+        "the roots of the frequency equation lose digits as the tip outweighs "
+        "the beam (measured against 80-digit roots: relative error ≤ 6e-12 within the limits; 3e-11 at M = 10¹⁰, "
+        "6e-10 at M = J = 10⁸, 3e-3 at M = 10²⁰)",
+    ),
+    (
+        "beam numbers",
+        "`beam.rho_A`, `beam.EI`, `beam.l0` in [10⁻³⁰, 10³⁰]; `beam.M_L`, `beam.J_L`, `beam.kv`, "
+        "`beam.g`: 0 or of magnitude in [10⁻³⁰, 10³⁰]",
+        "the model multiplies a few of them with powers of l: within 10^±30 every "
+        "product stays far inside double precision (10^±308), beyond they overflow to inf or NaN",
+    ),
+    (
+        "counts",
+        f"`sweep --grid`: ≤ {_n(MAX_SWEEP_POINTS)} runs (the product of the counts); `floquet --chart`: "
+        f"a count × Omega count ≤ {_n(MAX_CHART_POINTS)}; `accuracy --grid`: ≤ {MAX_ACCURACY_VALUES} values per "
+        f"family; `linearize --lengths`: COUNT ≤ {_n(MAX_LENGTHS)}",
+        "each point is a run, a monodromy "
+        "integration or a mode computation (0.01–10 s); the grids are held in memory before the first one starts",
+    ),
+    (
+        "`fit --data`",
+        f"≤ {MAX_DATA_BYTES // 10**6} MB and ≤ 10⁶ rows",
+        "as a table: the file is read whole into memory (a stream such as /dev/zero is cut at the limit)",
+    ),
+    (
+        "nesting",
+        f"tables and arrays ≤ {MAX_DEPTH} levels deep",
+        "a scene needs 3 (section, key, list); deeper input would exhaust the parser's recursion",
+    ),
+    (
+        "numbers",
+        "integers within ±(2⁶³ − 1) (TOML's 64-bit range), floats finite; `solver.max_steps` ≤ 10⁹",
+        "a larger integer is not a TOML integer and has no float; inf and nan are never a physical value",
+    ),
 )
 
 
 @dataclass(frozen=True)
 class KeyDoc:
     """One line of the scene reference (docs/scenes.md is generated from KEY_DOCS)."""
-    default: str        # "required", a value, or a rule
-    unit: str           # "-" for none
+
+    default: str  # "required", a value, or a rule
+    unit: str  # "-" for none
     allowed: str
     meaning: str
 
 
 _EFFECT_MEANING = {
     "convection": "the velocity of a material point, with the convective U ∂w/∂s = (U/l) ∂w/∂η (c = 1); "
-                  "off: the velocity at a fixed point s, as the paper's eq. (15)",
-    "shape_rate": "material velocity includes U ∂ψ/∂l ξ, the modes' change with l (a = 1); off: the "
-                  "paper's eq. (15)",
+    "off: the velocity at a fixed point s, as the paper's eq. (15)",
+    "shape_rate": "material velocity includes U ∂ψ/∂l ξ, the modes' change with l (a = 1); off: the paper's eq. (15)",
     "tip_mass": "the tip mass M_L in T (and in V under gravity)",
     "rotary_inertia": "the tip's rotary inertia J_L in T",
     "gravity": "the weight of beam and tip mass in V",
@@ -141,79 +217,165 @@ KEY_DOCS: dict[str, KeyDoc] = {
     "beam.M_L": KeyDoc("0", "kg", ">= 0", "tip mass M_L"),
     "beam.J_L": KeyDoc("0", "kg m²", ">= 0", "rotary inertia J_L of the tip body"),
     "beam.kv": KeyDoc("0", "s", ">= 0", "Kelvin-Voigt damping time kv (𝒟 = ½ kv EI/l³ ξ̇ᵀKξ̇)"),
-    "beam.g": KeyDoc("0", "m/s²", "any number", "gravity along −X, i.e. transverse to the beam: "
-                     "g > 0 pulls w towards negative values"),
+    "beam.g": KeyDoc(
+        "0",
+        "m/s²",
+        "any number",
+        "gravity along −X, i.e. transverse to the beam: g > 0 pulls w towards negative values",
+    ),
     "modes.basis": KeyDoc("required", "-", " \\| ".join(BASES), "the mode basis ψ_i(η; l) (docs/model.md)"),
-    "modes.n": KeyDoc("required", "-", "integer >= 1; even for hermite-fe (n = 2 × elements); "
-                      "≤ 60 (≤ 512 for hermite-fe): see Limits",
-                      "number of modes"),
-    "modes.l_ref": KeyDoc("l0", "m", "(0, l0], ≥ 10⁻⁶ l0", "reference length of the frozen basis (checked, unused, "
-                          "for the others)"),
-    "modes.tracking": KeyDoc("table", "-", " \\| ".join(TRACKING), "how the beta_i output columns are "
-                             "computed: Chebyshev table of exact roots, Newton from the previous root, or "
-                             "the paper's dβ/dt (drifts); the equations always use exact roots"),
-    **{f"effects.{name}": KeyDoc("true" if name in ("convection", "shape_rate") else
-                                 f"true iff beam.{EFFECT_PARAMETER[name]} ≠ 0", "-",
-                                 "true \\| false" if name in ("convection", "shape_rate") else
-                                 f"true \\| false; true needs beam.{EFFECT_PARAMETER[name]} ≠ 0",
-                                 _EFFECT_MEANING[name]) for name in EFFECTS},
-    "motion.axial": KeyDoc("required", "-", " \\| ".join(AXIAL), "prescribed: l(t) given, F(t) computed; "
-                           "force: F(t) given, l(t) integrated"),
-    "motion.l": KeyDoc("required (prescribed)", "m", "expression in t, twice differentiable (a jump is "
-                       "refused), in (0, l0] and ≥ 10⁻⁶ l0 for t in [0, t_end] (checked on a grid and, by interval bounds, between "
-                       "its points; and again at the run's own times)", "the length outside the hub, l(t)"),
-    "motion.F": KeyDoc("required (force)", "N", "expression in t, finite on [0, t_end]",
-                       "the axial force the joint applies, F(t) (positive pushes the beam out)"),
-    "motion.F_table": KeyDoc("not set", "s, N", "CSV file (path relative to the scene file's folder) with "
-                             "the header line `t,F`, ≥ 2 rows, finite numbers, t strictly increasing, covering "
-                             "[0, t_end]; not with motion.F", "instead of motion.F: the force as a table, "
-                             "interpolated as motion.F_interp says (the table is data: a new table of the same "
-                             "size compiles nothing)"),
-    "motion.F_interp": KeyDoc("linear", "-", " \\| ".join(INTERP), "how F_table is read between rows: "
-                              "linear, or zoh (F_k holds on [t_k, t_k+1))"),
-    "motion.l_table": KeyDoc("not set", "s, m", "CSV file (path relative to the scene file's folder) with "
-                             "the header line `t,l`, ≥ 4 rows, t strictly increasing, covering [0, t_end], l in "
-                             "(0, l0]; not with motion.l", "instead of motion.l: the length as a table, "
-                             "interpolated by a C² cubic spline (not-a-knot); U and dU/dt are its exact "
-                             "derivatives"),
+    "modes.n": KeyDoc(
+        "required",
+        "-",
+        "integer >= 1; even for hermite-fe (n = 2 × elements); ≤ 60 (≤ 512 for hermite-fe): see Limits",
+        "number of modes",
+    ),
+    "modes.l_ref": KeyDoc(
+        "l0", "m", "(0, l0], ≥ 10⁻⁶ l0", "reference length of the frozen basis (checked, unused, for the others)"
+    ),
+    "modes.tracking": KeyDoc(
+        "table",
+        "-",
+        " \\| ".join(TRACKING),
+        "how the beta_i output columns are "
+        "computed: Chebyshev table of exact roots, Newton from the previous root, or "
+        "the paper's dβ/dt (drifts); the equations always use exact roots",
+    ),
+    **{
+        f"effects.{name}": KeyDoc(
+            "true" if name in ("convection", "shape_rate") else f"true iff beam.{EFFECT_PARAMETER[name]} ≠ 0",
+            "-",
+            "true \\| false"
+            if name in ("convection", "shape_rate")
+            else f"true \\| false; true needs beam.{EFFECT_PARAMETER[name]} ≠ 0",
+            _EFFECT_MEANING[name],
+        )
+        for name in EFFECTS
+    },
+    "motion.axial": KeyDoc(
+        "required",
+        "-",
+        " \\| ".join(AXIAL),
+        "prescribed: l(t) given, F(t) computed; force: F(t) given, l(t) integrated",
+    ),
+    "motion.l": KeyDoc(
+        "required (prescribed)",
+        "m",
+        "expression in t, twice differentiable (a jump is "
+        "refused), in (0, l0] and ≥ 10⁻⁶ l0 for t in [0, t_end] (checked on a grid and, by interval bounds, between "
+        "its points; and again at the run's own times)",
+        "the length outside the hub, l(t)",
+    ),
+    "motion.F": KeyDoc(
+        "required (force)",
+        "N",
+        "expression in t, finite on [0, t_end]",
+        "the axial force the joint applies, F(t) (positive pushes the beam out)",
+    ),
+    "motion.F_table": KeyDoc(
+        "not set",
+        "s, N",
+        "CSV file (path relative to the scene file's folder) with "
+        "the header line `t,F`, ≥ 2 rows, finite numbers, t strictly increasing, covering "
+        "[0, t_end]; not with motion.F",
+        "instead of motion.F: the force as a table, "
+        "interpolated as motion.F_interp says (the table is data: a new table of the same "
+        "size compiles nothing)",
+    ),
+    "motion.F_interp": KeyDoc(
+        "linear",
+        "-",
+        " \\| ".join(INTERP),
+        "how F_table is read between rows: linear, or zoh (F_k holds on [t_k, t_k+1))",
+    ),
+    "motion.l_table": KeyDoc(
+        "not set",
+        "s, m",
+        "CSV file (path relative to the scene file's folder) with "
+        "the header line `t,l`, ≥ 4 rows, t strictly increasing, covering [0, t_end], l in "
+        "(0, l0]; not with motion.l",
+        "instead of motion.l: the length as a table, "
+        "interpolated by a C² cubic spline (not-a-knot); U and dU/dt are its exact "
+        "derivatives",
+    ),
     "motion.l_init": KeyDoc("required (force)", "m", "(0, l0], ≥ 10⁻⁶ l0", "l(0) of a force-driven run"),
     "motion.U_init": KeyDoc("0", "m/s", "any number", "U(0) = dl/dt at t = 0 of a force-driven run"),
-    "initial.xi": KeyDoc("zeros", "m", "list of at most n numbers (padded with zeros)",
-                         "modal coordinates ξ_i(0) (w = Σ ψ_i ξ_i, ∫ψ_i² dη = 1)"),
-    "initial.xidot": KeyDoc("zeros", "m/s", "list of at most n numbers (padded with zeros)",
-                            "modal velocities ξ̇_i(0)"),
-    "initial.V0": KeyDoc("not set", "J", ">= 0; not with a nonzero initial.xi",
-                         "instead of xi: mode 1 only, sized so that V(0) − V(ξ = 0) = V0"),
-    "initial.static": KeyDoc("false", "-", "true \\| false; not with xi, xidot or V0",
-                             "start at rest in static equilibrium at l(0) (gravity and the tip weight "
-                             "balanced by the beam's stiffness): no spurious drop transient"),
-    "initial.xi_basis": KeyDoc("modes.basis", "-", "clamped-mass \\| clamped-free \\| the run's basis (at l(0), the scene's tip)",
-                               "the basis in which initial.xi, initial.xidot and V0's mode 1 are given; "
-                               "another than modes.basis: projected onto the run's basis by the mass "
-                               "matrix (M a = ⟨ψ, w⟩ in T's inner product ρA l∫ψw dη + M_L ψ(1)w(1) "
-                               "+ J_L ψ'(1)w'(1)/l²), the same physical state for every basis"),
-    "solver.method": KeyDoc("auto", "-", " \\| ".join(METHODS), "integrator; auto: exact at a fixed length, "
-                            "else cvodes-adams, or cvodes-bdf when damping makes the problem stiff, or adiabatic "
-                            "for undamped hermite-fe under prescribed motion; adiabatic: "
-                            "prescribed motion only, steps not limited by the fastest mode (runtime/adiabatic.py)"),
+    "initial.xi": KeyDoc(
+        "zeros",
+        "m",
+        "list of at most n numbers (padded with zeros)",
+        "modal coordinates ξ_i(0) (w = Σ ψ_i ξ_i, ∫ψ_i² dη = 1)",
+    ),
+    "initial.xidot": KeyDoc("zeros", "m/s", "list of at most n numbers (padded with zeros)", "modal velocities ξ̇_i(0)"),
+    "initial.V0": KeyDoc(
+        "not set",
+        "J",
+        ">= 0; not with a nonzero initial.xi",
+        "instead of xi: mode 1 only, sized so that V(0) − V(ξ = 0) = V0",
+    ),
+    "initial.static": KeyDoc(
+        "false",
+        "-",
+        "true \\| false; not with xi, xidot or V0",
+        "start at rest in static equilibrium at l(0) (gravity and the tip weight "
+        "balanced by the beam's stiffness): no spurious drop transient",
+    ),
+    "initial.xi_basis": KeyDoc(
+        "modes.basis",
+        "-",
+        "clamped-mass \\| clamped-free \\| the run's basis (at l(0), the scene's tip)",
+        "the basis in which initial.xi, initial.xidot and V0's mode 1 are given; "
+        "another than modes.basis: projected onto the run's basis by the mass "
+        "matrix (M a = ⟨ψ, w⟩ in T's inner product ρA l∫ψw dη + M_L ψ(1)w(1) "
+        "+ J_L ψ'(1)w'(1)/l²), the same physical state for every basis",
+    ),
+    "solver.method": KeyDoc(
+        "auto",
+        "-",
+        " \\| ".join(METHODS),
+        "integrator; auto: exact at a fixed length, "
+        "else cvodes-adams, or cvodes-bdf when damping makes the problem stiff, or adiabatic "
+        "for undamped hermite-fe under prescribed motion; adiabatic: "
+        "prescribed motion only, steps not limited by the fastest mode (runtime/integrate/adiabatic.py)",
+    ),
     "solver.rtol": KeyDoc("1e-8", "-", "> 0", "relative tolerance"),
     "solver.atol": KeyDoc("1e-10", "state units (m, m/s, J)", "> 0", "absolute tolerance"),
     "solver.max_steps": KeyDoc("100000", "-", "integer in [1, 1e9]", "most internal steps between two output times"),
     "time.t_end": KeyDoc("required", "s", "> 0", "end of the run (it starts at t = 0)"),
-    "time.dt_out": KeyDoc("t_end / 1000", "s", "(0, t_end], at most 1e6 rows (see Limits)", "spacing of the output times (rows of "
-                          "trajectory.csv); a warning says when it under-samples the highest excited mode"),
-    "ocp.l_end": KeyDoc("required (optimize)", "m", "(0, l0], ≥ 10⁻⁶ l0, ≠ l(0)", "`axbeam optimize`: the length to "
-                        "reach, at rest in static equilibrium (it starts at rest in static equilibrium at l(0))"),
-    "ocp.T": KeyDoc("required (optimize)", "s", "> 0", "duration of the move; the upper bound of it for "
-                    "objective = \"time\""),
-    "ocp.objective": KeyDoc("effort", "-", " \\| ".join(OBJECTIVES), "effort: least ∫F² dt; time: least T "
-                            "(needs ocp.F_max); vibration: least ∫E_vib dt + 1e-6 ∫F² dt, E_vib the vibration "
-                            "energy ½ξ̇ᵀMξ̇ + ½(ξ − ξ_s(l))ᵀK(ξ − ξ_s(l))"),
+    "time.dt_out": KeyDoc(
+        "t_end / 1000",
+        "s",
+        "(0, t_end], at most 1e6 rows (see Limits)",
+        "spacing of the output times (rows of "
+        "trajectory.csv); a warning says when it under-samples the highest excited mode",
+    ),
+    "ocp.l_end": KeyDoc(
+        "required (optimize)",
+        "m",
+        "(0, l0], ≥ 10⁻⁶ l0, ≠ l(0)",
+        "`axbeam optimize`: the length to "
+        "reach, at rest in static equilibrium (it starts at rest in static equilibrium at l(0))",
+    ),
+    "ocp.T": KeyDoc(
+        "required (optimize)", "s", "> 0", "duration of the move; the upper bound of it for objective = \"time\""
+    ),
+    "ocp.objective": KeyDoc(
+        "effort",
+        "-",
+        " \\| ".join(OBJECTIVES),
+        "effort: least ∫F² dt; time: least T "
+        "(needs ocp.F_max); vibration: least ∫E_vib dt + 1e-6 ∫F² dt, E_vib the vibration "
+        "energy ½ξ̇ᵀMξ̇ + ½(ξ − ξ_s(l))ᵀK(ξ − ξ_s(l))",
+    ),
     "ocp.F_max": KeyDoc("none", "N", "> 0", "|F| ≤ F_max throughout"),
     "ocp.U_max": KeyDoc("none", "m/s", "> 0", "|U| ≤ U_max throughout (nodes and every RK4 stage point)"),
     "ocp.tip_max": KeyDoc("none", "m", "> 0", "|tip| ≤ tip_max throughout (nodes and every RK4 stage point)"),
-    "ocp.intervals": KeyDoc("20", "-", f"integer in [2, {MAX_INTERVALS}]", "control intervals (F constant on "
-                            "each: control.csv is zero-order hold)"),
+    "ocp.intervals": KeyDoc(
+        "20",
+        "-",
+        f"integer in [2, {MAX_INTERVALS}]",
+        "control intervals (F constant on each: control.csv is zero-order hold)",
+    ),
 }
 
 
@@ -226,14 +388,19 @@ def key_reference() -> str:
             key = f"{section}.{name}" if section else name
             d = KEY_DOCS[key]
             rows.append(f"| `{key}` | {_KIND_TEXT[kind]} | {d.default} | {d.unit} | {d.allowed} | {d.meaning} |")
-    rows += ["", "Limits (refused with exit status 2 and one line):", "",
-             "| limit | allowed | why |", "|---|---|---|"]
+    rows += ["", "Limits (refused with exit status 2 and one line):", "", "| limit | allowed | why |", "|---|---|---|"]
     rows += [f"| {what} | {allowed} | {why} |" for what, allowed, why in LIMITS]
     return "\n".join(rows) + "\n"
 
 
-_KIND_TEXT = {"str": "a string", "float": "a number", "int": "an integer", "bool": "a boolean (true/false)",
-              "expr": "an expression string in t", "floats": "a list of numbers"}
+_KIND_TEXT = {
+    "str": "a string",
+    "float": "a number",
+    "int": "an integer",
+    "bool": "a boolean (true/false)",
+    "expr": "an expression string in t",
+    "floats": "a list of numbers",
+}
 _MISSING = object()
 
 
@@ -284,8 +451,8 @@ class Initial:
     xi: tuple[float, ...]
     xidot: tuple[float, ...]
     V0: float | None
-    xi_basis: str | None = None      # None: the run's own basis
-    static: bool = False             # start at rest in static equilibrium at l(0)
+    xi_basis: str | None = None  # None: the run's own basis
+    static: bool = False  # start at rest in static equilibrium at l(0)
 
 
 @dataclass(frozen=True)
@@ -304,7 +471,8 @@ class Time:
 
 @dataclass(frozen=True)
 class Ocp:
-    """The [ocp] table of `axbeam optimize` (runtime/optimize.py); None limits are absent."""
+    """The [ocp] table of `axbeam optimize` (runtime/control/optimize.py); None limits are absent."""
+
     l_end: float
     T: float
     objective: str = "effort"
@@ -326,7 +494,7 @@ class Scene:
     solver: Solver
     time: Time
     source: str
-    ocp: Ocp | None = None           # the [ocp] table, if the scene has one
+    ocp: Ocp | None = None  # the [ocp] table, if the scene has one
     # The input as given (before defaults), so that replace() re-derives defaults.
     _data: dict = field(default_factory=dict, compare=False, hash=False, repr=False)
 
@@ -342,10 +510,18 @@ class Scene:
             "beam": vars(self.beam).copy(),
             "modes": vars(self.modes).copy(),
             "effects": vars(self.effects).copy(),
-            "motion": ({"axial": m.axial, **_motion_keys("l", m.l)} if m.axial == "prescribed" else
-                       {"axial": m.axial, **_motion_keys("F", m.F), "l_init": m.l_init, "U_init": m.U_init}),
-            "initial": {"xi": list(self.initial.xi), "xidot": list(self.initial.xidot), "V0": self.initial.V0,
-                        "xi_basis": self.initial.xi_basis, "static": self.initial.static},
+            "motion": (
+                {"axial": m.axial, **_motion_keys("l", m.l)}
+                if m.axial == "prescribed"
+                else {"axial": m.axial, **_motion_keys("F", m.F), "l_init": m.l_init, "U_init": m.U_init}
+            ),
+            "initial": {
+                "xi": list(self.initial.xi),
+                "xidot": list(self.initial.xidot),
+                "V0": self.initial.V0,
+                "xi_basis": self.initial.xi_basis,
+                "static": self.initial.static,
+            },
             "solver": vars(self.solver).copy(),
             "time": vars(self.time).copy(),
             **({"ocp": vars(self.ocp).copy()} if self.ocp is not None else {}),
@@ -370,8 +546,10 @@ def _override_items(overrides) -> list[tuple[str, Any, str]]:
     if isinstance(overrides, str):
         overrides = [overrides]
     if not isinstance(overrides, (Mapping, list, tuple)):
-        raise SceneError(f"overrides must be a dict {{key: value}} or a list of \"KEY=VALUE\" strings "
-                         f"(got {_short(overrides)} of type {type(overrides).__name__})")
+        raise SceneError(
+            f"overrides must be a dict {{key: value}} or a list of \"KEY=VALUE\" strings "
+            f"(got {_short(overrides)} of type {type(overrides).__name__})"
+        )
     items = []
     if isinstance(overrides, Mapping):
         for key, value in overrides.items():
@@ -392,8 +570,9 @@ def _override_items(overrides) -> list[tuple[str, Any, str]]:
 def apply_overrides(scene: Scene, overrides=None, extra: Mapping | None = None) -> Scene:
     """scene with overrides (dict or "KEY=VALUE" list) and then `extra` {key: value} applied,
     re-validated; the same scene when there are none."""
-    items = _override_items(overrides) + [(k, v, f"simulate({k.rpartition('.')[2]}={v!r})")
-                                         for k, v in (extra or {}).items()]
+    items = _override_items(overrides) + [
+        (k, v, f"simulate({k.rpartition('.')[2]}={v!r})") for k, v in (extra or {}).items()
+    ]
     if not items:
         return scene
     data = copy.deepcopy(scene._data)
@@ -409,14 +588,16 @@ def load_scene(path, overrides: Sequence[str] | Mapping | None = ()) -> Scene:
         raise SceneError(f"a scene must be a path or a Scene (got {_short(path)} of type {type(path).__name__})")
     path = Path(os.fsdecode(path))
     try:
-        raw = read_bounded(path, MAX_SCENE_BYTES, f"scene file {path}")   # never more: /dev/zero, a huge file
+        raw = read_bounded(path, MAX_SCENE_BYTES, f"scene file {path}")  # never more: /dev/zero, a huge file
         if len(raw) > MAX_SCENE_BYTES:
-            raise SceneError(f"scene file {path} is larger than {MAX_SCENE_BYTES} bytes (1 MB), the most "
-                             f"a scene may be (see docs/scenes.md, Limits)")
-        text = decode_text(raw)                     # a leading BOM is dropped; NUL bytes are binary
+            raise SceneError(
+                f"scene file {path} is larger than {MAX_SCENE_BYTES} bytes (1 MB), the most "
+                f"a scene may be (see docs/scenes.md, Limits)"
+            )
+        text = decode_text(raw)  # a leading BOM is dropped; NUL bytes are binary
     except FileNotFoundError:
         raise SceneError(f"scene file not found: {path}") from None
-    except UnicodeDecodeError:          # the codec's message quotes a byte of the file: not shown
+    except UnicodeDecodeError:  # the codec's message quotes a byte of the file: not shown
         raise SceneError(f"scene file {path} is not a UTF-8 text file (a TOML scene, docs/scenes.md)") from None
     except OSError as exc:
         raise SceneError(f"cannot read scene file {path}: {exc.strerror or type(exc).__name__}") from None
@@ -425,14 +606,18 @@ def load_scene(path, overrides: Sequence[str] | Mapping | None = ()) -> Scene:
     except tomllib.TOMLDecodeError as exc:
         # the position only: tomllib's reasons can quote the file's text (a key, a character)
         at = __import__("re").search(r"\(at (line \d+, column \d+|end of document)\)", str(exc))
-        raise SceneError(f"{path.name} is not valid TOML ({at.group(1) if at else 'a syntax error'}; "
-                         f"scene files: docs/scenes.md): {path}") from None
+        raise SceneError(
+            f"{path.name} is not valid TOML ({at.group(1) if at else 'a syntax error'}; "
+            f"scene files: docs/scenes.md): {path}"
+        ) from None
     except RecursionError:
-        raise SceneError(f"{path.name} nests tables or arrays too deeply; at most {MAX_DEPTH} levels are "
-                         f"allowed") from None
-    except ValueError as exc:          # an integer of more than 4300 digits
-        raise SceneError(f"{path.name}: a number is out of range ({exc}); integers must be within "
-                         f"±(2**63 - 1)") from None
+        raise SceneError(
+            f"{path.name} nests tables or arrays too deeply; at most {MAX_DEPTH} levels are allowed"
+        ) from None
+    except ValueError as exc:  # an integer of more than 4300 digits
+        raise SceneError(
+            f"{path.name}: a number is out of range ({exc}); integers must be within ±(2**63 - 1)"
+        ) from None
     _check_depth(data, path.name)
     set_from: dict[str, str] = {}
     for key, value, where in _override_items(overrides):
@@ -464,19 +649,22 @@ def _check_depth(data, where: str) -> None:
         else:
             continue
         if depth >= MAX_DEPTH:
-            raise SceneError(f"`{key.split('.')[0].split('[')[0]}` nests tables or arrays more than "
-                             f"{MAX_DEPTH} levels deep (at `{key[:80]}`); at most {MAX_DEPTH} are allowed in {where}")
+            raise SceneError(
+                f"`{key.split('.')[0].split('[')[0]}` nests tables or arrays more than "
+                f"{MAX_DEPTH} levels deep (at `{key[:80]}`); at most {MAX_DEPTH} are allowed in {where}"
+            )
         stack.extend((v, depth + 1, k) for v, k in children)
 
 
 # ----------------------------------------------------------------------------- overrides
 
+
 def _split_key(key: str, where: str) -> tuple[str, str]:
     section, _, name = key.rpartition(".")
     if section not in SCHEMA or name not in SCHEMA[section]:
-        if section in SCHEMA:       # a known section: its keys
+        if section in SCHEMA:  # a known section: its keys
             known = ", ".join(f"{section}.{k}" if section else k for k in SCHEMA[section])
-        else:                       # the top-level keys and the sections (`axbeam keys` lists every key)
+        else:  # the top-level keys and the sections (`axbeam keys` lists every key)
             known = ", ".join([*SCHEMA[""], *(f"[{s}]" for s in SCHEMA if s)]) + " (`axbeam keys` lists every key)"
         raise SceneError(f"unknown key `{key}` in {where}; allowed: {known}")
     return section, name
@@ -499,9 +687,9 @@ def _parse_override(item: str) -> tuple[str, Any]:
         try:
             value = tomllib.loads(f"v = {raw if raw.startswith('[') else '[' + raw + ']'}")["v"]
         except (tomllib.TOMLDecodeError, ValueError, RecursionError):
-            return key, raw        # reported as a wrong type by the validation
+            return key, raw  # reported as a wrong type by the validation
         return key, value
-    try:                           # int / float
+    try:  # int / float
         return key, int(raw) if kind == "int" else float(raw)
     except ValueError:
         return key, raw
@@ -519,6 +707,7 @@ def _set_dotted(data: dict, key: str, value: Any, where: str) -> None:
 
 # ----------------------------------------------------------------------------- validation
 
+
 class _Reader:
     """Typed access to the input with messages that say where a value came from."""
 
@@ -534,12 +723,14 @@ class _Reader:
             if section in SCHEMA and section:
                 for key in table:
                     if key not in SCHEMA[section]:
-                        self.fail(f"{section}.{key}", f"unknown key `{section}.{key}`; "
-                                  f"allowed in [{section}]: {', '.join(SCHEMA[section])}")
+                        self.fail(
+                            f"{section}.{key}",
+                            f"unknown key `{section}.{key}`; allowed in [{section}]: {', '.join(SCHEMA[section])}",
+                        )
         self.data = data
 
     def where(self, key: str) -> str:
-        return self.set_from.get(key, self.file)       # "--set K=V", "overrides {...}" or the file
+        return self.set_from.get(key, self.file)  # "--set K=V", "overrides {...}" or the file
 
     def fail(self, key: str, message: str):
         raise SceneError(f"{message} in {self.where(key)}")
@@ -562,7 +753,7 @@ class _Reader:
             return default
         section, _, name = key.rpartition(".")
         kind = SCHEMA[section][name]
-        for v in (value if isinstance(value, (list, tuple)) else [value]):
+        for v in value if isinstance(value, (list, tuple)) else [value]:
             if isinstance(v, int) and not isinstance(v, bool) and abs(v) > MAX_INT:
                 digits = len(str(abs(v))) if abs(v) < 10**4000 else "over 4000"
                 self.fail(key, f"`{key}` must be within ±(2**63 - 1) (got an integer of {digits} digits)")
@@ -627,8 +818,10 @@ def length_problem(value, l0: float, key: str) -> str | None:
     if not (isinstance(value, (int, float)) and math.isfinite(value) and 0 < value <= l0):
         return f"`{key}` must be in (0, l0] = (0, {l0!r}] (got {value!r})"
     if value < MIN_LENGTH * l0:
-        return (f"`{key}` must be >= 1e-6 l0 = {MIN_LENGTH * l0:.6g} m, the shortest length a run may visit "
-                f"(got {value!r}; docs/scenes.md, Limits)")
+        return (
+            f"`{key}` must be >= 1e-6 l0 = {MIN_LENGTH * l0:.6g} m, the shortest length a run may visit "
+            f"(got {value!r}; docs/scenes.md, Limits)"
+        )
     return None
 
 
@@ -652,26 +845,30 @@ def tip_ratio_problem(beam: "Beam", modes: "Modes", effects: "Effects", l_min: f
     l, at = (modes.l_ref, "modes.l_ref") if modes.basis == "frozen" and modes.l_ref is not None else (l_min, key)
     M_L = beam.M_L if effects.tip_mass else 0.0
     J_L = beam.J_L if effects.rotary_inertia else 0.0
-    for name, value, formula in (("M", M_L / (beam.rho_A * l), "beam.M_L/(beam.rho_A l)"),
-                                 ("J", J_L / (beam.rho_A * l ** 3), "beam.J_L/(beam.rho_A l^3)")):
+    for name, value, formula in (
+        ("M", M_L / (beam.rho_A * l), "beam.M_L/(beam.rho_A l)"),
+        ("J", J_L / (beam.rho_A * l**3), "beam.J_L/(beam.rho_A l^3)"),
+    ):
         if not value <= MAX_TIP_RATIO[name]:
-            return (f"the tip ratio {name} = {formula} = {value:.3g} at l = {l:.6g} m ({at}) must be <= "
-                    f"{MAX_TIP_RATIO[name]:.0e} for basis {modes.basis}: beyond, the roots of the frequency "
-                    f"equation lose digits (beam.M_L = {beam.M_L!r}, beam.J_L = {beam.J_L!r}, beam.rho_A = "
-                    f"{beam.rho_A!r}; docs/scenes.md, Limits)")
+            return (
+                f"the tip ratio {name} = {formula} = {value:.3g} at l = {l:.6g} m ({at}) must be <= "
+                f"{MAX_TIP_RATIO[name]:.0e} for basis {modes.basis}: beyond, the roots of the frequency "
+                f"equation lose digits (beam.M_L = {beam.M_L!r}, beam.J_L = {beam.J_L!r}, beam.rho_A = "
+                f"{beam.rho_A!r}; docs/scenes.md, Limits)"
+            )
     return None
 
 
 def _clip(text: str, most: int = 100) -> str:
     """text, cut to `most` characters for a message (saying how long it was)."""
-    return text if len(text) <= most else text[:most - 20] + f"... ({len(text)} characters)"
+    return text if len(text) <= most else text[: most - 20] + f"... ({len(text)} characters)"
 
 
 def _short(value) -> str:
     """repr of a value for a message, at most 80 characters."""
     try:
         text = repr(value)
-    except ValueError:                 # an integer of more than 4300 digits
+    except ValueError:  # an integer of more than 4300 digits
         return "an integer of over 4300 digits"
     return text if len(text) <= 80 else text[:60] + f"... ({len(text)} characters)"
 
@@ -679,17 +876,26 @@ def _short(value) -> str:
 def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
     r = _Reader(data, source, set_from)
 
-    beam = Beam(rho_A=r.positive("beam.rho_A"), EI=r.positive("beam.EI"), l0=r.positive("beam.l0"),
-                M_L=r.nonnegative("beam.M_L"), J_L=r.nonnegative("beam.J_L"),
-                kv=r.nonnegative("beam.kv"), g=r.get("beam.g", 0.0))
+    beam = Beam(
+        rho_A=r.positive("beam.rho_A"),
+        EI=r.positive("beam.EI"),
+        l0=r.positive("beam.l0"),
+        M_L=r.nonnegative("beam.M_L"),
+        J_L=r.nonnegative("beam.J_L"),
+        kv=r.nonnegative("beam.kv"),
+        g=r.get("beam.g", 0.0),
+    )
     lo, hi = BEAM_RANGE
     for name in ("rho_A", "EI", "l0", "M_L", "J_L", "kv", "g"):
         value = abs(getattr(beam, name))
         floor = lo if name in ("rho_A", "EI", "l0") else 0.0
         if value > hi or (value < lo and value != floor):
             allowed = "in [1e-30, 1e30]" if floor else "0 or of magnitude in [1e-30, 1e30]"
-            r.fail(f"beam.{name}", f"`beam.{name}` must be {allowed} (got {getattr(beam, name)!r}): beyond, the "
-                                   f"model's products overflow or underflow double precision (docs/scenes.md, Limits)")
+            r.fail(
+                f"beam.{name}",
+                f"`beam.{name}` must be {allowed} (got {getattr(beam, name)!r}): beyond, the "
+                f"model's products overflow or underflow double precision (docs/scenes.md, Limits)",
+            )
 
     basis = r.choice("modes.basis", BASES)
     n = r.get("modes.n")
@@ -698,20 +904,30 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
     if basis == "hermite-fe" and n % 2:
         r.fail("modes.n", f"`modes.n` must be even for basis hermite-fe, n = 2 * elements (got {n})")
     if n > MAX_N[basis]:
-        r.fail("modes.n", f"`modes.n` must be <= {MAX_N[basis]} for basis {basis} (got {n}; the limit: "
-                          f"generation time and accuracy, docs/scenes.md Limits)")
+        r.fail(
+            "modes.n",
+            f"`modes.n` must be <= {MAX_N[basis]} for basis {basis} (got {n}; the limit: "
+            f"generation time and accuracy, docs/scenes.md Limits)",
+        )
     # l_ref is read (and checked) whatever the basis, but only the frozen basis uses it.
     l_ref = r.in_length_range("modes.l_ref", beam.l0, default=beam.l0)
-    modes = Modes(basis=basis, n=n, l_ref=l_ref if basis == "frozen" else None,
-                  tracking=r.choice("modes.tracking", TRACKING, "table"))
+    modes = Modes(
+        basis=basis,
+        n=n,
+        l_ref=l_ref if basis == "frozen" else None,
+        tracking=r.choice("modes.tracking", TRACKING, "table"),
+    )
 
     switches = {"convection": r.get("effects.convection", True), "shape_rate": r.get("effects.shape_rate", True)}
     for name, parameter in EFFECT_PARAMETER.items():
         value = getattr(beam, parameter)
         on = r.get(f"effects.{name}", value != 0)
         if on and value == 0:
-            r.fail(f"effects.{name}", f"`effects.{name}` = true needs a nonzero `beam.{parameter}` "
-                                      f"(got {value!r}); set beam.{parameter} or switch the effect off")
+            r.fail(
+                f"effects.{name}",
+                f"`effects.{name}` = true needs a nonzero `beam.{parameter}` "
+                f"(got {value!r}); set beam.{parameter} or switch the effect off",
+            )
         switches[name] = on
     effects = Effects(**switches)
 
@@ -722,36 +938,56 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
     rows = t_end / dt_out + 1
     if rows > MAX_ROWS or rows * (3 * n + 8) > MAX_VALUES:
         most = min(MAX_ROWS, MAX_VALUES // (3 * n + 8))
-        r.fail("time.dt_out", f"`time.dt_out` = {dt_out!r} gives {rows:.3g} output rows over time.t_end = "
-                              f"{t_end!r}; at most {most} rows are allowed at n = {n} (memory: "
-                              f"dt_out >= {t_end / (most - 1):.3g})")
+        r.fail(
+            "time.dt_out",
+            f"`time.dt_out` = {dt_out!r} gives {rows:.3g} output rows over time.t_end = "
+            f"{t_end!r}; at most {most} rows are allowed at n = {n} (memory: "
+            f"dt_out >= {t_end / (most - 1):.3g})",
+        )
     time = Time(t_end=t_end, dt_out=dt_out)
 
     motion, l_min = _motion(r, beam.l0, time)
-    problem = tip_ratio_problem(beam, modes, effects, l_min, "motion.l" if motion.axial == "prescribed" else
-                                "motion.l_init")
+    problem = tip_ratio_problem(
+        beam, modes, effects, l_min, "motion.l" if motion.axial == "prescribed" else "motion.l_init"
+    )
     if problem:
         r.fail("beam.M_L", problem)
     initial = _initial(r, n)
     if r.has("initial.xi_basis"):
         xi_basis = r.choice("initial.xi_basis", tuple(dict.fromkeys(("clamped-mass", "clamped-free", basis))))
-        initial = Initial(initial.xi, initial.xidot, initial.V0, None if xi_basis == basis else xi_basis,
-                          initial.static)
-    solver = Solver(method=r.choice("solver.method", METHODS, "auto"), rtol=r.positive("solver.rtol", 1e-8),
-                    atol=r.positive("solver.atol", 1e-10), max_steps=r.get("solver.max_steps", 100000))
+        initial = Initial(
+            initial.xi, initial.xidot, initial.V0, None if xi_basis == basis else xi_basis, initial.static
+        )
+    solver = Solver(
+        method=r.choice("solver.method", METHODS, "auto"),
+        rtol=r.positive("solver.rtol", 1e-8),
+        atol=r.positive("solver.atol", 1e-10),
+        max_steps=r.get("solver.max_steps", 100000),
+    )
     if solver.max_steps < 1:
         r.fail("solver.max_steps", f"`solver.max_steps` must be >= 1 (got {solver.max_steps})")
     if solver.max_steps > MAX_STEPS:
         r.fail("solver.max_steps", f"`solver.max_steps` must be <= 1e9 (got {solver.max_steps})")
 
     default_name = Path(source).stem if source != "<dict>" else "scene"
-    return Scene(name=r.get("name", default_name), description=r.get("description", ""), beam=beam,
-                 modes=modes, effects=effects, motion=motion, initial=initial, solver=solver, time=time,
-                 source=source, ocp=_ocp(r, beam.l0), _data=data)
+    return Scene(
+        name=r.get("name", default_name),
+        description=r.get("description", ""),
+        beam=beam,
+        modes=modes,
+        effects=effects,
+        motion=motion,
+        initial=initial,
+        solver=solver,
+        time=time,
+        source=source,
+        ocp=_ocp(r, beam.l0),
+        _data=data,
+    )
 
 
 def _ocp(r: _Reader, l0: float) -> Ocp | None:
-    """The [ocp] table, checked key by key (whether it is feasible is for the solver: runtime/optimize.py)."""
+    """The [ocp] table, checked key by key (whether it is feasible is for the solver: runtime/control/optimize.py)."""
     if not isinstance(r.data.get("ocp"), dict) or not any(r.has(f"ocp.{k}") for k in SCHEMA["ocp"]):
         return None
     l_end, T = r.in_length_range("ocp.l_end", l0), r.positive("ocp.T")
@@ -766,8 +1002,10 @@ def _ocp(r: _Reader, l0: float) -> Ocp | None:
     if not 2 <= intervals <= MAX_INTERVALS:
         r.fail("ocp.intervals", f"`ocp.intervals` must be an integer in [2, {MAX_INTERVALS}] (got {intervals})")
     if objective == "time" and limits["F_max"] is None:
-        r.fail("ocp.objective", "`ocp.objective = \"time\"` needs `ocp.F_max` (without a force limit the "
-                                "least time is zero)")
+        r.fail(
+            "ocp.objective",
+            "`ocp.objective = \"time\"` needs `ocp.F_max` (without a force limit the least time is zero)",
+        )
     return Ocp(l_end=l_end, T=T, objective=objective, intervals=intervals, **limits)
 
 
@@ -802,11 +1040,11 @@ def _expression_or_table(r: _Reader, name: str, t_end: float):
 
 # prescribed lengths (text, grid size, t_end, l0) that passed the grid check below (5 ms: a table
 # or expression file is not kept, its contents may change)
-_CHECKED_LENGTHS: dict = {}     # -> the shortest length on the grid
+_CHECKED_LENGTHS: dict = {}  # -> the shortest length on the grid
 
 
 def check_grid(time: Time) -> numpy.ndarray:
-    """The times at which a prescribed motion is checked (and its length range taken, runtime/simulate.py):
+    """The times at which a prescribed motion is checked (and its length range taken, runtime/integrate/simulate.py):
     at least 10 001 points, 4 per output interval, at most 400 001."""
     return numpy.linspace(0.0, time.t_end, int(min(max(10_001, 4 * time.t_end / time.dt_out + 1), 400_001)))
 
@@ -817,6 +1055,7 @@ def _between_points(l, grid: numpy.ndarray, low: float, high: float):
     knots and at the extrema of each cubic piece."""
     if isinstance(l, Expression):
         from axbeam.bounds import find_outside
+
         return find_outside(l, grid, low, high)
     ts = numpy.r_[l.t, l.spline.derivative().roots(extrapolate=False)] if l.kind == "spline" else l.t
     ts = ts[(ts >= 0) & (ts <= grid[-1])]
@@ -855,10 +1094,19 @@ def _jump(l: Expression, grid: numpy.ndarray, values, l0: float):
 def _motion(r: _Reader, l0: float, time: Time) -> tuple[Motion, float]:
     """The motion and the shortest length the run visits (prescribed), or its table starts at (force)."""
     axial = r.choice("motion.axial", AXIAL)
-    used = {"prescribed": ("motion.l", "motion.l_table"),
-            "force": ("motion.F", "motion.F_table", "motion.F_interp", "motion.l_init", "motion.U_init")}[axial]
-    for key in ("motion.l", "motion.l_table", "motion.F", "motion.F_table", "motion.F_interp", "motion.l_init",
-                "motion.U_init"):
+    used = {
+        "prescribed": ("motion.l", "motion.l_table"),
+        "force": ("motion.F", "motion.F_table", "motion.F_interp", "motion.l_init", "motion.U_init"),
+    }[axial]
+    for key in (
+        "motion.l",
+        "motion.l_table",
+        "motion.F",
+        "motion.F_table",
+        "motion.F_interp",
+        "motion.l_init",
+        "motion.U_init",
+    ):
         if key not in used and r.has(key):
             r.fail(key, f"`{key}` does not apply to motion.axial = {axial!r} (it uses {', '.join(used)})")
     if r.has("motion.F_interp") and not r.has("motion.F_table"):
@@ -867,7 +1115,7 @@ def _motion(r: _Reader, l0: float, time: Time) -> tuple[Motion, float]:
     if axial == "prescribed":
         l = _expression_or_table(r, "l", time.t_end)
         checked = (l.text, grid.size, time.t_end, l0) if isinstance(l, Expression) else None
-        if checked in _CHECKED_LENGTHS:   # passed before: simulate(scene, rtol=...) re-builds the scene
+        if checked in _CHECKED_LENGTHS:  # passed before: simulate(scene, rtol=...) re-builds the scene
             return Motion(axial=axial, l=l, F=None, l_init=None, U_init=0.0), _CHECKED_LENGTHS[checked]
         values = _on_grid(l, grid)
         # the run evaluates l both through casadi (the right-hand side) and numpy (the length range):
@@ -877,31 +1125,46 @@ def _motion(r: _Reader, l0: float, time: Time) -> tuple[Motion, float]:
         for name, v in zip(("l", "l", "dl/dt", "d2l/dt2"), [direct, *values]):
             bad = ~numpy.isfinite(v)
             if bad.any():
-                r.fail(l.key, f"`{l.key}` = {l.text!r} must be twice differentiable on [0, t_end]: "
-                                   f"{name} is not finite at t = {grid[bad.argmax()]:.6g}")
+                r.fail(
+                    l.key,
+                    f"`{l.key}` = {l.text!r} must be twice differentiable on [0, t_end]: "
+                    f"{name} is not finite at t = {grid[bad.argmax()]:.6g}",
+                )
         lengths = values[0]
         outside = (lengths <= 0) | (lengths > l0 * (1 + 1e-12))
         if outside.any():
             i = outside.argmax()
-            r.fail(l.key, f"`{l.key}` = {l.text!r} must stay in (0, l0] = (0, {l0!r}] for t in "
-                               f"[0, {time.t_end!r}] (got l({grid[i]:.6g}) = {lengths[i]:.6g})")
+            r.fail(
+                l.key,
+                f"`{l.key}` = {l.text!r} must stay in (0, l0] = (0, {l0!r}] for t in "
+                f"[0, {time.t_end!r}] (got l({grid[i]:.6g}) = {lengths[i]:.6g})",
+            )
         short = lengths < MIN_LENGTH * l0
         if short.any():
             i = short.argmax()
-            r.fail(l.key, f"`{l.key}` = {l.text!r} must stay >= 1e-6 l0 = {MIN_LENGTH * l0:.6g} m, the shortest "
-                          f"length a run may visit (got l({grid[i]:.6g}) = {lengths[i]:.6g}; docs/scenes.md, Limits)")
+            r.fail(
+                l.key,
+                f"`{l.key}` = {l.text!r} must stay >= 1e-6 l0 = {MIN_LENGTH * l0:.6g} m, the shortest "
+                f"length a run may visit (got l({grid[i]:.6g}) = {lengths[i]:.6g}; docs/scenes.md, Limits)",
+            )
         between = _between_points(l, grid, MIN_LENGTH * l0, l0 * (1 + 1e-12))
         if between is not None:
-            r.fail(l.key, f"`{l.key}` = {_clip(l.text)!r} leaves [1e-6 l0, l0] = [{MIN_LENGTH * l0:.6g}, {l0!r}] m "
-                          f"between the check points: l({between[0]:.9g}) = {between[1]:.6g} (found by bounding l "
-                          f"between the points of the check grid, step {grid[1] - grid[0]:.3g} s; docs/scenes.md, Limits)")
+            r.fail(
+                l.key,
+                f"`{l.key}` = {_clip(l.text)!r} leaves [1e-6 l0, l0] = [{MIN_LENGTH * l0:.6g}, {l0!r}] m "
+                f"between the check points: l({between[0]:.9g}) = {between[1]:.6g} (found by bounding l "
+                f"between the points of the check grid, step {grid[1] - grid[0]:.3g} s; docs/scenes.md, Limits)",
+            )
         jump = None
-        if isinstance(l, Expression):           # a spline is C²; a step centred on a grid point looks like a
-            shifted = grid[:-1] + 0.381966 * (grid[1] - grid[0])      # steep slope there: a shifted grid too
+        if isinstance(l, Expression):  # a spline is C²; a step centred on a grid point looks like a
+            shifted = grid[:-1] + 0.381966 * (grid[1] - grid[0])  # steep slope there: a shifted grid too
             jump = _jump(l, grid, values, l0) or _jump(l, shifted, _on_grid(l, shifted), l0)
         if jump is not None:
-            r.fail(l.key, f"`{l.key}` = {_clip(l.text)!r} jumps by {jump[1]:.6g} m near t = {jump[0]:.6g} s: a prescribed "
-                          f"length must be continuous (twice differentiable), its change matching U = dl/dt")
+            r.fail(
+                l.key,
+                f"`{l.key}` = {_clip(l.text)!r} jumps by {jump[1]:.6g} m near t = {jump[0]:.6g} s: a prescribed "
+                f"length must be continuous (twice differentiable), its change matching U = dl/dt",
+            )
         l_min = float(lengths.min())
         if checked is not None and len(_CHECKED_LENGTHS) < 256:
             _CHECKED_LENGTHS[checked] = l_min
@@ -913,9 +1176,10 @@ def _motion(r: _Reader, l0: float, time: Time) -> tuple[Motion, float]:
     if bad.any():
         r.fail(F.key, f"`{F.key}` = {F.text!r} is not finite at t = {grid[bad.argmax()]:.6g}")
     l_init = r.in_length_range("motion.l_init", l0)
-    # the coefficient table of a force-driven run starts at min(l_init/2, l0/20) (runtime/simulate.py)
-    return Motion(axial=axial, l=None, F=F, l_init=l_init, U_init=r.get("motion.U_init", 0.0)), \
-        min(0.5 * l_init, 0.05 * l0)
+    # the coefficient table of a force-driven run starts at min(l_init/2, l0/20) (runtime/integrate/simulate.py)
+    return Motion(axial=axial, l=None, F=F, l_init=l_init, U_init=r.get("motion.U_init", 0.0)), min(
+        0.5 * l_init, 0.05 * l0
+    )
 
 
 def _on_grid(expr: Expression, grid: numpy.ndarray) -> list[numpy.ndarray]:
@@ -947,10 +1211,16 @@ def _initial(r: _Reader, n: int) -> Initial:
         if V0 < 0:
             r.fail("initial.V0", f"`initial.V0` must be >= 0 (got {V0!r})")
         if any(out["xi"]):
-            r.fail("initial.V0", "`initial.V0` and a nonzero `initial.xi` are both given; "
-                                 "use one of them (V0 sizes mode 1 to that potential energy)")
+            r.fail(
+                "initial.V0",
+                "`initial.V0` and a nonzero `initial.xi` are both given; "
+                "use one of them (V0 sizes mode 1 to that potential energy)",
+            )
     static = r.get("initial.static", False)
     if static and (any(out["xi"]) or any(out["xidot"]) or V0 is not None):
-        r.fail("initial.static", "`initial.static = true` is a state of its own: it cannot be combined "
-                                 "with a nonzero `initial.xi`, `initial.xidot` or `initial.V0`")
+        r.fail(
+            "initial.static",
+            "`initial.static = true` is a state of its own: it cannot be combined "
+            "with a nonzero `initial.xi`, `initial.xidot` or `initial.V0`",
+        )
     return Initial(xi=out["xi"], xidot=out["xidot"], V0=V0, static=static)

@@ -4,6 +4,7 @@ The key hashes what enters the equations' form (basis, n, effects) and the
 generator: a hash of the derivation's source (derive/*.py), so a change to
 the derivation can never reuse a stale model.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -32,8 +33,13 @@ def model_spec(basis: str, l_dependent: bool, n: int, effects) -> dict:
     unknown = set(effects) - set(EFFECTS)
     if unknown:
         raise ValueError(f"unknown effects {sorted(unknown)}; allowed: {', '.join(EFFECTS)}")
-    return {"generator": generator_version(), "basis": basis, "l_dependent": bool(l_dependent),
-            "n": int(n), "effects": [e for e in EFFECTS if e in set(effects)]}
+    return {
+        "generator": generator_version(),
+        "basis": basis,
+        "l_dependent": bool(l_dependent),
+        "n": int(n),
+        "effects": [e for e in EFFECTS if e in set(effects)],
+    }
 
 
 def model_key(spec: dict) -> str:

@@ -11,6 +11,7 @@ Interpolation:
   l_table              a C² cubic spline (scipy's CubicSpline, not-a-knot ends); U and dU/dt are
                        its first and second derivatives (dU/dt is continuous, piecewise linear)
 """
+
 from __future__ import annotations
 
 import io
@@ -26,7 +27,7 @@ from axbeam.errors import SceneError
 __all__ = ["Tabulated", "read_table", "read_bounded", "decode_text", "INTERP", "MAX_TABLE_BYTES", "MAX_TABLE_ROWS"]
 
 INTERP = ("linear", "zoh")
-MAX_TABLE_BYTES = 50_000_000    # a table file (a million rows of two full-precision numbers)
+MAX_TABLE_BYTES = 50_000_000  # a table file (a million rows of two full-precision numbers)
 MAX_TABLE_ROWS = 1_000_000
 
 
@@ -47,8 +48,13 @@ def read_bounded(path, most: int, what: str) -> bytes:
         if stat.S_ISDIR(mode):
             raise NotAFile(f"{what} is a folder, not a file")
         if not (stat.S_ISREG(mode) or stat.S_ISCHR(mode) or stat.S_ISBLK(mode)):
-            kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode)
-                    else "not a regular file")
+            kind = (
+                "a FIFO (named pipe)"
+                if stat.S_ISFIFO(mode)
+                else "a socket"
+                if stat.S_ISSOCK(mode)
+                else "not a regular file"
+            )
             raise NotAFile(f"{what} is {kind}, not a regular file (save its contents to a file and give that)")
         os.set_blocking(fd, True)
         chunks, size = [], 0
@@ -84,14 +90,19 @@ class Tabulated:
         self.text = f"{self.path.name} ({kind})"
         if kind == "spline":
             from scipy.interpolate import CubicSpline
+
             self.spline = CubicSpline(self.t, self.v)
 
     def __repr__(self) -> str:
         return f"Tabulated({str(self.path)!r}, {self.kind!r})"
 
     def __eq__(self, other) -> bool:
-        return (isinstance(other, Tabulated) and self.kind == other.kind and numpy.array_equal(self.t, other.t)
-                and numpy.array_equal(self.v, other.v))
+        return (
+            isinstance(other, Tabulated)
+            and self.kind == other.kind
+            and numpy.array_equal(self.t, other.t)
+            and numpy.array_equal(self.v, other.v)
+        )
 
     def __hash__(self) -> int:
         return hash((self.kind, self.t.tobytes(), self.v.tobytes()))
@@ -100,6 +111,7 @@ class Tabulated:
     def __call__(self, t, lib=numpy):
         if lib is not numpy:
             import casadi
+
             return self.symbolic(t, casadi.MX(casadi.DM(self.params())))
         return self.derivatives(t)[0] if self.kind == "spline" else self._numpy(t)
 
@@ -129,9 +141,10 @@ class Tabulated:
     def symbolic(self, t, p):
         """The interpolant at a casadi MX t with the table in the MX vector p (laid out as params())."""
         import casadi
+
         N = self.t.size
         g = p[:N]
-        i = casadi.low(g, t)                      # g[i] <= t < g[i+1], clamped to [0, N - 2]
+        i = casadi.low(g, t)  # g[i] <= t < g[i+1], clamped to [0, N - 2]
         if self.kind == "zoh":
             return p[N + i]
         s = t - g[i]
@@ -154,27 +167,33 @@ def read_table(path: Path, key: str, column: str) -> tuple[numpy.ndarray, numpy.
     except OSError as exc:
         raise SceneError(f"`{key}`: cannot read {path}: {exc.strerror or exc}") from None
     if len(raw) > MAX_TABLE_BYTES:
-        raise SceneError(f"`{key}`: {path.name} is larger than {MAX_TABLE_BYTES} bytes, the most a table may be "
-                         f"(docs/scenes.md, Limits)")
+        raise SceneError(
+            f"`{key}`: {path.name} is larger than {MAX_TABLE_BYTES} bytes, the most a table may be "
+            f"(docs/scenes.md, Limits)"
+        )
     try:
         text = decode_text(raw)
     except UnicodeDecodeError:
         raise SceneError(f"`{key}`: {path.name} is not a UTF-8 text file (a CSV with header {header!r})") from None
     first, _, body = text.partition("\n")
     if first.strip().replace(" ", "") != header:
-        raise SceneError(f"`{key}`: {path} must start with the header line {header!r} "
-                         f"(its first line is something else; the file's contents are not shown)")
+        raise SceneError(
+            f"`{key}`: {path} must start with the header line {header!r} "
+            f"(its first line is something else; the file's contents are not shown)"
+        )
     if body.count("\n") > MAX_TABLE_ROWS:
         raise SceneError(f"`{key}`: {path.name} has more than {MAX_TABLE_ROWS} rows, the most a table may have")
     try:
         data = numpy.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=float)
     except ValueError as exc:
-        found = re.search(r"at row (\d+)", str(exc))          # numpy's message quotes the text: only the row
+        found = re.search(r"at row (\d+)", str(exc))  # numpy's message quotes the text: only the row
         where = f" (row {int(found.group(1)) + 1} is not)" if found else ""
         raise SceneError(f"`{key}`: {path} must hold two numbers per row, t,{column}{where}") from None
     if data.shape[0] < 2 or data.shape[1] != 2:
-        raise SceneError(f"`{key}`: {path.name} must hold at least 2 rows of two numbers t,{column} "
-                         f"(got {data.shape[0]} rows of {data.shape[1] if data.size else 0})")
+        raise SceneError(
+            f"`{key}`: {path.name} must hold at least 2 rows of two numbers t,{column} "
+            f"(got {data.shape[0]} rows of {data.shape[1] if data.size else 0})"
+        )
     bad = ~numpy.isfinite(data)
     if bad.any():
         row = int(bad.any(axis=1).argmax())
@@ -183,8 +202,10 @@ def read_table(path: Path, key: str, column: str) -> tuple[numpy.ndarray, numpy.
     step = numpy.diff(t)
     if not (step > 0).all():
         row = int((step <= 0).argmax()) + 2
-        raise SceneError(f"`{key}`: the times in {path.name} must increase strictly (row {row}: t = "
-                         f"{t[row - 1]!r} after {t[row - 2]!r})")
+        raise SceneError(
+            f"`{key}`: the times in {path.name} must increase strictly (row {row}: t = "
+            f"{t[row - 1]!r} after {t[row - 2]!r})"
+        )
     return t, data[:, 1]
 
 
@@ -195,8 +216,9 @@ def load_tabulated(value, key: str, column: str, kind: str, folder: Path, t_end:
         path = folder / path
     t, v = read_table(path, key, column)
     if t[0] > 0 or t[-1] < t_end * (1 - 1e-12):
-        raise SceneError(f"`{key}`: {path.name} must cover [0, t_end] = [0, {t_end!r}] "
-                         f"(its times run from {t[0]!r} to {t[-1]!r})")
+        raise SceneError(
+            f"`{key}`: {path.name} must cover [0, t_end] = [0, {t_end!r}] (its times run from {t[0]!r} to {t[-1]!r})"
+        )
     if kind == "spline" and t.size < 4:
         raise SceneError(f"`{key}`: {path.name} needs at least 4 rows for its cubic spline (got {t.size})")
     return Tabulated(path.resolve(), key, t, v, kind)

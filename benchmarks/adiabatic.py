@@ -14,6 +14,7 @@ own time-against-error curve (log-log; "-" outside it), divided by the adiabatic
 "× Adams, same rtol" divides the times at the same rtol. Prints markdown tables; writes
 adiabatic.json and the work-precision plot adiabatic.png into --out.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -25,8 +26,8 @@ import numpy as np
 from tqdm import tqdm
 
 import axbeam
-from axbeam.runtime import adiabatic as ad
-from axbeam.runtime.simulate import Problem, simulate
+from axbeam.runtime.integrate import adiabatic as ad
+from axbeam.runtime.integrate.simulate import Problem, simulate
 
 DEFAULT = ("paper-retraction", "paper-extension", "paper-retraction-material", "paper-extension-material")
 RTOLS = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
@@ -62,13 +63,22 @@ def measure(name, repeat):
         times, last = {"cvodes-adams": [], "adiabatic": []}, {}
         for _ in range(repeat):
             for method in times:
-                s, last[method] = best(lambda: simulate(scene, problem=pb, method=method, rtol=rtol,
-                                                        atol=rtol * 1e-2), 1)
+                s, last[method] = best(
+                    lambda: simulate(scene, problem=pb, method=method, rtol=rtol, atol=rtol * 1e-2), 1
+                )
                 times[method].append(s)
         for method, r in last.items():
-            runs.append({"method": method, "rtol": rtol, "steps": r.stats["nsteps"],
-                         "steps_total": r.stats.get("nsteps_total", r.stats["nsteps"]), "tip_error": err(r.tip),
-                         "energy_error": r.energy_error, "seconds": min(times[method])})
+            runs.append(
+                {
+                    "method": method,
+                    "rtol": rtol,
+                    "steps": r.stats["nsteps"],
+                    "steps_total": r.stats.get("nsteps_total", r.stats["nsteps"]),
+                    "tip_error": err(r.tip),
+                    "energy_error": r.energy_error,
+                    "seconds": min(times[method]),
+                }
+            )
     adams = {r["rtol"]: r for r in runs if r["method"] == "cvodes-adams"}
     curve = [(r["tip_error"], r["seconds"]) for r in adams.values()]
     for r in runs:
@@ -79,23 +89,30 @@ def measure(name, repeat):
     frame, x0, fixed = ad.Frame(pb), pb.initial_state(), []
     for spo in (1, 2, 4, 8):
         s, X = best(lambda: ad.run(pb, x0, frame, spo), repeat)
-        fixed.append({"steps": spo * (pb.t_out.size - 1), "tip_error": err(pb.outputs(pb.t_out, X)[:, 3]),
-                      "seconds": s})
+        fixed.append(
+            {"steps": spo * (pb.t_out.size - 1), "tip_error": err(pb.outputs(pb.t_out, X)[:, 3]), "seconds": s}
+        )
     order = -np.polyfit(np.log([f["steps"] for f in fixed]), np.log([f["tip_error"] for f in fixed]), 1)[0]
     return {"scene": name, "runs": runs, "fixed": fixed, "fixed_order": float(order)}
 
 
 def plot(results, path):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 3.8), squeeze=False)
     for ax, res in zip(axes[0], results):
         for method, style in (("cvodes-adams", "o-"), ("adiabatic", "s-")):
             pts = [(r["tip_error"], 1e3 * r["seconds"]) for r in res["runs"] if r["method"] == method]
             ax.loglog(*zip(*pts), style, label=method)
-        ax.loglog([f["tip_error"] for f in res["fixed"]], [1e3 * f["seconds"] for f in res["fixed"]], "^:",
-                  label="adiabatic, fixed steps (run only: no fit, no error control)")
+        ax.loglog(
+            [f["tip_error"] for f in res["fixed"]],
+            [1e3 * f["seconds"] for f in res["fixed"]],
+            "^:",
+            label="adiabatic, fixed steps (run only: no fit, no error control)",
+        )
         ax.set_title(res["scene"], fontsize=9)
         ax.set_xlabel("tip error (of max |tip|)")
         ax.grid(True, which="both", alpha=0.3)
@@ -117,15 +134,19 @@ def main(argv=None):
     (out / "adiabatic.json").write_text(json.dumps(results, indent=1))
     plot(results, out / "adiabatic.png")
     x = lambda v: f"{v:.1f}" if v else "-"
-    print("| scene | rtol | adams: ms, tip | adiabatic: ms, tip, steps (total) | × Adams same rtol | × Adams equal tip |")
+    print(
+        "| scene | rtol | adams: ms, tip | adiabatic: ms, tip, steps (total) | × Adams same rtol | × Adams equal tip |"
+    )
     print("|---|---|---|---|---|---|")
     for res in results:
         adams = {r["rtol"]: r for r in res["runs"] if r["method"] == "cvodes-adams"}
         for r in (r for r in res["runs"] if r["method"] == "adiabatic"):
             c = adams[r["rtol"]]
-            print(f"| {res['scene']} | {r['rtol']:g} | {1e3 * c['seconds']:.0f}, {c['tip_error']:.1e} | "
-                  f"{1e3 * r['seconds']:.1f}, {r['tip_error']:.1e}, {r['steps']} ({r['steps_total']}) | "
-                  f"{x(r['x_adams_same_rtol'])} | {x(r['x_adams_equal_tip'])} |")
+            print(
+                f"| {res['scene']} | {r['rtol']:g} | {1e3 * c['seconds']:.0f}, {c['tip_error']:.1e} | "
+                f"{1e3 * r['seconds']:.1f}, {r['tip_error']:.1e}, {r['steps']} ({r['steps_total']}) | "
+                f"{x(r['x_adams_same_rtol'])} | {x(r['x_adams_equal_tip'])} |"
+            )
     print()
     print("| scene | adiabatic steps (fixed) | tip error | time [ms] |")
     print("|---|---|---|---|")

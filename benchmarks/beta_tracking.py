@@ -9,6 +9,7 @@ and writes a PNG (default out/beta_tracking.png).
 
     python benchmarks/beta_tracking.py [--out PATH]
 """
+
 import argparse
 import os
 import time
@@ -16,6 +17,7 @@ import time
 import numpy as np
 
 import matplotlib
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
@@ -60,8 +62,7 @@ def main():
             err = np.abs(r.y.T - ref)
             curves[(run, f"(b) ODE rtol {rtol:g}")] = err.max(axis=1)
             t_b = per_call(lambda l: paper_rhs(ref[0], l, U, RA, ML, JL), ls[::40])
-            rows.append((run, f"(b) paper ODE, rtol {rtol:g} ({r.nfev} rhs)", err.max(), t_b,
-                         f"{err[-1].max():.1e}"))
+            rows.append((run, f"(b) paper ODE, rtol {rtol:g} ({r.nfev} rhs)", err.max(), t_b, f"{err[-1].max():.1e}"))
         # (c) the table (built once per run over its length range)
         t0 = time.perf_counter()
         tb = beta_table(N, RA, ML, JL, ls.min(), ls.max(), tol=1e-13)
@@ -69,18 +70,18 @@ def main():
         err = np.abs(tb(ls) - ref)
         curves[(run, "(c) table")] = err.max(axis=1)
         t_c = per_call(tb, ls[::40])
-        rows.append((run, f"(c) Chebyshev table, degree {tb.degree} (build {build * 1e3:.0f} ms)",
-                     err.max(), t_c, "-"))
+        rows.append((run, f"(c) Chebyshev table, degree {tb.degree} (build {build * 1e3:.0f} ms)", err.max(), t_c, "-"))
 
-    print(f"beta_1..{N} tracking, rho_A = {RA}, M_L = {ML}, J_L = {JL}; error vs (a) over 4001 "
-          "instants of each run")
+    print(f"beta_1..{N} tracking, rho_A = {RA}, M_L = {ML}, J_L = {JL}; error vs (a) over 4001 instants of each run")
     print(f"{'run':<11} {'method':<52} {'max |err|':>10} {'us/eval':>9} {'drift@4s':>9}")
     for run, m, e, tm, d in rows:
         print(f"{run:<11} {m:<52} {e:10.1e} {tm * 1e6:9.1f} {d:>9}")
-    print("\nRecommendation: default 'table' -- (c) matches (a) to ~1e-13 at a fraction of (a)'s cost\n"
-          "per evaluation, is smooth and differentiable (dbeta/dl from the same polynomial), and does\n"
-          "not drift; (b) carries the integrator's error (drift ~ rtol, monotone growth, no restoring\n"
-          "term) and adds n states; use (a) for one-off lengths or to build/verify the table.")
+    print(
+        "\nRecommendation: default 'table' -- (c) matches (a) to ~1e-13 at a fraction of (a)'s cost\n"
+        "per evaluation, is smooth and differentiable (dbeta/dl from the same polynomial), and does\n"
+        "not drift; (b) carries the integrator's error (drift ~ rtol, monotone growth, no restoring\n"
+        "term) and adds n states; use (a) for one-off lengths or to build/verify the table."
+    )
 
     os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)

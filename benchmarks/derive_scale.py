@@ -27,6 +27,7 @@
 Writes derive_scale.json and derive_scale.png into --out and prints markdown tables.
 Nothing in generated/ changes.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -44,10 +45,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 EFFECTS = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping")
 RHS_SCENE = ROOT / "scenes" / "paper-retraction-material.toml"
-ALL_EFFECTS = ["beam.J_L=1e-3", "beam.g=9.81", "beam.kv=0.01"]    # M_L is set in the scene
+ALL_EFFECTS = ["beam.J_L=1e-3", "beam.g=9.81", "beam.kv=0.01"]  # M_L is set in the scene
 NUMBERS_SCENE = ROOT / "scenes" / "paper-retraction.toml"
 EI_VALUES = (80.0, 90.0, 110.0, 125.0, 150.0)
-OLD_RHS_NS = 1240.0          # issue 7: today's n = 4 right-hand side, ns per call
+OLD_RHS_NS = 1240.0  # issue 7: today's n = 4 right-hand side, ns per call
 GOAL_S, GOAL_C_BYTES = 30.0, 1_000_000
 
 LOOP_C = r"""
@@ -72,11 +73,13 @@ double axb_bench_loop(void *fp, const double **arg, double **res, ci *iw, double
 
 # ---------------------------------------------------------------- 1. generation
 
+
 def generate_one(basis: str, n: int) -> dict:
     """Child process: generate one model into $AXBEAM_CACHE/models (empty), return its row."""
     t0 = time.perf_counter()
     from axbeam.derive.codegen import generate
     from axbeam.spec import model_spec
+
     import_s = time.perf_counter() - t0
     spec = model_spec(basis, basis == "clamped-mass", n, EFFECTS)
     models = Path(os.environ["AXBEAM_CACHE"]) / "models"
@@ -84,18 +87,30 @@ def generate_one(basis: str, n: int) -> dict:
     g = generate(spec, models)
     total = time.perf_counter() - t0
     tm = g.manifest["timing"]
-    return {"basis": basis, "n": n, "derive_s": tm["derive_s"], "emit_s": tm["emit_s"],
-            "compile_s": tm["compile_s"], "total_s": round(total, 3),
-            "write_s": round(total - tm["derive_s"] - tm["emit_s"] - tm["compile_s"], 3),
-            "import_s": round(import_s, 3), "c_bytes": g.c_file.stat().st_size,
-            "casadi_bytes": (g.folder / "model.casadi").stat().st_size,
-            "ops": {k: v["operations"] for k, v in g.manifest["functions"].items()
-                    if k in ("rhs_prescribed", "jac_rhs_prescribed", "rhs_force", "jac_rhs_force")},
-            "n_coef": sum(c["nnz"] for c in g.manifest["coefficients"]), "key": g.key}
+    return {
+        "basis": basis,
+        "n": n,
+        "derive_s": tm["derive_s"],
+        "emit_s": tm["emit_s"],
+        "compile_s": tm["compile_s"],
+        "total_s": round(total, 3),
+        "write_s": round(total - tm["derive_s"] - tm["emit_s"] - tm["compile_s"], 3),
+        "import_s": round(import_s, 3),
+        "c_bytes": g.c_file.stat().st_size,
+        "casadi_bytes": (g.folder / "model.casadi").stat().st_size,
+        "ops": {
+            k: v["operations"]
+            for k, v in g.manifest["functions"].items()
+            if k in ("rhs_prescribed", "jac_rhs_prescribed", "rhs_force", "jac_rhs_force")
+        },
+        "n_coef": sum(c["nnz"] for c in g.manifest["coefficients"]),
+        "key": g.key,
+    }
 
 
 def generation(cases, cap: float, caches: dict) -> list[dict]:
     from tqdm import tqdm
+
     rows = []
     bar = tqdm(cases, desc="generate", unit="model", file=sys.stderr)
     for basis, n in bar:
@@ -104,8 +119,9 @@ def generation(cases, cap: float, caches: dict) -> list[dict]:
         env = {**os.environ, "AXBEAM_CACHE": cache, "MPLBACKEND": "Agg"}
         t0 = time.perf_counter()
         try:
-            res = subprocess.run([sys.executable, __file__, "--one", basis, str(n)], env=env,
-                                 capture_output=True, text=True, timeout=cap)
+            res = subprocess.run(
+                [sys.executable, __file__, "--one", basis, str(n)], env=env, capture_output=True, text=True, timeout=cap
+            )
         except subprocess.TimeoutExpired:
             row = {"basis": basis, "n": n, "capped_s": cap}
             shutil.rmtree(cache, ignore_errors=True)
@@ -122,8 +138,9 @@ def generation(cases, cap: float, caches: dict) -> list[dict]:
 
 # ---------------------------------------------------------------- 2. right-hand side
 
+
 class Loop:
-    """A CasADi-generated C function (runtime.compiled.CFunction) called N times in C."""
+    """A CasADi-generated C function (runtime.system.glue.CFunction) called N times in C."""
 
     def __init__(self, folder: Path):
         src = folder / "axb_bench_loop.c"
@@ -133,15 +150,18 @@ class Loop:
         self.lib = ctypes.CDLL(str(so))
         f = self.lib.axb_bench_loop
         f.restype = ctypes.c_double
-        f.argtypes = [ctypes.c_void_p] + [ctypes.c_void_p] * 4 + [ctypes.c_void_p, ctypes.c_double,
-                                                                   ctypes.c_double, ctypes.c_long]
+        f.argtypes = (
+            [ctypes.c_void_p]
+            + [ctypes.c_void_p] * 4
+            + [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_long]
+        )
         self.f = f
 
     def ns_per_call(self, cf, t_buffer=None, t0=0.0, dt=0.0, repeat=5, target_s=0.2) -> float:
         fp = ctypes.cast(cf._fn, ctypes.c_void_p)
         args = [ctypes.cast(x, ctypes.c_void_p) for x in (cf._arg, cf._res, cf._iw, cf._w)]
         tp = t_buffer.ctypes.data if t_buffer is not None else None
-        one = self.f(fp, *args, tp, t0, dt, 10)            # warm, and a first size
+        one = self.f(fp, *args, tp, t0, dt, 10)  # warm, and a first size
         N = int(max(100, min(1e7, target_s * 1e9 / max(one / 10, 1.0))))
         out = [self.f(fp, *args, tp, t0, dt, N) / N for _ in range(repeat)]
         if min(out) < 0:
@@ -154,13 +174,19 @@ def cvodes_ns(pr, repeat: int, est_ns: float, budget_s: float = 1.0) -> dict:
     output grid long enough for ~budget_s of calls at est_ns (at least 300 and at most 3000
     calls; the whole run when it is shorter)."""
     import casadi as ca
+
     min_calls = int(max(300, min(3000, budget_s * 1e9 / est_ns)))
     x0 = pr.initial_state()
-    opts = {"reltol": 1e-8, "abstol": 1e-10, "linear_multistep_method": "adams", "max_num_steps": 10 ** 6,
-            "disable_internal_warnings": True}
+    opts = {
+        "reltol": 1e-8,
+        "abstol": 1e-10,
+        "linear_multistep_method": "adams",
+        "max_num_steps": 10**6,
+        "disable_internal_warnings": True,
+    }
     k = 1
     while True:
-        integ = ca.integrator("I", "cvodes", pr.dae_c, 0.0, pr.t_out[1:k + 1], opts)
+        integ = ca.integrator("I", "cvodes", pr.dae_c, 0.0, pr.t_out[1 : k + 1], opts)
         integ(x0=x0, p=pr.params)
         st = integ.stats()
         if st["n_call_daeF"] >= min_calls or k >= pr.t_out.size - 1:
@@ -171,14 +197,20 @@ def cvodes_ns(pr, repeat: int, est_ns: float, budget_s: float = 1.0) -> dict:
         integ(x0=x0, p=pr.params)
         st = integ.stats()
         per.append(st["t_wall_daeF"] / st["n_call_daeF"] * 1e9)
-    return {"ns": statistics.median(per), "calls": int(st["n_call_daeF"]), "t_s": float(pr.t_out[k]),
-            "jac_ns": st["t_wall_jacF"] / max(st["n_call_jacF"], 1) * 1e9, "jac_calls": int(st["n_call_jacF"])}
+    return {
+        "ns": statistics.median(per),
+        "calls": int(st["n_call_daeF"]),
+        "t_s": float(pr.t_out[k]),
+        "jac_ns": st["t_wall_jacF"] / max(st["n_call_jacF"], 1) * 1e9,
+        "jac_calls": int(st["n_call_jacF"]),
+    }
 
 
 def map_ns(pr, repeat: int, budget: float = 2e7) -> dict:
     """problem.dae_c.map(N, "serial") on N states, p shared: ns per call (median of repeats)."""
     import casadi as ca
     import numpy as np
+
     x0 = pr.initial_state()
     N = int(max(20, min(2000, budget / pr.params.size)))
     f = pr.dae_c.map("m", "serial", N, [2, 3, 4], [])
@@ -198,15 +230,16 @@ def map_ns(pr, repeat: int, budget: float = 2e7) -> dict:
 def rhs_costs(pr, loop: Loop, repeat: int) -> dict:
     """C loop over the scene's dae and over the model's rhs_prescribed alone."""
     import numpy as np
-    from axbeam.runtime.compiled import CFunction
+    from axbeam.runtime.system.glue import CFunction
+
     x0 = pr.initial_state()
     dae = CFunction(pr.library, pr.dae)
-    dae(0.0, x0, [], pr.params, [])                       # fills the argument buffers
+    dae(0.0, x0, [], pr.params, [])  # fills the argument buffers
     dae_ns = loop.ns_per_call(dae, dae.inputs[0], 0.0, pr.t_out[-1] / 1000, repeat)
     m, n = pr.model, pr.n
     model = CFunction(m.library(), m["rhs_prescribed"], symbol=m.prefix + "rhs_prescribed")
     l0 = float(np.asarray(pr.scene.motion.l(0.0)))
-    model(-0.5, 0.0, x0[:n], x0[n:2 * n], pr.table(l0))
+    model(-0.5, 0.0, x0[:n], x0[n : 2 * n], pr.table(l0))
     model_ns = loop.ns_per_call(model, None, 0.0, 0.0, repeat)
     return {"dae_c_loop_ns": dae_ns, "model_c_loop_ns": model_ns}
 
@@ -214,8 +247,9 @@ def rhs_costs(pr, loop: Loop, repeat: int) -> dict:
 def rhs_table(cases, caches: dict, loop: Loop, repeat: int, capped=()) -> list[dict]:
     import axbeam
     from axbeam import scene as scene_module
-    from axbeam.runtime.simulate import Problem
+    from axbeam.runtime.integrate.simulate import Problem
     from tqdm import tqdm
+
     rows = []
     own = os.environ.get("AXBEAM_CACHE")
     limit = getattr(scene_module, "MAX_N", {})
@@ -226,7 +260,7 @@ def rhs_table(cases, caches: dict, loop: Loop, repeat: int, capped=()) -> list[d
     bar = tqdm(cases, desc="rhs", unit="scene", file=sys.stderr)
     for basis, n in bar:
         bar.set_postfix_str(f"{basis} n={n}")
-        if (basis, n) in caches:          # part 1's model (and an empty cache besides it)
+        if (basis, n) in caches:  # part 1's model (and an empty cache besides it)
             os.environ["AXBEAM_CACHE"] = caches[(basis, n)]
         elif own:
             os.environ["AXBEAM_CACHE"] = own
@@ -236,15 +270,30 @@ def rhs_table(cases, caches: dict, loop: Loop, repeat: int, capped=()) -> list[d
         t0 = time.perf_counter()
         pr = Problem(scene, log=lambda msg: tqdm.write(msg, file=sys.stderr))
         build_s = time.perf_counter() - t0
-        row = {"basis": basis, "n": n, "problem_s": round(build_s, 3), "table_s": round(pr.table_time, 3),
-               "glue_compile_s": round(pr.compile_time, 3), "table_degree": pr.ops["table_degree"],
-               "padded_degree": pr.ops["padded_degree"], "p_size": int(pr.params.size),
-               "glue_ops": pr.ops["rhs_glue"], "model_key": pr.model.key,
-               "model_rhs_ops": pr.model.manifest["functions"]["rhs_prescribed"]["operations"]}
+        row = {
+            "basis": basis,
+            "n": n,
+            "problem_s": round(build_s, 3),
+            "table_s": round(pr.table_time, 3),
+            "glue_compile_s": round(pr.compile_time, 3),
+            "table_degree": pr.ops["table_degree"],
+            "padded_degree": pr.ops["padded_degree"],
+            "p_size": int(pr.params.size),
+            "glue_ops": pr.ops["rhs_glue"],
+            "model_key": pr.model.key,
+            "model_rhs_ops": pr.model.manifest["functions"]["rhs_prescribed"]["operations"],
+        }
         row.update(rhs_costs(pr, loop, repeat))
         cv = cvodes_ns(pr, repeat, row["dae_c_loop_ns"])
-        row.update({"cvodes_ns": cv["ns"], "cvodes_calls": cv["calls"], "cvodes_t_s": cv["t_s"],
-                    "cvodes_jac_ns": cv["jac_ns"], "cvodes_jac_calls": cv["jac_calls"]})
+        row.update(
+            {
+                "cvodes_ns": cv["ns"],
+                "cvodes_calls": cv["calls"],
+                "cvodes_t_s": cv["t_s"],
+                "cvodes_jac_ns": cv["jac_ns"],
+                "cvodes_jac_calls": cv["jac_calls"],
+            }
+        )
         mp = map_ns(pr, repeat)
         row.update({"map_ns": mp["ns"], "map_N": mp["N"]})
         rows.append(row)
@@ -257,12 +306,13 @@ def rhs_table(cases, caches: dict, loop: Loop, repeat: int, capped=()) -> list[d
 
 # ---------------------------------------------------------------- 3. new numbers
 
+
 def new_numbers(loop: Loop, repeat: int, cache: str) -> dict:
     """In a fresh, empty AXBEAM_CACHE: the warm-up builds what the scene needs (the model's
     library, the glue), the new numbers then reuse it."""
     os.environ["AXBEAM_CACHE"] = cache
     import axbeam
-    from axbeam.runtime.simulate import Problem
+    from axbeam.runtime.integrate.simulate import Problem
     from tqdm import tqdm
 
     def end_to_end(sets):
@@ -274,11 +324,18 @@ def new_numbers(loop: Loop, repeat: int, cache: str) -> dict:
         if not r.success:
             raise RuntimeError(r.message)
         s = r.stats
-        return pr, {"sets": sets, "wall_s": wall, "table_s": s["table_s"], "compile_s": s["compile_s"],
-                    "integration_s": s["integration_s"],
-                    "other_s": wall - s["table_s"] - s["compile_s"] - s["integration_s"],
-                    "method": s["method"], "nfevals": s.get("nfevals"), "padded_degree": pr.ops["padded_degree"],
-                    "tip_max": float(abs(r.tip).max())}
+        return pr, {
+            "sets": sets,
+            "wall_s": wall,
+            "table_s": s["table_s"],
+            "compile_s": s["compile_s"],
+            "integration_s": s["integration_s"],
+            "other_s": wall - s["table_s"] - s["compile_s"] - s["integration_s"],
+            "method": s["method"],
+            "nfevals": s.get("nfevals"),
+            "padded_degree": pr.ops["padded_degree"],
+            "tip_max": float(abs(r.tip).max()),
+        }
 
     bar = tqdm(total=2 + len(EI_VALUES), desc="new numbers", unit="run", file=sys.stderr)
     pr, warm = end_to_end([])
@@ -295,12 +352,18 @@ def new_numbers(loop: Loop, repeat: int, cache: str) -> dict:
         runs.append(end_to_end([f"beam.EI={EI:g}"])[1])
         bar.update(1)
     bar.close()
-    return {"scene": "paper-retraction", "warmup": warm, "baseline_integration_s": baseline,
-            "baseline_method": warm["method"], "runs": runs, "n4_rhs": {**costs, "cvodes_ns": cv["ns"],
-                                                                         "cvodes_calls": cv["calls"]}}
+    return {
+        "scene": "paper-retraction",
+        "warmup": warm,
+        "baseline_integration_s": baseline,
+        "baseline_method": warm["method"],
+        "runs": runs,
+        "n4_rhs": {**costs, "cvodes_ns": cv["ns"], "cvodes_calls": cv["calls"]},
+    }
 
 
 # ---------------------------------------------------------------- report
+
 
 def _f(x, d=2):
     return "-" if x is None else f"{x:.{d}f}"
@@ -315,38 +378,52 @@ def print_tables(gen, rhs, num):
             if "capped_s" in r:
                 print(f"| {r['basis']} | {r['n']} | capped at {r['capped_s']:.0f} s | | | > {r['capped_s']:.0f} | | |")
                 continue
-            print(f"| {r['basis']} | {r['n']} | {r['derive_s']:.2f} | {r['emit_s']:.2f} | {r['compile_s']:.2f} | "
-                  f"{r['total_s']:.2f} | {r['c_bytes']:,} B | {r['total_s'] / GOAL_S:.2f} |")
+            print(
+                f"| {r['basis']} | {r['n']} | {r['derive_s']:.2f} | {r['emit_s']:.2f} | {r['compile_s']:.2f} | "
+                f"{r['total_s']:.2f} | {r['c_bytes']:,} B | {r['total_s'] / GOAL_S:.2f} |"
+            )
     if rhs:
         print("\n#### Right-hand side: ns per call of the dae CVODES calls (paper-retraction-material, every effect)\n")
-        print("| basis | n | CVODES (its timer) | C loop: dae | C loop: model alone | dae / model | "
-              "map (old way) | table degree (padded) | p size | Problem: table_s, glue compile_s |")
+        print(
+            "| basis | n | CVODES (its timer) | C loop: dae | C loop: model alone | dae / model | "
+            "map (old way) | table degree (padded) | p size | Problem: table_s, glue compile_s |"
+        )
         print("|---|---|---|---|---|---|---|---|---|---|")
         for r in rhs:
-            print(f"| {r['basis']} | {r['n']} | {r['cvodes_ns']:,.0f} | {r['dae_c_loop_ns']:,.0f} | "
-                  f"{r['model_c_loop_ns']:,.0f} | {r['dae_c_loop_ns'] / r['model_c_loop_ns']:.0f}× | "
-                  f"{r['map_ns']:,.0f} | {r['table_degree']} ({r['padded_degree']}) | {r['p_size']:,} | "
-                  f"{r['table_s']:.1f}, {r['glue_compile_s']:.2f} |")
+            print(
+                f"| {r['basis']} | {r['n']} | {r['cvodes_ns']:,.0f} | {r['dae_c_loop_ns']:,.0f} | "
+                f"{r['model_c_loop_ns']:,.0f} | {r['dae_c_loop_ns'] / r['model_c_loop_ns']:.0f}× | "
+                f"{r['map_ns']:,.0f} | {r['table_degree']} ({r['padded_degree']}) | {r['p_size']:,} | "
+                f"{r['table_s']:.1f}, {r['glue_compile_s']:.2f} |"
+            )
     if num:
         b = num["baseline_integration_s"]
-        print(f"\n#### New numbers, same model (paper-retraction, n = 4, {num['baseline_method']}; "
-              f"baseline: one integration on a built Problem, {b * 1e3:.1f} ms)\n")
+        print(
+            f"\n#### New numbers, same model (paper-retraction, n = 4, {num['baseline_method']}; "
+            f"baseline: one integration on a built Problem, {b * 1e3:.1f} ms)\n"
+        )
         print("| run | wall | table_s | compile_s | integration_s | other | wall / baseline |")
         print("|---|---|---|---|---|---|---|")
         for name, r in [("warm-up (EI = 100, empty cache)", num["warmup"])] + [(r["sets"][0], r) for r in num["runs"]]:
-            print(f"| {name} | {r['wall_s']:.3f} | {r['table_s']:.3f} | {r['compile_s']:.3f} | "
-                  f"{r['integration_s']:.3f} | {r['other_s']:.3f} | {r['wall_s'] / b:.1f}× |")
+            print(
+                f"| {name} | {r['wall_s']:.3f} | {r['table_s']:.3f} | {r['compile_s']:.3f} | "
+                f"{r['integration_s']:.3f} | {r['other_s']:.3f} | {r['wall_s'] / b:.1f}× |"
+            )
         c = num["n4_rhs"]
-        print(f"\npaper-retraction n = 4 (the scene of the old 1.24 µs): CVODES {c['cvodes_ns']:,.0f} ns "
-              f"({c['cvodes_ns'] / OLD_RHS_NS:.1f}× the old), C loop dae {c['dae_c_loop_ns']:,.0f} ns "
-              f"({c['dae_c_loop_ns'] / OLD_RHS_NS:.1f}×), model alone {c['model_c_loop_ns']:,.0f} ns "
-              f"({c['model_c_loop_ns'] / OLD_RHS_NS:.2f}×) per call")
+        print(
+            f"\npaper-retraction n = 4 (the scene of the old 1.24 µs): CVODES {c['cvodes_ns']:,.0f} ns "
+            f"({c['cvodes_ns'] / OLD_RHS_NS:.1f}× the old), C loop dae {c['dae_c_loop_ns']:,.0f} ns "
+            f"({c['dae_c_loop_ns'] / OLD_RHS_NS:.1f}×), model alone {c['model_c_loop_ns']:,.0f} ns "
+            f"({c['model_c_loop_ns'] / OLD_RHS_NS:.2f}×) per call"
+        )
 
 
 def plot(gen, rhs, num, path: Path):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.3))
     ax = axes[0]
     for basis, mk in (("clamped-mass", "o"), ("hermite-fe", "s")):
@@ -355,8 +432,7 @@ def plot(gen, rhs, num, path: Path):
             continue
         ns = [r["n"] for r in sel]
         for key, ls in (("total_s", "-"), ("derive_s", ":"), ("emit_s", "-."), ("compile_s", "--")):
-            ax.loglog(ns, [max(r[key], 1e-3) for r in sel], mk + ls, ms=4,
-                      label=f"{basis} {key[:-2]}")
+            ax.loglog(ns, [max(r[key], 1e-3) for r in sel], mk + ls, ms=4, label=f"{basis} {key[:-2]}")
     ax.axhline(GOAL_S, color="k", lw=0.8, ls="--")
     ax.set_xlabel("n")
     ax.set_ylabel("time from an empty cache [s]")
@@ -412,14 +488,17 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     cases = [("clamped-mass", n) for n in args.clamped] + [("hermite-fe", n) for n in args.hermite]
     caches: dict = {}
-    result = {"machine": f"{os.cpu_count()} cores", "effects": list(EFFECTS), "cap_s": args.cap,
-              "repeat": args.repeat}
+    result = {"machine": f"{os.cpu_count()} cores", "effects": list(EFFECTS), "cap_s": args.cap, "repeat": args.repeat}
     work = Path(tempfile.mkdtemp(prefix="axb-bench-"))
     try:
         gen = generation(cases, args.cap, caches) if "generate" not in args.skip else []
         result["generation"] = gen
         loop = Loop(work)
-        rhs = rhs_table(cases, caches, loop, args.repeat, [(r["basis"], r["n"]) for r in gen if "capped_s" in r]) if "rhs" not in args.skip else []
+        rhs = (
+            rhs_table(cases, caches, loop, args.repeat, [(r["basis"], r["n"]) for r in gen if "capped_s" in r])
+            if "rhs" not in args.skip
+            else []
+        )
         result["rhs"] = rhs
         own = os.environ.get("AXBEAM_CACHE")
         num = new_numbers(loop, args.repeat, str(work / "cache")) if "numbers" not in args.skip else None

@@ -16,6 +16,7 @@ Writes out/effects.json and out/effects.png (or --out DIR).
 
     python benchmarks/effects.py [--out DIR] [--n 4]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -25,15 +26,15 @@ from pathlib import Path
 import numpy as np
 
 import matplotlib
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import axbeam  # noqa: E402
-from axbeam.runtime.simulate import Problem, simulate  # noqa: E402
+from axbeam.runtime.integrate.simulate import Problem, simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-VARIANTS = {"paper": (False, False), "convection": (True, False), "shape_rate": (False, True),
-            "material": (True, True)}
+VARIANTS = {"paper": (False, False), "convection": (True, False), "shape_rate": (False, True), "material": (True, True)}
 
 
 def zero_crossings(t, y):
@@ -61,10 +62,15 @@ def main():
     results, runs = {}, {}
     for case in ("extension", "retraction"):
         for name, (c, s) in VARIANTS.items():
-            sc = axbeam.load_scene(ROOT / "scenes" / f"paper-{case}.toml",
-                                   [f"modes.n={a.n}", "time.dt_out=0.001",
-                                    f"effects.convection={'true' if c else 'false'}",
-                                    f"effects.shape_rate={'true' if s else 'false'}"])
+            sc = axbeam.load_scene(
+                ROOT / "scenes" / f"paper-{case}.toml",
+                [
+                    f"modes.n={a.n}",
+                    "time.dt_out=0.001",
+                    f"effects.convection={'true' if c else 'false'}",
+                    f"effects.shape_rate={'true' if s else 'false'}",
+                ],
+            )
             r = simulate(sc, problem=Problem(sc))
             if not r.success:
                 raise RuntimeError(f"{case} {name}: {r.message}")
@@ -79,7 +85,7 @@ def main():
         for name in VARIANTS:
             r = runs[case, name]
             zc = zero_crossings(r.t, r.xi[:, 0])
-            f_end = 1.0 / (zc[-1] - zc[-3])                     # Hz, last full period of xi_1
+            f_end = 1.0 / (zc[-1] - zc[-3])  # Hz, last full period of xi_1
             f_base = 1.0 / (zc_base[-1] - zc_base[-3])
             m = min(len(zc), len(zc_base))
             # phase difference at the last common crossing: dt x omega there
@@ -92,32 +98,45 @@ def main():
                 # the mean force sets the energy flow F U; its waveform differs (see the plot)
                 "F_mean_diff_rel": float(abs(np.mean(r.F) - np.mean(base.F)) / abs(np.mean(base.F))),
                 "tip_max": float(np.max(np.abs(r.tip))),
-                "f1_end_Hz": f_end, "f1_shift_rel": f_end / f_base - 1,
-                "phase_diff_rad": dphi, "crossings": int(len(zc)), "l_at_f1": l_mid,
+                "f1_end_Hz": f_end,
+                "f1_shift_rel": f_end / f_base - 1,
+                "phase_diff_rad": dphi,
+                "crossings": int(len(zc)),
+                "l_at_f1": l_mid,
                 "energy_error": r.energy_error,
-                "Evib_end_over_start": float((r.E[-1] - 0.5 * (b.rho_A * b.l0 + b.M_L) * r.U[-1] ** 2) /
-                                             (r.E[0] - 0.5 * (b.rho_A * b.l0 + b.M_L) * r.U[0] ** 2)),
+                "Evib_end_over_start": float(
+                    (r.E[-1] - 0.5 * (b.rho_A * b.l0 + b.M_L) * r.U[-1] ** 2)
+                    / (r.E[0] - 0.5 * (b.rho_A * b.l0 + b.M_L) * r.U[0] ** 2)
+                ),
             }
         # the frozen-time eigenfrequency beta_1^2 sqrt(EI/rho_A)/l^2 at the same length, for scale
         pr = Problem(axbeam.load_scene(ROOT / "scenes" / f"paper-{case}.toml", [f"modes.n={a.n}"]))
-        for name, row in rows.items():
+        for row in rows.values():
             beta = pr.basis.roots(row["l_at_f1"])[0]
-            row["f1_frozen_Hz"] = float(beta ** 2 * np.sqrt(b.EI / b.rho_A) / row["l_at_f1"] ** 2 / (2 * np.pi))
+            row["f1_frozen_Hz"] = float(beta**2 * np.sqrt(b.EI / b.rho_A) / row["l_at_f1"] ** 2 / (2 * np.pi))
         results[case] = {"U_over_Ug": 0.5 / Ug, "max_tip_paper": tip_scale, "max_F_paper": F_scale, "variants": rows}
 
-    print(f"Effects of the kinematics on the paper runs (n = {a.n}, rtol 1e-10, |U|/U_g = "
-          f"{results['extension']['U_over_Ug']:.3f}); differences against c = 0, a = 0 (paper eq. 15)")
-    hdr = (f"{'case':11s} {'kinematics':11s} {'max|dtip| m':>12s} {'/max|tip|':>10s} {'max|dF|/max|F|':>15s} "
-           f"{'d mean F':>9s} {'f1 end Hz':>10s} {'f1 shift':>10s} {'dphase rad':>11s} {'Evib(4)/Evib(0)':>16s}")
+    print(
+        f"Effects of the kinematics on the paper runs (n = {a.n}, rtol 1e-10, |U|/U_g = "
+        f"{results['extension']['U_over_Ug']:.3f}); differences against c = 0, a = 0 (paper eq. 15)"
+    )
+    hdr = (
+        f"{'case':11s} {'kinematics':11s} {'max|dtip| m':>12s} {'/max|tip|':>10s} {'max|dF|/max|F|':>15s} "
+        f"{'d mean F':>9s} {'f1 end Hz':>10s} {'f1 shift':>10s} {'dphase rad':>11s} {'Evib(4)/Evib(0)':>16s}"
+    )
     print(hdr)
     for case, res in results.items():
         for name, row in res["variants"].items():
-            print(f"{case:11s} {name:11s} {row['tip_max_diff']:12.3e} {row['tip_max_diff_rel']:10.2e} "
-                  f"{row['F_max_diff_rel']:15.2e} {row['F_mean_diff_rel']:9.2e} {row['f1_end_Hz']:10.5f} {row['f1_shift_rel']:10.2e} "
-                  f"{row['phase_diff_rad']:11.2e} {row['Evib_end_over_start']:16.5f}")
+            print(
+                f"{case:11s} {name:11s} {row['tip_max_diff']:12.3e} {row['tip_max_diff_rel']:10.2e} "
+                f"{row['F_max_diff_rel']:15.2e} {row['F_mean_diff_rel']:9.2e} {row['f1_end_Hz']:10.5f} {row['f1_shift_rel']:10.2e} "
+                f"{row['phase_diff_rad']:11.2e} {row['Evib_end_over_start']:16.5f}"
+            )
         v = res["variants"]["paper"]
-        print(f"{'':11s} (f1 at the end from the frozen-time beta_1 at l = {v['l_at_f1']:.3f} m: "
-              f"{v['f1_frozen_Hz']:.5f} Hz; max|tip| = {res['max_tip_paper']:.5f} m, max|F| = {res['max_F_paper']:.4f} N)")
+        print(
+            f"{'':11s} (f1 at the end from the frozen-time beta_1 at l = {v['l_at_f1']:.3f} m: "
+            f"{v['f1_frozen_Hz']:.5f} Hz; max|tip| = {res['max_tip_paper']:.5f} m, max|F| = {res['max_F_paper']:.4f} N)"
+        )
     (out / "effects.json").write_text(json.dumps(results, indent=2))
 
     fig, axes = plt.subplots(3, 2, figsize=(11, 9), sharex=True)
@@ -142,7 +161,9 @@ def main():
         ax.set_ylabel("F (N)")
         ax.set_xlabel("t (s)")
         ax.legend(fontsize=8)
-    fig.suptitle("What convection and shape_rate change (n = %d, |U|/U_g = %.3f)" % (a.n, results["extension"]["U_over_Ug"]))
+    fig.suptitle(
+        "What convection and shape_rate change (n = %d, |U|/U_g = %.3f)" % (a.n, results["extension"]["U_over_Ug"])
+    )
     fig.tight_layout()
     fig.savefig(out / "effects.png", dpi=120)
     plt.close(fig)

@@ -10,6 +10,7 @@ the tip differences between successive meshes (h^4: ratio 16), the Richardson es
 finest mesh's error and, for meshes already stored, the difference from the stored run; --write
 stores the tips in axbeam/data/fem/paper-retraction-hermite-fe.csv, which `axbeam paper` overlays.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -20,7 +21,7 @@ import numpy as np
 
 import axbeam
 from axbeam.data import FEM_DIR, fem_settings
-from axbeam.runtime.paper import mesh_convergence
+from axbeam.runtime.studies.paper import mesh_convergence
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "scenes" / "paper-retraction.toml"
@@ -51,8 +52,14 @@ def main() -> None:
     print(mesh_convergence(tips))
     if args.write:
         header = "t," + ",".join(f"tip_fe{el}" for el in sorted(tips))
-        np.savetxt(DATA, np.column_stack([t] + [tips[el] for el in sorted(tips)]), delimiter=",",
-                   header=header, comments="", fmt="%.17g")
+        np.savetxt(
+            DATA,
+            np.column_stack([t] + [tips[el] for el in sorted(tips)]),
+            delimiter=",",
+            header=header,
+            comments="",
+            fmt="%.17g",
+        )
 
 
 if __name__ == "__main__":

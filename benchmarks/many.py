@@ -4,6 +4,7 @@
 
 Prints the wall time of both (after a warm-up that builds the model and glue), their ratio,
 whether the tips are identical, and the load average (the ratio needs a free second core)."""
+
 import argparse
 import os
 import time
@@ -22,7 +23,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     scenes = [axbeam.load_scene(SCENE, [f"beam.EI={80 + 5 * i}"]) for i in range(args.scenes)]
-    axbeam.simulate_many(scenes[:2])                       # warm-up: model, glue, integrators
+    axbeam.simulate_many(scenes[:2])  # warm-up: model, glue, integrators
     for _ in range(args.repeat):
         t0 = time.perf_counter()
         loop = [axbeam.simulate(s) for s in scenes]
@@ -30,8 +31,10 @@ def main() -> None:
         many = axbeam.simulate_many(scenes)
         t2 = time.perf_counter()
         same = all(np.array_equal(a.tip, b.tip) for a, b in zip(loop, many))
-        print(f"loop {t1 - t0:.2f} s, simulate_many {t2 - t1:.2f} s, {(t1 - t0) / (t2 - t1):.2f}x, "
-              f"identical {same}, load {os.getloadavg()[0]:.1f}")
+        print(
+            f"loop {t1 - t0:.2f} s, simulate_many {t2 - t1:.2f} s, {(t1 - t0) / (t2 - t1):.2f}x, "
+            f"identical {same}, load {os.getloadavg()[0]:.1f}"
+        )
 
 
 if __name__ == "__main__":

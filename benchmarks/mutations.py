@@ -41,6 +41,7 @@ DIR/mutations.md (the table, also printed).
 --all runs every selected test of each mutant instead of stopping at the first failure
 (slower; shows which mutants only one test sees).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -61,19 +62,19 @@ from tqdm import tqdm
 ROOT = Path(__file__).resolve().parent.parent
 
 MUTANTS_FILE = ROOT / "benchmarks" / "mutants.toml"
-NEVER_SEARCHED = ("tests/", "benchmarks/")    # a mutant plants a bug in the code, not in its checks
+NEVER_SEARCHED = ("tests/", "benchmarks/")  # a mutant plants a bug in the code, not in its checks
 MUTANT_KEYS = {"id", "old", "new", "where", "description", "tests", "equivalent"}
 
 
 @dataclass(frozen=True)
 class Mutant:
     id: str
-    old: str             # exact text; exactly one occurrence in the searched files
+    old: str  # exact text; exactly one occurrence in the searched files
     new: str
     description: str
-    tests: tuple         # test names ("test_x[param]"), resolved to node ids by collection
-    where: tuple = ("**/*.py",)     # globs of repository paths to search
-    equivalent: bool = False        # shown to change no number (beyond rounding): run, not counted
+    tests: tuple  # test names ("test_x[param]"), resolved to node ids by collection
+    where: tuple = ("**/*.py",)  # globs of repository paths to search
+    equivalent: bool = False  # shown to change no number (beyond rounding): run, not counted
 
 
 def glob_regex(pattern: str) -> re.Pattern:
@@ -123,8 +124,11 @@ def load_mutants(path: Path = MUTANTS_FILE) -> list[Mutant]:
             problems.append(f"{name}: old must be non-empty and new must differ from it")
         if not isinstance(row.get("equivalent", False), bool):
             problems.append(f"{name}: equivalent must be true or false")
-        out.append(Mutant(row["id"], row["old"], row["new"], row["description"], tuple(tests), where,
-                          row.get("equivalent", False)))
+        out.append(
+            Mutant(
+                row["id"], row["old"], row["new"], row["description"], tuple(tests), where, row.get("equivalent", False)
+            )
+        )
     ids = [m.id for m in out]
     dup = sorted({i for i in ids if ids.count(i) > 1})
     if dup:
@@ -208,8 +212,9 @@ def make_copy(work: Path, overlay=()) -> tuple[Path, str, list[str]]:
     commit = git("rev-parse", "HEAD").strip()
     src = work / "src"
     src.mkdir()
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", "--format=tar", commit],
-                             check=True, capture_output=True).stdout
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", "--format=tar", commit], check=True, capture_output=True
+    ).stdout
     subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
     paths = set(git("ls-tree", "-r", "--name-only", commit).splitlines())
     for rel in overlay:
@@ -235,20 +240,28 @@ class Study:
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join([str(self.shim)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
         env["AXBEAM_CACHE"] = str(self.work / f"cache-{tag}")
-        env["PYTHONDONTWRITEBYTECODE"] = "1"       # no stale .pyc of a mutated file, ever
+        env["PYTHONDONTWRITEBYTECODE"] = "1"  # no stale .pyc of a mutated file, ever
         env["MPLBACKEND"] = "Agg"
         env["MUTATION_REPORT"] = str(self.work / f"report-{tag}.json")
         for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-            env.setdefault(k, "1")                 # one core per run: the machine is shared
+            env.setdefault(k, "1")  # one core per run: the machine is shared
         return env
 
     def check_imports(self):
         """The copy, not the working tree, is what `import axbeam...` finds (also in subprocesses)."""
-        code = ("import axbeam, axbeam.derive, axbeam.runtime, axbeam.generated, axbeam.modes, axbeam.spec; "
-                "import importlib.util as u; print(axbeam.__file__, axbeam.derive.__file__, axbeam.runtime.__file__, "
-                "u.find_spec('axbeam.generated').submodule_search_locations[0], axbeam.modes.__file__)")
-        out = subprocess.run([sys.executable, "-c", code], cwd=self.src, env=self.env("imports"),
-                             capture_output=True, text=True, check=True).stdout.split()
+        code = (
+            "import axbeam, axbeam.derive, axbeam.runtime, axbeam.generated, axbeam.modes, axbeam.spec; "
+            "import importlib.util as u; print(axbeam.__file__, axbeam.derive.__file__, axbeam.runtime.__file__, "
+            "u.find_spec('axbeam.generated').submodule_search_locations[0], axbeam.modes.__file__)"
+        )
+        out = subprocess.run(
+            [sys.executable, "-c", code],
+            cwd=self.src,
+            env=self.env("imports"),
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.split()
         bad = [p for p in out if not Path(p).resolve().is_relative_to(self.src.resolve())]
         if bad or len(out) != 5:
             raise SystemExit(f"mutations: imports do not come from the copy {self.src}: {out}")
@@ -258,9 +271,21 @@ class Study:
         the result is kept)."""
         key = tuple(files)
         if getattr(self, "_collected", (None,))[0] != key:
-            cmd = [sys.executable, "-m", "pytest", "--collect-only", "-q", "-o", "addopts=", "-p", "no:cacheprovider", *files]
-            proc = subprocess.run(cmd, cwd=self.src, env=self.env("collect"), capture_output=True, text=True,
-                                  timeout=self.timeout)
+            cmd = [
+                sys.executable,
+                "-m",
+                "pytest",
+                "--collect-only",
+                "-q",
+                "-o",
+                "addopts=",
+                "-p",
+                "no:cacheprovider",
+                *files,
+            ]
+            proc = subprocess.run(
+                cmd, cwd=self.src, env=self.env("collect"), capture_output=True, text=True, timeout=self.timeout
+            )
             if proc.returncode != 0:
                 print((proc.stdout + proc.stderr)[-4000:], file=sys.stderr)
                 raise SystemExit(f"mutations: collecting the tests failed (exit {proc.returncode})")
@@ -272,14 +297,28 @@ class Study:
         for cache in self.src.rglob("__pycache__"):
             shutil.rmtree(cache, ignore_errors=True)
         env = self.env(tag)
-        cmd = [sys.executable, "-m", "pytest", "-q", *(["-x"] if stop_first else []), "-p", "no:cacheprovider",
-               "-p", "mutation_report", f"--basetemp={self.work / f'pytest-{tag}'}", *tests]
+        cmd = [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            *(["-x"] if stop_first else []),
+            "-p",
+            "no:cacheprovider",
+            "-p",
+            "mutation_report",
+            f"--basetemp={self.work / f'pytest-{tag}'}",
+            *tests,
+        ]
         t0 = time.perf_counter()
         try:
             proc = subprocess.run(cmd, cwd=self.src, env=env, capture_output=True, text=True, timeout=self.timeout)
             rc, output = proc.returncode, proc.stdout + proc.stderr
         except subprocess.TimeoutExpired as e:
-            rc, output = None, (e.stdout or b"").decode(errors="replace") if isinstance(e.stdout, bytes) else (e.stdout or "")
+            rc, output = (
+                None,
+                (e.stdout or b"").decode(errors="replace") if isinstance(e.stdout, bytes) else (e.stdout or ""),
+            )
         seconds = time.perf_counter() - t0
         report_file = Path(env["MUTATION_REPORT"])
         report = json.loads(report_file.read_text()) if report_file.exists() else {"failed": []}
@@ -290,7 +329,7 @@ class Study:
 
 
 def line_of(text: str, old: str) -> int:
-    return text[:text.index(old)].count("\n") + 1
+    return text[: text.index(old)].count("\n") + 1
 
 
 def find_targets(src: Path, paths, mutants) -> dict:
@@ -311,8 +350,10 @@ def find_targets(src: Path, paths, mutants) -> dict:
         total = sum(c for _, c in hits)
         if total != 1:
             places = ", ".join(f"{rel} ({c}x)" for rel, c in hits) or "nowhere"
-            problems.append(f"{m.id}: the target occurs {total} times in {', '.join(m.where)} "
-                            f"(need exactly 1; found in {places}): {m.old!r}")
+            problems.append(
+                f"{m.id}: the target occurs {total} times in {', '.join(m.where)} "
+                f"(need exactly 1; found in {places}): {m.old!r}"
+            )
         else:
             rel = hits[0][0]
             found[m.id] = (rel, line_of(texts[rel], m.old))
@@ -328,8 +369,11 @@ def resolve_tests(study: "Study", names) -> dict:
     several matches stop the study."""
     bases = {n.rsplit("::", 1)[-1].split("[", 1)[0] for n in names}
     rx = re.compile(r"\b(" + "|".join(map(re.escape, sorted(bases))) + r")\b")
-    files = sorted(str(p.relative_to(study.src)) for p in (study.src / "tests").rglob("*.py")
-                   if rx.search(p.read_text(encoding="utf-8", errors="replace")))
+    files = sorted(
+        str(p.relative_to(study.src))
+        for p in (study.src / "tests").rglob("*.py")
+        if rx.search(p.read_text(encoding="utf-8", errors="replace"))
+    )
     if not files:
         raise SystemExit(f"mutations: no test file mentions any of {sorted(bases)}")
     ids = study.collect(files)
@@ -342,8 +386,10 @@ def resolve_tests(study: "Study", names) -> dict:
         else:
             out[name] = match[0]
     if problems:
-        raise SystemExit("mutations: test names that do not resolve to exactly one test (renamed? "
-                         "update benchmarks/mutants.toml):\n  " + "\n  ".join(problems))
+        raise SystemExit(
+            "mutations: test names that do not resolve to exactly one test (renamed? "
+            "update benchmarks/mutants.toml):\n  " + "\n  ".join(problems)
+        )
     return out
 
 
@@ -366,7 +412,11 @@ def run_mutant(study: Study, m: Mutant, file: str, tests, stop_first: bool = Tru
 def fmt_table(rows) -> str:
     out = ["| # | mutant | where | bug planted | caught by | s |", "|---|---|---|---|---|---|"]
     for i, r in enumerate(rows, 1):
-        caught = f"`{r['caught_by']}`" if r["caught_by"] else f"**not caught**{' (' + r['note'] + ')' if r.get('note') else ''}"
+        caught = (
+            f"`{r['caught_by']}`"
+            if r["caught_by"]
+            else f"**not caught**{' (' + r['note'] + ')' if r.get('note') else ''}"
+        )
         if r.get("equivalent"):
             caught = f"equivalent, not counted ({'failed: ' + caught if r['caught_by'] else 'not caught, as expected'})"
         out.append(f"| {i} | {r['id']} | `{r['where']}` | {r['description']} | {caught} | {r['seconds']:.0f} |")
@@ -385,10 +435,14 @@ def main():
     ap.add_argument("--keep", action="store_true", help="keep the temporary copy (its path is printed)")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds per pytest run (default 600)")
     ap.add_argument("--mutants", default=str(MUTANTS_FILE), help="the mutant list (default benchmarks/mutants.toml)")
-    ap.add_argument("--overlay", help="comma-separated working-tree files copied over HEAD's (tests not yet "
-                                      "committed); recorded in mutations.json")
-    ap.add_argument("--all", action="store_true",
-                    help="run every selected test of a mutant (no -x) and record all that fail")
+    ap.add_argument(
+        "--overlay",
+        help="comma-separated working-tree files copied over HEAD's (tests not yet "
+        "committed); recorded in mutations.json",
+    )
+    ap.add_argument(
+        "--all", action="store_true", help="run every selected test of a mutant (no -x) and record all that fail"
+    )
     args = ap.parse_args()
 
     everything = load_mutants(Path(args.mutants))
@@ -412,21 +466,26 @@ def main():
         study.check_imports()
         t0 = time.perf_counter()
         node = resolve_tests(study, list(dict.fromkeys(t for m in mutants for t in m.tests)))
-        print(f"mutations: HEAD {commit[:10]} copied to {src}{' with ' + ', '.join(overlay) if overlay else ''}; "
-              f"{len(mutants)} mutants; {len(node)} test names resolved in {time.perf_counter() - t0:.1f} s",
-              file=sys.stderr)
+        print(
+            f"mutations: HEAD {commit[:10]} copied to {src}{' with ' + ', '.join(overlay) if overlay else ''}; "
+            f"{len(mutants)} mutants; {len(node)} test names resolved in {time.perf_counter() - t0:.1f} s",
+            file=sys.stderr,
+        )
 
         control = None
         if not args.no_control:
             union = list(dict.fromkeys(node[t] for m in mutants for t in m.tests))
-            print(f"mutations: control run of the {len(union)} selected tests on the unmutated copy ...",
-                  file=sys.stderr)
+            print(
+                f"mutations: control run of the {len(union)} selected tests on the unmutated copy ...", file=sys.stderr
+            )
             res = study.pytest("control", union, stop_first=False)
             control = {"tests": union, "seconds": round(res["seconds"], 1), "passed": res["rc"] == 0}
             if res["rc"] != 0:
                 print(res["output"][-4000:], file=sys.stderr)
-                raise SystemExit(f"mutations: the control run failed (exit {res['rc']}): "
-                                 f"{[f['nodeid'] for f in res['failed']]}; fix the tests before the study")
+                raise SystemExit(
+                    f"mutations: the control run failed (exit {res['rc']}): "
+                    f"{[f['nodeid'] for f in res['failed']]}; fix the tests before the study"
+                )
 
         rows = []
         bar = tqdm(mutants, desc="mutants", unit="mutant", file=sys.stderr)
@@ -439,14 +498,22 @@ def main():
                 note = f"timeout after {args.timeout:.0f} s"
             elif res["rc"] not in (0, 1) and not first:
                 print(res["output"][-4000:], file=sys.stderr)
-                raise SystemExit(f"mutations: pytest exited {res['rc']} for {m.id} without a failing test "
-                                 "(a test id not found?)")
-            row = {"id": m.id, "where": "{}:{}".format(*where[m.id]), "description": m.description,
-                   "old": m.old, "new": m.new, "equivalent": m.equivalent,
-                   "caught_by": first["nodeid"] if first else None,
-                   "failure": first["message"] if first else None,
-                   "failed_tests": list(dict.fromkeys(f["nodeid"] for f in res["failed"])),
-                   "tests": [node[t] for t in m.tests], "seconds": round(res["seconds"], 1)}
+                raise SystemExit(
+                    f"mutations: pytest exited {res['rc']} for {m.id} without a failing test (a test id not found?)"
+                )
+            row = {
+                "id": m.id,
+                "where": "{}:{}".format(*where[m.id]),
+                "description": m.description,
+                "old": m.old,
+                "new": m.new,
+                "equivalent": m.equivalent,
+                "caught_by": first["nodeid"] if first else None,
+                "failure": first["message"] if first else None,
+                "failed_tests": list(dict.fromkeys(f["nodeid"] for f in res["failed"])),
+                "tests": [node[t] for t in m.tests],
+                "seconds": round(res["seconds"], 1),
+            }
             if note:
                 row["note"] = note
             rows.append(row)
@@ -458,17 +525,27 @@ def main():
         counted = [r for r in rows if not r["equivalent"]]
         caught = sum(r["caught_by"] is not None for r in counted)
         equivalent = [r["id"] for r in rows if r["equivalent"]]
-        result = {"mutants": rows, "caught": caught, "total": len(counted), "equivalent": equivalent,
-                  "commit": commit, "overlay": overlay,
-                  "seconds": round(total_s, 1), "control": control,
-                  "command": "python benchmarks/mutations.py " + " ".join(sys.argv[1:])}
+        result = {
+            "mutants": rows,
+            "caught": caught,
+            "total": len(counted),
+            "equivalent": equivalent,
+            "commit": commit,
+            "overlay": overlay,
+            "seconds": round(total_s, 1),
+            "control": control,
+            "command": "python benchmarks/mutations.py " + " ".join(sys.argv[1:]),
+        }
         (out / "mutations.json").write_text(json.dumps(result, indent=1) + "\n")
         table = fmt_table([r | {"caught_by": short_id(r["caught_by"]) if r["caught_by"] else None} for r in rows])
-        summary = (f"{caught} of {len(counted)} mutants caught"
-                   + (f" ({len(equivalent)} equivalent, run but not counted: {', '.join(equivalent)})" if equivalent else "")
-                   + f"; HEAD {commit[:10]}"
-                   + (f" + {', '.join(overlay)}" if overlay else "") + f"; total {total_s / 60:.1f} min"
-                   + (f" (control run {control['seconds']:.0f} s)" if control else ""))
+        summary = (
+            f"{caught} of {len(counted)} mutants caught"
+            + (f" ({len(equivalent)} equivalent, run but not counted: {', '.join(equivalent)})" if equivalent else "")
+            + f"; HEAD {commit[:10]}"
+            + (f" + {', '.join(overlay)}" if overlay else "")
+            + f"; total {total_s / 60:.1f} min"
+            + (f" (control run {control['seconds']:.0f} s)" if control else "")
+        )
         (out / "mutations.md").write_text(table + "\n\n" + summary + "\n")
         print(table)
         print()

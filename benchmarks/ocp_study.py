@@ -6,22 +6,23 @@ baseline. Slow (minutes): not part of the test suite.
 
     python benchmarks/ocp_study.py [--exact]
 """
+
 import sys
 import time
 
 import axbeam
 from axbeam.errors import SceneError
-from axbeam.runtime import optimize as O
+from axbeam.runtime.control import optimize as O
 
 sys.path.insert(0, "tests")
 from test_optimize import SCENE  # noqa: E402
 
-CASES = [[], ["ocp.objective=time", "ocp.F_max=1.6"], ["ocp.objective=vibration"], ["ocp.F_max=1.1"],
-         ["ocp.F_max=1.0"]]
+CASES = [[], ["ocp.objective=time", "ocp.F_max=1.6"], ["ocp.objective=vibration"], ["ocp.F_max=1.1"], ["ocp.F_max=1.0"]]
 
 if __name__ == "__main__":
     import tempfile
     from pathlib import Path
+
     if "--exact" in sys.argv:
         O.IPOPT_EXTRA["hessian_approximation"] = "exact"
         CASES = CASES[:1]
@@ -38,6 +39,8 @@ if __name__ == "__main__":
                 print(f"| {' '.join(case) or 'effort'} | exit 2: {exc} | | {time.perf_counter() - t0:.1f} | | | | |")
                 continue
             r = info["residual_vibration_energy_J"]
-            print(f"| {' '.join(case) or 'effort'} | {info['status']} | {info['iterations']} | {info['solve_time_s']:.1f} | "
-                  f"{info['objective_value']:.6g} | {info['T']:.4f} | {r['optimum']:.2e} | {r['baseline']:.2e} |",
-                  flush=True)
+            print(
+                f"| {' '.join(case) or 'effort'} | {info['status']} | {info['iterations']} | {info['solve_time_s']:.1f} | "
+                f"{info['objective_value']:.6g} | {info['T']:.4f} | {r['optimum']:.2e} | {r['baseline']:.2e} |",
+                flush=True,
+            )

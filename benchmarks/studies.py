@@ -5,6 +5,7 @@ number: on a shared machine the second core may not be free.
 
     python benchmarks/studies.py [--runs-grid "beam.EI=50:200:6,beam.M_L=0.1:0.5:4"] [--chart "a=0:0.5:8,Omega=0.5:3:20"]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -13,8 +14,8 @@ import os
 from pathlib import Path
 
 import axbeam
-from axbeam.runtime.chart import parse_chart, stability_chart
-from axbeam.runtime.sweep import parse_grid, sweep
+from axbeam.runtime.studies.chart import parse_chart, stability_chart
+from axbeam.runtime.studies.sweep import parse_grid, sweep
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -26,7 +27,7 @@ def main():
     a = ap.parse_args()
     sc = axbeam.load_scene(ROOT / "scenes" / "gravity-damping-inertia.toml", {"time.t_end": 1.0})
     grid = parse_grid(a.runs_grid)
-    sweep(sc, grid, jobs=1, progress=False)                   # models and glue into the cache
+    sweep(sc, grid, jobs=1, progress=False)  # models and glue into the cache
     base = None
     modes = [("in-process", {"jobs": 1}), ("2 processes", {"jobs": 2})]
     if importlib.util.find_spec("distributed"):
@@ -35,8 +36,10 @@ def main():
         load = os.getloadavg()[0]
         r = sweep(sc, grid, progress=False, **kw)
         base = base or r["wall_s"]
-        print(f"sweep {len(r['rows'])} runs, {name}: {r['wall_s']:.2f} s (x{base / r['wall_s']:.2f}), "
-              f"{r['tasks']} tasks, overhead {r['overhead_per_task_s']:.3f} s/task, load {load:.1f}")
+        print(
+            f"sweep {len(r['rows'])} runs, {name}: {r['wall_s']:.2f} s (x{base / r['wall_s']:.2f}), "
+            f"{r['tasks']} tasks, overhead {r['overhead_per_task_s']:.3f} s/task, load {load:.1f}"
+        )
     ch = axbeam.load_scene(ROOT / "scenes" / "paper-retraction-material.toml")
     g = parse_chart(a.chart)
     base = None
@@ -44,8 +47,10 @@ def main():
         load = os.getloadavg()[0]
         r = stability_chart(ch, 1.5, g, jobs=jobs, progress=False)
         base = base or r["wall_s"]
-        print(f"chart {r['points']} points, {jobs} process(es): {r['wall_s']:.2f} s (x{base / r['wall_s']:.2f}), "
-              f"{1e3 * r['wall_s'] * jobs / r['points']:.1f} ms/point/process, load {load:.1f}")
+        print(
+            f"chart {r['points']} points, {jobs} process(es): {r['wall_s']:.2f} s (x{base / r['wall_s']:.2f}), "
+            f"{1e3 * r['wall_s'] * jobs / r['points']:.1f} ms/point/process, load {load:.1f}"
+        )
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ banded for hermite-fe. Jacobians follow from the term structure
 `coefficients(l, p, atoms...)` assembles coef from the basis' shape atoms
 (evaluated only when a table is built: not exported to C).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -23,7 +24,7 @@ from axbeam.spec import PARAMETERS
 from .fields import ATOMS, l as l_sym
 from .lagrangian import Derivation, Term
 
-BAND = 3      # hermite-fe: dofs of neighbouring nodes couple (2 per node): |i - j| <= 3
+BAND = 3  # hermite-fe: dofs of neighbouring nodes couple (2 per node): |i - j| <= 3
 
 
 def sparsity(basis: str, n: int, shape) -> ca.Sparsity:
@@ -40,7 +41,7 @@ class Layout:
     names: list
     sparsities: dict
     offsets: dict
-    n_dynamics: int          # coef[:n_dynamics] is all a right-hand side needs
+    n_dynamics: int  # coef[:n_dynamics] is all a right-hand side needs
 
     @classmethod
     def of(cls, d: Derivation, n: int):
@@ -60,12 +61,21 @@ class Layout:
 
     def unpack(self, coef: ca.MX) -> dict:
         """name -> MX matrix with the coefficient's sparsity."""
-        return {c: ca.MX(self.sparsities[c], coef[self.offsets[c]:self.offsets[c] + self.sparsities[c].nnz()])
-                for c in self.names}
+        return {
+            c: ca.MX(self.sparsities[c], coef[self.offsets[c] : self.offsets[c] + self.sparsities[c].nnz()])
+            for c in self.names
+        }
 
     def json(self) -> list:
-        return [{"name": c, "shape": list(self.sparsities[c].shape), "offset": self.offsets[c],
-                 "nnz": self.sparsities[c].nnz()} for c in self.names]
+        return [
+            {
+                "name": c,
+                "shape": list(self.sparsities[c].shape),
+                "offset": self.offsets[c],
+                "nnz": self.sparsities[c].nnz(),
+            }
+            for c in self.names
+        ]
 
 
 def _index(name: str) -> int:
@@ -89,7 +99,7 @@ def scalar_to_mx(e, symbols: dict, absolute: bool = False):
         return out
     if e.is_Pow and e.args[1].is_Integer:
         base, expo = scalar_to_mx(e.args[0], symbols, absolute), int(e.args[1])
-        return base ** expo if expo > 0 else 1 / base ** (-expo)
+        return base**expo if expo > 0 else 1 / base ** (-expo)
     raise TypeError(f"cannot emit {e}")
 
 
@@ -128,8 +138,8 @@ class Terms:
 
     def _s(self, t: Term, du: bool = False):
         if du:
-            return t.u * self.U ** (t.u - 1) * self.Udot ** t.ud if t.u else 0
-        return self.U ** t.u * self.Udot ** t.ud
+            return t.u * self.U ** (t.u - 1) * self.Udot**t.ud if t.u else 0
+        return self.U**t.u * self.Udot**t.ud
 
     def _form(self, t: Term, X, scalar_row: bool):
         """The term's state part around X: x^T X y or a^T y (scalar rows), X y (vector rows)."""
@@ -151,7 +161,7 @@ class Terms:
         out = ca.MX(rows, n_cols)
         for t in terms:
             X = self.X(t.coef)
-            if wrt in ("l", "U"):        # through the scalar U^a (U) or the coefficient dX/dl (l)
+            if wrt in ("l", "U"):  # through the scalar U^a (U) or the coefficient dX/dl (l)
                 s = self._s(t, du=True) if wrt == "U" else self._s(t)
                 if not (isinstance(s, (int, float)) and s == 0):
                     out = out + s * self._form(t, self.X(t.coef, d=True) if wrt == "l" else X, scalar_row)
@@ -221,14 +231,18 @@ def build_functions(d: Derivation, n: int) -> tuple[dict, Layout]:
     ode_p = ca.vertcat(xid, xidd)
     # its Jacobian: the flexible rows are linear in (xi, xid); dF/dx through xi'' as well
     pre = terms_at(xidd, Udot)
-    flex = [t for t in tr["row_xi"] if t.right != "xidd"]       # at the given Udot
+    flex = [t for t in tr["row_xi"] if t.right != "xidd"]  # at the given Udot
     A_p = spd_solve(G, pre.jacobian(flex, False, "xi", n))
     A_v = spd_solve(G, pre.jacobian(flex, False, "xid", n))
-    b = spd_solve(G, pre.value(only(tr["row_xi"], lambda t: t.right is None), False)) \
-        if any(t.right is None for t in tr["row_xi"]) else ca.MX(n, 1)
+    b = (
+        spd_solve(G, pre.value(only(tr["row_xi"], lambda t: t.right is None), False))
+        if any(t.right is None for t in tr["row_xi"])
+        else ca.MX(n, 1)
+    )
     dxidd = -ca.horzcat(A_p, A_v)
-    dF = (ca.horzcat(pre.jacobian(tr["row_U"], True, "xi", 1), pre.jacobian(tr["row_U"], True, "xid", 1))
-          + ca.mtimes(pre.jacobian(tr["row_U"], True, "xidd", 1), dxidd))
+    dF = ca.horzcat(pre.jacobian(tr["row_U"], True, "xi", 1), pre.jacobian(tr["row_U"], True, "xid", 1)) + ca.mtimes(
+        pre.jacobian(tr["row_U"], True, "xidd", 1), dxidd
+    )
     dDis = ca.horzcat(ca.MX(1, n), pre.jacobian(tr["D"], True, "xid", 1))
     jac_p = ca.vertcat(ca.horzcat(ca.MX(n, n), ca.MX.eye(n)), dxidd, U * dF, 2 * dDis)
 
@@ -241,17 +255,15 @@ def build_functions(d: Derivation, n: int) -> tuple[dict, Layout]:
     # d qdd/dx = -M^-1 dR/dx at fixed qdd, R = M q'' + h + k + dD - (F, 0), dl through dcoef
     fixed = terms_at(qdd[1:], qdd[0], with_d=True)
     cols = []
-    for wrt, width in (("l", 1), ("xi", n), ("U", 1), ("xid", n)):
-        cols.append(ca.vertcat(fixed.jacobian(tr["row_U"], True, wrt, 1),
-                               fixed.jacobian(tr["row_xi"], False, wrt, n)))
+    for wrt, _width in (("l", 1), ("xi", n), ("U", 1), ("xid", n)):
+        cols.append(ca.vertcat(fixed.jacobian(tr["row_U"], True, wrt, 1), fixed.jacobian(tr["row_xi"], False, wrt, n)))
     dR = ca.horzcat(*cols)
     d_qdd = -spd_solve(_axial_last(M), _axial_last(dR))
     d_qdd = ca.vertcat(d_qdd[n, :], d_qdd[:n, :])
     eye = ca.horzcat(ca.MX(n + 1, n + 1), ca.MX.eye(n + 1))
     power_f = F * U
     d_power = ca.horzcat(ca.MX(1, n + 1), F, ca.MX(1, n))
-    d_dis = ca.horzcat(fixed.jacobian(tr["D"], True, "l", 1), ca.MX(1, n + 1),
-                       fixed.jacobian(tr["D"], True, "xid", 1))
+    d_dis = ca.horzcat(fixed.jacobian(tr["D"], True, "l", 1), ca.MX(1, n + 1), fixed.jacobian(tr["D"], True, "xid", 1))
     jac_f = ca.vertcat(eye, d_qdd, d_power, 2 * d_dis)
 
     fns = {
@@ -261,15 +273,21 @@ def build_functions(d: Derivation, n: int) -> tuple[dict, Layout]:
         "damping": ([q, qd, coef], ["q", "qd", "coef"], [dD, Dis], ["dD", "D"]),
         "energy": ([q, qd, coef], ["q", "qd", "coef"], [T + V, T, V], ["E", "T", "V"]),
         "tip": ([q, coef], ["q", "coef"], [tip], ["tip"]),
-        "rhs_prescribed": ([U, Udot, xi, xid, coef], ["U", "Udot", "xi", "xidot", "coef"],
-                           [ode_p, F_pre, F_pre * U, 2 * Dis], ["ode", "F", "power", "dissipation"]),
-        "jac_rhs_prescribed": ([U, Udot, xi, xid, coef], ["U", "Udot", "xi", "xidot", "coef"],
-                               [jac_p], ["jac"]),
-        "force_prescribed": ([U, Udot, xi, xid, coef], ["U", "Udot", "xi", "xidot", "coef"],
-                             [F_pre, ca.vertcat(Udot, xidd)], ["F", "qdd"]),
+        "rhs_prescribed": (
+            [U, Udot, xi, xid, coef],
+            ["U", "Udot", "xi", "xidot", "coef"],
+            [ode_p, F_pre, F_pre * U, 2 * Dis],
+            ["ode", "F", "power", "dissipation"],
+        ),
+        "jac_rhs_prescribed": ([U, Udot, xi, xid, coef], ["U", "Udot", "xi", "xidot", "coef"], [jac_p], ["jac"]),
+        "force_prescribed": (
+            [U, Udot, xi, xid, coef],
+            ["U", "Udot", "xi", "xidot", "coef"],
+            [F_pre, ca.vertcat(Udot, xidd)],
+            ["F", "qdd"],
+        ),
         "linearized": ([U, Udot, coef], ["U", "Udot", "coef"], [A_p, A_v, b], ["A_p", "A_v", "b"]),
-        "rhs_force": ([x, F, coef], ["x", "F", "coef"], [ode_f, power_f, 2 * Dis],
-                      ["ode", "power", "dissipation"]),
+        "rhs_force": ([x, F, coef], ["x", "F", "coef"], [ode_f, power_f, 2 * Dis], ["ode", "power", "dissipation"]),
         "jac_rhs_force": ([x, F, coef, dcoef], ["x", "F", "coef", "dcoef"], [jac_f], ["jac"]),
     }
     out = {}
@@ -312,4 +330,3 @@ def coefficient_functions(d: Derivation, n: int, lay: Layout):
             parts.append(ca.project(X, lay.sparsities[c]).nz[:])
         fns.append(ca.Function(fname, [l, p, *ins], [ca.vertcat(*parts)], ["l", "p", *names], ["coef"]))
     return fns
-

@@ -13,6 +13,7 @@ m(k, P) = ∫ eta^k D_P psi d eta (n x 1). Each atom is a MatrixSymbol whose
 l-derivative is again a sum of atoms (one more l-derivative on a factor); the
 basis supplies their numbers at run time (Basis.integral, .tip, .moment).
 """
+
 from __future__ import annotations
 
 from collections import defaultdict
@@ -24,7 +25,7 @@ n = sp.Symbol("n", integer=True, positive=True)
 l = sp.Symbol("l", positive=True)
 U, Udot = sp.symbols("U Udot")
 xi, xid, xidd = (sp.MatrixSymbol(name, n, 1) for name in ("xi", "xid", "xidd"))
-STATE = {xi: xid, xid: xidd}          # d/dt of the modal vectors
+STATE = {xi: xid, xid: xidd}  # d/dt of the modal vectors
 
 
 @dataclass(frozen=True)
@@ -52,7 +53,7 @@ class Atom:
         return self.P[1] + (self.R[1] if self.R else 0)
 
 
-ATOMS: dict[str, Atom] = {}     # MatrixSymbol name -> Atom
+ATOMS: dict[str, Atom] = {}  # MatrixSymbol name -> Atom
 
 
 def atom(kind: str, k: int, P, R=None) -> sp.MatrixExpr:
@@ -78,8 +79,7 @@ def atom_d_l(A: sp.MatrixSymbol, l_dependent: bool) -> sp.MatrixExpr:
 
 def symmetric_form(expr):
     """Replace X^T by X for the symmetric atoms (sympy does not know they are)."""
-    subs = {sp.MatrixSymbol(name, n, n).T: sp.MatrixSymbol(name, n, n)
-            for name, a in ATOMS.items() if a.symmetric}
+    subs = {sp.MatrixSymbol(name, n, n).T: sp.MatrixSymbol(name, n, n) for name, a in ATOMS.items() if a.symmetric}
     return expr.xreplace(subs) if subs else expr
 
 
@@ -104,26 +104,30 @@ def derivative(expr, matrix_rule, scalar_rule):
         for i, m in enumerate(mats):
             dm = derivative(m, matrix_rule, scalar_rule)
             if not isinstance(dm, sp.ZeroMatrix):
-                terms.append(c * sp.MatMul(*mats[:i], dm, *mats[i + 1:]))
+                terms.append(c * sp.MatMul(*mats[:i], dm, *mats[i + 1 :]))
         return sp.MatAdd(*terms).doit() if terms else sp.ZeroMatrix(*expr.shape)
     raise TypeError(f"cannot differentiate {type(expr).__name__}: {expr}")
 
 
 def d_dt(expr, l_dependent: bool):
     """Total time derivative: xi -> xid -> xidd, atoms through l (dl/dt = U), U -> Udot."""
+
     def matrix_rule(X):
         if X in STATE:
             return STATE[X]
         if X.name in ATOMS:
             return U * atom_d_l(X, l_dependent)
         raise ValueError(f"no time derivative for {X}")
+
     return derivative(expr, matrix_rule, lambda s: sp.diff(s, l) * U + sp.diff(s, U) * Udot)
 
 
 def d_l(expr, l_dependent: bool):
     """Partial derivative in l at fixed (xi, U, xid)."""
+
     def matrix_rule(X):
         return atom_d_l(X, l_dependent) if X.name in ATOMS else sp.ZeroMatrix(*X.shape)
+
     return derivative(expr, matrix_rule, lambda s: sp.diff(s, l))
 
 
@@ -132,7 +136,7 @@ def gradient(expr, v):
     sum of c A y for x = v and c A^T x for y = v, an n-vector."""
     expr = sp.expand(expr.doit())
     out = []
-    for term in (expr.args if isinstance(expr, sp.MatAdd) else (expr,)):
+    for term in expr.args if isinstance(expr, sp.MatAdd) else (expr,):
         if isinstance(term, (sp.ImmutableMatrix, sp.ZeroMatrix)):
             continue
         c, mats = term.as_coeff_matrices()
@@ -199,17 +203,18 @@ class Field:
 
     def at_tip(self) -> sp.MatrixExpr:
         """The field at eta = 1, a 1x1 expression sum t(P)^T c."""
-        return sp.MatAdd(*[atom("t", 0, (p, q)).T * c for (k, p, q), c in self.terms.items()
-                           if self._atom_ok(q)])
+        return sp.MatAdd(*[atom("t", 0, (p, q)).T * c for (k, p, q), c in self.terms.items() if self._atom_ok(q)])
 
     def integral(self) -> sp.MatrixExpr:
         """∫0^1 field d eta."""
-        return sp.MatAdd(*[atom("m", k, (p, q)).T * c for (k, p, q), c in self.terms.items()
-                           if self._atom_ok(q)])
+        return sp.MatAdd(*[atom("m", k, (p, q)).T * c for (k, p, q), c in self.terms.items() if self._atom_ok(q)])
 
     def inner(self, other: "Field") -> sp.MatrixExpr:
         """∫0^1 self * other d eta = sum c^T I(k + k', P, R) d."""
-        out = [c.T * atom("I", k + k2, (p, q), (r, s)) * d
-               for (k, p, q), c in self.terms.items() for (k2, r, s), d in other.terms.items()
-               if self._atom_ok(q) and self._atom_ok(s)]
+        out = [
+            c.T * atom("I", k + k2, (p, q), (r, s)) * d
+            for (k, p, q), c in self.terms.items()
+            for (k2, r, s), d in other.terms.items()
+            if self._atom_ok(q) and self._atom_ok(s)
+        ]
         return sp.MatAdd(*out) if out else sp.ZeroMatrix(1, 1)

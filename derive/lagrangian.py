@@ -20,6 +20,7 @@ rows) or U^a Udot^b X y (vector rows), x, y in {xi, xid, xidd} or absent: the
 coefficient X (a matrix, vector or scalar function of l alone: atoms, powers
 of l and beam parameters) is what the runtime tabulates in l.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -56,16 +57,16 @@ class Derivation:
     basis: str
     l_dependent: bool
     effects: tuple[str, ...]
-    params: dict                     # name -> sympy Symbol
-    T: sp.MatrixExpr                 # 1x1 matrix expressions (rigid part included)
+    params: dict  # name -> sympy Symbol
+    T: sp.MatrixExpr  # 1x1 matrix expressions (rigid part included)
     V: sp.MatrixExpr
     dissipation: sp.MatrixExpr
-    row_U: sp.MatrixExpr             # d/dt dT/dU - dT/dl + dV/dl           (= F)
-    row_xi: sp.MatrixExpr            # d/dt dT/dxid - dT/dxi + dV/dxi + d𝒟/dxid   (= 0)
+    row_U: sp.MatrixExpr  # d/dt dT/dU - dT/dl + dV/dl           (= F)
+    row_xi: sp.MatrixExpr  # d/dt dT/dxid - dT/dxi + dV/dxi + d𝒟/dxid   (= 0)
     tip: sp.MatrixExpr
-    terms: dict = field(default_factory=dict)          # "row_U", "row_xi", "T", "V", "D", "tip", "k_U", ... -> [Term]
-    coefficients: dict = field(default_factory=dict)   # name -> sympy matrix expression in atoms and l
-    shapes: dict = field(default_factory=dict)         # name -> (rows, cols): "n" or 1
+    terms: dict = field(default_factory=dict)  # "row_U", "row_xi", "T", "V", "D", "tip", "k_U", ... -> [Term]
+    coefficients: dict = field(default_factory=dict)  # name -> sympy matrix expression in atoms and l
+    shapes: dict = field(default_factory=dict)  # name -> (rows, cols): "n" or 1
 
     @property
     def atoms(self) -> list[str]:
@@ -128,13 +129,31 @@ def derive(basis: str, l_dependent: bool, effects) -> Derivation:
         row_xi += gradient(dissipation, xid)
     row_U = dt(d_scalar(T, U)) - d_l(T, l_dependent) + d_l(V, l_dependent)
 
-    d = Derivation(basis=basis, l_dependent=l_dependent, effects=effects, params=P, T=T, V=V,
-                   dissipation=dissipation, row_U=tidy(row_U), row_xi=tidy(row_xi), tip=tidy(w.at_tip()))
+    d = Derivation(
+        basis=basis,
+        l_dependent=l_dependent,
+        effects=effects,
+        params=P,
+        T=T,
+        V=V,
+        dissipation=dissipation,
+        row_U=tidy(row_U),
+        row_xi=tidy(row_xi),
+        tip=tidy(w.at_tip()),
+    )
     groups = Grouping()
-    parts = {"row_U": d.row_U, "row_xi": d.row_xi, "T": T, "V": V, "D": dissipation, "tip": d.tip,
-             # k = dV/dq and d𝒟/dxid on their own, for the mass/bias/stiffness functions
-             "k_U": tidy(d_l(V, l_dependent)), "k_xi": tidy(gradient(V, xi)),
-             "dD_xi": tidy(gradient(dissipation, xid)) if "damping" in on else sp.ZeroMatrix(n, 1)}
+    parts = {
+        "row_U": d.row_U,
+        "row_xi": d.row_xi,
+        "T": T,
+        "V": V,
+        "D": dissipation,
+        "tip": d.tip,
+        # k = dV/dq and d𝒟/dxid on their own, for the mass/bias/stiffness functions
+        "k_U": tidy(d_l(V, l_dependent)),
+        "k_xi": tidy(gradient(V, xi)),
+        "dD_xi": tidy(gradient(dissipation, xid)) if "damping" in on else sp.ZeroMatrix(n, 1),
+    }
     # h on its own, cancelled in sympy: h = row - M q'' - k - d𝒟/dq' (in floating point the large
     # elastic forces would cancel against k and cost digits)
     still = {xidd: sp.ZeroMatrix(n, 1), Udot: 0}
@@ -153,7 +172,7 @@ def tidy(expr):
         return expr
     expr = symmetric_form(sp.expand(expr.doit()).doit())
     collected: dict = {}
-    for term in (expr.args if isinstance(expr, sp.MatAdd) else (expr,)):
+    for term in expr.args if isinstance(expr, sp.MatAdd) else (expr,):
         if isinstance(term, sp.ImmutableMatrix):
             key, c = "scalar", term
         else:
@@ -185,8 +204,8 @@ class Grouping:
             return []
         vector_row = expr.shape[0] != 1
         groups: dict[tuple, list] = {}
-        for term in (expr.args if isinstance(expr, sp.MatAdd) else (expr,)):
-            if isinstance(term, sp.ImmutableMatrix):            # a scalar 1x1 part
+        for term in expr.args if isinstance(expr, sp.MatAdd) else (expr,):
+            if isinstance(term, sp.ImmutableMatrix):  # a scalar 1x1 part
                 c, mats = term[0, 0], []
             else:
                 c, mats = term.as_coeff_matrices()
@@ -203,10 +222,10 @@ class Grouping:
                     raise ValueError(f"not polynomial in U, Udot: {piece}")
                 X = rest * sp.MatMul(*mats) if mats else scalar(rest)
                 if left is None and right is not None and not vector_row:
-                    X = X.T                                     # a^T y: keep a as a column
+                    X = X.T  # a^T y: keep a as a column
                 lo, hi = left, right
                 if lo is not None and hi is not None and _ORDER.index(lo) > _ORDER.index(hi):
-                    lo, hi, X = hi, lo, X.T                     # x^T X y = y^T X^T x
+                    lo, hi, X = hi, lo, X.T  # x^T X y = y^T X^T x
                 groups.setdefault((u, ud, lo, hi), []).append(X)
         out = []
         for (u, ud, lo, hi), Xs in sorted(groups.items(), key=lambda kv: str(kv[0])):
@@ -239,4 +258,3 @@ def _vector_name(m, transposed=False):
         if m == vec:
             return name
     return None
-

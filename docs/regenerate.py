@@ -3,18 +3,19 @@
     python docs/regenerate.py          # after adding a scene key (with its KEY_DOCS entry)
 
 tests/test_docs.py fails when docs/scenes.md and the code disagree."""
+
 from __future__ import annotations
 
 import re
-import sys
 from pathlib import Path
 
 DOCS = Path(__file__).resolve().parent
 
 
 def blocks() -> dict[str, str]:
-    from axbeam.runtime.outputs import column_reference
+    from axbeam.runtime.outputs.files import column_reference
     from axbeam.scene import key_reference
+
     return {"keys": key_reference(), "columns": column_reference()}
 
 
@@ -24,7 +25,7 @@ def render(text: str) -> str:
         pattern = re.compile(rf"(<!-- BEGIN {name}\b[^\n]*-->\n).*?(<!-- END {name} -->)", re.S)
         if not pattern.search(text):
             raise SystemExit(f"docs/scenes.md has no `<!-- BEGIN {name}` block")
-        text = pattern.sub(lambda m: m.group(1) + table + m.group(2), text)
+        text = pattern.sub(lambda m, table=table: m.group(1) + table + m.group(2), text)
     return text
 
 

@@ -1,10 +1,11 @@
 """The Python API and the `axbeam run` handler.
 
-    >>> from axbeam.runtime.api import run
-    >>> result = run("scenes/paper-retraction.toml", overrides={"modes.n": 8})
-    >>> result.t, result.tip, result.xi, result.energy_error
-    >>> run("scenes/paper-retraction.toml", out="out/retraction")   # also writes the files
+>>> from axbeam.runtime.api import run
+>>> result = run("scenes/paper-retraction.toml", overrides={"modes.n": 8})
+>>> result.t, result.tip, result.xi, result.energy_error
+>>> run("scenes/paper-retraction.toml", out="out/retraction")   # also writes the files
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -15,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..scene import Scene, apply_overrides, load_scene
-from .outputs import check_out, sampling_warning, write_outputs
-from .simulate import Problem, Result, simulate
+from axbeam.scene import Scene, apply_overrides, load_scene
+from axbeam.runtime.outputs.files import check_out, sampling_warning, write_outputs
+from axbeam.runtime.integrate.simulate import Problem, Result, simulate
 
 __all__ = ["run", "load", "run_scene_cli"]
 
@@ -29,8 +30,15 @@ def load(scene_or_path, overrides=None) -> Scene:
     return load_scene(scene_or_path, overrides)
 
 
-def run(scene_or_path, out=None, overrides=None, method: str | None = None, plots: bool = True,
-        progress: bool | None = None, set=None) -> Result:
+def run(
+    scene_or_path,
+    out=None,
+    overrides=None,
+    method: str | None = None,
+    plots: bool = True,
+    progress: bool | None = None,
+    set=None,
+) -> Result:
     """Load (with overrides: a dict or a "KEY=VALUE" list; `set` is their older name), simulate and,
     given `out`, write the outputs; returns the Result (a sampling warning, see
     outputs.sampling_warning, is issued as a Python warning and kept in summary.json).
@@ -56,8 +64,15 @@ def _stages(enabled: bool | None):
 
     The integration is one C call, so the bar reports stages, not time steps."""
     from tqdm import tqdm
-    bar = tqdm(total=2, delay=2, disable=None if enabled is None else not enabled, file=sys.stderr,
-               bar_format="{desc:<22} {n}/{total} stages [{elapsed}]", leave=False)
+
+    bar = tqdm(
+        total=2,
+        delay=2,
+        disable=None if enabled is None else not enabled,
+        file=sys.stderr,
+        bar_format="{desc:<22} {n}/{total} stages [{elapsed}]",
+        leave=False,
+    )
 
     started = []
 
@@ -88,30 +103,37 @@ def _simulate(scene, method, progress, quiet: bool = False):
 
 def _extra(problem: Problem, wall: float) -> dict:
     m = problem.model
-    return {"model": {"key": m.key, "folder": str(m.folder), "spec": m.manifest.get("spec")},
-            "wall_time_s": wall}
+    return {"model": {"key": m.key, "folder": str(m.folder), "spec": m.manifest.get("spec")}, "wall_time_s": wall}
 
 
 def run_scene_cli(args) -> int:
     """`axbeam run SCENE --out DIR [--set K=V ...] [--no-plots] [--quiet]`."""
-    scene = load_scene(args.scene, args.set)          # bad input raises before DIR exists
-    check_out(args.out, not args.no_plots, getattr(args, "animate", False))   # and an unusable DIR, before any work
+    scene = load_scene(args.scene, args.set)  # bad input raises before DIR exists
+    check_out(args.out, not args.no_plots, getattr(args, "animate", False))  # and an unusable DIR, before any work
     quiet = getattr(args, "quiet", False)
     result, wall, problem = _simulate(scene, None, False if quiet else None, quiet=quiet)
     if not result.success:
         message = " | ".join(s.strip() for s in str(result.message).splitlines() if s.strip())
         print(f"axbeam: error: {scene.name}: integration failed ({result.method}): {message}", file=sys.stderr)
         return 1
-    out = write_outputs(result, scene, args.out, plots=not args.no_plots, extra=_extra(problem, wall),
-                        animate=getattr(args, "animate", False))
+    out = write_outputs(
+        result,
+        scene,
+        args.out,
+        plots=not args.no_plots,
+        extra=_extra(problem, wall),
+        animate=getattr(args, "animate", False),
+    )
     warning = sampling_warning(result, scene)
-    if warning:                 # also in summary.json's "warnings"; shown even with --quiet
+    if warning:  # also in summary.json's "warnings"; shown even with --quiet
         print(f"axbeam: warning: {scene.name}: {warning}", file=sys.stderr)
     if not quiet:
         s = result.stats
-        print(f"{scene.name}: {result.method}, {s.get('nsteps', s.get('nfevals', '?'))} "
-              f"{'steps' if 'nsteps' in s else 'RHS evaluations'}, n = {scene.modes.n}, "
-              f"model {problem.model.key}")
+        print(
+            f"{scene.name}: {result.method}, {s.get('nsteps', s.get('nfevals', '?'))} "
+            f"{'steps' if 'nsteps' in s else 'RHS evaluations'}, n = {scene.modes.n}, "
+            f"model {problem.model.key}"
+        )
         print(f"wall time {wall:.3f} s (integration {s.get('integration_s', float('nan')):.3f} s)")
         print(f"energy-balance error max|E - E(0) - W + D| / max E = {result.energy_error:.3e}")
         print(f"max |tip| = {np.nanmax(np.abs(result.tip)):.6g} m; outputs in {Path(out)}")

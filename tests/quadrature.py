@@ -14,6 +14,7 @@ The equations then come from finite differences:
 
 Also a ctypes binding of the CasADi-generated C (dense or sparse outputs).
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -21,7 +22,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from axbeam.runtime.compiled import CFunction
+from axbeam.runtime.system.glue import CFunction
 import numpy as np
 
 PARAMS = ("rho_A", "EI", "l0", "M_L", "J_L", "g", "kv")
@@ -53,11 +54,18 @@ class QuadratureModel:
         key = float(l)
         f = self._memo.get(key)
         if f is None:
-            b, x = self.basis, np.r_[self.x, 1.0]            # the nodes and the tip
+            b, x = self.basis, np.r_[self.x, 1.0]  # the nodes and the tip
             S = {(de, dl): b.shapes(x, l, de, dl) for de, dl in ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1))}
-            f = dict(psi=S[0, 0][:, :-1], psi_e=S[1, 0][:, :-1], psi_l=S[0, 1][:, :-1],
-                     psi_ee=S[2, 0][:, :-1], t=S[0, 0][:, -1], t_e=S[1, 0][:, -1],
-                     t_l=S[0, 1][:, -1], t_el=S[1, 1][:, -1])
+            f = dict(
+                psi=S[0, 0][:, :-1],
+                psi_e=S[1, 0][:, :-1],
+                psi_l=S[0, 1][:, :-1],
+                psi_ee=S[2, 0][:, :-1],
+                t=S[0, 0][:, -1],
+                t_e=S[1, 0][:, -1],
+                t_l=S[0, 1][:, -1],
+                t_el=S[1, 1][:, -1],
+            )
             if len(self._memo) > 256:
                 self._memo.clear()
             self._memo[key] = f
@@ -69,12 +77,12 @@ class QuadratureModel:
         l, xi = q[0], q[1:]
         f = self._fields(l)
         x, a, c = self.x, self.a, self.c
-        chi = a * f["psi_l"] + ((c - x) / l) * f["psi_e"]               # (n, m)
-        B = np.hstack([(xi @ chi)[:, None], f["psi"].T])                 # v = B q'
+        chi = a * f["psi_l"] + ((c - x) / l) * f["psi_e"]  # (n, m)
+        B = np.hstack([(xi @ chi)[:, None], f["psi"].T])  # v = B q'
         chi_tip = a * f["t_l"] + ((c - 1.0) / l) * f["t_e"]
         b_tip = np.concatenate([[xi @ chi_tip], f["t"]])
         # theta' = d/dt [w_eta(1) / l] (a = 0 drops the shapes' own l-rate)
-        b_rot = np.concatenate([[xi @ (a * f["t_el"] / l - f["t_e"] / l ** 2)], f["t_e"] / l])
+        b_rot = np.concatenate([[xi @ (a * f["t_el"] / l - f["t_e"] / l**2)], f["t_e"] / l])
         return B, b_tip, b_rot
 
     def T(self, q, qd):
@@ -84,11 +92,11 @@ class QuadratureModel:
         qd = np.atleast_2d(np.asarray(qd, float))
         U = qd[:, 0]
         B, b_tip, b_rot = self.velocity_operator(q)
-        v = qd @ B.T                                                   # (k, m)
-        T = 0.5 * P["rho_A"] * (P["l0"] - l) * U ** 2
-        T = T + 0.5 * P["rho_A"] * l * (U ** 2 + (v ** 2) @ self.w)
+        v = qd @ B.T  # (k, m)
+        T = 0.5 * P["rho_A"] * (P["l0"] - l) * U**2
+        T = T + 0.5 * P["rho_A"] * l * (U**2 + (v**2) @ self.w)
         if "tip_mass" in self.on:
-            T = T + 0.5 * P["M_L"] * (U ** 2 + (qd @ b_tip) ** 2)
+            T = T + 0.5 * P["M_L"] * (U**2 + (qd @ b_tip) ** 2)
         if "rotary_inertia" in self.on:
             T = T + 0.5 * P["J_L"] * (qd @ b_rot) ** 2
         return T
@@ -99,7 +107,7 @@ class QuadratureModel:
         l, xi = q[0], q[1:]
         f = self._fields(l)
         w_ee = xi @ f["psi_ee"]
-        V = 0.5 * P["EI"] / l ** 3 * (w_ee ** 2 @ self.w)
+        V = 0.5 * P["EI"] / l**3 * (w_ee**2 @ self.w)
         if "gravity" in self.on:
             V += P["g"] * P["rho_A"] * l * ((xi @ f["psi"]) @ self.w)
             if "tip_mass" in self.on:
@@ -115,7 +123,7 @@ class QuadratureModel:
         f = self._fields(l)
         qd = np.atleast_2d(np.asarray(qd, float))
         r = qd[:, 1:] @ f["psi_ee"]
-        return 0.5 * P["kv"] * P["EI"] / l ** 3 * (r ** 2 @ self.w)
+        return 0.5 * P["kv"] * P["EI"] / l**3 * (r**2 @ self.w)
 
     # ------------------------------------------------------ finite differences
     @staticmethod

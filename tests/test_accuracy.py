@@ -1,14 +1,15 @@
 """initial.xi_basis (the mass-matrix projection) and `axbeam accuracy` on a short retraction."""
+
 import json
 
 import numpy as np
 import pytest
 
 from axbeam.modes import make_basis
-from axbeam.runtime.projection import projection_matrix
+from axbeam.runtime.system.projection import projection_matrix
 from axbeam.scene import load_scene
 
-SCENE = "scenes/paper-retraction-material.toml"       # clamped-mass tip mass M_L = 0.125 kg
+SCENE = "scenes/paper-retraction-material.toml"  # clamped-mass tip mass M_L = 0.125 kg
 L = 2.5
 
 
@@ -23,34 +24,49 @@ def test_projection_onto_hermite_fe_converges_like_h4():
     scene = load_scene(SCENE, ["initial.xi_basis=clamped-mass", "modes.basis=hermite-fe"])
     src = make_basis("clamped-mass", 2, rho_A=0.5, M_L=0.125)
     eta = np.linspace(0, 1, 200)
-    w = src.shapes(eta, L)[1]                        # mode 2
+    w = src.shapes(eta, L)[1]  # mode 2
     errors = []
     for N in (4, 8, 16, 32):
         fe = make_basis("hermite-fe", 2 * N, rho_A=0.5, M_L=0.125)
         a = projection_matrix(scene, fe, L, 2)[:, 1]
-        errors.append(np.sqrt(np.mean((a @ fe.shapes(eta, L) - w) ** 2) / np.mean(w ** 2)))
+        errors.append(np.sqrt(np.mean((a @ fe.shapes(eta, L) - w) ** 2) / np.mean(w**2)))
     k = np.polyfit(np.log([1 / 4, 1 / 8, 1 / 16, 1 / 32]), np.log(errors), 1)[0]
-    assert 3.7 < k < 4.3, (k, errors)                # cubic elements: L2 error ~ h^4
+    assert 3.7 < k < 4.3, (k, errors)  # cubic elements: L2 error ~ h^4
     assert errors[-1] < 1e-6
 
 
 def test_xi_basis_is_validated():
     from axbeam.errors import SceneError
+
     with pytest.raises(SceneError, match="initial.xi_basis"):
         load_scene(SCENE, ["initial.xi_basis=frozen"])
-    assert load_scene(SCENE, ["initial.xi_basis=clamped-mass"]).initial.xi_basis is None   # its own basis
+    assert load_scene(SCENE, ["initial.xi_basis=clamped-mass"]).initial.xi_basis is None  # its own basis
 
 
 def test_accuracy_run(tmp_path, capsys):
     from axbeam.cli import main
+
     out = tmp_path / "acc"
-    args = [SCENE, "--out", str(out), "--set", "time.t_end=0.3", "--set", "time.dt_out=0.003",
-            "--grid", "clamped-mass=1-5", "--grid", "hermite-fe=2,4,8", "--budget", "600"]
+    args = [
+        SCENE,
+        "--out",
+        str(out),
+        "--set",
+        "time.t_end=0.3",
+        "--set",
+        "time.dt_out=0.003",
+        "--grid",
+        "clamped-mass=1-5",
+        "--grid",
+        "hermite-fe=2,4,8",
+        "--budget",
+        "600",
+    ]
     assert main(["accuracy", *args]) == 0
     assert {p.name for p in out.iterdir()} == {"accuracy.csv", "accuracy.json", "accuracy.md", "accuracy.png"}
     report = json.loads((out / "accuracy.json").read_text())
     cm = [r["tip_error"] for r in report["runs"][1:] if r["family"] == "clamped-mass"]
-    assert all(b < a for a, b in zip(cm, cm[1:])), cm         # errors fall with n
+    assert all(b < a for a, b in zip(cm, cm[1:])), cm  # errors fall with n
     assert cm[-1] < 1e-5
     ref = report["reference"]
     assert ref["route"] == "hermite-fe" and ref["route_tip_difference"] < 1e-3
@@ -63,6 +79,7 @@ def test_accuracy_run(tmp_path, capsys):
     assert len(fe) == 3 and all(3.5 < k < 4.7 for k in rates), (fe, rates)
     # a row's settings reproduce its error with `axbeam run SCENE --set ...` (here: the API)
     import axbeam
+
     tip_of = lambda settings: axbeam.simulate(load_scene(SCENE, settings.split())).tip
     ref_tip = tip_of(report["runs"][0]["settings"])
     for row in (report["runs"][2], report["runs"][-1]):
@@ -72,6 +89,7 @@ def test_accuracy_run(tmp_path, capsys):
 
 def test_accuracy_bad_input_writes_nothing(tmp_path, capsys):
     from axbeam.cli import main
+
     out = tmp_path / "acc"
     assert main(["accuracy", SCENE, "--out", str(out), "--grid", "bogus"]) == 2
     assert main(["accuracy", SCENE, "--out", str(out), "--set", "beam.EI=-1"]) == 2
@@ -88,8 +106,14 @@ def test_hermite_fe_64_elements_from_clamped_mass_modes():
     steps, 12 min, tip within 3.1e-9). The balance is limited by rounding in E = ξᵀKξ/2 + ... whose
     entries reach ω_max² (measured 1.9e-8)."""
     import axbeam
-    base = ["initial.xi_basis=clamped-mass", "motion.l=2.5", "time.t_end=1", "time.dt_out=0.002",
-            "initial.xidot=[0.0, 0.05, 0.01]"]
+
+    base = [
+        "initial.xi_basis=clamped-mass",
+        "motion.l=2.5",
+        "time.t_end=1",
+        "time.dt_out=0.002",
+        "initial.xidot=[0.0, 0.05, 0.01]",
+    ]
     cm = axbeam.simulate(load_scene(SCENE, base + ["modes.n=8"]))
     fe = axbeam.simulate(load_scene(SCENE, base + ["modes.basis=hermite-fe", "modes.n=128"]))
     assert fe.method == "exact" and cm.method == "exact"
@@ -103,8 +127,8 @@ def test_hermite_fe_from_clamped_mass_modes_on_a_moving_beam():
     and hermite-fe meets clamped-mass n = 8 (itself 1.1e-8 from n = 10) at h^4: measured 1.0e-6 at
     16 elements and 5.9e-8 at 32 (ratio 17). 64 elements run in benchmarks/fem_fig3.py (minutes)."""
     import axbeam
-    base = ["initial.xi_basis=clamped-mass", "time.t_end=0.2", "time.dt_out=0.002",
-            "initial.xidot=[0.0, 0.05, 0.01]"]
+
+    base = ["initial.xi_basis=clamped-mass", "time.t_end=0.2", "time.dt_out=0.002", "initial.xidot=[0.0, 0.05, 0.01]"]
     cm = axbeam.simulate(load_scene(SCENE, base + ["modes.n=8"]))
     errors = []
     for elements in (16, 32):
@@ -124,14 +148,15 @@ def test_a_static_start_is_kept_when_xi_basis_is_set(basis, n):
     elements give the nodal deflections of a uniform load exactly (measured 2.5e-14; bound 1e-12,
     the solve's rounding cond(K) eps at 4 elements); clamped-free's 4 modes (measured 2.7e-4;
     bound 2e-3)."""
-    from axbeam.runtime.simulate import Problem
-    scene = "scenes/gravity-damping-inertia.toml"     # gravity, M_L, J_L, kv; l(0) = 1 m
+    from axbeam.runtime.integrate.simulate import Problem
+
+    scene = "scenes/gravity-damping-inertia.toml"  # gravity, M_L, J_L, kv; l(0) = 1 m
     sets = {"modes.basis": basis, "modes.n": n, "initial.static": True, "initial.xi": []}
     plain = Problem(load_scene(scene, sets))
     projected = Problem(load_scene(scene, {**sets, "initial.xi_basis": "clamped-mass"}))
     x0 = projected.initial_state()
     assert np.array_equal(x0, plain.initial_state())
     b, l = plain.scene.beam, 1.0
-    sag = -(b.rho_A * b.g * l ** 4 / (8 * b.EI) + b.M_L * b.g * l ** 3 / (3 * b.EI))
+    sag = -(b.rho_A * b.g * l**4 / (8 * b.EI) + b.M_L * b.g * l**3 / (3 * b.EI))
     tip = float(plain.model["tip"](np.r_[l, x0[:n]], plain.table(l)))
     assert abs(tip - sag) < (1e-12 if basis == "hermite-fe" else 2e-3) * abs(sag)

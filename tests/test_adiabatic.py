@@ -1,8 +1,9 @@
-"""The adiabatic integrator (runtime/adiabatic.py) against CVODES, its order, its energy balance.
+"""The adiabatic integrator (runtime/integrate/adiabatic.py) against CVODES, its order, its energy balance.
 
 Independent route: cvodes-adams (cvodes-bdf for the damped scene) at rtol 1e-12, atol 1e-14,
 sharing only the model and its table. Bounds are ~10x the values measured when the test was
 written (in the docstrings)."""
+
 from __future__ import annotations
 
 import functools
@@ -13,8 +14,8 @@ import pytest
 
 import axbeam
 from axbeam.errors import SceneError
-from axbeam.runtime import adiabatic as ad
-from axbeam.runtime.simulate import Problem, simulate
+from axbeam.runtime.integrate import adiabatic as ad
+from axbeam.runtime.integrate.simulate import Problem, simulate
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 # measured at rtol 1e-8 (steps, tip error, F error, energy-balance error): extension 800, 8.8e-10,
@@ -23,18 +24,34 @@ SCENES = Path(__file__).resolve().parent.parent / "scenes"
 # 7.4e-10, 6.8e-7 (the BDF reference's own tip error: 4.1e-10 against the adiabatic run at 3200
 # steps); free-vibration (t_end 0.5) 100, 1.2e-11, 1.1e-10, 1.3e-13 (rounding). The error control is
 # on xi; W and D converge at the same order with a larger constant (the balance is reported).
-MOVING = {"paper-extension": {}, "paper-retraction": {}, "paper-extension-material": {},
-          "paper-retraction-material": {}, "gravity-damping-inertia": {},
-          "free-vibration": {"time.t_end": 0.5, "time.dt_out": 0.005}}
+MOVING = {
+    "paper-extension": {},
+    "paper-retraction": {},
+    "paper-extension-material": {},
+    "paper-retraction-material": {},
+    "gravity-damping-inertia": {},
+    "free-vibration": {"time.t_end": 0.5, "time.dt_out": 0.005},
+}
 # (tip, F) bounds ~10x the measured errors above
-TIP_F = {"paper-extension": (1e-8, 5e-8), "paper-retraction": (1e-8, 5e-8),
-         "paper-extension-material": (1e-8, 3e-8), "paper-retraction-material": (1e-8, 3e-8),
-         "gravity-damping-inertia": (4e-9, 7e-9), "free-vibration": (1.2e-10, 1.1e-9)}
+TIP_F = {
+    "paper-extension": (1e-8, 5e-8),
+    "paper-retraction": (1e-8, 5e-8),
+    "paper-extension-material": (1e-8, 3e-8),
+    "paper-retraction-material": (1e-8, 3e-8),
+    "gravity-damping-inertia": (4e-9, 7e-9),
+    "free-vibration": (1.2e-10, 1.1e-9),
+}
 # tip errors of the references themselves, where they exceed the adiabatic run's: the damped
 # scene's BDF reference is 4.1e-10 from the adiabatic run at 3200 steps; free-vibration ~1e-11
 REFERENCE_ERROR = {"gravity-damping-inertia": 6e-10, "free-vibration": 2e-11}
-BALANCE = {"paper-extension": 2e-7, "paper-retraction": 1e-6, "paper-extension-material": 2e-7,
-           "paper-retraction-material": 1e-6, "gravity-damping-inertia": 5e-6, "free-vibration": 1e-12}
+BALANCE = {
+    "paper-extension": 2e-7,
+    "paper-retraction": 1e-6,
+    "paper-extension-material": 2e-7,
+    "paper-retraction-material": 1e-6,
+    "gravity-damping-inertia": 5e-6,
+    "free-vibration": 1e-12,
+}
 
 
 @functools.lru_cache(maxsize=None)
@@ -92,10 +109,10 @@ def test_adiabatic_estimate_is_not_optimistic_before_the_asymptotic_range():
 def test_observed_order_recovers_a_planted_order(levels, p):
     """Errors C a^-p at three step levels a: _observed_order returns p (to 1e-3); orders above 4
     are clipped to the method's 4, and differences that do not fall give 1 (no convergence)."""
-    e = lambda a: 3e-5 * a ** -p
+    e = lambda a: 3e-5 * a**-p
     diffs = [e(levels[0]) - e(levels[1]), e(levels[1]) - e(levels[2])]
     assert abs(ad._observed_order(levels, diffs) - p) < 1e-3
-    high = [e(levels[0]) ** 2 - e(levels[1]) ** 2, e(levels[1]) ** 2 - e(levels[2]) ** 2]   # order 2p
+    high = [e(levels[0]) ** 2 - e(levels[1]) ** 2, e(levels[1]) ** 2 - e(levels[2]) ** 2]  # order 2p
     assert ad._observed_order(levels, high) == (4.0 if 2 * p > 4 else pytest.approx(2 * p, abs=1e-3))
     assert ad._observed_order(levels, [1e-6, 2e-6]) == 1.0
     assert ad._observed_order(levels, [1e-6, float("nan")]) == 4.0
@@ -137,8 +154,7 @@ def test_adiabatic_filon_moments_and_double_integrals():
     k = u[0][:, None] + w[0][None, :]
     s, ws = np.polynomial.legendre.leggauss(400)
     s, ws = s / 2, ws / 2
-    brute = np.einsum("q,qp,qjk->jkp", ws, s[:, None] ** np.arange(4),
-                      np.exp(k[None] * s[:, None, None]))
+    brute = np.einsum("q,qp,qjk->jkp", ws, s[:, None] ** np.arange(4), np.exp(k[None] * s[:, None, None]))
     assert np.max(np.abs(ad.moments(u[0], w[0]) - brute) / np.abs(brute)) < 1e-11
     # double integral: L = a exp(kL s), R = b exp(kR s) with kL_jk + kR_kl additive
     kL, kR = k[None], (-w[0][:, None] + u[0][None, :])[None]
@@ -147,7 +163,7 @@ def test_adiabatic_filon_moments_and_double_integrals():
     # brute force: T = 2 ∫∫_{s2<s1} L(s1) R(s2) - ∫L ∫R by nested Gauss-Legendre (300 x 300)
     x, wx = np.polynomial.legendre.leggauss(300)
     s1, w1 = x / 2, wx / 2
-    s2 = -0.5 + (s1[:, None] + 0.5) * (x[None] + 1) / 2                 # inner nodes on [-1/2, s1]
+    s2 = -0.5 + (s1[:, None] + 0.5) * (x[None] + 1) / 2  # inner nodes on [-1/2, s1]
     w2 = (s1[:, None] + 0.5) / 2 * wx[None]
     val = lambda A0, A1, k, t: (A0[0] + A1[0] * t[..., None, None]) * np.exp(k[0] * t[..., None, None])
     Lv, Rv = val(L0, L1, kL, s1), val(R0, R1, kR, s2)
@@ -162,6 +178,7 @@ def test_adiabatic_compiled_step_is_exact_at_fixed_length():
     map (phases, mirrored conjugate rows, assembly V exp(Lambda h) V^-1) must be expm(A h) of the
     flexible rows: measured 1.7e-15 (h = 5 ms) and 3.8e-14 (h = 50 ms, phases to ~30 rad) relative."""
     from scipy.linalg import expm
+
     pb = problem("free-vibration")
     n, m = pb.n, 2 * pb.n
     frame = ad.Frame(pb)
@@ -169,7 +186,7 @@ def test_adiabatic_compiled_step_is_exact_at_fixed_length():
         edges = 0.3 + h * np.arange(3)
         P, SW, SD, ys = ad.step_maps(frame, edges)
         raw = frame.raw(edges[:1])[0]
-        A_p, A_v = raw[:n * n].reshape(n, n), raw[n * n:2 * n * n].reshape(n, n)
+        A_p, A_v = raw[: n * n].reshape(n, n), raw[n * n : 2 * n * n].reshape(n, n)
         E = expm(np.block([[np.zeros((n, n)), np.eye(n)], [-A_p, -A_v]]) * h)
         assert np.max(np.abs(P[:, :m, :m] - E)) < 1e-12 * np.max(np.abs(E))
         assert np.allclose(P[:, m], np.r_[np.zeros(m), 1.0], rtol=0, atol=1e-14)
@@ -180,8 +197,9 @@ def test_adiabatic_needs_a_prescribed_motion():
     scene = axbeam.load_scene(SCENES / "force-deployment.toml")
     with pytest.raises(SceneError, match="prescribed"):
         simulate(scene, method="adiabatic")
-    assert axbeam.load_scene(SCENES / "paper-extension.toml", {"solver.method": "adiabatic"}).solver.method \
-        == "adiabatic"
+    assert (
+        axbeam.load_scene(SCENES / "paper-extension.toml", {"solver.method": "adiabatic"}).solver.method == "adiabatic"
+    )
 
 
 def test_adiabatic_step_batches_match_one_batch(monkeypatch):
@@ -192,7 +210,7 @@ def test_adiabatic_step_batches_match_one_batch(monkeypatch):
     frame = ad.Frame(pb)
     edges = np.linspace(pb.t_out[0], pb.t_out[-1], 301)
     batched = ad.step_maps(frame, edges)
-    monkeypatch.setattr(ad, "STEP_CHUNK", 10 ** 6)
+    monkeypatch.setattr(ad, "STEP_CHUNK", 10**6)
     whole = ad.step_maps(frame, edges)
     for a, b in zip(batched, whole):
         assert a.shape == b.shape
@@ -203,15 +221,17 @@ def test_adiabatic_frame_rates_match_finite_differences():
     """The frame's t-derivatives (dA_p/dt, dA_v/dt, xs', xs'', from the table's rates computed in
     numpy) against central differences (h = 1e-4 s) of its own A_p, A_v, xs, xs': measured 1.4e-8
     (retraction, dA_p) and 2e-9 (gravity-damping-inertia, where xs != 0) relative, falling as h^2."""
-    for name, pairs in (("paper-retraction", ((0, 3), (1, 4))),
-                        ("gravity-damping-inertia", ((0, 3), (1, 4), (11, 12), (12, 13)))):
+    for name, pairs in (
+        ("paper-retraction", ((0, 3), (1, 4))),
+        ("gravity-damping-inertia", ((0, 3), (1, 4), (11, 12), (12, 13))),
+    ):
         frame = ad.Frame(problem(name))
         t, h = np.array([0.7, 1.9, 3.1]), 1e-4
         cols = np.cumsum([0] + frame.sizes())
         mid, up, down = frame.raw(t), frame.raw(t + h), frame.raw(t - h)
         for value, rate in pairs:
-            fd = (up[:, cols[value]:cols[value + 1]] - down[:, cols[value]:cols[value + 1]]) / (2 * h)
-            exact = mid[:, cols[rate]:cols[rate + 1]]
+            fd = (up[:, cols[value] : cols[value + 1]] - down[:, cols[value] : cols[value + 1]]) / (2 * h)
+            exact = mid[:, cols[rate] : cols[rate + 1]]
             assert np.max(np.abs(fd - exact)) < 1e-7 * np.max(np.abs(exact)), (name, value, rate)
 
 
@@ -235,22 +255,25 @@ def test_adiabatic_error_control_stops_at_a_rounding_floor(monkeypatch):
     hermite-fe 64 elements) end the refinement with `rounding_limited` in the stats; runs that
     converge at 4th order go on to rtol as before."""
     from types import SimpleNamespace
+
     t = np.linspace(0.0, 1.0, 11)
     pb = SimpleNamespace(n=1, t_out=t)
     monkeypatch.setattr(ad, "Frame", lambda problem: None)
 
     def runs(floor):
         def run(problem, x0, frame, s, stride=1, forms=True):
-            k = 2 * s // stride                     # steps per two output intervals
+            k = 2 * s // stride  # steps per two output intervals
             X = np.zeros((t.size, 4))
-            X[:, 0] = np.sin(t) + 1e-7 / k ** 4 + floor * (-1) ** k.bit_length()
+            X[:, 0] = np.sin(t) + 1e-7 / k**4 + floor * (-1) ** k.bit_length()
             return X
+
         return run
+
     monkeypatch.setattr(ad, "run", runs(1e-6))
-    X, stats = ad.adiabatic_flow(pb, np.zeros(4), 1e-12, 10 ** 6)
+    X, stats = ad.adiabatic_flow(pb, np.zeros(4), 1e-12, 10**6)
     assert "rounding_limited" in stats and stats["steps_per_output"] < 1000, stats
     monkeypatch.setattr(ad, "run", runs(0.0))
-    X, stats = ad.adiabatic_flow(pb, np.zeros(4), 1e-12, 10 ** 6)
+    X, stats = ad.adiabatic_flow(pb, np.zeros(4), 1e-12, 10**6)
     assert "rounding_limited" not in stats and stats["error_estimate"] <= 1e-12, stats
 
 
@@ -274,6 +297,7 @@ def test_kernel_falls_back_to_the_portable_build(monkeypatch):
     """A compiler that refuses -O3 -march=native (planted) gets the portable -O2 build of the step
     kernel, which gives the same steps (to rounding: measured 2.6e-15 between the two)."""
     from axbeam.errors import BuildError
+
     real, asked = ad.compile_library, []
 
     def picky(source, link=(), native=False):
@@ -281,6 +305,7 @@ def test_kernel_falls_back_to_the_portable_build(monkeypatch):
         if native:
             raise BuildError("compiling adiabatic_kernels.c failed: -march=native (planted)")
         return real(source, link)
+
     monkeypatch.setattr(ad, "compile_library", picky)
     monkeypatch.setattr(ad, "_LIB", None)
     pb = problem("paper-retraction")

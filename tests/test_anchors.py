@@ -16,6 +16,7 @@ Every docstring gives the value measured when the test was written (2 cores, CVO
 the stated tolerances) and the bound asserted, within about 10x of it. The moving-scene
 hermite-fe comparison is marked slow (`-m "not slow"` skips it): ~15 s with its models built.
 """
+
 from __future__ import annotations
 
 import copy
@@ -38,19 +39,19 @@ from quadrature import PARAMS, QuadratureModel  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "scenes"
-RHO_A, EI, L0, M_L = 0.5, 100.0, 3.0, 0.125          # the paper's beam (section 5)
+RHO_A, EI, L0, M_L = 0.5, 100.0, 3.0, 0.125  # the paper's beam (section 5)
 C = np.sqrt(EI / RHO_A)
 
 
 # --------------------------------------------------------------------------------------------
 # Independent pieces: the frequency equation of docs/model.md, scenes, fits
 
+
 def _freq_eq(b, M, J):
     """docs/model.md eq. (8) as written, times e^-b (the same zeros; no overflow for b < 700)."""
     e = np.exp(-b)
-    ch, sh, c, s = 0.5 * (1 + e * e), 0.5 * (1 - e * e), np.cos(b), np.sin(b)   # cosh b e^-b, sinh b e^-b
-    return ((e + ch * c) - M * b * (ch * s - sh * c) - J * b ** 3 * (ch * s + sh * c)
-            + M * J * b ** 4 * (e - ch * c))
+    ch, sh, c, s = 0.5 * (1 + e * e), 0.5 * (1 - e * e), np.cos(b), np.sin(b)  # cosh b e^-b, sinh b e^-b
+    return (e + ch * c) - M * b * (ch * s - sh * c) - J * b**3 * (ch * s + sh * c) + M * J * b**4 * (e - ch * c)
 
 
 def _roots(n, M, J, step=1e-3):
@@ -64,21 +65,35 @@ def _roots(n, M, J, step=1e-3):
 
 def _omega(n, l, M_L=M_L, J_L=0.0):
     """omega_i = beta_i^2 sqrt(EI/rho_A)/l^2 with beta_i from _roots (docs/model.md, U = 0)."""
-    return _roots(n, M_L / (RHO_A * l), J_L / (RHO_A * l ** 3)) ** 2 * C / l ** 2
+    return _roots(n, M_L / (RHO_A * l), J_L / (RHO_A * l**3)) ** 2 * C / l**2
 
 
-def _scene(l=2.0, n=4, basis="clamped-mass", xi=(0.0,), xidot=(0.0,), t_end=1.0, dt_out=0.01,
-           rtol=1e-10, atol=1e-12, method="auto", **beam):
+def _scene(
+    l=2.0,
+    n=4,
+    basis="clamped-mass",
+    xi=(0.0,),
+    xidot=(0.0,),
+    t_end=1.0,
+    dt_out=0.01,
+    rtol=1e-10,
+    atol=1e-12,
+    method="auto",
+    **beam,
+):
     """A fixed-length (or prescribed l(t)) scene on the paper's beam, paper kinematics."""
-    return axbeam.scene_from_dict({
-        "name": "anchor",
-        "beam": {"rho_A": RHO_A, "EI": EI, "l0": L0, "M_L": M_L} | beam,
-        "modes": {"basis": basis, "n": n},
-        "effects": {"convection": False, "shape_rate": False},     # U = 0: neither matters
-        "motion": {"axial": "prescribed", "l": str(l)},
-        "initial": {"xi": [float(x) for x in xi], "xidot": [float(x) for x in xidot]},
-        "solver": {"method": method, "rtol": rtol, "atol": atol},
-        "time": {"t_end": t_end, "dt_out": dt_out}})
+    return axbeam.scene_from_dict(
+        {
+            "name": "anchor",
+            "beam": {"rho_A": RHO_A, "EI": EI, "l0": L0, "M_L": M_L} | beam,
+            "modes": {"basis": basis, "n": n},
+            "effects": {"convection": False, "shape_rate": False},  # U = 0: neither matters
+            "motion": {"axial": "prescribed", "l": str(l)},
+            "initial": {"xi": [float(x) for x in xi], "xidot": [float(x) for x in xidot]},
+            "solver": {"method": method, "rtol": rtol, "atol": atol},
+            "time": {"t_end": t_end, "dt_out": dt_out},
+        }
+    )
 
 
 @functools.lru_cache(maxsize=None)
@@ -102,6 +117,7 @@ def shipped(name, overrides=()):
 
 def _fit(t, y, omega, sigma=0.0):
     """Least squares y ~ exp(-s t)(A cos wt + B sin wt) from (sigma, omega): (s, w, max residual/max|y|)."""
+
     def residual(x):
         s, w, A, B = x
         return np.exp(-s * t) * (A * np.cos(w * t) + B * np.sin(w * t)) - y
@@ -123,14 +139,17 @@ def test_independent_roots_match_model_md_table():
     """The test's own root finder against docs/model.md's 40-digit table (l = 0.5, 2.5): measured
     max |error| 4.7e-11, the rounding of the table's printed digits (up to 5e-11 for the
     10-decimal entries); asserted 1e-10."""
-    table = {0.5: [1.41996442977, 4.11113338642, 7.19033524196, 10.2984454428, 13.4210015533],
-             2.5: [1.72274152059, 4.39952281616, 7.4510566733, 10.521784756, 13.6141876601]}
+    table = {
+        0.5: [1.41996442977, 4.11113338642, 7.19033524196, 10.2984454428, 13.4210015533],
+        2.5: [1.72274152059, 4.39952281616, 7.4510566733, 10.521784756, 13.6141876601],
+    }
     for l, beta in table.items():
         assert np.max(np.abs(_roots(5, M_L / (RHO_A * l), 0.0) - beta)) < 1e-10
 
 
 # --------------------------------------------------------------------------------------------
 # 1. Static sag under gravity against the closed form
+
 
 def _static_tip(l, n, basis="clamped-mass", g=9.81):
     """Tip deflection at rest under gravity: a run from xi = 0 with Kelvin-Voigt damping
@@ -140,13 +159,13 @@ def _static_tip(l, n, basis="clamped-mass", g=9.81):
     kv = float(np.sqrt(2.0) / w1)
     t_end = float(np.ceil(40.0 / (w1 / np.sqrt(2.0))))
     r = run(l=l, n=n, basis=basis, g=g, kv=kv, t_end=t_end, dt_out=t_end / 40, rtol=1e-12, atol=1e-15)
-    settled = abs(r.tip[-1] - r.tip[-5]) / abs(r.tip[-1])       # change over the last 10 %
+    settled = abs(r.tip[-1] - r.tip[-5]) / abs(r.tip[-1])  # change over the last 10 %
     return r.tip[-1], settled
 
 
 def _sag(l, g=9.81):
     """Euler-Bernoulli cantilever under its own weight and a tip mass: rho_A g l^4/(8EI) + M_L g l^3/(3EI)."""
-    return RHO_A * g * l ** 4 / (8 * EI) + M_L * g * l ** 3 / (3 * EI)
+    return RHO_A * g * l**4 / (8 * EI) + M_L * g * l**3 / (3 * EI)
 
 
 @pytest.mark.parametrize("l", [1.0, 2.5])
@@ -163,21 +182,26 @@ def test_static_sag_hermite_fe_is_exact(l):
     not one machine's rounding. At l = 2.5 the two terms are 0.1497 m and 0.0639 m, at l = 1
     0.0061 m and 0.0041 m: a wrong power of l, a lost tip term or a lost 1/8 fails by far."""
     from axbeam.models import scene_basis
+
     exact = _sag(l)
     for n in (2, 4):
         _, K = scene_basis(_scene(l=l, n=n, basis="hermite-fe")).matrices(l)
         bound = 2 * np.linalg.cond(K) * np.finfo(float).eps
         tip, settled = _static_tip(l, n, "hermite-fe")
-        print(f"hermite-fe l={l} n={n}: tip {tip:.15g}, closed form {-exact:.15g}, "
-              f"rel {tip / exact + 1:.1e}, settled {settled:.1e}")
+        print(
+            f"hermite-fe l={l} n={n}: tip {tip:.15g}, closed form {-exact:.15g}, "
+            f"rel {tip / exact + 1:.1e}, settled {settled:.1e}"
+        )
         assert settled < 1e-9
         assert tip < 0
         assert abs(tip / exact + 1) < bound, (l, n, tip, exact, bound)
 
 
 # measured |static tip| / closed form - 1 of the clamped-mass modes, n = 1, 2, 4, 6
-SAG_TRUNCATION = {1.0: (5.6522e-3, -2.4388e-4, -6.0533e-6, -5.9048e-7),
-                  2.5: (9.3493e-3, -4.9566e-4, -1.5090e-5, -1.6098e-6)}
+SAG_TRUNCATION = {
+    1.0: (5.6522e-3, -2.4388e-4, -6.0533e-6, -5.9048e-7),
+    2.5: (9.3493e-3, -4.9566e-4, -1.5090e-5, -1.6098e-6),
+}
 
 
 @pytest.mark.parametrize("l", sorted(SAG_TRUNCATION))
@@ -205,6 +229,7 @@ def test_static_sag_clamped_mass_truncation(l):
 # --------------------------------------------------------------------------------------------
 # 2. Kelvin-Voigt damping: modal damping ratios zeta_i = kv omega_i / 2
 
+
 @pytest.mark.parametrize("kv", [0.002, 0.01])
 def test_damped_decay_modal_ratios(kv):
     """l = 2 m, xi(0) = (0.01, 0.002), 4 s. With 𝒟 = ½ kv (EI/l³) ξ̇ᵀKξ̇ each eigenmode obeys
@@ -220,10 +245,11 @@ def test_damped_decay_modal_ratios(kv):
     tol_s, tol_w = (5e-8, 5e-10) if kv == 0.002 else (5e-7, 3e-8)
     for i in range(2):
         zeta = kv * om[i] / 2
-        sigma, wd = zeta * om[i], om[i] * np.sqrt(1 - zeta ** 2)
+        sigma, wd = zeta * om[i], om[i] * np.sqrt(1 - zeta**2)
         s, w, resid = _fit(r.t, r.xi[:, i], wd * 1.001, sigma * 1.05)
-        print(f"kv={kv} mode {i + 1} ({r.method}): sigma {s / sigma - 1:.1e}, omega_d {w / wd - 1:.1e}, "
-              f"resid {resid:.1e}")
+        print(
+            f"kv={kv} mode {i + 1} ({r.method}): sigma {s / sigma - 1:.1e}, omega_d {w / wd - 1:.1e}, resid {resid:.1e}"
+        )
         assert abs(s / sigma - 1) < tol_s, (i + 1, s, sigma)
         assert abs(w / wd - 1) < tol_w, (i + 1, w, wd)
         assert resid < 1e-6
@@ -233,6 +259,7 @@ def test_damped_decay_modal_ratios(kv):
 
 # --------------------------------------------------------------------------------------------
 # 3. Rotary inertia of the tip: frequencies against the frequency equation with J > 0
+
 
 @pytest.mark.parametrize("l", [1.5, 2.5])
 def test_rotary_inertia_frequencies(l):
@@ -257,8 +284,10 @@ def test_rotary_inertia_frequencies(l):
 # --------------------------------------------------------------------------------------------
 # 4. hermite-fe against the eigenfunction basis
 
-HERMITE_ERR16 = {0.7: (2.13576e-08, 2.66930e-06, 2.66807e-05),    # omega_FE/omega - 1 at N = 16
-                 2.0: (5.76306e-08, 3.13556e-06, 2.82153e-05)}
+HERMITE_ERR16 = {
+    0.7: (2.13576e-08, 2.66930e-06, 2.66807e-05),  # omega_FE/omega - 1 at N = 16
+    2.0: (5.76306e-08, 3.13556e-06, 2.82153e-05),
+}
 
 
 @pytest.mark.parametrize("l", sorted(HERMITE_ERR16))
@@ -328,7 +357,7 @@ def _material_fem_scene(n, cm, xi0, l0=2.5, U0=-0.5):
     return axbeam.scene_from_dict(data)
 
 
-@pytest.mark.slow          # ~6 s with the models built; generating hermite-fe n = 16 takes ~60 s
+@pytest.mark.slow  # ~6 s with the models built; generating hermite-fe n = 16 takes ~60 s
 def test_hermite_fe_moving_scene_converges_to_clamped_mass():
     """paper-retraction-material (l = 2.5 − 0.5t, 4 s, convection and shape_rate on) on
     hermite-fe n = 8, 16 against clamped-mass n = 6 (which is converged: n = 6 vs n = 8 measured
@@ -352,6 +381,7 @@ def test_hermite_fe_moving_scene_converges_to_clamped_mass():
 # --------------------------------------------------------------------------------------------
 # 5. Every output a user reads, against the independent quadrature route
 
+
 def _params(scene):
     return [getattr(scene.beam, k) for k in PARAMS]
 
@@ -359,8 +389,13 @@ def _params(scene):
 def _basis(scene):
     b = scene.beam
     e = scene.effects
-    return make_basis(scene.modes.basis, scene.modes.n, rho_A=b.rho_A, M_L=b.M_L if e.tip_mass else 0.0,
-                      J_L=b.J_L if e.rotary_inertia else 0.0)
+    return make_basis(
+        scene.modes.basis,
+        scene.modes.n,
+        rho_A=b.rho_A,
+        M_L=b.M_L if e.tip_mass else 0.0,
+        J_L=b.J_L if e.rotary_inertia else 0.0,
+    )
 
 
 ACCEL = ("motion.l=1.5 + 0.3*sin(2*t)", "time.t_end=1", "time.dt_out=0.001")
@@ -402,8 +437,10 @@ def test_prescribed_force_and_energy_against_quadrature():
         xidd = np.linalg.solve(M[1:, 1:], -rest[1:] - M[1:, 0] * Udot)
         dF.append(M[0] @ np.r_[Udot, xidd] + rest[0] - r.F[k])
         dE.append(qm.E(q, qd) - r.E[k])
-    print(f"F vs quadrature {np.max(np.abs(dF)) / np.max(np.abs(r.F)):.1e}, "
-          f"E {np.max(np.abs(dE)) / np.max(np.abs(r.E)):.1e}")
+    print(
+        f"F vs quadrature {np.max(np.abs(dF)) / np.max(np.abs(r.F)):.1e}, "
+        f"E {np.max(np.abs(dE)) / np.max(np.abs(r.E)):.1e}"
+    )
     assert np.max(np.abs(dF)) < 1e-11 * np.max(np.abs(r.F))
     assert np.max(np.abs(dE)) < 1e-11 * np.max(np.abs(r.E))
 
@@ -440,8 +477,10 @@ def test_force_driven_outputs():
 # --------------------------------------------------------------------------------------------
 # 6. The vibration energy of the paper runs from the adiabatic invariant E_vib / omega_1
 
-@pytest.mark.parametrize("name", ["paper-extension", "paper-retraction",
-                                  "paper-extension-material", "paper-retraction-material"])
+
+@pytest.mark.parametrize(
+    "name", ["paper-extension", "paper-retraction", "paper-extension-material", "paper-retraction-material"]
+)
 def test_vibration_energy_follows_adiabatic_invariant(name):
     """For a slowly varying oscillator E_vib/ω_1 is an adiabatic invariant, so the runs' vibration
     energy ratio end/start is predicted by ω_1(l_end)/ω_1(l_start) from the roots alone: 0.058877
@@ -451,9 +490,9 @@ def test_vibration_energy_follows_adiabatic_invariant(name):
     2.3 %, 2.7 % of its initial value throughout. Asserted: ratio within 3 %, E_vib/ω_1 within 4 % at every 0.1 s."""
     scene, r = shipped(name)
     b = scene.beam
-    Ev = r.E - 0.5 * (b.rho_A * b.l0 + b.M_L) * r.U ** 2           # U constant: the rigid part's energy
+    Ev = r.E - 0.5 * (b.rho_A * b.l0 + b.M_L) * r.U**2  # U constant: the rigid part's energy
     predicted = _omega(1, r.l[-1])[0] / _omega(1, r.l[0])[0]
-    issue = (0.0589, 5e-4) if "extension" in name else (16.98, 5e-3)      # issue 14's numbers, as printed
+    issue = (0.0589, 5e-4) if "extension" in name else (16.98, 5e-3)  # issue 14's numbers, as printed
     assert predicted == pytest.approx(issue[0], abs=issue[1])
     ratio = Ev[-1] / Ev[0]
     k = np.arange(0, r.t.size, 10)
@@ -468,16 +507,19 @@ def test_vibration_energy_follows_adiabatic_invariant(name):
 # 7. `auto` picks the exact flow at a fixed length, Adams for the oscillatory beam and BDF when
 #    damping makes it stiff
 
+
 def _stiffness(kv, l, t_end):
     """README's rule: BDF when max|Re λ| t_end > 1e3 at t = 0; here λ from s² + kv ω² s + ω² = 0
     for the four modes with the independent ω (undamped: Re λ = 0)."""
     om = _omega(4, l)
-    lam = np.concatenate([np.roots([1.0, kv * w ** 2, w ** 2]) for w in om])
+    lam = np.concatenate([np.roots([1.0, kv * w**2, w**2]) for w in om])
     return float(np.max(np.abs(lam.real)) * t_end)
 
 
-@pytest.mark.parametrize("kv,t_end,method", [(0.0, 4.0, "cvodes-adams"), (0.002, 4.0, "cvodes-adams"),
-                                             (0.01, 4.0, "cvodes-bdf"), (0.01, 0.1, "cvodes-adams")])
+@pytest.mark.parametrize(
+    "kv,t_end,method",
+    [(0.0, 4.0, "cvodes-adams"), (0.002, 4.0, "cvodes-adams"), (0.01, 4.0, "cvodes-bdf"), (0.01, 0.1, "cvodes-adams")],
+)
 def test_auto_method_choice(kv, t_end, method):
     """l = 2 m: max|Re λ| t_end = 0 (undamped), 603 (kv = 0.002: ζ_4 = 0.39), 5590 (kv = 0.01:
     mode 4 overdamped, fast root 1398 s⁻¹) and 140 (the same over 0.1 s)."""
@@ -508,7 +550,8 @@ def test_auto_takes_adiabatic_for_hermite_fe_under_prescribed_motion(monkeypatch
 
     def cannot(*a, **k):
         raise SolverError("adiabatic: needs oscillatory modes (planted)")
-    monkeypatch.setattr("axbeam.runtime.adiabatic.adiabatic_flow", cannot)
+
+    monkeypatch.setattr("axbeam.runtime.integrate.adiabatic.adiabatic_flow", cannot)
     fallback = axbeam.simulate(scene)
     assert fallback.success and fallback.method == "cvodes-adams"
     assert "planted" in fallback.stats["auto_fallback"]

@@ -1,5 +1,6 @@
 """The Python API as a user meets it: Model a read-only mapping, the coefficient table's range,
 solver options as keywords, one way to pass overrides, the Result object."""
+
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 import axbeam
-from axbeam.runtime.simulate import Problem
+from axbeam.runtime.integrate.simulate import Problem
 
 SCENES = Path(__file__).resolve().parents[1] / "scenes"
 EXT = SCENES / "paper-extension.toml"
@@ -25,13 +26,13 @@ def test_model_is_a_read_only_mapping_with_a_short_repr():
 
 
 def test_table_raises_outside_its_range():
-    problem = Problem(axbeam.load_scene(EXT))          # l = 0.5 + 0.5 t on [0, 4]: [0.5, 2.5]
+    problem = Problem(axbeam.load_scene(EXT))  # l = 0.5 + 0.5 t on [0, 4]: [0.5, 2.5]
     table = problem.table
     lo, hi = table.l_range
     assert lo == pytest.approx(0.5, rel=1e-8) and hi == pytest.approx(2.5, rel=1e-8)
-    table(np.array([0.5, 1.0, 2.5]))                     # the ends and inside are fine
+    table(np.array([0.5, 1.0, 2.5]))  # the ends and inside are fine
     table.d_l(2.5)
-    table(hi + 0.5e-9 * (hi - lo))                       # within the slack
+    table(hi + 0.5e-9 * (hi - lo))  # within the slack
     for l in (0.2, 2.6, np.array([1.0, 0.4999])):
         with pytest.raises(ValueError, match="outside its range"):
             table(l)
@@ -58,7 +59,7 @@ def test_one_way_to_pass_overrides_everywhere():
     assert as_list.to_dict() == as_dict.to_dict() == as_text.to_dict()
     r1 = axbeam.simulate(FREE, overrides=["modes.n=2", "time.t_end=0.02"])
     r2 = axbeam.run(FREE, overrides={"modes.n": 2, "time.t_end": 0.02})
-    r3 = axbeam.run(FREE, set={"modes.n": 2, "time.t_end": 0.02})            # the older name
+    r3 = axbeam.run(FREE, set={"modes.n": 2, "time.t_end": 0.02})  # the older name
     r4 = axbeam.simulate(as_dict.replace(**{"modes.n": 3}), overrides={"modes.n": 2})
     for r in (r2, r3, r4):
         np.testing.assert_array_equal(r.tip, r1.tip)
@@ -72,9 +73,9 @@ def test_result_fits_the_ecosystem(tmp_path):
     r = axbeam.simulate(FREE, overrides=SHORT)
     n = r.scene.modes.n
     assert r.scene.name == "free-vibration"
-    assert r.y.shape == (2 * n + 2, r.t.size)                      # prescribed: (xi, xidot, W, D)
+    assert r.y.shape == (2 * n + 2, r.t.size)  # prescribed: (xi, xidot, W, D)
     np.testing.assert_array_equal(r.y[:n].T, r.xi)
-    np.testing.assert_array_equal(r.y[n:2 * n].T, r.xidot)
+    np.testing.assert_array_equal(r.y[n : 2 * n].T, r.xidot)
     r.to_csv(tmp_path / "t.csv")
     data = np.loadtxt(tmp_path / "t.csv", delimiter=",", skiprows=1)
     np.testing.assert_array_equal(data[:, 4], r.tip)
@@ -90,8 +91,15 @@ def test_force_driven_y_is_the_full_state():
     np.testing.assert_array_equal(r.y[3], r.U)
 
 
-@pytest.mark.parametrize("name,tol", [("paper-retraction", 7e-8), ("force-deployment", 8e-8),
-                                      ("gravity-damping-inertia", 1.2e-8), ("free-vibration", 2e-12)])
+@pytest.mark.parametrize(
+    "name,tol",
+    [
+        ("paper-retraction", 7e-8),
+        ("force-deployment", 8e-8),
+        ("gravity-damping-inertia", 1.2e-8),
+        ("free-vibration", 2e-12),
+    ],
+)
 def test_dense_output_between_output_times(name, tol):
     """sol(t) is y at the output times, and between them agrees with a run sampled twice as
     finely (ξ and ξ̇ relative to their largest values; measured 1.9e-10 / 7.4e-9 retraction,

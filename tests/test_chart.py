@@ -1,5 +1,6 @@
-"""Floquet stability charts (runtime/chart.py) against the one-point monodromy of
-runtime/stability.py (its own scene, integrator and time scale) and the fixed-length answer."""
+"""Floquet stability charts (runtime/studies/chart.py) against the one-point monodromy of
+runtime/studies/stability.py (its own scene, integrator and time scale) and the fixed-length answer."""
+
 import csv
 import json
 from pathlib import Path
@@ -9,10 +10,12 @@ import pytest
 
 import axbeam
 from axbeam.cli import main
-from axbeam.runtime.chart import Chart
-from axbeam.runtime.stability import floquet
+from axbeam.runtime.studies.chart import Chart
+from axbeam.runtime.studies.stability import floquet
 
-SCENE = str(Path(__file__).resolve().parent.parent / "scenes" / "paper-retraction-material.toml")      # the paper's beam, material kinematics, n = 4
+SCENE = str(
+    Path(__file__).resolve().parent.parent / "scenes" / "paper-retraction-material.toml"
+)  # the paper's beam, material kinematics, n = 4
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +44,7 @@ def test_chart_points_against_the_one_point_monodromy(chart, a, W):
     sc = axbeam.load_scene(SCENE, {"motion.l": f"1.5 - {a!r}*cos(2*pi*t/{P!r})"})
     ref = floquet(sc, P)
     assert abs(rho - ref["modulus"][0]) < 1e-8
-    assert not frozen                    # retraction half of the period: frozen Re lambda > 0
+    assert not frozen  # retraction half of the period: frozen Re lambda > 0
     if W == 2.0:
         assert abs(rho - 1.0987) < 1e-4 and re < -1 and im < 1e-9
 
@@ -49,8 +52,12 @@ def test_chart_points_against_the_one_point_monodromy(chart, a, W):
 def test_cli_chart_on_two_processes(tmp_path, capsys):
     """A 2 x 3 chart on 2 worker processes equals the in-process points; a = 0 row stable."""
     out = tmp_path / "chart"
-    assert main(["floquet", SCENE, "--lm", "1.5", "--chart", "a=0:0.05:2,Omega=1.9:2.1:3", "--out", str(out),
-                 "--jobs", "2"]) == 0
+    assert (
+        main(
+            ["floquet", SCENE, "--lm", "1.5", "--chart", "a=0:0.05:2,Omega=1.9:2.1:3", "--out", str(out), "--jobs", "2"]
+        )
+        == 0
+    )
     rows = list(csv.DictReader(open(out / "chart.csv")))
     assert list(rows[0]) == ["a", "Omega", "spectral_radius", "frozen_stable", "mu_re", "mu_im"] and len(rows) == 6
     c = Chart(axbeam.load_scene(SCENE), 1.5, 0.05)
@@ -58,15 +65,17 @@ def test_cli_chart_on_two_processes(tmp_path, capsys):
         rho = c.point(float(r["a"]), float(r["Omega"]))[0]
         assert float(r["spectral_radius"]) == pytest.approx(rho, abs=1e-12)
     assert all(abs(float(r["spectral_radius"]) - 1) < 2e-8 for r in rows[:3])
-    assert float(rows[4]["spectral_radius"]) > 1.05                      # a = 0.05, Omega = 2
+    assert float(rows[4]["spectral_radius"]) > 1.05  # a = 0.05, Omega = 2
     info = json.loads((out / "chart.json").read_text())
     assert info["jobs"] == 2 and info["points"] == 6 and (out / "chart.png").stat().st_size > 1000
     capsys.readouterr()
-    for bad, msg in ((["--chart", "a=0:1:2", "--lm", "1.5"], "`--chart` must be"),
-                     (["--chart", "a=0:0.5:2,Omega=1:2:3", "--lm", "2.8"], "`--lm`"),
-                     (["--chart", "a=0:0.5:2,Omega=1:2:x", "--lm", "1.5"], "COUNT"),
-                     (["--period", "0.2", "--lm", "1.5"], "`--lm` applies only with `--chart`"),
-                     (["--chart", "a=0:0.5:2,Omega=1:2:3"], "needs `--lm L`")):
+    for bad, msg in (
+        (["--chart", "a=0:1:2", "--lm", "1.5"], "`--chart` must be"),
+        (["--chart", "a=0:0.5:2,Omega=1:2:3", "--lm", "2.8"], "`--lm`"),
+        (["--chart", "a=0:0.5:2,Omega=1:2:x", "--lm", "1.5"], "COUNT"),
+        (["--period", "0.2", "--lm", "1.5"], "`--lm` applies only with `--chart`"),
+        (["--chart", "a=0:0.5:2,Omega=1:2:3"], "needs `--lm L`"),
+    ):
         assert main(["floquet", SCENE, *bad, "--out", str(tmp_path / "bad")]) == 2
         err = capsys.readouterr().err
         assert msg in err and len(err.strip().splitlines()) == 1 and not (tmp_path / "bad").exists()

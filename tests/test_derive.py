@@ -6,6 +6,7 @@ The reference is tests/quadrature.py: T, V, 𝒟 by Gauss quadrature of the mode
 expansion straight from docs/model.md, then finite differences. Every check runs on
 the CasADi Functions and on the compiled C.
 """
+
 from __future__ import annotations
 
 import inspect
@@ -54,7 +55,7 @@ NOT_IN_C = tuple(getattr(codegen, "NOT_IN_C", ()))
 # exact polarizations, k and h Richardson-extrapolated differences of the quadrature route
 TOL = {"M": 1e-14, "k": 5e-12, "h": 5e-9, "dD": 1e-13}
 N_STATES = 100
-REPORT: dict = {}          # check -> max error, printed at the end (pytest -s)
+REPORT: dict = {}  # check -> max error, printed at the end (pytest -s)
 
 
 def record(check, value):
@@ -105,8 +106,9 @@ class Case:
 
     def c(self, name, *args):
         if name not in self._c:
-            self._c[name] = CompiledFunction(self.model.library(), self.model[name],
-                                             self.model.manifest.get("c_prefix", ""))
+            self._c[name] = CompiledFunction(
+                self.model.library(), self.model[name], self.model.manifest.get("c_prefix", "")
+            )
         return self._c[name](*args)
 
     def states(self, count, seed):
@@ -148,23 +150,25 @@ def test_basis_l_derivatives_the_routes_share(cases):
     assert worst < 1e-9
 
 
-
 @pytest.mark.parametrize("name", list(CASES))
 def test_M_h_k_against_quadrature(cases, name):
     """M, h, k (and d𝒟/dq') from CasADi and from the C against T, V, 𝒟 by quadrature."""
     cs = cases(name)
     errs = {}
-    for idx, (q, qd) in enumerate(cs.states(N_STATES, seed=zlib.crc32(name.encode()))):
+    for _idx, (q, qd) in enumerate(cs.states(N_STATES, seed=zlib.crc32(name.encode()))):
         coef = cs.coef(q[0])
         ref = {"M": cs.quad.M(q), "h": cs.quad.h(q, qd), "k": cs.quad.k(q), "dD": cs.quad.dD(q, qd)}
         for route in ("casadi", "C"):
             ev = cs.casadi if route == "casadi" else cs.c
-            got = {"M": ev("mass", q, coef)[0], "h": ev("bias", q, qd, coef)[0].ravel(),
-                   "k": ev("stiffness", q, coef)[0].ravel(),
-                   "dD": ev("damping", q, qd, coef)[0].ravel()}
+            got = {
+                "M": ev("mass", q, coef)[0],
+                "h": ev("bias", q, qd, coef)[0].ravel(),
+                "k": ev("stiffness", q, coef)[0].ravel(),
+                "dD": ev("damping", q, qd, coef)[0].ravel(),
+            }
             for key in got:
                 if key == "dD" and "damping" not in cs.effects:
-                    e = np.abs(got[key]).max()            # no damping: exactly zero
+                    e = np.abs(got[key]).max()  # no damping: exactly zero
                 elif key == "k" and np.linalg.norm(ref[key]) == 0:
                     e = np.abs(got[key]).max()
                 else:
@@ -192,11 +196,11 @@ def test_quadrature_route_is_sensitive(cases):
 
 # ---------------------------------------------------- 2. the paper's closed forms
 def paper_matrices(basis, l):
-    C = basis.integral(l, 2, (1, 0), (1, 0))          # ∫ η² ψ_i' ψ_j'
-    D = basis.integral(l, 1, (0, 0), (1, 0))          # ∫ η ψ_i ψ_j'
-    K = basis.integral(l, 0, (2, 0), (2, 0))          # ∫ ψ_i'' ψ_j''
+    C = basis.integral(l, 2, (1, 0), (1, 0))  # ∫ η² ψ_i' ψ_j'
+    D = basis.integral(l, 1, (0, 0), (1, 0))  # ∫ η ψ_i ψ_j'
+    K = basis.integral(l, 0, (2, 0), (2, 0))  # ∫ ψ_i'' ψ_j''
     K_l = basis.integral(l, 0, (2, 1), (2, 0))
-    dK = K_l + K_l.T                                  # dK/dl
+    dK = K_l + K_l.T  # dK/dl
     return C, D, K, dK
 
 
@@ -215,21 +219,26 @@ def test_paper_closed_forms_without_tip_mass(clamped_free):
     cs = clamped_free
     assert not cs.basis.depends_on_l
     errs = {}
-    for q, qd in cs.states(30, seed=21):
+    for q, _qd in cs.states(30, seed=21):
         l, xi = q[0], q[1:]
         C, D, K, dK = paper_matrices(cs.basis, l)
-        assert np.abs(dK).max() == 0.0                # clamped-free shapes do not change with l
+        assert np.abs(dK).max() == 0.0  # clamped-free shapes do not change with l
         coef = cs.coef(l)
         for route, ev in (("casadi", cs.casadi), ("C", cs.c)):
             M = ev("mass", q, coef)[0]
             k = ev("stiffness", q, coef)[0].ravel()
             m_rr = RHO_A * L0 + RHO_A / l * xi @ C @ xi
             m_rf = -RHO_A * D @ xi
-            k_r = -1.5 * EI / l ** 4 * xi @ K @ xi + 0.5 * EI / l ** 3 * xi @ dK @ xi
-            k_f = EI / l ** 3 * K @ xi
-            for key, a, b in (("21 m_rr", M[0, 0], m_rr), ("22 m_rf", M[1:, 0], m_rf),
-                              ("22 m_fr", M[0, 1:], m_rf), ("23 M_ff", M[1:, 1:], RHO_A * l * np.eye(cs.n)),
-                              ("26 k_r", k[0], k_r), ("27 k_f", k[1:], k_f)):
+            k_r = -1.5 * EI / l**4 * xi @ K @ xi + 0.5 * EI / l**3 * xi @ dK @ xi
+            k_f = EI / l**3 * K @ xi
+            for key, a, b in (
+                ("21 m_rr", M[0, 0], m_rr),
+                ("22 m_rf", M[1:, 0], m_rf),
+                ("22 m_fr", M[0, 1:], m_rf),
+                ("23 M_ff", M[1:, 1:], RHO_A * l * np.eye(cs.n)),
+                ("26 k_r", k[0], k_r),
+                ("27 k_f", k[1:], k_f),
+            ):
                 errs[(key, route)] = max(errs.get((key, route), 0.0), rel(a, b))
     for (key, route), e in errs.items():
         record(f"2 M_L=0 eq.{key} {route}", e)
@@ -241,7 +250,7 @@ def test_paper_closed_forms_with_tip_mass(cases):
     """With M_L > 0: (21), (22) exactly, M_ff = ρA l diag(1 + M ψ_i(1)²), (26), (27)."""
     cs = cases("cm4-paper")
     errs = {}
-    for q, qd in cs.states(30, seed=22):
+    for q, _qd in cs.states(30, seed=22):
         l, xi = q[0], q[1:]
         C, D, K, dK = paper_matrices(cs.basis, l)
         t, t_e = cs.basis.tip(l), cs.basis.tip(l, 1)
@@ -251,13 +260,18 @@ def test_paper_closed_forms_with_tip_mass(cases):
         for route, ev in (("casadi", cs.casadi), ("C", cs.c)):
             M = ev("mass", q, coef)[0]
             k = ev("stiffness", q, coef)[0].ravel()
-            m_rr = RHO_A * L0 + M_L + RHO_A / l * xi @ C @ xi + M_L / l ** 2 * xi @ Ct @ xi
+            m_rr = RHO_A * L0 + M_L + RHO_A / l * xi @ C @ xi + M_L / l**2 * xi @ Ct @ xi
             m_rf = -RHO_A * D @ xi - M_L / l * Dt @ xi
-            M_ff = RHO_A * l * np.diag(1.0 + Mr * t ** 2)
-            k_r = -1.5 * EI / l ** 4 * xi @ K @ xi + 0.5 * EI / l ** 3 * xi @ dK @ xi
-            k_f = EI / l ** 3 * K @ xi
-            for key, a, b in (("21 m_rr", M[0, 0], m_rr), ("22 m_rf", M[1:, 0], m_rf),
-                              ("23' M_ff", M[1:, 1:], M_ff), ("26 k_r", k[0], k_r), ("27 k_f", k[1:], k_f)):
+            M_ff = RHO_A * l * np.diag(1.0 + Mr * t**2)
+            k_r = -1.5 * EI / l**4 * xi @ K @ xi + 0.5 * EI / l**3 * xi @ dK @ xi
+            k_f = EI / l**3 * K @ xi
+            for key, a, b in (
+                ("21 m_rr", M[0, 0], m_rr),
+                ("22 m_rf", M[1:, 0], m_rf),
+                ("23' M_ff", M[1:, 1:], M_ff),
+                ("26 k_r", k[0], k_r),
+                ("27 k_f", k[1:], k_f),
+            ):
                 errs[(key, route)] = max(errs.get((key, route), 0.0), rel(a, b))
     for (key, route), e in errs.items():
         record(f"2 M_L>0 eq.{key} {route}", e)
@@ -269,9 +283,11 @@ def test_paper_closed_forms_with_tip_mass(cases):
 # ------------------------------------------------ 3. structure, C, continuity
 def mdot_fd(cs, q, qd, h=1e-3):
     """dM/dt along q' by central differences (coefficients re-evaluated at the moved l)."""
+
     def M_at(s):
         y = q + s * qd
         return cs.casadi("mass", y, cs.coef(y[0]))[0]
+
     size = max(abs(qd[0]), 1e-300)
     h = min(h / size, 0.05)
     d = [(M_at(s) - M_at(-s)) / (2 * s) for s in (4 * h, 2 * h, h)]
@@ -282,9 +298,20 @@ def mdot_fd(cs, q, qd, h=1e-3):
 def input_values(cs, q, qd, rng):
     """Physical values for every named input of the model's functions."""
     l = q[0]
-    return {"q": q, "qd": qd, "coef": cs.coef(l), "p": cs.p, "l": l, "U": qd[0],
-            "Udot": rng.uniform(-1, 1), "xi": q[1:], "xidot": qd[1:], "x": np.r_[q, qd],
-            "F": rng.uniform(-2, 2), "dcoef": cs.dcoef(l)}
+    return {
+        "q": q,
+        "qd": qd,
+        "coef": cs.coef(l),
+        "p": cs.p,
+        "l": l,
+        "U": qd[0],
+        "Udot": rng.uniform(-1, 1),
+        "xi": q[1:],
+        "xidot": qd[1:],
+        "x": np.r_[q, qd],
+        "F": rng.uniform(-2, 2),
+        "dcoef": cs.dcoef(l),
+    }
 
 
 def with_U(f, args, U, n):
@@ -334,8 +361,10 @@ def test_C_matches_casadi_and_is_continuous_in_U(cases, name):
                         # a jump O(1e-8) measured in units of the function's own size and slope
                         bound = 1e-8 * (slope + np.linalg.norm(y0) + 1e-300)
                         worst_jump = max(worst_jump, jump / bound)
-                        assert jump <= 10 * bound, (f"{fname}[{j}] jumps {jump:.2e} between U = 0 and "
-                                                    f"{U} (slope {slope:.2e}, size {np.linalg.norm(y0):.2e})")
+                        assert jump <= 10 * bound, (
+                            f"{fname}[{j}] jumps {jump:.2e} between U = 0 and "
+                            f"{U} (slope {slope:.2e}, size {np.linalg.norm(y0):.2e})"
+                        )
     record(f"3 C vs CasADi (all functions) {name[:3]}", worst_c)
     record(f"3 U-jump / (1e-8 (slope+size)) {name[:3]}", worst_jump)
     assert worst_c < 1e-12
@@ -356,11 +385,14 @@ def test_paper_set_emits_fewer_operations(cases, basis, fname):
             assert entry["operations"] == m[f].n_instructions(), f
     ops = {s: m.manifest["functions"] for s, m in (("paper", paper), ("all", full))}
     for f in ("coefficients", fname):
-        record(f"4 ops {basis} {f} paper/all = {ops['paper'][f]['operations']}/{ops['all'][f]['operations']}",
-               ops["paper"][f]["operations"] / ops["all"][f]["operations"])
+        record(
+            f"4 ops {basis} {f} paper/all = {ops['paper'][f]['operations']}/{ops['all'][f]['operations']}",
+            ops["paper"][f]["operations"] / ops["all"][f]["operations"],
+        )
     assert ops["paper"][fname]["operations"] < ops["all"][fname]["operations"], (
         f"{fname}: paper set {ops['paper'][fname]['operations']} operations, "
-        f"all effects {ops['all'][fname]['operations']}")
+        f"all effects {ops['all'][fname]['operations']}"
+    )
 
 
 # ----------------------------------------------------------- 5. energy rate
@@ -368,6 +400,7 @@ def test_paper_set_emits_fewer_operations(cases, basis, fname):
 def test_energy_rate_force_driven(cases, name):
     """dE/dt along rhs_force = F U − 2𝒟 (chain rule: CasADi gradient of E, d coef/dl by differences)."""
     import casadi as ca
+
     cs = cases(name)
     fE = cs.model["energy"]
     nq = cs.n + 1
@@ -384,7 +417,7 @@ def test_energy_rate_force_driven(cases, name):
         for ev in (cs.casadi, cs.c):
             ode, power, diss = (o.ravel() for o in ev("rhs_force", np.r_[q, qd], F, coef))
             g = np.asarray(gradE(q, qd, coef)).ravel()
-            parts = np.r_[g[:nq] * ode[:nq], g[nq:2 * nq] * ode[nq:], g[2 * nq:] * dcoef * qd[0]]
+            parts = np.r_[g[:nq] * ode[:nq], g[nq : 2 * nq] * ode[nq:], g[2 * nq :] * dcoef * qd[0]]
             dEdt = parts.sum()
             scale = max(np.abs(parts).max(), abs(F * qd[0]), abs(diss[0]))
             worst = max(worst, abs(dEdt - (F * qd[0] - diss[0])) / scale)
@@ -417,15 +450,16 @@ def test_rhs_jacobians_against_differences(cases, name):
 
         def ode_p(s):
             out = cs.casadi("rhs_prescribed", qd[0], Udot, s[:n], s[n:], cs.coef(l))
-            return np.concatenate([out[k].ravel() for k in (0, 2, 3)])       # ode, power, dissipation
+            return np.concatenate([out[k].ravel() for k in (0, 2, 3)])  # ode, power, dissipation
 
         s0 = np.r_[q[1:], qd[1:]]
         for fun, y0, steps, jac_args, fname in (
-                (ode_f, x, [1e-3] * (2 * nq), (x, F, cs.coef(l), dcoef), "jac_rhs_force"),
-                (ode_p, s0, [1e-3] * (2 * n), (qd[0], Udot, q[1:], qd[1:], cs.coef(l)),
-                 "jac_rhs_prescribed")):
-            fd = np.column_stack([QuadratureModel._richardson(lambda s, e=e: fun(y0 + s * e), h)
-                                  for h, e in zip(steps, np.eye(y0.size))])
+            (ode_f, x, [1e-3] * (2 * nq), (x, F, cs.coef(l), dcoef), "jac_rhs_force"),
+            (ode_p, s0, [1e-3] * (2 * n), (qd[0], Udot, q[1:], qd[1:], cs.coef(l)), "jac_rhs_prescribed"),
+        ):
+            fd = np.column_stack(
+                [QuadratureModel._richardson(lambda s, e=e: fun(y0 + s * e), h) for h, e in zip(steps, np.eye(y0.size))]
+            )
             for ev in (cs.casadi, cs.c):
                 J = ev(fname, *jac_args)[0]
                 e = rel(J, fd)
@@ -446,8 +480,13 @@ def entrywise_functions(basis, n, effects):
 
     from entrywise import lagrangian as old
     from entrywise.expansion import SHAPE_CLASSES, shape_key
-    d = old.derive(n, basis.name if basis.name != "clamped-mass" or basis.M_L or basis.J_L else
-                   "clamped-free", basis.depends_on_l and (basis.M_L > 0 or basis.J_L > 0), effects)
+
+    d = old.derive(
+        n,
+        basis.name if basis.name != "clamped-mass" or basis.M_L or basis.J_L else "clamped-free",
+        basis.depends_on_l and (basis.M_L > 0 or basis.J_L > 0),
+        effects,
+    )
     shapes = sorted({s for e in d.definitions for s in sp.sympify(e).atoms(*SHAPE_CLASSES)}, key=shape_key)
     S = sp.symbols(f"S0:{len(shapes)}")
     coefs = [old.Coefficient(*c.args) for c in d.coefficients]
@@ -476,14 +515,19 @@ def entrywise_functions(basis, n, effects):
     def evaluate(q, qd, p):
         pv = [p[PARAMS_ORDER.index(nm)] for nm in names]
         cv = defs(q[0], *pv, *shape_values(q[0]))
-        return [np.array(x, float).reshape(-1) if i else np.array(x, float)
-                for i, x in enumerate(fn(*q, *qd, *pv, *cv))]
+        return [
+            np.array(x, float).reshape(-1) if i else np.array(x, float) for i, x in enumerate(fn(*q, *qd, *pv, *cv))
+        ]
+
     return evaluate
 
 
 PARAMS_ORDER = ("rho_A", "EI", "l0", "M_L", "J_L", "g", "kv")
-MATRIX_VS_ENTRYWISE = [(n, eff) for n in (1, 2, 3, 4, 5, 6) for eff in (PAPER, ALL)] + \
-    [(2, (e,)) for e in ALL if e != "tip_mass"] + [(3, ("convection", "shape_rate"))]
+MATRIX_VS_ENTRYWISE = (
+    [(n, eff) for n in (1, 2, 3, 4, 5, 6) for eff in (PAPER, ALL)]
+    + [(2, (e,)) for e in ALL if e != "tip_mass"]
+    + [(3, ("convection", "shape_rate"))]
+)
 
 
 @pytest.mark.parametrize("n,effects", MATRIX_VS_ENTRYWISE)
@@ -492,14 +536,21 @@ def test_matrix_form_equals_entrywise(cases, tmp_path_factory, n, effects):
     the earlier derivation, evaluated numerically with the same shape integrals: M, h, k, d𝒟/dq'
     to 1e-13 relative to each one's largest entry."""
     jl = J_L if "rotary_inertia" in effects or effects == ALL else 0.0
-    cs = Case(f"mx-{n}-{'-'.join(effects)}", tmp_path_factory.mktemp("mx"),
-              ("clamped-mass", n, effects, jl if effects != PAPER else 0.0))
+    cs = Case(
+        f"mx-{n}-{'-'.join(effects)}",
+        tmp_path_factory.mktemp("mx"),
+        ("clamped-mass", n, effects, jl if effects != PAPER else 0.0),
+    )
     old = entrywise_functions(cs.basis, n, effects)
     worst = {}
     for q, qd in cs.states(4, seed=n):
         coef = cs.coef(q[0])
-        new = [cs.casadi("mass", q, coef)[0], cs.casadi("bias", q, qd, coef)[0].ravel(),
-               cs.casadi("stiffness", q, coef)[0].ravel(), cs.casadi("damping", q, qd, coef)[0].ravel()]
+        new = [
+            cs.casadi("mass", q, coef)[0],
+            cs.casadi("bias", q, qd, coef)[0].ravel(),
+            cs.casadi("stiffness", q, coef)[0].ravel(),
+            cs.casadi("damping", q, qd, coef)[0].ravel(),
+        ]
         ref = old(q, qd, cs.p)
         for key, a, b in zip(("M", "h", "k", "dD"), new, ref):
             scale = np.abs(b).max()

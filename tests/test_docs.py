@@ -1,6 +1,7 @@
 """docs/ explains the repository by itself: the key table equals the validator's (a key added
 without its doc line fails here), the column table equals the outputs', the documented examples
 run, and nothing points at the shared SCENES.md / MODEL.md any more."""
+
 import re
 import subprocess
 import sys
@@ -9,7 +10,7 @@ from pathlib import Path
 
 
 from axbeam.cli import main
-from axbeam.runtime.outputs import COLUMNS, column_reference
+from axbeam.runtime.outputs.files import COLUMNS, column_reference
 from axbeam.scene import KEY_DOCS, SCHEMA, key_reference, scene_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,8 +25,9 @@ def _block(text: str, name: str) -> str:
 
 def test_every_schema_key_has_its_doc_line_and_no_more():
     keys = {f"{s}.{k}" if s else k for s, names in SCHEMA.items() for k in names}
-    assert set(KEY_DOCS) == keys, (f"undocumented: {sorted(keys - set(KEY_DOCS))}, "
-                                   f"documented but not in SCHEMA: {sorted(set(KEY_DOCS) - keys)}")
+    assert set(KEY_DOCS) == keys, (
+        f"undocumented: {sorted(keys - set(KEY_DOCS))}, documented but not in SCHEMA: {sorted(set(KEY_DOCS) - keys)}"
+    )
     for key, doc in KEY_DOCS.items():
         assert doc.default and doc.unit and doc.allowed and doc.meaning, key
 
@@ -42,8 +44,21 @@ def test_scenes_md_holds_the_generated_tables():
 
 
 def test_every_column_has_a_unit_and_a_line():
-    assert [c[0] for c in COLUMNS] == ["t", "l", "U", "F", "tip", "E", "W", "D", "xi_i", "xidot_i", "beta_i",
-                                      "M_root", "Q_root"]
+    assert [c[0] for c in COLUMNS] == [
+        "t",
+        "l",
+        "U",
+        "F",
+        "tip",
+        "E",
+        "W",
+        "D",
+        "xi_i",
+        "xidot_i",
+        "beta_i",
+        "M_root",
+        "Q_root",
+    ]
     assert dict((c[0], c[1]) for c in COLUMNS)["xi_i"] == "m"
 
 
@@ -99,8 +114,11 @@ def _naming_the_shared_contracts() -> list[str]:
     offenders = []
     for name in files:
         path = ROOT / name
-        if name == "tests/test_docs.py" or not path.is_file() or path.suffix not in (".py", ".md", ".toml",
-                                                                                     ".c", ".h", ".txt"):
+        if (
+            name == "tests/test_docs.py"
+            or not path.is_file()
+            or path.suffix not in (".py", ".md", ".toml", ".c", ".h", ".txt")
+        ):
             continue
         if re.search(r"(?<![/\w])(SCENES|MODEL)\.md", path.read_text(encoding="utf-8", errors="replace")):
             offenders.append(name)

@@ -1,4 +1,5 @@
 """`axbeam export` (alias `export-c`): the scene as a C program with no Python, against axbeam.simulate."""
+
 import re
 import shutil
 import subprocess
@@ -9,14 +10,15 @@ import pytest
 
 import axbeam
 from axbeam.cli import main
-from axbeam.runtime.simulate import Problem
+from axbeam.runtime.integrate.simulate import Problem
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "scenes" / "paper-retraction.toml"
 SET = ["--set", "time.t_end=0.5"]
 
-pytestmark = pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc") is None,
-                                reason="needs make and a C compiler")
+pytestmark = pytest.mark.skipif(
+    shutil.which("make") is None or shutil.which("cc") is None, reason="needs make and a C compiler"
+)
 
 
 def _no_python_path(folder: Path) -> str:
@@ -43,8 +45,12 @@ def built(tmp_path_factory):
 
 def test_no_warnings_from_our_files(built):
     out, log = built
-    ours = (["simulate.c"] + [p.name for p in out.glob("*_table.c")] + [p.name for p in out.glob("*_motion.c")]
-            + [p.name for p in out.glob("*_scene.c")])
+    ours = (
+        ["simulate.c"]
+        + [p.name for p in out.glob("*_table.c")]
+        + [p.name for p in out.glob("*_motion.c")]
+        + [p.name for p in out.glob("*_scene.c")]
+    )
     assert len(ours) == 4
     for name in ours:
         assert not re.search(re.escape(name) + r":\d+:\d+: (warning|error)", log), log
@@ -74,11 +80,12 @@ def test_coef_matches_table(built):
     lo, hi = prob.table.l_range
     worst = worst_d = 0.0
     for l in np.linspace(lo, hi, 5)[::-1]:
-        run = subprocess.run([str(out / "simulate"), "--coef", repr(float(l))], capture_output=True, text=True,
-                             check=True)
+        run = subprocess.run(
+            [str(out / "simulate"), "--coef", repr(float(l))], capture_output=True, text=True, check=True
+        )
         c, dc = np.loadtxt(run.stdout.splitlines()).T
         ref, dref = prob.table(l), prob.table.d_l(l)
-        big = np.abs(ref) > 1e-12 * np.max(np.abs(ref))        # entry-wise, but not of rounding noise
+        big = np.abs(ref) > 1e-12 * np.max(np.abs(ref))  # entry-wise, but not of rounding noise
         worst = max(worst, np.max(np.abs(c - ref)[big] / np.abs(ref)[big]))
         worst_d = max(worst_d, np.max(np.abs(dc - dref)) / np.max(np.abs(dref)))
     print(f"coef vs Problem.table: {worst:.3g}, dcoef vs d_l: {worst_d:.3g} (entry-wise relative; d: to the max entry)")
@@ -94,7 +101,7 @@ def test_public_header_is_plain_c_and_names_carry_the_hash(built):
     key = axbeam.model(axbeam.load_scene(SCENE, {"time.t_end": 0.5})).key
     digest = key.rsplit("-", 1)[-1]
     (header,) = out.glob("*scene.h")
-    prefix = header.name[:-len("scene.h")]
+    prefix = header.name[: -len("scene.h")]
     assert digest in prefix
     text = header.read_text()
     code = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
@@ -104,8 +111,9 @@ def test_public_header_is_plain_c_and_names_carry_the_hash(built):
     assert (out / f"lib{prefix}scene.a").is_file()
     nm = shutil.which("nm")
     if nm:
-        names = subprocess.run([nm, "-g", "--defined-only", str(out / f"lib{prefix}scene.a")], capture_output=True,
-                               text=True, check=True).stdout
+        names = subprocess.run(
+            [nm, "-g", "--defined-only", str(out / f"lib{prefix}scene.a")], capture_output=True, text=True, check=True
+        ).stdout
         symbols = [line.split()[-1] for line in names.splitlines() if len(line.split()) == 3]
         assert symbols and all(digest in sym for sym in symbols), [s_ for s_ in symbols if digest not in s_]
 

@@ -1,6 +1,7 @@
 """Faults a user's machine hands the tool (issue 9): damaged caches, concurrent builds, values that
 go non-finite, expressions that are NaN somewhere, and solver failures that must speak the scene's
 language and keep the trajectory up to the failure."""
+
 import os
 import subprocess
 import sys
@@ -66,12 +67,18 @@ def test_damaged_shipped_model_says_how_to_regenerate(tmp_path, monkeypatch):
 
 
 def test_concurrent_builders_of_one_model_all_succeed(tmp_path):
-    code = ("import axbeam; from axbeam.models import ensure_model; from axbeam.spec import model_spec; "
-            "m = ensure_model(model_spec('clamped-free', False, 2, ['damping']), log=lambda s: None); "
-            "print(m['tip'].n_in())")
+    code = (
+        "import axbeam; from axbeam.models import ensure_model; from axbeam.spec import model_spec; "
+        "m = ensure_model(model_spec('clamped-free', False, 2, ['damping']), log=lambda s: None); "
+        "print(m['tip'].n_in())"
+    )
     env = dict(os.environ, AXBEAM_CACHE=str(tmp_path))
-    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True, env=env) for _ in range(4)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+        )
+        for _ in range(4)
+    ]
     outs = [p.communicate(timeout=300) for p in procs]
     assert all(p.returncode == 0 for p in procs), [o[1][-300:] for o in outs]
     assert [o[0].split() for o in outs] == [["2"]] * 4
@@ -97,7 +104,7 @@ def test_step_limit_names_the_key_and_keeps_the_trajectory():
     assert "`solver.max_steps` = 50" in r.message and "after t = " in r.message and "\n" not in r.message
     good = np.isfinite(r.tip)
     assert good[0] and good.sum() > 10 and not good[-1]
-    assert np.all(good[:good.sum()])             # finite up to the failure, NaN after
+    assert np.all(good[: good.sum()])  # finite up to the failure, NaN after
 
 
 def test_cache_pruning_removes_only_what_axbeam_wrote(tmp_path):
@@ -107,8 +114,13 @@ def test_cache_pruning_removes_only_what_axbeam_wrote(tmp_path):
     assert _run(code, tmp_path).stdout.split() == ["True"]
     mine = tmp_path / "notes.txt"
     mine.write_text("not axbeam's")
-    cli = lambda *a: subprocess.run([sys.executable, "-m", "axbeam", "cache", *a], capture_output=True, text=True,
-                                    env=dict(os.environ, AXBEAM_CACHE=str(tmp_path)), timeout=60)
+    cli = lambda *a: subprocess.run(
+        [sys.executable, "-m", "axbeam", "cache", *a],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, AXBEAM_CACHE=str(tmp_path)),
+        timeout=60,
+    )
     before = len(list(tmp_path.glob("*.so")))
     assert before >= 2
     kept = cli("--older-than", "1")

@@ -1,5 +1,6 @@
-"""`axbeam fit` (runtime/fit.py): CVODES forward sensitivities against finite differences of
+"""`axbeam fit` (runtime/studies/fit.py): CVODES forward sensitivities against finite differences of
 simulate, and recovery of known beam numbers from a noisy simulated tip signal."""
+
 import json
 from pathlib import Path
 
@@ -7,7 +8,7 @@ import numpy as np
 
 import axbeam
 from axbeam.cli import main
-from axbeam.runtime.fit import TipModel
+from axbeam.runtime.studies.fit import TipModel
 
 SCENE = str(Path(__file__).resolve().parent.parent / "scenes" / "gravity-damping-inertia.toml")
 SET = {"time.t_end": 0.3, "time.dt_out": 0.005}
@@ -25,8 +26,9 @@ def test_sensitivities_against_finite_differences_of_simulate():
     assert np.max(np.abs(y - r.tip)) < 5e-8 * np.max(np.abs(r.tip))
     for j, k in enumerate(NAMES):
         h = 1e-4 * TRUE[j]
-        tips = [axbeam.simulate(sc, rtol=1e-11, atol=1e-14, overrides={f"beam.{k}": TRUE[j] + s * h}).tip
-                for s in (1, -1)]
+        tips = [
+            axbeam.simulate(sc, rtol=1e-11, atol=1e-14, overrides={f"beam.{k}": TRUE[j] + s * h}).tip for s in (1, -1)
+        ]
         fd = (tips[0] - tips[1]) / (2 * h)
         assert np.max(np.abs(J[:, j] - fd)) < 5e-6 * np.max(np.abs(fd)), k
 
@@ -44,8 +46,13 @@ def test_recovers_known_parameters_within_their_intervals(tmp_path, capsys):
     rng = np.random.default_rng(1)
     sigma = 1e-4
     data = tmp_path / "tip.csv"
-    np.savetxt(data, np.column_stack([r.t, r.tip + sigma * rng.standard_normal(r.t.size)]), delimiter=",",
-               header="t,tip", comments="")
+    np.savetxt(
+        data,
+        np.column_stack([r.t, r.tip + sigma * rng.standard_normal(r.t.size)]),
+        delimiter=",",
+        header="t,tip",
+        comments="",
+    )
     out = tmp_path / "fit"
     start = ["--set", "beam.EI=110", "--set", "beam.kv=0.0011", "--set", "beam.M_L=0.1125"]
     args = ["fit", SCENE, "--data", str(data), "--params", "EI,kv,M_L", "--out", str(out)]

@@ -1,4 +1,5 @@
 """Generated code stays current with the generator, and models are reused or regenerated as they should."""
+
 import difflib
 import json
 from pathlib import Path
@@ -16,7 +17,8 @@ SCENES = sorted((ROOT / "scenes").glob("*.toml"))
 
 def shipped_specs():
     """The models of the shipped scenes, and the FEM model of `axbeam paper`'s Fig. 3."""
-    from axbeam.runtime.paper import FEM
+    from axbeam.runtime.studies.paper import FEM
+
     specs = {}
     fem = [f"{k}={v}" for k, v in FEM.items()]
     for path, overrides in [(p, []) for p in SCENES] + [(ROOT / "scenes" / "paper-retraction.toml", fem)]:
@@ -46,24 +48,35 @@ def test_committed_model_is_current(spec, scene, tmp_path):
         if name == "manifest.json":
             assert _without_timing(old) == _without_timing(new), f"manifest differs: {fix}"
         elif old != new:
-            diff = "".join(list(difflib.unified_diff(
-                old.decode(errors="replace").splitlines(True), new.decode(errors="replace").splitlines(True),
-                f"generated/{key}/{name}", "regenerated"))[:40]) if not name.endswith(".casadi") else ""
+            diff = (
+                "".join(
+                    list(
+                        difflib.unified_diff(
+                            old.decode(errors="replace").splitlines(True),
+                            new.decode(errors="replace").splitlines(True),
+                            f"generated/{key}/{name}",
+                            "regenerated",
+                        )
+                    )[:40]
+                )
+                if not name.endswith(".casadi")
+                else ""
+            )
             pytest.fail(f"{name} differs from a fresh generation: {fix}\n{diff}")
 
 
 def test_generated_c_says_what_made_it():
-    for spec, scene in shipped_specs():
+    for spec, _scene in shipped_specs():
         folder = GENERATED_DIR / model_key(spec)
         head = next(folder.glob("*_model.c")).read_text().splitlines()[0]
         assert "axbeam generated model" in head and spec["basis"] in head
         for other in ("example.c", "Makefile"):
             assert "axbeam" in (folder / other).read_text().splitlines()[0] + (folder / other).read_text()[:400]
-        assert "/work" not in (folder / "manifest.json").read_text()   # no machine paths
+        assert "/work" not in (folder / "manifest.json").read_text()  # no machine paths
 
 
 def test_model_reused_when_current_and_regenerated_when_spec_changes(tmp_path, monkeypatch):
-    monkeypatch.setenv("AXBEAM_CACHE", str(tmp_path))     # a model not shipped goes to the cache
+    monkeypatch.setenv("AXBEAM_CACHE", str(tmp_path))  # a model not shipped goes to the cache
     spec = model_spec("clamped-free", False, 1, [])
     messages = []
     m1 = ensure_model(spec, log=messages.append)
@@ -112,28 +125,38 @@ def test_running_a_scene_imports_no_sympy():
     """With the generated code in place the hot path is sympy-free (checked in a fresh interpreter)."""
     import subprocess
     import sys
-    code = ("import sys, axbeam; r = axbeam.simulate(sys.argv[1], 'cvodes-adams'); "
-            "print(r.success, 'sympy' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code, str(ROOT / "scenes" / "free-vibration.toml")],
-                         capture_output=True, text=True, check=True).stdout.split()
+
+    code = (
+        "import sys, axbeam; r = axbeam.simulate(sys.argv[1], 'cvodes-adams'); print(r.success, 'sympy' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(ROOT / "scenes" / "free-vibration.toml")],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
     assert out == ["True", "False"], out
 
 
 def test_model_key_covers_the_derivation_code(tmp_path, monkeypatch):
     """Any change to derive/ gives a new generator version, so a cached model is never reused stale."""
+    import copy as copy_module
     import importlib.util
     import shutil
 
     from axbeam import spec as spec_mod
+
     copy = tmp_path / "derive"
     shutil.copytree(Path(importlib.util.find_spec("axbeam.derive").submodule_search_locations[0]), copy)
     real = importlib.util.find_spec
 
     def find(name, *a):
         found = real(name, *a)
-        if name == "axbeam.derive":
-            found.submodule_search_locations[:] = [str(copy)]
+        if name == "axbeam.derive":          # a copy of the spec: the imported module's own stays as it was
+            found = copy_module.copy(found)
+            found.submodule_search_locations = [str(copy)]
         return found
+
     monkeypatch.setattr(importlib.util, "find_spec", find)
     spec_mod.generator_version.cache_clear()
     before = model_key(model_spec("clamped-free", False, 2, []))
@@ -151,5 +174,7 @@ def test_no_orphan_model_folders():
     tree never carries code that nothing tests."""
     wanted = {model_key(spec) for spec, _ in shipped_specs()}
     present = {p.name for p in GENERATED_DIR.iterdir() if p.is_dir() and not p.name.startswith("__")}
-    assert present == wanted, (f"orphans: {sorted(present - wanted)} (delete them); "
-                               f"missing: {sorted(wanted - present)} (axbeam derive SCENE --force)")
+    assert present == wanted, (
+        f"orphans: {sorted(present - wanted)} (delete them); "
+        f"missing: {sorted(wanted - present)} (axbeam derive SCENE --force)"
+    )

@@ -2,6 +2,7 @@
 inertia, repeated U = 0 crossings, a retraction to 1 % of l0, n = 40 on a moving beam, a mode's
 tip value passing zero, and the continuity of M_L -> 0 and J_L -> 0. Each asserts numbers
 measured when it was written (stated beside the tolerance)."""
+
 import copy
 from pathlib import Path
 
@@ -16,10 +17,14 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def scene(n=4, t_end=4.0, dt_out=0.005, **keys):
-    d = {"beam": {"rho_A": 0.5, "EI": 100.0, "l0": 3.0, "M_L": 0.125},
-         "modes": {"basis": "clamped-mass", "n": n}, "motion": {"axial": "prescribed", "l": "2.5 - 0.5*t"},
-         "initial": {"xi": [0.01]}, "solver": {"method": "auto", "rtol": 1e-10, "atol": 1e-12},
-         "time": {"t_end": t_end, "dt_out": dt_out}}
+    d = {
+        "beam": {"rho_A": 0.5, "EI": 100.0, "l0": 3.0, "M_L": 0.125},
+        "modes": {"basis": "clamped-mass", "n": n},
+        "motion": {"axial": "prescribed", "l": "2.5 - 0.5*t"},
+        "initial": {"xi": [0.01]},
+        "solver": {"method": "auto", "rtol": 1e-10, "atol": 1e-12},
+        "time": {"t_end": t_end, "dt_out": dt_out},
+    }
     for k, v in keys.items():
         table, key = k.split("__")
         d.setdefault(table, {})[key] = v
@@ -32,7 +37,7 @@ def test_heavy_tip_root_approaches_the_lumped_mass_limit(M, tol):
     33/140 of it at the tip) beta_1^4 (M + 33/140) / 3 -> 1 like 1/M^2 (measured 1.5e-5, 1.6e-7,
     1.6e-9 at M = 10, 100, 1000)."""
     beta = make_basis("clamped-mass", 3, rho_A=0.5, M_L=M * 0.5).roots(1.0)[0]
-    assert abs(beta ** 4 * (M + 33 / 140) / 3 - 1) < tol
+    assert abs(beta**4 * (M + 33 / 140) / 3 - 1) < tol
     assert abs(beta / (3 / M) ** 0.25 - 1) < 0.6 / M
 
 
@@ -69,8 +74,10 @@ def test_tip_mass_to_zero_is_continuous():
     frequency by ~M and the phase accumulates over the run)."""
     base = dict(solver__method="cvodes-adams", solver__rtol=1e-12, solver__atol=1e-14)
     r0 = axbeam.simulate(scene(beam__M_L=0.0, **base))
-    d = [np.abs(axbeam.simulate(scene(beam__M_L=m, **base)).tip - r0.tip).max() / np.abs(r0.tip).max()
-         for m in (1e-9, 1e-7)]
+    d = [
+        np.abs(axbeam.simulate(scene(beam__M_L=m, **base)).tip - r0.tip).max() / np.abs(r0.tip).max()
+        for m in (1e-9, 1e-7)
+    ]
     assert d[0] < 1e-6
     assert abs(d[1] / d[0] / 100 - 1) < 0.02, d
 
@@ -78,8 +85,9 @@ def test_tip_mass_to_zero_is_continuous():
 def test_long_free_vibration_has_no_secular_drift():
     """200 s at fixed length: `auto` takes the exact flow (matrix exponential per output step), whose
     energy balance holds to rounding (measured 9.0e-13); CVODES Adams at rtol 1e-12 drifts 3.3e-7."""
-    r = axbeam.simulate(axbeam.load_scene(ROOT / "scenes" / "free-vibration.toml",
-                                          ["time.t_end=200", "time.dt_out=0.01"]))
+    r = axbeam.simulate(
+        axbeam.load_scene(ROOT / "scenes" / "free-vibration.toml", ["time.t_end=200", "time.dt_out=0.01"])
+    )
     assert r.success and r.method == "exact"
     assert r.energy_error < 1e-11
 
@@ -102,10 +110,11 @@ def test_static_initial_state_stays_put_and_removes_the_drop_transient():
     it (U jumps to 0.25 m/s at t = 0, and the sag follows l), the largest modal velocity is 0.089
     of an undeflected start's."""
     g, l = 9.81, 1.5
-    fixed = axbeam.simulate(scene(n=6, t_end=0.5, dt_out=0.001, beam__g=g, motion__l=str(l),
-                                  initial__xi=[0.0], initial__static=True))
+    fixed = axbeam.simulate(
+        scene(n=6, t_end=0.5, dt_out=0.001, beam__g=g, motion__l=str(l), initial__xi=[0.0], initial__static=True)
+    )
     assert fixed.success and np.abs(fixed.xidot).max() < 1e-12
-    closed = 0.5 * g * l ** 4 / (8 * 100.0) + 0.125 * g * l ** 3 / (3 * 100.0)
+    closed = 0.5 * g * l**4 / (8 * 100.0) + 0.125 * g * l**3 / (3 * 100.0)
     assert abs(abs(fixed.tip[0]) / closed - 1) < 2e-6
     assert np.ptp(fixed.tip) / abs(fixed.tip[0]) < 1e-12
     moving = dict(n=4, t_end=2.0, beam__g=g, motion__l="1.0 + 0.25*t", initial__xi=[0.0])
@@ -121,8 +130,16 @@ def test_damped_retraction_to_one_percent_goes_implicit():
     and `auto` must go implicit: BDF (measured 6 967 steps, 0.06 s; Adams at the same tolerance
     runs ~2e6 steps) holds the balance to 1e-6 (measured 1.9e-7). Undamped, `auto` keeps Adams, which
     is right: BDF then needs 2x Adams' steps and holds the balance 5x worse (benchmarks, n = 2)."""
-    r = axbeam.simulate(scene(t_end=2.0, dt_out=0.001, beam__kv=1e-4, motion__l="0.025 + 2.475*(1 - t/2)**2",
-                              solver__rtol=1e-8, solver__atol=1e-10))
+    r = axbeam.simulate(
+        scene(
+            t_end=2.0,
+            dt_out=0.001,
+            beam__kv=1e-4,
+            motion__l="0.025 + 2.475*(1 - t/2)**2",
+            solver__rtol=1e-8,
+            solver__atol=1e-10,
+        )
+    )
     assert r.success, r.message
     assert r.method == "cvodes-bdf"
     assert r.stats["nsteps"] < 20000
@@ -148,8 +165,10 @@ def test_rotary_inertia_to_zero_is_continuous():
     the tip moves by 1.25e-8 of max|tip| at J_L = 1e-9 and 100.0x that at 1e-7 (measured)."""
     base = dict(solver__method="cvodes-adams", solver__rtol=1e-12, solver__atol=1e-14, t_end=2.0)
     r0 = axbeam.simulate(scene(**base))
-    d = [np.abs(axbeam.simulate(scene(beam__J_L=j, **base)).tip - r0.tip).max() / np.abs(r0.tip).max()
-         for j in (1e-9, 1e-7)]
+    d = [
+        np.abs(axbeam.simulate(scene(beam__J_L=j, **base)).tip - r0.tip).max() / np.abs(r0.tip).max()
+        for j in (1e-9, 1e-7)
+    ]
     assert d[0] < 1e-7
     assert abs(d[1] / d[0] / 100 - 1) < 0.02, d
 
@@ -162,8 +181,9 @@ def test_tip_inertia_through_a_zero_of_a_mode_tip_value():
     basis = make_basis("clamped-mass", 4, rho_A=0.5, M_L=0.125, J_L=0.05)
     tips = np.array([basis.tip(l)[1] for l in (1.45, 1.5, 1.55)])
     assert tips[0] < 0 < tips[2] and abs(tips[0] + tips[2] - 2 * tips[1]) < 0.02 * abs(tips[2] - tips[0])
-    runs = [axbeam.simulate(scene(t_end=2.0, dt_out=dt, beam__J_L=0.05, motion__l="1.2 + 0.8*t"))
-            for dt in (0.002, 0.001)]
+    runs = [
+        axbeam.simulate(scene(t_end=2.0, dt_out=dt, beam__J_L=0.05, motion__l="1.2 + 0.8*t")) for dt in (0.002, 0.001)
+    ]
     assert all(r.success for r in runs)
     assert max(r.energy_error for r in runs) < 5e-11
     d2 = [np.abs(np.diff(r.tip, 2)).max() / np.abs(r.tip).max() for r in runs]

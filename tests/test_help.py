@@ -1,6 +1,7 @@
 """`axbeam --help`, `-h` and `axbeam SUB --help` for every sub-command: exit 0, the usage line,
 every option of the sub-command named, nothing on stderr (issue 20: a "%" in a help text made
 argparse crash on `axbeam --help`)."""
+
 import argparse
 import shutil
 import subprocess
@@ -21,8 +22,22 @@ COMMANDS = _commands()
 
 def test_every_command_is_listed():
     """The list the parametrised test below runs over is the parser's own, and holds them all."""
-    assert {"run", "accuracy", "keys", "derive", "paper", "modes", "floquet", "cache", "linearize",
-            "sweep", "fit", "export", "export-c", "optimize"} <= set(COMMANDS)
+    assert {
+        "run",
+        "accuracy",
+        "keys",
+        "derive",
+        "paper",
+        "modes",
+        "floquet",
+        "cache",
+        "linearize",
+        "sweep",
+        "fit",
+        "export",
+        "export-c",
+        "optimize",
+    } <= set(COMMANDS)
 
 
 @pytest.mark.parametrize("flag", ["--help", "-h"])
@@ -38,7 +53,7 @@ def test_top_level_help(capsys, flag):
 def test_sub_command_help(capsys, command):
     assert main([command, "--help"]) == 0
     out, err = capsys.readouterr()
-    prog = COMMANDS[command].prog            # an alias (export-c) shows its command's name
+    prog = COMMANDS[command].prog  # an alias (export-c) shows its command's name
     assert prog.startswith("axbeam ") and out.startswith(f"usage: {prog}") and err == ""
     for action in COMMANDS[command]._actions:
         for option in action.option_strings:

@@ -5,6 +5,7 @@ written into --out (or next to it) and every file the user had left as it was. M
 in validation and run `main()` in-process; the signals run in a subprocess as well. The faults of
 the cache (damaged libraries and manifests, concurrent builders) are in tests/test_faults.py.
 """
+
 from __future__ import annotations
 
 import os
@@ -20,81 +21,33 @@ import axbeam
 from axbeam import build
 from axbeam.cli import main
 from axbeam.errors import AxbeamError
-from axbeam.runtime import outputs
+from axbeam.runtime.outputs import files as outputs
+from helpers import catches_sigterm, leftovers, refused, run_scene, scene_text, snapshot
 
 ROOT = Path(__file__).resolve().parent.parent
 FREE = ROOT / "scenes" / "free-vibration.toml"
 
-BASE = {
-    "": 'name = "hostile"',
-    "beam": "rho_A = 0.5\nEI = 100.0\nl0 = 3.0\nM_L = 0.125",
-    "modes": 'basis = "clamped-mass"\nn = 2',
-    "motion": 'axial = "prescribed"\nl = "2.0"',
-    "initial": "xi = [0.01]",
-    "solver": "rtol = 1e-10\natol = 1e-12",
-    "time": "t_end = 0.02\ndt_out = 0.001",
-}
-
-
-def scene_text(**sections) -> str:
-    """The base scene with whole sections replaced (section=None drops it); `top` is the top level."""
-    parts = dict(BASE)
-    for name, body in sections.items():
-        parts["" if name == "top" else name] = body
-    return "\n".join((f"[{k}]\n{v}" if k else v) for k, v in parts.items() if v is not None) + "\n"
-
-
-def snapshot(root: Path) -> dict:
-    """Every entry under root: its kind and content (files), target (links) or mode (folders)."""
-    seen = {}
-    for dirpath, dirnames, filenames in os.walk(root):
-        for name in dirnames + filenames:
-            p = Path(dirpath) / name
-            rel = str(p.relative_to(root))
-            if p.is_symlink():
-                seen[rel] = ("link", os.readlink(p))
-            elif p.is_dir():
-                seen[rel] = ("dir", p.stat().st_mode)
-            else:
-                seen[rel] = ("file", p.read_bytes() if p.stat().st_size < 10_000_000 else p.stat().st_size)
-    return seen
-
-
-@pytest.fixture
-def user(tmp_path):
-    """A user's folder: an output folder with a file of theirs, and a file beside it."""
-    (tmp_path / "out").mkdir()
-    (tmp_path / "out" / "notes.txt").write_text("the user's notes")
-    (tmp_path / "thesis.tex").write_text("\\documentclass{article}")
-    return tmp_path
-
-
-def refused(capsys, argv, root: Path, before: dict | None = None, code: int = 2, needle: str = "") -> str:
-    """main(argv) ends with `code`, one stderr line, and nothing under root changed."""
-    before = snapshot(root) if before is None else before
-    got = main([str(a) for a in argv])
-    err = capsys.readouterr().err
-    lines = err.strip().splitlines()
-    assert got == code, err
-    assert len(lines) == 1 and lines[0].startswith("axbeam: error: "), err
-    assert len(lines[0]) < 600, lines[0]
-    assert snapshot(root) == before, "the user's files changed"
-    assert needle in lines[0], lines[0]
-    return lines[0]
-
-
-def run_scene(capsys, user, text: str, *extra, needle: str = "", code: int = 2, name="s.toml") -> str:
-    path = user / name
-    path.write_text(text)
-    return refused(capsys, ["run", path, "--out", user / "out", "--quiet", *extra], user, needle=needle, code=code)
-
 
 # ----------------------------------------------------------------------------- expressions that are NaN
 
-@pytest.mark.parametrize("l", ["2 + 0*sqrt(-1)", "2*t/t", "2 + log(t - 1)", "2 + sqrt(t - 0.01)",
-                               "1/(t - 0.01)", "2 + 1e308*1e308*t", "2 + 0*log(0)", "2 + tan(1.5707963267948966 + t*0)",
-                               "sqrt(-t) + 2", "where(t < 0.005, 2, sqrt(-t))", "2 + max(t, 1e308*1e308)",
-                               "where(t < 0.005, 2, 2 + 1/(t - 0.007))"])
+
+@pytest.mark.parametrize(
+    "l",
+    [
+        "2 + 0*sqrt(-1)",
+        "2*t/t",
+        "2 + log(t - 1)",
+        "2 + sqrt(t - 0.01)",
+        "1/(t - 0.01)",
+        "2 + 1e308*1e308*t",
+        "2 + 0*log(0)",
+        "2 + tan(1.5707963267948966 + t*0)",
+        "sqrt(-t) + 2",
+        "where(t < 0.005, 2, sqrt(-t))",
+        "2 + max(t, 1e308*1e308)",
+        "where(t < 0.005, 2, 2 + 1/(t - 0.007))",
+    ],
+)
 def test_motion_l_not_finite_somewhere(capsys, user, l):
     run_scene(capsys, user, scene_text(motion=f'axial = "prescribed"\nl = "{l}"'), needle="motion.l")
 
@@ -104,24 +57,40 @@ def test_motion_F_not_finite_somewhere(capsys, user, F):
     run_scene(capsys, user, scene_text(motion=f'axial = "force"\nF = "{F}"\nl_init = 2.0'), needle="motion.F")
 
 
-@pytest.mark.parametrize("l, what", [("__import__('os').system('touch pwned')", "motion.l"),
-                                     ("t.__class__", "motion.l"), ("lambda: 2", "motion.l"),
-                                     ("2 if t else 1", "motion.l"), ("(" * 2000 + "2" + ")" * 2000, "motion.l"),
-                                     ("t" + "+t" * 200000, "motion.l"), ("2 ^ t", "motion.l"),
-                                     ("open('x')", "motion.l"), ("", "motion.l"),
-                                     ("where(t.__class__ < 1, 1, 2)", "motion.l"),
-                                     ("min(t, __import__('os').system('touch pwned'))", "motion.l"),
-                                     ("where(t < 1, 2, open('pwned', 'w'))", "motion.l"),
-                                     ("where(t < (lambda: 1)(), 2, 1)", "motion.l"),
-                                     ("max(" * 3000 + "t" + ", 1)" * 3000, "motion.l"),
-                                     ("where(t < 1, 2, " * 1000 + "2" + ")" * 1000, "motion.l")])
+@pytest.mark.parametrize(
+    "l, what",
+    [
+        ("__import__('os').system('touch pwned')", "motion.l"),
+        ("t.__class__", "motion.l"),
+        ("lambda: 2", "motion.l"),
+        ("2 if t else 1", "motion.l"),
+        ("(" * 2000 + "2" + ")" * 2000, "motion.l"),
+        ("t" + "+t" * 200000, "motion.l"),
+        ("2 ^ t", "motion.l"),
+        ("open('x')", "motion.l"),
+        ("", "motion.l"),
+        ("where(t.__class__ < 1, 1, 2)", "motion.l"),
+        ("min(t, __import__('os').system('touch pwned'))", "motion.l"),
+        ("where(t < 1, 2, open('pwned', 'w'))", "motion.l"),
+        ("where(t < (lambda: 1)(), 2, 1)", "motion.l"),
+        ("max(" * 3000 + "t" + ", 1)" * 3000, "motion.l"),
+        ("where(t < 1, 2, " * 1000 + "2" + ")" * 1000, "motion.l"),
+    ],
+)
 def test_expressions_never_run_code(capsys, user, l, what):
     run_scene(capsys, user, scene_text(motion=f"axial = \"prescribed\"\nl = '''{l}'''"), needle=what)
     assert not (user / "pwned").exists() and not Path("pwned").exists()
 
 
-@pytest.mark.parametrize("table, needle", [("/dev/zero", "motion.F_table"), ("missing.csv", "file not found"),
-                                          (".", "motion.F_table"), ("t.csv", "header line")])
+@pytest.mark.parametrize(
+    "table, needle",
+    [
+        ("/dev/zero", "motion.F_table"),
+        ("missing.csv", "file not found"),
+        (".", "motion.F_table"),
+        ("t.csv", "header line"),
+    ],
+)
 def test_force_tables_refused(capsys, user, table, needle):
     (user / "t.csv").write_text("time,force\n0,1\n1,1\n")
     run_scene(capsys, user, scene_text(motion=f'axial = "force"\nF_table = "{table}"\nl_init = 2.0'), needle=needle)
@@ -133,8 +102,18 @@ def test_length_leaves_range(capsys, user):
 
 # ----------------------------------------------------------------------------- resource limits
 
-@pytest.mark.parametrize("basis, n", [("clamped-mass", 61), ("clamped-free", 100000), ("frozen", 61),
-                                      ("hermite-fe", 514), ("hermite-fe", 100000), ("clamped-mass", 10**18)])
+
+@pytest.mark.parametrize(
+    "basis, n",
+    [
+        ("clamped-mass", 61),
+        ("clamped-free", 100000),
+        ("frozen", 61),
+        ("hermite-fe", 514),
+        ("hermite-fe", 100000),
+        ("clamped-mass", 10**18),
+    ],
+)
 def test_n_per_basis(capsys, user, basis, n):
     line = run_scene(capsys, user, scene_text(modes=f'basis = "{basis}"\nn = {n}'), needle="modes.n")
     assert str(n) in line and ("<= 512" if basis == "hermite-fe" else "<= 60") in line
@@ -142,12 +121,23 @@ def test_n_per_basis(capsys, user, basis, n):
 
 def test_n_limit_from_set(capsys, user):
     (user / "s.toml").write_text(scene_text())
-    refused(capsys, ["run", user / "s.toml", "--out", user / "out", "--set", "modes.n=100000"], user,
-            needle="--set modes.n=100000")
+    refused(
+        capsys,
+        ["run", user / "s.toml", "--out", user / "out", "--set", "modes.n=100000"],
+        user,
+        needle="--set modes.n=100000",
+    )
 
 
-@pytest.mark.parametrize("time_", ["t_end = 0.02\ndt_out = 1e-12", "t_end = 2e6\ndt_out = 1.0",
-                                   "t_end = 1e300\ndt_out = 1e-300", "t_end = 1e9\ndt_out = 1e-3"])
+@pytest.mark.parametrize(
+    "time_",
+    [
+        "t_end = 0.02\ndt_out = 1e-12",
+        "t_end = 2e6\ndt_out = 1.0",
+        "t_end = 1e300\ndt_out = 1e-300",
+        "t_end = 1e9\ndt_out = 1e-3",
+    ],
+)
 def test_output_rows(capsys, user, time_):
     line = run_scene(capsys, user, scene_text(time=time_), needle="time.dt_out")
     assert "rows" in line and "memory" in line
@@ -155,8 +145,12 @@ def test_output_rows(capsys, user, time_):
 
 def test_output_values_limit_scales_with_n(capsys, user):
     # 5e5 rows are allowed at n = 2 but not at n = 60 (rows x columns)
-    line = run_scene(capsys, user, scene_text(modes='basis = "clamped-mass"\nn = 60',
-                                              time="t_end = 5.0\ndt_out = 1e-5"), needle="time.dt_out")
+    line = run_scene(
+        capsys,
+        user,
+        scene_text(modes='basis = "clamped-mass"\nn = 60', time="t_end = 5.0\ndt_out = 1e-5"),
+        needle="time.dt_out",
+    )
     assert "n = 60" in line
 
 
@@ -188,8 +182,10 @@ def test_scene_not_utf8(capsys, user):
     refused(capsys, ["run", user / "s.toml", "--out", user / "out"], user, needle="s.toml")
 
 
-@pytest.mark.parametrize("value", ["[" * 3000 + "]" * 3000, "{a = " * 3000 + "1" + "}" * 3000,
-                                   "[" * 9 + "1.0" + "]" * 9, "[[[[[[[[[[1.0]]]]]]]]]]"])
+@pytest.mark.parametrize(
+    "value",
+    ["[" * 3000 + "]" * 3000, "{a = " * 3000 + "1" + "}" * 3000, "[" * 9 + "1.0" + "]" * 9, "[[[[[[[[[[1.0]]]]]]]]]]"],
+)
 def test_nesting_depth(capsys, user, value):
     line = run_scene(capsys, user, scene_text(initial=f"xi = {value}"))
     assert "levels" in line or "deep" in line
@@ -203,21 +199,35 @@ def test_nesting_depth_of_a_dict(tmp_path):
         axbeam.scene_from_dict({"beam": deep})
 
 
-@pytest.mark.parametrize("beam", ["rho_A = 0.5\nEI = " + "9" * 400 + "\nl0 = 3.0",
-                                  "rho_A = 0.5\nEI = " + "9" * 5000 + "\nl0 = 3.0",
-                                  "rho_A = 0.5\nEI = 1e400\nl0 = 3.0", "rho_A = 0.5\nEI = inf\nl0 = 3.0",
-                                  "rho_A = nan\nEI = 100.0\nl0 = 3.0",
-                                  "rho_A = 0.5\nEI = 100.0\nl0 = 3.0\ng = -" + "9" * 30])
+@pytest.mark.parametrize(
+    "beam",
+    [
+        "rho_A = 0.5\nEI = " + "9" * 400 + "\nl0 = 3.0",
+        "rho_A = 0.5\nEI = " + "9" * 5000 + "\nl0 = 3.0",
+        "rho_A = 0.5\nEI = 1e400\nl0 = 3.0",
+        "rho_A = 0.5\nEI = inf\nl0 = 3.0",
+        "rho_A = nan\nEI = 100.0\nl0 = 3.0",
+        "rho_A = 0.5\nEI = 100.0\nl0 = 3.0\ng = -" + "9" * 30,
+    ],
+)
 def test_literal_range(capsys, user, beam):
     run_scene(capsys, user, scene_text(beam=beam))
 
 
-@pytest.mark.parametrize("setting, needle", [("beam.EI=1e400", "beam.EI"), ("beam.EI=" + "9" * 400, "beam.EI"),
-                                             ("modes.n=" + "9" * 30, "modes.n"), ("modes.n=1e3", "modes.n"),
-                                             ("solver.max_steps=" + "9" * 12, "solver.max_steps"),
-                                             ("initial.xi=[1e999]", "initial.xi"), ("beam.EI=nan", "beam.EI"),
-                                             ("time.dt_out=-inf", "time.dt_out"),
-                                             ("initial.xi=" + "9" * 5000, "initial.xi")])
+@pytest.mark.parametrize(
+    "setting, needle",
+    [
+        ("beam.EI=1e400", "beam.EI"),
+        ("beam.EI=" + "9" * 400, "beam.EI"),
+        ("modes.n=" + "9" * 30, "modes.n"),
+        ("modes.n=1e3", "modes.n"),
+        ("solver.max_steps=" + "9" * 12, "solver.max_steps"),
+        ("initial.xi=[1e999]", "initial.xi"),
+        ("beam.EI=nan", "beam.EI"),
+        ("time.dt_out=-inf", "time.dt_out"),
+        ("initial.xi=" + "9" * 5000, "initial.xi"),
+    ],
+)
 def test_literal_range_in_set(capsys, user, setting, needle):
     (user / "s.toml").write_text(scene_text())
     refused(capsys, ["run", user / "s.toml", "--out", user / "out", "--set", setting], user, needle=needle)
@@ -232,49 +242,71 @@ def test_huge_integer_in_a_dict():
 
 # ----------------------------------------------------------------------------- other bad input
 
-@pytest.mark.parametrize("change, needle", [
-    ({"beam": "rho_A = 0.5\nEI = -100.0\nl0 = 3.0"}, "beam.EI"),
-    ({"beam": 'rho_A = 0.5\nEI = "hundred"\nl0 = 3.0'}, "beam.EI"),
-    ({"modes": 'basis = "clamped-mass"\nn = 0'}, "modes.n"),
-    ({"modes": 'basis = "clamped-mass"\nn = 2.5'}, "modes.n"),
-    ({"modes": 'basis = "fourier"\nn = 2'}, "modes.basis"),
-    ({"modes": 'basis = "hermite-fe"\nn = 3'}, "modes.n"),
-    ({"top": 'name = "hostile"\nbogus = 1'}, "bogus"),
-    ({"beam": "rho_A = 0.5\nEI = 100.0\nl0 = 3.0\nE = 1"}, "beam.E"),
-    ({"top": 'name = "hostile"\nbeam = 3', "beam": None}, "beam"),
-    ({"initial": "xi = [0.01, 0.0, 0.0]"}, "initial.xi"),
-    ({"initial": 'xi = ["a"]'}, "initial.xi"),
-    ({"solver": 'method = "euler"'}, "solver.method"),
-    ({"time": "t_end = -1.0"}, "time.t_end"),
-    ({"time": "t_end = 1.0\ndt_out = 2.0"}, "time.dt_out"),
-    ({"effects": "damping = true"}, "effects.damping"),
-    ({"motion": 'axial = "force"\nF = "0"'}, "motion.l_init"),
-    ({"top": 'name = "unclosed'}, "not valid TOML"),
-])
+
+@pytest.mark.parametrize(
+    "change, needle",
+    [
+        ({"beam": "rho_A = 0.5\nEI = -100.0\nl0 = 3.0"}, "beam.EI"),
+        ({"beam": 'rho_A = 0.5\nEI = "hundred"\nl0 = 3.0'}, "beam.EI"),
+        ({"modes": 'basis = "clamped-mass"\nn = 0'}, "modes.n"),
+        ({"modes": 'basis = "clamped-mass"\nn = 2.5'}, "modes.n"),
+        ({"modes": 'basis = "fourier"\nn = 2'}, "modes.basis"),
+        ({"modes": 'basis = "hermite-fe"\nn = 3'}, "modes.n"),
+        ({"top": 'name = "hostile"\nbogus = 1'}, "bogus"),
+        ({"beam": "rho_A = 0.5\nEI = 100.0\nl0 = 3.0\nE = 1"}, "beam.E"),
+        ({"top": 'name = "hostile"\nbeam = 3', "beam": None}, "beam"),
+        ({"initial": "xi = [0.01, 0.0, 0.0]"}, "initial.xi"),
+        ({"initial": 'xi = ["a"]'}, "initial.xi"),
+        ({"solver": 'method = "euler"'}, "solver.method"),
+        ({"time": "t_end = -1.0"}, "time.t_end"),
+        ({"time": "t_end = 1.0\ndt_out = 2.0"}, "time.dt_out"),
+        ({"effects": "damping = true"}, "effects.damping"),
+        ({"motion": 'axial = "force"\nF = "0"'}, "motion.l_init"),
+        ({"top": 'name = "unclosed'}, "not valid TOML"),
+    ],
+)
 def test_bad_values(capsys, user, change, needle):
     run_scene(capsys, user, scene_text(**change), needle=needle)
 
 
-@pytest.mark.parametrize("argv, needle", [(["frobnicate"], "invalid choice"), (["run", FREE], "--out"),
-                                          (["run", FREE, "--out", "{out}", "--set", "modes.n"], "KEY=VALUE"),
-                                          (["run", FREE, "--out", "{out}", "--set", "x.y=1"], "x.y"),
-                                          (["modes", FREE, "--l", "nan"], "--l"), (["modes", FREE, "--l", "7"], "--l"),
-                                          (["modes", FREE, "--n", "1000"], "modes.n"), ([], "required")])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["frobnicate"], "invalid choice"),
+        (["run", FREE], "--out"),
+        (["run", FREE, "--out", "{out}", "--set", "modes.n"], "KEY=VALUE"),
+        (["run", FREE, "--out", "{out}", "--set", "x.y=1"], "x.y"),
+        (["modes", FREE, "--l", "nan"], "--l"),
+        (["modes", FREE, "--l", "7"], "--l"),
+        (["modes", FREE, "--n", "1000"], "modes.n"),
+        ([], "required"),
+    ],
+)
 def test_command_line(capsys, user, argv, needle):
-    refused(capsys, [a.replace("{out}", str(user / "out")) if isinstance(a, str) else a for a in argv], user,
-            needle=needle)
+    refused(
+        capsys, [a.replace("{out}", str(user / "out")) if isinstance(a, str) else a for a in argv], user, needle=needle
+    )
 
 
-@pytest.mark.parametrize("call", [lambda: axbeam.run(123), lambda: axbeam.run(FREE, overrides=5),
-                                  lambda: axbeam.run(FREE, out=123), lambda: axbeam.load_scene(None),
-                                  lambda: axbeam.simulate(FREE, rtol="x"), lambda: axbeam.run(FREE, overrides=[3]),
-                                  lambda: axbeam.simulate(FREE, method=3)])
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: axbeam.run(123),
+        lambda: axbeam.run(FREE, overrides=5),
+        lambda: axbeam.run(FREE, out=123),
+        lambda: axbeam.load_scene(None),
+        lambda: axbeam.simulate(FREE, rtol="x"),
+        lambda: axbeam.run(FREE, overrides=[3]),
+        lambda: axbeam.simulate(FREE, method=3),
+    ],
+)
 def test_api_wrong_types(call):
     with pytest.raises(AxbeamError):
         call()
 
 
 # ----------------------------------------------------------------------------- --out
+
 
 def test_out_is_a_file(capsys, user):
     (user / "s.toml").write_text(scene_text())
@@ -349,8 +381,23 @@ def test_out_named_like_an_output_without_plots_is_fine(capsys, user):
     # --no-plots writes no tip.png: the user's tip.png/ is not in the way, and is kept
     (user / "out" / "tip.png").mkdir()
     (user / "out" / "tip.png" / "precious.dat").write_text("kept")
-    assert main(["run", str(FREE), "--out", str(user / "out"), "--quiet", "--no-plots",
-                 "--set", "time.t_end=0.01", "--set", "time.dt_out=0.001"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(FREE),
+                "--out",
+                str(user / "out"),
+                "--quiet",
+                "--no-plots",
+                "--set",
+                "time.t_end=0.01",
+                "--set",
+                "time.dt_out=0.001",
+            ]
+        )
+        == 0
+    )
     assert (user / "out" / "tip.png" / "precious.dat").read_text() == "kept"
     assert (user / "out" / "notes.txt").read_text() == "the user's notes"
     assert sorted(p.name for p in user.iterdir()) == ["out", "thesis.tex"]
@@ -360,28 +407,50 @@ def test_replaced_empty_out_keeps_permissions(user):
     out = user / "empty"
     out.mkdir(mode=0o700)
     os.chmod(out, 0o710)
-    assert main(["run", str(FREE), "--out", str(out), "--quiet", "--no-plots",
-                 "--set", "time.t_end=0.01", "--set", "time.dt_out=0.001"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(FREE),
+                "--out",
+                str(out),
+                "--quiet",
+                "--no-plots",
+                "--set",
+                "time.t_end=0.01",
+                "--set",
+                "time.dt_out=0.001",
+            ]
+        )
+        == 0
+    )
     assert (out.stat().st_mode & 0o777) == 0o710 and (out / "summary.json").exists()
 
 
 def test_scene_name_with_math_markup_plots(user):
     out = user / "markup"
-    assert main(["run", str(FREE), "--out", str(out), "--quiet", "--set", r"name=$\frac{a_{",
-                 "--set", "time.t_end=0.01", "--set", "time.dt_out=0.001"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(FREE),
+                "--out",
+                str(out),
+                "--quiet",
+                "--set",
+                r"name=$\frac{a_{",
+                "--set",
+                "time.t_end=0.01",
+                "--set",
+                "time.dt_out=0.001",
+            ]
+        )
+        == 0
+    )
     assert (out / "tip.png").stat().st_size > 0
 
 
 # ----------------------------------------------------------------------------- signals
-
-def _leftovers(*roots: Path) -> list[str]:
-    bad = []
-    for root in roots:
-        for dirpath, dirnames, filenames in os.walk(root):
-            for name in dirnames + filenames:
-                if name.startswith((".gen-", ".cc-", ".axbeam-probe-")) or ".tmp" in name:
-                    bad.append(str(Path(dirpath) / name))
-    return bad
 
 
 @pytest.mark.parametrize("where", ["write_csv", "plot_result", "_move_into_place", "simulate", "load_scene"])
@@ -389,21 +458,37 @@ def test_sigterm_at_any_point_leaves_nothing(capsys, user, monkeypatch, where):
     """SIGTERM delivered at a chosen point of an in-process run: exit 143, one line, no staging."""
     from axbeam.runtime import api
 
-    module, name = {"write_csv": (outputs, "write_csv"), "plot_result": (outputs, "plot_result"),
-                    "_move_into_place": (outputs, "_move_into_place"), "simulate": (api, "simulate"),
-                    "load_scene": (api, "load_scene")}[where]
+    module, name = {
+        "write_csv": (outputs, "write_csv"),
+        "plot_result": (outputs, "plot_result"),
+        "_move_into_place": (outputs, "_move_into_place"),
+        "simulate": (api, "simulate"),
+        "load_scene": (api, "load_scene"),
+    }[where]
     real = getattr(module, name)
 
     def hit(*args, **kw):
         os.kill(os.getpid(), signal.SIGTERM)
         return real(*args, **kw)
+
     monkeypatch.setattr(module, name, hit)
     before = snapshot(user)
-    got = main(["run", str(FREE), "--out", str(user / "out"), "--quiet",
-                "--set", "time.t_end=0.01", "--set", "time.dt_out=0.001"])
+    got = main(
+        [
+            "run",
+            str(FREE),
+            "--out",
+            str(user / "out"),
+            "--quiet",
+            "--set",
+            "time.t_end=0.01",
+            "--set",
+            "time.dt_out=0.001",
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert got == 143 and err == ["axbeam: interrupted"]
-    assert snapshot(user) == before and not _leftovers(user)
+    assert snapshot(user) == before and not leftovers(user)
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL or callable(signal.getsignal(signal.SIGTERM))
 
 
@@ -416,24 +501,34 @@ def test_sigterm_while_generating_a_model_leaves_no_gen_or_compiler_files(capsys
     def hit(*args, **kw):
         os.kill(os.getpid(), signal.SIGTERM)
         return real(*args, **kw)
+
     monkeypatch.setattr(build.subprocess, "run", hit)
-    got = main(["run", str(FREE), "--out", str(user / "out"), "--quiet", "--set", "modes.basis=clamped-free",
-                "--set", "modes.n=3", "--set", "effects.tip_mass=false", "--set", "beam.kv=0.001",
-                "--set", "time.t_end=0.01", "--set", "time.dt_out=0.001"])
+    got = main(
+        [
+            "run",
+            str(FREE),
+            "--out",
+            str(user / "out"),
+            "--quiet",
+            "--set",
+            "modes.basis=clamped-free",
+            "--set",
+            "modes.n=3",
+            "--set",
+            "effects.tip_mass=false",
+            "--set",
+            "beam.kv=0.001",
+            "--set",
+            "time.t_end=0.01",
+            "--set",
+            "time.dt_out=0.001",
+        ]
+    )
     assert got == 143, capsys.readouterr().err
     assert capsys.readouterr().err.strip().splitlines()[-1] == "axbeam: interrupted"
-    assert not _leftovers(user), _leftovers(user)
+    assert not leftovers(user), leftovers(user)
     assert not list(cache.rglob("*.so")) and not [p for p in (cache / "models").iterdir() if p.is_dir()]
     assert sorted(p.name for p in (user / "out").iterdir()) == ["notes.txt"]
-
-
-def _catches_sigterm(pid: int) -> bool:
-    try:
-        status = Path(f"/proc/{pid}/status").read_text()
-    except OSError:
-        return False
-    caught = int(next(line for line in status.splitlines() if line.startswith("SigCgt:")).split()[1], 16)
-    return bool(caught & (1 << (signal.SIGTERM - 1)))
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
@@ -444,12 +539,28 @@ def test_signal_to_a_running_process(user, sig, code):
     env = dict(os.environ, MPLBACKEND="Agg")
     # a shell without job control starts background jobs with SIGINT ignored, and Python then
     # keeps it ignored: the run under test gets the default disposition, as in a terminal
-    proc = subprocess.Popen([sys.executable, "-m", "axbeam", "run", str(FREE), "--out", str(user / "out"),
-                             "--quiet", "--set", "time.t_end=400"], env=env, cwd=user,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    deadline = time.monotonic() + 60          # until main() has installed its SIGTERM handler
-    while time.monotonic() < deadline and proc.poll() is None and not _catches_sigterm(proc.pid):
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "axbeam",
+            "run",
+            str(FREE),
+            "--out",
+            str(user / "out"),
+            "--quiet",
+            "--set",
+            "time.t_end=400",
+        ],
+        env=env,
+        cwd=user,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    deadline = time.monotonic() + 60  # until main() has installed its SIGTERM handler
+    while time.monotonic() < deadline and proc.poll() is None and not catches_sigterm(proc.pid):
         time.sleep(0.05)
     time.sleep(1.0)
     proc.send_signal(sig)
@@ -460,13 +571,14 @@ def test_signal_to_a_running_process(user, sig, code):
         raise
     assert proc.returncode == code, err
     assert err.strip().splitlines()[-1] == "axbeam: interrupted", err
-    assert snapshot(user) == before and not _leftovers(user)
+    assert snapshot(user) == before and not leftovers(user)
 
 
 def test_an_interrupt_inside_a_c_extension_is_still_an_interrupt():
     """A signal landing in casadi's SWIG layer surfaces as SystemError caused by the interrupt
     (seen under load: exit 1 with a traceback); main() finds the interrupt behind it."""
     from axbeam.cli import _interrupt_in, _Terminated
+
     for interrupt in (_Terminated(), KeyboardInterrupt()):
         try:
             try:

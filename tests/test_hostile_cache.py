@@ -1,9 +1,9 @@
 """The cache against hostile folders and faults (issue 20, item 3): it deletes only entries it can
 prove it wrote (our naming, our records, no symbolic link followed), an index file never names a
 path to delete, and a read-only, full or impossible cache, or a missing compiler, is one line."""
+
 from __future__ import annotations
 
-import hashlib
 import os
 import subprocess
 import sys
@@ -14,7 +14,7 @@ import pytest
 from axbeam import build
 from axbeam.cli import main
 from axbeam.errors import BuildError
-from axbeam.runtime import compiled
+from axbeam.runtime.system import glue as compiled
 
 ROOT = Path(__file__).resolve().parents[1]
 FREE = ROOT / "scenes" / "free-vibration.toml"
@@ -53,7 +53,7 @@ def user_folder(tmp_path, monkeypatch):
     (user / "timings" / "run.json").write_text("{}")
     (user / "photo.so").write_bytes(b"not a library")
     (user / "plugin-0123456789abcdef.so").write_bytes(b"my own build")
-    (user / "plugin-0123456789abcdef.so.sha256").write_text("0" * 64)     # a record that does not match
+    (user / "plugin-0123456789abcdef.so.sha256").write_text("0" * 64)  # a record that does not match
     (user / "draft.1234.tmp").write_text("unsaved work")
     (user / ".cc-abcdefgh").mkdir()
     (user / ".cc-abcdefgh" / "keep.txt").write_text("mine")
@@ -83,7 +83,7 @@ def test_clear_removes_our_entries_and_keeps_the_users(user_folder, capsys):
     src.write_text(C_SOURCE)
     lib = build.compile_library(src)
     assert lib.parent == user and Path(f"{lib}.sha256").exists()
-    assert not (user / build.MARKER).exists()          # a folder we did not create is not marked ours
+    assert not (user / build.MARKER).exists()  # a folder we did not create is not marked ours
     code, out, err = cli(["cache", "--clear"], capsys)
     assert code == 0 and err == [] and "removed 1 entries" in out
     assert snapshot(user) == before
@@ -96,7 +96,7 @@ def test_clear_in_our_own_cache_removes_everything_of_ours(tmp_path, monkeypatch
     src.write_text(C_SOURCE)
     lib = build.compile_library(src)
     assert (cache / build.MARKER).exists()
-    (cache / "probe-0123456789abcdef.4242.tmp").write_text("a staging leftover")   # ours by the marker
+    (cache / "probe-0123456789abcdef.4242.tmp").write_text("a staging leftover")  # ours by the marker
     (cache / "mine.txt").write_text("the user's")
     code, out, err = cli(["cache", "--clear"], capsys)
     assert code == 0 and "removed 2 entries" in out, out
@@ -118,7 +118,7 @@ def test_an_index_naming_a_users_file_deletes_nothing(tmp_path, monkeypatch):
         assert compiled.cached_library("axb_probe_x") is None
         assert victim.read_bytes() == b"the user's file"
     assert not build.verified(victim) and victim.read_bytes() == b"the user's file"
-    index.write_bytes(b"\xff\xfe garbage")                                 # a damaged index
+    index.write_bytes(b"\xff\xfe garbage")  # a damaged index
     assert compiled.cached_library("axb_probe_x") is None
 
 
@@ -126,6 +126,7 @@ def test_an_index_of_ours_is_used_and_a_damaged_library_in_the_cache_is_removed(
     cache = tmp_path / "cache"
     monkeypatch.setenv("AXBEAM_CACHE", str(cache))
     import casadi as ca
+
     x = ca.SX.sym("x")
     f = ca.Function("axb_probe_f", [x], [2 * x])
     lib = compiled.build_library("axb_probe_f", [f])
@@ -141,12 +142,14 @@ def test_an_unusable_cache_is_one_line(tmp_path, monkeypatch, capsys, case):
     blocker.write_text("x")
     if case == "under_a_file":
         cache = blocker / "cache"
-    elif case == "read_only":             # a read-only file system (as root, chmod would not stop us)
+    elif case == "read_only":  # a read-only file system (as root, chmod would not stop us)
         import errno
+
         cache = tmp_path / "ro"
 
         def read_only(self, *a, **kw):
             raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(self))
+
         monkeypatch.setattr(Path, "mkdir", read_only)
     else:
         cache = tmp_path / "link"
@@ -163,12 +166,14 @@ def test_an_unusable_cache_is_one_line(tmp_path, monkeypatch, capsys, case):
 def test_a_full_cache_is_one_line(tmp_path, monkeypatch):
     """A write that fails with ENOSPC (as on a full disk) is one line naming the cache."""
     import errno
+
     monkeypatch.setenv("AXBEAM_CACHE", str(tmp_path / "cache"))
     src = tmp_path / "probe.c"
     src.write_text(C_SOURCE)
 
     def full(tmp, out):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
     monkeypatch.setattr(build, "seal", full)
     with pytest.raises(BuildError, match=r"No space left on device \(free some space\)$") as err:
         build.compile_library(src)
@@ -178,10 +183,32 @@ def test_a_full_cache_is_one_line(tmp_path, monkeypatch):
 
 def test_a_missing_compiler_is_one_line(tmp_path, capsys):
     env = dict(os.environ, AXBEAM_CACHE=str(tmp_path / "cache"), CC="no-such-compiler-axbeam", MPLBACKEND="Agg")
-    run = subprocess.run([sys.executable, "-m", "axbeam", "run", str(FREE), "--out", str(tmp_path / "out"),
-                          "--set", "modes.n=3", "--set", "modes.basis=clamped-free", "--set", "effects.tip_mass=false",
-                          "--set", "time.t_end=0.01", "--set", "time.dt_out=0.001", "--quiet"],
-                         capture_output=True, text=True, env=env, timeout=300)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "axbeam",
+            "run",
+            str(FREE),
+            "--out",
+            str(tmp_path / "out"),
+            "--set",
+            "modes.n=3",
+            "--set",
+            "modes.basis=clamped-free",
+            "--set",
+            "effects.tip_mass=false",
+            "--set",
+            "time.t_end=0.01",
+            "--set",
+            "time.dt_out=0.001",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
     err = run.stderr.strip().splitlines()
     assert run.returncode == 2 and err[-1].startswith("axbeam: error: no C compiler"), run.stderr[-800:]
     assert "Traceback" not in run.stderr
@@ -192,6 +219,7 @@ def test_derive_leaves_no_lock_in_the_model_folder(tmp_path, monkeypatch):
     lock lives in the cache."""
     from axbeam import models
     from axbeam.spec import model_key, model_spec
+
     monkeypatch.setenv("AXBEAM_CACHE", str(tmp_path / "cache"))
     shipped = tmp_path / "generated"
     spec = model_spec("clamped-free", False, 1, [])

@@ -2,6 +2,7 @@
 a C comment, inject Makefile text or shell, reaches no generated file except as escaped string data
 or a sanitised identifier; `./simulate` fails loudly (non-finite state, write errors, bad
 arguments: a message on stderr and a nonzero exit); the plain-C API checks its preconditions."""
+
 from __future__ import annotations
 
 import json
@@ -16,12 +17,12 @@ from axbeam.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "scenes" / "paper-retraction.toml"
-NAME = ('*/ int main(){return 42;} /*\n#include "/etc/passwd"\n"q" \\back $(shell touch pwned) '
-        '`touch pwned2` ??= é \\')
+NAME = '*/ int main(){return 42;} /*\n#include "/etc/passwd"\n"q" \\back $(shell touch pwned) `touch pwned2` ??= é \\'
 FRAGMENTS = ("int main(){return 42;}", "/etc/passwd", "$(shell", "`touch", "??=", "pwned")
 
-pytestmark = pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc") is None,
-                                reason="needs make and a C compiler")
+pytestmark = pytest.mark.skipif(
+    shutil.which("make") is None or shutil.which("cc") is None, reason="needs make and a C compiler"
+)
 
 
 @pytest.fixture(scope="module")
@@ -33,16 +34,18 @@ def built(tmp_path_factory):
     scene.write_text(text)
     out = base / "c"
     assert main(["export", str(scene), "--set", "time.t_end=0.5", "--set", "time.dt_out=0.05", "--out", str(out)]) == 0
-    make = subprocess.run(["make", "-C", str(out)], capture_output=True, text=True, env={"PATH": "/usr/bin:/bin"},
-                          timeout=120)
+    make = subprocess.run(
+        ["make", "-C", str(out)], capture_output=True, text=True, env={"PATH": "/usr/bin:/bin"}, timeout=120
+    )
     assert make.returncode == 0, make.stderr
-    prefix = next(out.glob("*scene.h")).name[:-len("scene.h")]
+    prefix = next(out.glob("*scene.h")).name[: -len("scene.h")]
     return out, prefix, make.stdout + make.stderr
 
 
 def _run(out: Path, *args, **kw):
-    return subprocess.run([str(out / "simulate"), *map(str, args)], capture_output=True, text=True, env={},
-                          timeout=60, **kw)
+    return subprocess.run(
+        [str(out / "simulate"), *map(str, args)], capture_output=True, text=True, env={}, timeout=60, **kw
+    )
 
 
 def test_the_name_reaches_no_file_unescaped(built):
@@ -95,8 +98,23 @@ int main(void) {{
 }}
 """)
     exe = tmp_path / "probe"
-    cc = subprocess.run(["cc", "-Wall", "-Wextra", "-I", str(out), str(tmp_path / "probe.c"), str(out / f"lib{prefix}scene.a"),
-                         "-lm", "-o", str(exe)], capture_output=True, text=True, timeout=60)
+    cc = subprocess.run(
+        [
+            "cc",
+            "-Wall",
+            "-Wextra",
+            "-I",
+            str(out),
+            str(tmp_path / "probe.c"),
+            str(out / f"lib{prefix}scene.a"),
+            "-lm",
+            "-o",
+            str(exe),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert cc.returncode == 0 and "warning" not in cc.stderr, cc.stderr
     run = subprocess.run([str(exe)], capture_output=True, timeout=30)
     assert run.returncode == 0
@@ -136,8 +154,9 @@ def test_a_full_disk_is_a_failure(built):
     err = run.stderr.splitlines()
     assert run.returncode == 3 and len(err) == 1 and "No space left" in err[0], run.stderr
     with open("/dev/full", "w") as full:
-        run = subprocess.run([str(out / "simulate"), "--coef", "2.4"], stdout=full, stderr=subprocess.PIPE,
-                             text=True, timeout=60)
+        run = subprocess.run(
+            [str(out / "simulate"), "--coef", "2.4"], stdout=full, stderr=subprocess.PIPE, text=True, timeout=60
+        )
     assert run.returncode == 3 and len(run.stderr.splitlines()) == 1
 
 
@@ -145,4 +164,6 @@ def test_a_closed_stdout_is_a_failure(built):
     out, _, _ = built
     run = subprocess.run(f"'{out / 'simulate'}' >&-", shell=True, stderr=subprocess.PIPE, text=True, timeout=60)
     err = run.stderr.splitlines()
-    assert run.returncode == 3 and len(err) == 1 and err[0].startswith("simulate: writing the output failed"), run.stderr
+    assert run.returncode == 3 and len(err) == 1 and err[0].startswith("simulate: writing the output failed"), (
+        run.stderr
+    )

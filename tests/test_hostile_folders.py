@@ -10,6 +10,7 @@ not a licence: `../x`, a user's notes.txt or a folder in it are never touched). 
 or empty folder. Every refused case: exit status 2, exactly one stderr line `axbeam: error: ...`,
 and every entry under the user's folder (symbolic link targets included) byte for byte unchanged.
 """
+
 from __future__ import annotations
 
 import json
@@ -23,7 +24,8 @@ import pytest
 import axbeam
 from axbeam.cli import main
 from axbeam.errors import SceneError
-from axbeam.runtime import outputs, paper
+from axbeam.runtime.outputs import files as outputs
+from axbeam.runtime.studies import paper
 
 ROOT = Path(__file__).resolve().parent.parent
 FREE = str(ROOT / "scenes" / "free-vibration.toml")
@@ -65,27 +67,90 @@ def data(tmp_path_factory):
 # command -> (argv for an output folder, its record, all the files it may write here, one of them)
 def commands(data: Path) -> dict:
     return {
-        "run": (lambda out: ["run", FREE, "--out", out, "--quiet", "--no-plots", *SHORT],
-                "summary.json", outputs.run_files(False, False), "trajectory.csv"),
-        "accuracy": (lambda out: ["accuracy", FREE, "--out", out, "--set", "time.t_end=0.02",
-                                  "--set", "initial.xi=[0.01]", "--set", "initial.xidot=[0.0]",
-                                  "--grid", "clamped-mass=1-2", "--budget", "60"],
-                     "accuracy.json", ("accuracy.csv", "accuracy.json", "accuracy.md", "accuracy.png"), "accuracy.md"),
-        "paper": (lambda out: ["paper", "--out", out, "--quiet"],
-                  "paper.json", paper.FOLDER.files, "fig3.png"),
-        "linearize": (lambda out: ["linearize", FREE, "--l", "1.5", "--lengths", "1:1:1", "--out", out],
-                      "linearize.json", ("A.csv", "B.csv", "C.csv", "D.csv", "bode.png", "frequencies.csv",
-                                         "frequencies.png", "linearize.json"), "A.csv"),
-        "sweep": (lambda out: ["sweep", FREE, "--grid", "beam.EI=90:110:2", *SHORT, "--jobs", "1", "--out", out],
-                  "sweep.json", ("sweep.csv", "sweep.png", "sweep.json"), "sweep.csv"),
-        "fit": (lambda out: ["fit", FREE, "--data", data / "tip.csv", "--params", "EI", "--set", "time.t_end=0.05",
-                             "--set", "time.dt_out=0.001", "--set", "beam.EI=105", "--out", out],
-                "fit.json", ("fit.json", "fit.png"), "fit.png"),
-        "floquet": (lambda out: ["floquet", CHART_SCENE, "--lm", "1.5", "--chart", "a=0:0:1,Omega=2:2:1",
-                                 "--jobs", "1", "--out", out],
-                    "chart.json", ("chart.csv", "chart.png", "chart.json"), "chart.csv"),
-        "optimize": (lambda out: ["optimize", data / "ocp.toml", "--out", out, "--quiet", "--no-plots"],
-                     "summary.json", ("control.csv", "trajectory.csv", "baseline.csv", "summary.json"), "control.csv"),
+        "run": (
+            lambda out: ["run", FREE, "--out", out, "--quiet", "--no-plots", *SHORT],
+            "summary.json",
+            outputs.run_files(False, False),
+            "trajectory.csv",
+        ),
+        "accuracy": (
+            lambda out: [
+                "accuracy",
+                FREE,
+                "--out",
+                out,
+                "--set",
+                "time.t_end=0.02",
+                "--set",
+                "initial.xi=[0.01]",
+                "--set",
+                "initial.xidot=[0.0]",
+                "--grid",
+                "clamped-mass=1-2",
+                "--budget",
+                "60",
+            ],
+            "accuracy.json",
+            ("accuracy.csv", "accuracy.json", "accuracy.md", "accuracy.png"),
+            "accuracy.md",
+        ),
+        "paper": (lambda out: ["paper", "--out", out, "--quiet"], "paper.json", paper.FOLDER.files, "fig3.png"),
+        "linearize": (
+            lambda out: ["linearize", FREE, "--l", "1.5", "--lengths", "1:1:1", "--out", out],
+            "linearize.json",
+            ("A.csv", "B.csv", "C.csv", "D.csv", "bode.png", "frequencies.csv", "frequencies.png", "linearize.json"),
+            "A.csv",
+        ),
+        "sweep": (
+            lambda out: ["sweep", FREE, "--grid", "beam.EI=90:110:2", *SHORT, "--jobs", "1", "--out", out],
+            "sweep.json",
+            ("sweep.csv", "sweep.png", "sweep.json"),
+            "sweep.csv",
+        ),
+        "fit": (
+            lambda out: [
+                "fit",
+                FREE,
+                "--data",
+                data / "tip.csv",
+                "--params",
+                "EI",
+                "--set",
+                "time.t_end=0.05",
+                "--set",
+                "time.dt_out=0.001",
+                "--set",
+                "beam.EI=105",
+                "--out",
+                out,
+            ],
+            "fit.json",
+            ("fit.json", "fit.png"),
+            "fit.png",
+        ),
+        "floquet": (
+            lambda out: [
+                "floquet",
+                CHART_SCENE,
+                "--lm",
+                "1.5",
+                "--chart",
+                "a=0:0:1,Omega=2:2:1",
+                "--jobs",
+                "1",
+                "--out",
+                out,
+            ],
+            "chart.json",
+            ("chart.csv", "chart.png", "chart.json"),
+            "chart.csv",
+        ),
+        "optimize": (
+            lambda out: ["optimize", data / "ocp.toml", "--out", out, "--quiet", "--no-plots"],
+            "summary.json",
+            ("control.csv", "trajectory.csv", "baseline.csv", "summary.json"),
+            "control.csv",
+        ),
     }
 
 
@@ -97,8 +162,17 @@ def cheap_paper(monkeypatch):
     """`axbeam paper` with its two scene runs, eigenvalues and figures faked (its folder rule is
     what is tested here; tests/test_outputs.py runs the real thing)."""
     t = np.linspace(0, 1, 11)
-    r = SimpleNamespace(t=t, tip=np.sin(6 * t), F=-1 - t, xi=np.c_[np.sin(6 * t)], xidot=np.c_[np.cos(6 * t)],
-                        l=1 + 0 * t, energy_error=1e-12, method="fake", beta=None)
+    r = SimpleNamespace(
+        t=t,
+        tip=np.sin(6 * t),
+        F=-1 - t,
+        xi=np.c_[np.sin(6 * t)],
+        xidot=np.c_[np.cos(6 * t)],
+        l=1 + 0 * t,
+        energy_error=1e-12,
+        method="fake",
+        beta=None,
+    )
     monkeypatch.setattr(paper, "_run", lambda scene, log: (None, r, 0.0))
     monkeypatch.setattr(paper, "frozen_eigenvalues", lambda problem, r: np.tile([-1 + 2j, -1 - 2j], (t.size, 1)))
     monkeypatch.setattr(paper, "_reference", lambda case: None)
@@ -107,6 +181,7 @@ def cheap_paper(monkeypatch):
     def figures(runs, fem_run, converged, folder):
         for k in range(2, 9):
             (Path(folder) / f"fig{k}.png").write_bytes(b"fake png %d" % k)
+
     monkeypatch.setattr(paper, "_figures", figures)
 
 
@@ -157,6 +232,7 @@ def record(command: str, name: str, *listed) -> str:
 
 
 # ----------------------------------------------------------------------------- refused before any work
+
 
 @pytest.mark.parametrize("command", NAMES)
 def test_out_is_a_symlink_to_a_users_folder(capsys, user, data, command):
@@ -232,13 +308,22 @@ def test_a_run_summary_is_not_an_optimize_record_nor_the_other_way(capsys, user,
     """run and optimize both write summary.json: an old-style (no "axbeam") summary of one is not
     the other's."""
     cmds = commands(data)
-    (user / "out" / "summary.json").write_text(json.dumps(
-        {"scene": {}, "model": {}, "energy_balance_error": 0, "residual_vibration_energy_J": {},
-         "outputs": ["summary.json", "trajectory.csv", "control.csv"]}))
+    (user / "out" / "summary.json").write_text(
+        json.dumps(
+            {
+                "scene": {},
+                "model": {},
+                "energy_balance_error": 0,
+                "residual_vibration_energy_J": {},
+                "outputs": ["summary.json", "trajectory.csv", "control.csv"],
+            }
+        )
+    )
     (user / "out" / "trajectory.csv").write_text("mine")
     refused(capsys, cmds["run"][0](user / "out"), user, needle="summary.json")
-    (user / "out" / "summary.json").write_text(json.dumps(
-        {"scene": {}, "model": {}, "energy_balance_error": 0, "outputs": ["summary.json", "trajectory.csv"]}))
+    (user / "out" / "summary.json").write_text(
+        json.dumps({"scene": {}, "model": {}, "energy_balance_error": 0, "outputs": ["summary.json", "trajectory.csv"]})
+    )
     refused(capsys, cmds["optimize"][0](user / "out"), user, needle="summary.json")
 
 
@@ -255,10 +340,21 @@ def test_a_fifo_or_huge_record_is_not_read(capsys, user, data, monkeypatch):
 
 # ----------------------------------------------------------------------------- export: new or empty
 
+
 @pytest.mark.parametrize("case", ["symlink", "under", "not-empty", "long", "earlier-export"])
 def test_export_wants_a_new_or_empty_real_folder(capsys, user, case, tmp_path_factory):
-    argv = lambda out: ["export", FREE, "--set", "modes.n=2", "--set", "initial.xi=[0.01]",
-                        "--set", "initial.xidot=[0.0]", "--out", out]
+    argv = lambda out: [
+        "export",
+        FREE,
+        "--set",
+        "modes.n=2",
+        "--set",
+        "initial.xi=[0.01]",
+        "--set",
+        "initial.xidot=[0.0]",
+        "--out",
+        out,
+    ]
     if case == "symlink":
         (user / "empty").mkdir()
         (user / "link").symlink_to(user / "empty", target_is_directory=True)
@@ -279,6 +375,7 @@ def test_export_wants_a_new_or_empty_real_folder(capsys, user, case, tmp_path_fa
 
 # ----------------------------------------------------------------------------- an earlier run is replaced
 
+
 @pytest.mark.parametrize("command", NAMES)
 def test_a_second_run_replaces_its_own_files_only(capsys, user, data, command):
     """A real earlier run; then the user adds files, a link and a folder, and its record is made to
@@ -295,14 +392,25 @@ def test_a_second_run_replaces_its_own_files_only(capsys, user, data, command):
     (out / "data").mkdir()
     (out / "data" / "x.dat").write_text("measured")
     (out / name).write_bytes(b"stale output of the earlier run")
-    first["outputs"] += ["notes.txt", "../victim.txt", str(user / "victim.txt"), "mylink", "data", "data/x.dat",
-                         "", ".", "..", 7, None]
+    first["outputs"] += [
+        "notes.txt",
+        "../victim.txt",
+        str(user / "victim.txt"),
+        "mylink",
+        "data",
+        "data/x.dat",
+        "",
+        ".",
+        "..",
+        7,
+        None,
+    ]
     (out / rec).write_text(json.dumps(first))
     keep = {k: v for k, v in snapshot(user).items() if not (k.startswith("out/") and k[4:] in written)}
     assert main([str(a) for a in argv(out)]) == 0, capsys.readouterr().err
     after = snapshot(user)
     assert {k: v for k, v in after.items() if not (k.startswith("out/") and k[4:] in written)} == keep
-    assert (out / name).read_bytes() != b"stale output of the earlier run"         # replaced
+    assert (out / name).read_bytes() != b"stale output of the earlier run"  # replaced
     second = json.loads((out / rec).read_text())
     assert second["axbeam"] == command and set(second["outputs"]) == {p.name for p in out.iterdir()} & set(files)
     assert not [p for p in user.iterdir() if ".tmp" in p.name]
@@ -367,7 +475,7 @@ def test_an_entry_that_appears_during_the_run_is_not_replaced(user):
         with RULE.staging(out) as tmp:
             (tmp / "a.csv").write_text("new")
             (tmp / "b.png").write_text("new")
-            (out / "b.png").symlink_to(user / "secret")            # the user, meanwhile
+            (out / "b.png").symlink_to(user / "secret")  # the user, meanwhile
     assert sorted(p.name for p in out.iterdir()) == ["b.png", "notes.txt"]
     assert (user / "secret").read_text() == "password=hunter2"
 

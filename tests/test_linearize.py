@@ -1,5 +1,6 @@
-"""`axbeam linearize` (runtime/studies.py): the frozen state-space model against the basis's
+"""`axbeam linearize` (runtime/studies/linearize.py): the frozen state-space model against the basis's
 frequencies, the model's own linearised rows and a nonlinear step response."""
+
 import json
 from pathlib import Path
 
@@ -10,8 +11,8 @@ import axbeam
 from axbeam.cli import main
 from axbeam.models import scene_basis
 from axbeam.modes import modes_report
-from axbeam.runtime.simulate import Problem
-from axbeam.runtime.studies import frozen_scene, linearize
+from axbeam.runtime.integrate.simulate import Problem
+from axbeam.runtime.studies.linearize import frozen_scene, linearize
 
 SCENE = str(Path(__file__).resolve().parent.parent / "scenes" / "gravity-damping-inertia.toml")
 
@@ -30,7 +31,7 @@ def test_frequencies_and_rows_against_the_basis():
         n = p.n
         assert abs(lin["B"][n + 1, 0] * (sc.beam.rho_A * sc.beam.l0 + sc.beam.M_L) - 1) < 1e-12
         A_p = np.asarray(p.model["linearized"](0.0, 0.0, p.table(L))[0])
-        np.testing.assert_allclose(lin["A"][n + 2:, 1:n + 1], -A_p, rtol=1e-12, atol=1e-12 * np.abs(A_p).max())
+        np.testing.assert_allclose(lin["A"][n + 2 :, 1 : n + 1], -A_p, rtol=1e-12, atol=1e-12 * np.abs(A_p).max())
         assert np.all(lin["D"] == 0) and lin["F_equilibrium"] == 0
 
 
@@ -43,21 +44,29 @@ def test_step_response_against_the_nonlinear_run():
     sc = axbeam.load_scene(SCENE)
     lin = linearize(sc, 1.5)
     b = sc.beam
-    assert abs(lin["M_root_equilibrium"] / -(b.rho_A * b.g * 1.5 ** 2 / 2 + b.M_L * b.g * 1.5) - 1) < 1e-12
+    assert abs(lin["M_root_equilibrium"] / -(b.rho_A * b.g * 1.5**2 / 2 + b.M_L * b.g * 1.5) - 1) < 1e-12
     A, B, C, D = lin["A"], lin["B"], lin["C"], lin["D"]
     N = A.shape[0]
     Z = np.zeros((N + 1, N + 1))
     Z[:N, :N], Z[:N, N:] = A, B
     err = {}
     for eps in (0.02, 0.01):
-        fs = frozen_scene(sc, 1.5).replace(**{"motion.F": repr(lin["F_equilibrium"] + eps), "initial.static": True,
-                                             "time.t_end": 0.3, "time.dt_out": 0.002})
+        fs = frozen_scene(sc, 1.5).replace(
+            **{
+                "motion.F": repr(lin["F_equilibrium"] + eps),
+                "initial.static": True,
+                "time.t_end": 0.3,
+                "time.dt_out": 0.002,
+            }
+        )
         r = axbeam.simulate(fs)
         dx = np.array([expm(Z * t)[:N, N] * eps for t in r.t])
         y = dx @ C.T + D[:, 0] * eps
         dtip, dM = r.tip - r.tip[0], r.M_root - lin["M_root_equilibrium"]
-        err[eps] = (np.max(np.abs(dtip - y[:, 0])) / np.max(np.abs(dtip)),
-                    np.max(np.abs(dM[1:] - y[1:, 1])) / np.max(np.abs(dM)))
+        err[eps] = (
+            np.max(np.abs(dtip - y[:, 0])) / np.max(np.abs(dtip)),
+            np.max(np.abs(dM[1:] - y[1:, 1])) / np.max(np.abs(dM)),
+        )
     assert err[0.01][0] < 1e-4 and err[0.01][1] < 1e-3
     assert 1.7 < err[0.02][0] / err[0.01][0] < 2.3 and 1.7 < err[0.02][1] / err[0.01][1] < 2.3
 
@@ -70,7 +79,7 @@ def test_cli_files_and_bad_input(tmp_path, capsys):
     assert "A.csv" in info["outputs"] and (out / "bode.png").stat().st_size > 1000
     f = np.loadtxt(out / "frequencies.csv", delimiter=",", skiprows=1)
     assert f.shape == (4, 9)
-    assert main(["linearize", SCENE, "--l", "1.5", "--lengths", "0.8:2:4", "--out", str(out)]) == 0   # rerun: ours
+    assert main(["linearize", SCENE, "--l", "1.5", "--lengths", "0.8:2:4", "--out", str(out)]) == 0  # rerun: ours
     capsys.readouterr()
     bad = tmp_path / "bad"
     assert main(["linearize", SCENE, "--l", "4", "--out", str(bad)]) == 2

@@ -10,6 +10,7 @@ The search rule is the study's: the repository's files (git's tracked and not-ig
 every file when there is no git), filtered by the mutant's `where` globs (default "**/*.py"),
 never under tests/ or benchmarks/.
 """
+
 import re
 import subprocess
 import tomllib
@@ -43,8 +44,12 @@ def _glob_regex(pattern: str) -> re.Pattern:
 
 def _repository_files() -> list[str]:
     try:
-        out = subprocess.run(["git", "-C", str(ROOT), "ls-files", "--cached", "--others", "--exclude-standard"],
-                             check=True, capture_output=True, text=True).stdout.splitlines()
+        out = subprocess.run(
+            ["git", "-C", str(ROOT), "ls-files", "--cached", "--others", "--exclude-standard"],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout.splitlines()
         return [p for p in out if (ROOT / p).is_file()]
     except (OSError, subprocess.CalledProcessError):
         return [str(p.relative_to(ROOT)) for p in ROOT.rglob("*") if p.is_file() and "__pycache__" not in p.parts]
@@ -91,8 +96,19 @@ def collected() -> list[str]:
     bases = {n.rsplit("::", 1)[-1].split("[", 1)[0] for n in NAMES}
     files = sorted({f for b in bases for f in DEFS.get(b, [])} - {"tests/test_mutants.py"})
     plugin = _Collector()
-    code = pytest.main(["--collect-only", "-q", "-p", "no:cacheprovider", "-o", "addopts=",
-                        f"--rootdir={ROOT}", *[str(ROOT / f) for f in files]], plugins=[plugin])
+    code = pytest.main(
+        [
+            "--collect-only",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            "-o",
+            "addopts=",
+            f"--rootdir={ROOT}",
+            *[str(ROOT / f) for f in files],
+        ],
+        plugins=[plugin],
+    )
     assert code == 0, f"collecting {files} failed (exit {code})"
     return plugin.ids
 
@@ -116,8 +132,10 @@ def test_mutant_still_applies(m):
     searched = [p for p in FILES if not p.startswith(NEVER_SEARCHED) and any(r.match(p) for r in rx)]
     assert searched, f"{m['id']}: no file matches {where}"
     hits = {p: c for p in searched if (c := _text(p).count(m["old"]))}
-    assert sum(hits.values()) == 1, (f"{m['id']}: its target occurs {sum(hits.values())} times in {where} "
-                                     f"(need exactly 1; {hits or 'nowhere'}): update benchmarks/mutants.toml")
+    assert sum(hits.values()) == 1, (
+        f"{m['id']}: its target occurs {sum(hits.values())} times in {where} "
+        f"(need exactly 1; {hits or 'nowhere'}): update benchmarks/mutants.toml"
+    )
     for name in m["tests"]:
         part, _, test = name.rpartition("::")
         base = test.split("[", 1)[0]

@@ -1,4 +1,5 @@
 """CasADi-based optimal control on the generated model: a rest-to-rest deployment under gravity."""
+
 from pathlib import Path
 
 import numpy as np
@@ -6,7 +7,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import axbeam
-from axbeam.runtime import ocp
+from axbeam.runtime.control import ocp
 
 SCENE = Path(__file__).resolve().parent.parent / "scenes" / "force-deployment.toml"
 T, L_TARGET, INTERVALS = 2.0, 1.5, 40
@@ -20,8 +21,15 @@ def deployment():
 
 def _simulate(f, x0, force):
     """Integrate xdot = f(x, F(t)) with DOP853: independent of the NLP's RK4 intervals."""
-    sol = solve_ivp(lambda t, y: np.asarray(f(y, force(t))).ravel(), (0, T), x0, method="DOP853",
-                    rtol=1e-11, atol=1e-13, max_step=T / INTERVALS / 4)
+    sol = solve_ivp(
+        lambda t, y: np.asarray(f(y, force(t))).ravel(),
+        (0, T),
+        x0,
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-13,
+        max_step=T / INTERVALS / 4,
+    )
     return sol.y[:, -1]
 
 
@@ -45,6 +53,7 @@ def test_optimal_force_leaves_far_less_vibration_than_a_rigid_body_plan(deployme
     rigid = _simulate(r["dynamics"], r["x0"], lambda t: mass * dl * (6 - 12 * t / T) / T**2)
     h = T / INTERVALS
     optimal = _simulate(r["dynamics"], r["x0"], lambda t: r["F"][min(int(t / h), INTERVALS - 1)])
+
     def vibration(x):
         """E(x) minus E at the same l and U with the beam in its static deflection."""
         n = scene.modes.n
@@ -54,7 +63,7 @@ def test_optimal_force_leaves_far_less_vibration_than_a_rigid_body_plan(deployme
 
     residual_rigid, residual_optimal = vibration(rigid), abs(vibration(optimal))
     print(f"residual vibration energy: rigid-body plan {residual_rigid:.3e} J, optimal {residual_optimal:.3e} J")
-    assert residual_rigid > 5e-5, residual_rigid             # measured 2.2e-4 J
+    assert residual_rigid > 5e-5, residual_rigid  # measured 2.2e-4 J
     # measured 2.4e-13 J
     assert residual_optimal < 1e-3 * residual_rigid, (residual_optimal, residual_rigid)
 
@@ -64,7 +73,8 @@ def test_omega_max_is_the_models_highest_frequency(basis, n):
     """The RK4 step counts rest on omega_max: it must be the top of the generated model's own
     spectrum, sqrt(max eig A_p) of the flexible rows at rest (U = U' = 0) at that length, not an
     estimate (measured 1e-14; for hermite-fe the continuum's (n + 1/2) pi was 15 % low at n = 16)."""
-    from axbeam.runtime.simulate import Problem
+    from axbeam.runtime.integrate.simulate import Problem
+
     scene = axbeam.load_scene(SCENE.parent / "paper-retraction.toml", [f"modes.basis={basis}", f"modes.n={n}"])
     pb = Problem(scene)
     for l in (0.6, 2.0):

@@ -5,6 +5,7 @@ ordinary runtime (motion.F_table, zoh): its residual vibration energy must be �
 rigid-body baseline's. Infeasible limits: exit 2, one line naming the limit. The toolkit's tip,
 root moment and the `[initial] static` state against the cantilever's closed forms, converging in n.
 """
+
 from __future__ import annotations
 
 import json
@@ -15,8 +16,8 @@ import pytest
 
 import axbeam
 from axbeam.cli import main
-from axbeam.runtime import ocp
-from axbeam.runtime.simulate import Problem
+from axbeam.runtime.control import ocp
+from axbeam.runtime.integrate.simulate import Problem
 
 ROOT = Path(__file__).resolve().parent.parent
 FORCE = ROOT / "scenes" / "force-deployment.toml"
@@ -61,11 +62,11 @@ def test_resimulated_optimum_leaves_under_a_hundredth_of_the_baseline(solved):
     r = info["residual_vibration_energy_J"]
     print(r, info["iterations"], info["solve_time_s"])
     assert info["status"] == "Solve_Succeeded"
-    assert r["baseline"] > 5e-8, r                       # the baseline does ring (measured 1.5e-7 J)
+    assert r["baseline"] > 5e-8, r  # the baseline does ring (measured 1.5e-7 J)
     assert r["optimum"] < 3e-12, r
-    assert r["ratio_baseline_over_optimum"] > 1e5, r     # the issue's goal is 100; measured 6.3e5
+    assert r["ratio_baseline_over_optimum"] > 1e5, r  # the issue's goal is 100; measured 6.3e5
     rs = info["resimulation"]
-    assert abs(rs["l_T_minus_l_end"]) < 3e-6 and abs(rs["U_T"]) < 3e-6, rs    # measured 3.6e-7, 3.1e-7
+    assert abs(rs["l_T_minus_l_end"]) < 3e-6 and abs(rs["U_T"]) < 3e-6, rs  # measured 3.6e-7, 3.1e-7
     assert sorted(info["outputs"]) == ["baseline.csv", "control.csv", "optimize.png", "summary.json", "trajectory.csv"]
     control = np.loadtxt(folder / "out" / "control.csv", delimiter=",", skiprows=1)
     assert (folder / "out" / "control.csv").read_text().startswith("t,F\n") and control.shape == (21, 2)
@@ -75,21 +76,25 @@ def test_resimulated_optimum_leaves_under_a_hundredth_of_the_baseline(solved):
     traj = np.loadtxt(folder / "out" / "trajectory.csv", delimiter=",", skiprows=1)
     assert abs(traj[-1, 1] - 1.5) < 3e-6
     # a rerun into the same folder replaces this run's own files (listed in its summary), refuses no file
-    from axbeam.runtime.optimize import _earlier, check_ocp_out
+    from axbeam.runtime.control.optimize import _earlier, check_ocp_out
+
     check_ocp_out(folder / "out")
     assert sorted(p.name for p in _earlier(folder / "out")) == info["outputs"]
 
 
-@pytest.mark.parametrize("setting, needle", [
-    ("ocp.F_max=0.5", "`ocp.F_max` = 0.5 N is infeasible"),
-    ("ocp.U_max=0.2", "`ocp.U_max` = 0.2 m/s is infeasible"),
-    ("ocp.tip_max=0.01", "`ocp.tip_max` = 0.01 m is infeasible"),
-    ("ocp.l_end=1.0", "nothing to move"),
-    ("ocp.objective=speed", "`ocp.objective` must be one of effort | time | vibration"),
-    ("ocp.intervals=1", "`ocp.intervals` must be an integer in [2, 2000]"),
-    ("ocp.objective=time", "needs `ocp.F_max`"),
-    ("ocp.intervals=4", "at least 2 n + 2 = 6 intervals"),
-])
+@pytest.mark.parametrize(
+    "setting, needle",
+    [
+        ("ocp.F_max=0.5", "`ocp.F_max` = 0.5 N is infeasible"),
+        ("ocp.U_max=0.2", "`ocp.U_max` = 0.2 m/s is infeasible"),
+        ("ocp.tip_max=0.01", "`ocp.tip_max` = 0.01 m is infeasible"),
+        ("ocp.l_end=1.0", "nothing to move"),
+        ("ocp.objective=speed", "`ocp.objective` must be one of effort | time | vibration"),
+        ("ocp.intervals=1", "`ocp.intervals` must be an integer in [2, 2000]"),
+        ("ocp.objective=time", "needs `ocp.F_max`"),
+        ("ocp.intervals=4", "at least 2 n + 2 = 6 intervals"),
+    ],
+)
 def test_infeasible_and_bad_ocp_exit_2(tmp_path, capsys, setting, needle):
     (tmp_path / "s.toml").write_text(SCENE)
     code = main(["optimize", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), "--quiet", "--set", setting])
@@ -110,13 +115,19 @@ def test_optimize_refuses_a_users_file_and_a_scene_without_ocp(tmp_path, capsys)
 
 def _cantilever(scene, l):
     b = scene.beam
-    tip = -(b.rho_A * b.g * l ** 4 / (8 * b.EI) + b.M_L * b.g * l ** 3 / (3 * b.EI))
-    return tip, -(b.rho_A * b.g * l ** 2 / 2 + b.M_L * b.g * l)
+    tip = -(b.rho_A * b.g * l**4 / (8 * b.EI) + b.M_L * b.g * l**3 / (3 * b.EI))
+    return tip, -(b.rho_A * b.g * l**2 / 2 + b.M_L * b.g * l)
 
 
 # measured relative errors of the static root moment, M_root / closed form − 1, at l = 1.5
-MOMENT = {("clamped-mass", 2): -2.6469e-2, ("clamped-mass", 4): -6.5482e-3, ("clamped-mass", 8): -1.5901e-3,
-          ("hermite-fe", 2): -0.125, ("hermite-fe", 4): -0.03125, ("hermite-fe", 8): -7.8125e-3}
+MOMENT = {
+    ("clamped-mass", 2): -2.6469e-2,
+    ("clamped-mass", 4): -6.5482e-3,
+    ("clamped-mass", 8): -1.5901e-3,
+    ("hermite-fe", 2): -0.125,
+    ("hermite-fe", 4): -0.03125,
+    ("hermite-fe", 8): -7.8125e-3,
+}
 
 
 @pytest.mark.parametrize("basis", ["clamped-mass", "hermite-fe"])
@@ -136,15 +147,21 @@ def test_toolkit_tip_and_root_moment_against_the_cantilever(basis):
         errors.append(err)
         assert err == pytest.approx(MOMENT[basis, n], rel=1e-3), (n, err)
         # measured: hermite-fe 5.6e-14, 1.2e-13, 3.6e-12 (the table's 1e-12); clamped-mass 3.5e-4 ... 1.8e-7
-        bound = {("hermite-fe", 2): 5e-13, ("hermite-fe", 4): 1e-12, ("hermite-fe", 8): 2e-11,
-                 ("clamped-mass", 2): 1e-3, ("clamped-mass", 4): 3e-5, ("clamped-mass", 8): 1e-6}[basis, n]
+        bound = {
+            ("hermite-fe", 2): 5e-13,
+            ("hermite-fe", 4): 1e-12,
+            ("hermite-fe", 8): 2e-11,
+            ("clamped-mass", 2): 1e-3,
+            ("clamped-mass", 4): 3e-5,
+            ("clamped-mass", 8): 1e-6,
+        }[basis, n]
         assert abs(float(fm.tip()(x)) / tip - 1) < bound
-        assert abs(float(fm.vibration_energy()(x))) < 1e-13      # a difference of E ≈ 0.1 J: rounding
+        assert abs(float(fm.vibration_energy()(x))) < 1e-13  # a difference of E ≈ 0.1 J: rounding
         # a modal velocity d at rest: E_vib = ½ dᵀ M_ξξ d, M from the generated mass matrix
         d = np.linspace(0.01, 0.02, n)
         y = x.copy()
-        y[n + 2:] = d
-        M = np.asarray(fm.model["mass"](x[:n + 1], fm.table(l)))[1:, 1:]
+        y[n + 2 :] = d
+        M = np.asarray(fm.model["mass"](x[: n + 1], fm.table(l)))[1:, 1:]
         assert float(fm.vibration_energy()(y)) == pytest.approx(0.5 * d @ M @ d, rel=1e-10)
     assert abs(errors[0]) > 3.5 * abs(errors[1]) > 3.5 * 3.5 * abs(errors[2])
 
@@ -154,12 +171,27 @@ def test_initial_static_key_against_the_closed_form_converging_in_n():
     l = 1.5 against ρA g l⁴/8EI + M_L g l³/3EI: hermite-fe exact, clamped-mass converging (measured
     −3.5e-4, −9.5e-6, −1.8e-7 for n = 2, 4, 8)."""
     errs = {}
-    for basis, n in (("hermite-fe", 2), ("hermite-fe", 4), ("clamped-mass", 2), ("clamped-mass", 4), ("clamped-mass", 8)):
-        scene = axbeam.load_scene(FORCE, [f"modes.n={n}", f"modes.basis={basis}", "beam.g=9.81", "initial.xi=[0]",
-                                          "initial.static=true", "motion.l_init=1.5"])
+    for basis, n in (
+        ("hermite-fe", 2),
+        ("hermite-fe", 4),
+        ("clamped-mass", 2),
+        ("clamped-mass", 4),
+        ("clamped-mass", 8),
+    ):
+        scene = axbeam.load_scene(
+            FORCE,
+            [
+                f"modes.n={n}",
+                f"modes.basis={basis}",
+                "beam.g=9.81",
+                "initial.xi=[0]",
+                "initial.static=true",
+                "motion.l_init=1.5",
+            ],
+        )
         p = Problem(scene)
         x = p.initial_state()
-        tip = float(p.model["tip"](x[:n + 1], p.table(1.5)))
+        tip = float(p.model["tip"](x[: n + 1], p.table(1.5)))
         errs[basis, n] = tip / _cantilever(scene, 1.5)[0] - 1
     print(errs)
     assert abs(errs["hermite-fe", 2]) < 1e-12 and abs(errs["hermite-fe", 4]) < 1e-12
@@ -186,7 +218,7 @@ def test_collocation_interval_with_a_symbolic_step_against_rk4():
         y = col(y, ca.reshape(newton(ca.repmat(y, 3, 1), y, T / N), nx, 3), 0.2, T / N)[0]
     fine = ocp.rk4(f, None, 400)(x0, 0.2, T)[0]
     assert np.max(np.abs(np.asarray(y - fine))) < 1e-9
-    assert np.max(np.abs(np.asarray(y - x0))) > 1e-3          # it moved
+    assert np.max(np.abs(np.asarray(y - x0))) > 1e-3  # it moved
 
 
 def test_documented_minimum_time_example_runs_and_beats_no_rigid_bound():
@@ -201,7 +233,9 @@ def test_documented_minimum_time_example_runs_and_beats_no_rigid_bound():
     run = subprocess.run([sys.executable, "docs/examples/min_time.py"], cwd=ROOT, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr[-2000:]
     line = run.stdout.strip().splitlines()[-1]
-    T, F, l, residual = (float(v) for v in re.findall(r"= ([-+0-9.e]+)", line)[:3] + re.findall(r"energy ([-+0-9.e]+)", line))
+    T, F, l, residual = (
+        float(v) for v in re.findall(r"= ([-+0-9.e]+)", line)[:3] + re.findall(r"energy ([-+0-9.e]+)", line)
+    )
     m, dl, F_max = 0.5 * 3.0 + 0.125, 0.5, 1.6
     assert 2 * np.sqrt(m * dl / F_max) < T < 1.55, line
     assert abs(F - F_max) < 1e-6 and abs(l - 1.5) < 1e-5 and residual < 1e-11, line

@@ -1,5 +1,6 @@
 """End to end through the command line: `axbeam run` (the files of docs/scenes.md, atomic output,
 failures), `axbeam modes` and `axbeam paper`."""
+
 import json
 from pathlib import Path
 
@@ -27,32 +28,45 @@ def test_run_writes_contract_files(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["shape.csv", "summary.json", "trajectory.csv"]
     header = (out / "trajectory.csv").read_text().splitlines()[0]
     n = 4
-    expected = (["t", "l", "U", "F", "tip", "E", "W", "D"] + [f"xi_{i}" for i in range(1, n + 1)]
-                + [f"xidot_{i}" for i in range(1, n + 1)] + [f"beta_{i}" for i in range(1, n + 1)]
-                + ["M_root", "Q_root"])
+    expected = (
+        ["t", "l", "U", "F", "tip", "E", "W", "D"]
+        + [f"xi_{i}" for i in range(1, n + 1)]
+        + [f"xidot_{i}" for i in range(1, n + 1)]
+        + [f"beta_{i}" for i in range(1, n + 1)]
+        + ["M_root", "Q_root"]
+    )
     assert header == ",".join(expected)
     data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
     assert data.shape == (101, len(expected))
     assert data[0, 0] == 0.0 and data[-1, 0] == pytest.approx(0.05)
-    np.testing.assert_allclose(data[:, 1], 2.0)                    # fixed length
-    assert data[0, 8] == 0.01                                      # xi_1(0), full precision
+    np.testing.assert_allclose(data[:, 1], 2.0)  # fixed length
+    assert data[0, 8] == 0.01  # xi_1(0), full precision
 
     s = json.loads((out / "summary.json").read_text())
-    for key in ("scene", "effects", "model", "stats", "wall_time_s", "energy_balance_error",
-                "status", "message", "method"):
+    for key in (
+        "scene",
+        "effects",
+        "model",
+        "stats",
+        "wall_time_s",
+        "energy_balance_error",
+        "status",
+        "message",
+        "method",
+    ):
         assert key in s, key
     assert s["status"] == 0 and s["method"].startswith(("exact", "cvodes", "lsoda", "radau", "bdf", "dop853"))
-    assert s["scene"]["time"]["t_end"] == 0.05                     # resolved, with the override
-    assert s["scene"]["solver"]["max_steps"] > 0                   # defaults filled in
+    assert s["scene"]["time"]["t_end"] == 0.05  # resolved, with the override
+    assert s["scene"]["solver"]["max_steps"] > 0  # defaults filled in
     assert s["effects"] == ["convection", "shape_rate", "tip_mass"]
-    assert s["energy_balance_error"] < 1e-9                        # measured 8.4e-11 (0.05 s, rtol 1e-12)
+    assert s["energy_balance_error"] < 1e-9  # measured 8.4e-11 (0.05 s, rtol 1e-12)
     E, W, D = data[:, 5], data[:, 6], data[:, 7]
     assert np.max(np.abs(E - E[0] - W + D)) / np.max(E) == pytest.approx(s["energy_balance_error"], rel=1e-6)
     # the columns a user reads agree with each other: tip = sum_i psi_i(1; l) xi_i (psi from
     # axbeam.modes: measured 1.7e-18), xi_1 = 0.01 cos omega_1 t at fixed l (measured 2.9e-17 in
     # 0.05 s at rtol 1e-12; bound 1e-14, i.e. 1e-12 of xi_1(0)), beta_i are the roots of the basis
     basis = make_basis("clamped-mass", n, rho_A=0.5, M_L=0.125)
-    xi, beta = data[:, 8:8 + n], data[:, 8 + 2 * n:8 + 3 * n]
+    xi, beta = data[:, 8 : 8 + n], data[:, 8 + 2 * n : 8 + 3 * n]
     assert np.max(np.abs(xi @ basis.tip(2.0, 0, 0) - data[:, 4])) < 1e-14
     np.testing.assert_allclose(beta, np.tile(basis.roots(2.0), (data.shape[0], 1)), rtol=1e-14)
     omega1 = basis.roots(2.0)[0] ** 2 * np.sqrt(100.0 / 0.5) / 4.0
@@ -84,7 +98,7 @@ def test_solver_failure_exits_nonzero_without_outputs(tmp_path, capfd):
     ours = [line for line in err if line.startswith("axbeam:")]
     assert len(ours) == 1 and ours[0].startswith("axbeam: error:") and "fail" in ours[0]
     assert not out.exists()
-    assert list(tmp_path.iterdir()) == []                           # no temporary folder left either
+    assert list(tmp_path.iterdir()) == []  # no temporary folder left either
 
 
 def test_existing_folder_keeps_other_files(tmp_path):
@@ -99,6 +113,7 @@ def test_existing_folder_keeps_other_files(tmp_path):
 
 def test_python_api(tmp_path):
     from axbeam.runtime.api import run
+
     r = run(FREE, set={"time.t_end": 0.02, "modes.n": 2}, out=tmp_path / "api", plots=False)
     assert r.success and r.xi.shape == (41, 2)
     assert (tmp_path / "api" / "trajectory.csv").is_file()
@@ -114,7 +129,7 @@ def test_modes_command(capsys, l):
     assert main(["modes", FREE, "--l", str(l), "--n", "3", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     beta = np.array(MODEL_MD_BETA[l])
-    omega = beta ** 2 * np.sqrt(100.0 / 0.5) / l ** 2
+    omega = beta**2 * np.sqrt(100.0 / 0.5) / l**2
     assert out["l"] == l
     np.testing.assert_allclose(out["beta"], beta, rtol=1e-10)
     np.testing.assert_allclose(out["omega"], omega, rtol=1e-10)
@@ -140,8 +155,10 @@ def test_paper_command(tmp_path, monkeypatch, capsys):
         assert png.is_file() and png.stat().st_size > 10000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
     d = json.loads((out / "paper.json").read_text())
     assert Path(d["reference_dir"]).resolve() == REFERENCE_DIR.resolve()
-    expect = {"extension": (0.0168610, -0.320096, -5.2347e-6, -0.157880, -0.0706673),
-              "retraction": (0.0716381, -5.63499, -7.1812e-5, 0.0706673, 0.157880)}
+    expect = {
+        "extension": (0.0168610, -0.320096, -5.2347e-6, -0.157880, -0.0706673),
+        "retraction": (0.0716381, -5.63499, -7.1812e-5, 0.0706673, 0.157880),
+    }
     for case, (tip, F_min, F_max, re_min, re_max) in expect.items():
         c = d["cases"][case]
         assert c["scene"] == f"paper-{case}" and c["n"] == 4
@@ -180,6 +197,7 @@ def test_stored_converged_fem_is_what_its_settings_give():
     bit-level bound would test the CPU, not the model. Also agrees with Adams at rtol 1e-11 over
     the first 0.5 s (measured 3.6e-10 of max|tip| over the whole run)."""
     from axbeam.data import FEM_DIR, fem_settings
+
     stored = np.genfromtxt(FEM_DIR / "paper-retraction-hermite-fe.csv", delimiter=",", names=True)
     scene = SCENES / "paper-retraction.toml"
     r = axbeam.simulate(axbeam.load_scene(scene, fem_settings(4)))
@@ -187,13 +205,15 @@ def test_stored_converged_fem_is_what_its_settings_give():
     claimed = r.stats["error_estimate"]
     assert 0 < claimed < 3e-10
     assert np.abs(stored["tip_fe4"] - r.tip).max() / np.abs(r.tip).max() < 2 * claimed
-    adams = axbeam.simulate(axbeam.load_scene(scene, fem_settings(4, "cvodes-adams") + ["time.t_end=0.5"]),
-                            rtol=1e-11, atol=1e-13)
+    adams = axbeam.simulate(
+        axbeam.load_scene(scene, fem_settings(4, "cvodes-adams") + ["time.t_end=0.5"]), rtol=1e-11, atol=1e-13
+    )
     k = adams.t.size
     assert np.abs(stored["tip_fe4"][:k] - adams.tip).max() / np.abs(adams.tip).max() < 3e-9
 
 
 # ----------------------------------------------------------------------------- issue 10: units, warnings, stale files
+
 
 def test_summary_has_the_units_of_every_column(tmp_path):
     code, out = _run(tmp_path, "--no-plots")
@@ -210,8 +230,18 @@ def test_aliasing_warning_on_the_shipped_retraction_scene(tmp_path, capsys, dt_o
     """f_2 reaches 152 Hz at l = 0.5 m (ξ_2 is 3.7e-3 of ξ_1): dt_out = 0.01 s under-samples it,
     0.001 s does not (mode 4 at 955 Hz is 1.2e-4 of ξ_1: not counted)."""
     out = tmp_path / "r"
-    code = main(["run", str(SCENES / "paper-retraction.toml"), "--out", str(out), "--quiet", "--no-plots",
-                 "--set", f"time.dt_out={dt_out}"])
+    code = main(
+        [
+            "run",
+            str(SCENES / "paper-retraction.toml"),
+            "--out",
+            str(out),
+            "--quiet",
+            "--no-plots",
+            "--set",
+            f"time.dt_out={dt_out}",
+        ]
+    )
     assert code == 0
     err = capsys.readouterr().err
     warnings = json.loads((out / "summary.json").read_text())["warnings"]
@@ -229,18 +259,23 @@ def test_a_rerun_replaces_the_earlier_run_as_a_whole(tmp_path):
     (out / "my-plot.png").write_text("mine too")
     assert _run(tmp_path)[0] == 0
     assert {"tip.png", "modes.png", "trajectory.csv"} <= {p.name for p in out.iterdir()}
-    assert _run(tmp_path, "--no-plots")[0] == 0                    # no old PNGs beside the new CSV
-    assert sorted(p.name for p in out.iterdir()) == ["my-plot.png", "notes.txt", "shape.csv", "summary.json",
-                                                     "trajectory.csv"]
+    assert _run(tmp_path, "--no-plots")[0] == 0  # no old PNGs beside the new CSV
+    assert sorted(p.name for p in out.iterdir()) == [
+        "my-plot.png",
+        "notes.txt",
+        "shape.csv",
+        "summary.json",
+        "trajectory.csv",
+    ]
     assert (out / "notes.txt").read_text() == "mine"
 
 
 def test_files_named_like_ours_without_our_summary_are_kept(tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()
-    (out / "tip.png").write_text("a user's file")                  # no summary.json of ours here
+    (out / "tip.png").write_text("a user's file")  # no summary.json of ours here
     (out / "summary.json").write_text('{"mine": 1}')
-    assert _run(tmp_path, "--no-plots")[0] == 2                      # refused before any work
+    assert _run(tmp_path, "--no-plots")[0] == 2  # refused before any work
     assert "summary.json" in capsys.readouterr().err
     assert (out / "tip.png").read_text() == "a user's file"
     assert (out / "summary.json").read_text() == '{"mine": 1}'
@@ -249,13 +284,15 @@ def test_files_named_like_ours_without_our_summary_are_kept(tmp_path, capsys):
 
 def test_modes_plot_is_logarithmic_in_metres():
     from matplotlib.figure import Figure
-    from axbeam.runtime import outputs
+    from axbeam.runtime.outputs import files as outputs
+
     r = axbeam.simulate(FREE, overrides={"time.t_end": 0.02})
     seen = {}
     real_savefig = Figure.savefig
 
     def spy(fig, path, **kw):
         seen[Path(path).name] = [(a.get_yscale(), a.get_ylabel()) for a in fig.axes]
+
     Figure.savefig = spy
     try:
         outputs.plot_result(r, "/nonexistent")
@@ -270,7 +307,8 @@ def test_plots_of_an_under_sampled_run_come_from_a_finer_grid():
     refinement of the output grid with >= 8 points per period (13 per output interval), and at
     the output times it agrees with the run to its tolerance (rtol 1e-10; measured 1.8e-10 of
     max|tip|: CVODES' steps shift slightly with the output times)."""
-    from axbeam.runtime.outputs import plot_sampling
+    from axbeam.runtime.outputs.files import plot_sampling
+
     s = axbeam.load_scene(SCENES / "paper-retraction.toml", ["time.dt_out=0.01"])
     r = axbeam.simulate(s)
     p = plot_sampling(r, s)
@@ -289,13 +327,28 @@ def test_trajectory_root_load_columns_against_the_static_closed_forms(tmp_path):
     2.2e-16 relative (one rounding: the static state stays static); asserted 4e-15. With the two
     columns swapped: 0.17 and 0.14."""
     out = tmp_path / "static"
-    code = main(["run", str(SCENES / "gravity-damping-inertia.toml"), "--out", str(out), "--quiet", "--no-plots",
-                 "--set", "motion.l=1.5", "--set", "initial.xi=[]", "--set", "initial.static=true",
-                 "--set", "time.t_end=0.1"])
+    code = main(
+        [
+            "run",
+            str(SCENES / "gravity-damping-inertia.toml"),
+            "--out",
+            str(out),
+            "--quiet",
+            "--no-plots",
+            "--set",
+            "motion.l=1.5",
+            "--set",
+            "initial.xi=[]",
+            "--set",
+            "initial.static=true",
+            "--set",
+            "time.t_end=0.1",
+        ]
+    )
     assert code == 0
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
     data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
     rho_A, M_L, g, l = 0.5, 0.125, 9.81, 1.5
-    M = data[:, header.index("M_root")] / -(rho_A * g * l ** 2 / 2 + M_L * g * l) - 1
+    M = data[:, header.index("M_root")] / -(rho_A * g * l**2 / 2 + M_L * g * l) - 1
     Q = data[:, header.index("Q_root")] / -(rho_A * g * l + M_L * g) - 1
     assert np.max(np.abs(M)) < 4e-15 and np.max(np.abs(Q)) < 4e-15

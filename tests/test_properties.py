@@ -10,6 +10,7 @@ Bounded (max_examples, no deadline) so the module takes about 20 s, and derandom
 runs the draws measured here: free random draws found a solver-budget case (J_L = 1e-5 on
 rho_A = 3.9 at l = 1.04 m, J = 2.3e-6: BDF needs more than 1e5 steps per 0.01 s output), a
 limit of the step budget, not of the physics (the terms test covers such beams)."""
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
@@ -31,15 +32,27 @@ def log_uniform(lo, hi):
     return st.floats(np.log(lo), np.log(hi)).map(np.exp)
 
 
-beams = st.fixed_dictionaries({
-    "rho_A": log_uniform(0.05, 5.0), "EI": log_uniform(1.0, 1e3),
-    "M_L": st.one_of(st.just(0.0), log_uniform(1e-3, 3.0)),
-    "J_L": st.one_of(st.just(0.0), log_uniform(1e-5, 0.1)),
-    "g": st.floats(0.0, 20.0), "kv": st.one_of(st.just(0.0), log_uniform(1e-5, 1e-2))})
+beams = st.fixed_dictionaries(
+    {
+        "rho_A": log_uniform(0.05, 5.0),
+        "EI": log_uniform(1.0, 1e3),
+        "M_L": st.one_of(st.just(0.0), log_uniform(1e-3, 3.0)),
+        "J_L": st.one_of(st.just(0.0), log_uniform(1e-5, 0.1)),
+        "g": st.floats(0.0, 20.0),
+        "kv": st.one_of(st.just(0.0), log_uniform(1e-5, 1e-2)),
+    }
+)
 # a run switches an effect on only for a nonzero parameter: all nonzero, so every draw uses one model
-run_beams = st.fixed_dictionaries({
-    "rho_A": log_uniform(0.05, 5.0), "EI": log_uniform(1.0, 1e3), "M_L": log_uniform(1e-3, 3.0),
-    "J_L": log_uniform(1e-5, 0.1), "g": st.floats(0.5, 20.0), "kv": log_uniform(1e-5, 1e-2)})
+run_beams = st.fixed_dictionaries(
+    {
+        "rho_A": log_uniform(0.05, 5.0),
+        "EI": log_uniform(1.0, 1e3),
+        "M_L": log_uniform(1e-3, 3.0),
+        "J_L": log_uniform(1e-5, 0.1),
+        "g": st.floats(0.5, 20.0),
+        "kv": log_uniform(1e-5, 1e-2),
+    }
+)
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +66,7 @@ def rel(a, b):
 
 
 @settings(max_examples=60, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(beam=beams, l=st.floats(0.3, 2.9), seed=st.integers(0, 2 ** 32 - 1))
+@given(beam=beams, l=st.floats(0.3, 2.9), seed=st.integers(0, 2**32 - 1))
 def test_generated_terms_against_quadrature_for_random_beams(model, beam, l, seed):
     p = dict(beam, l0=3.0)
     params = np.array([p[k] for k in PARAMS])
@@ -63,8 +76,12 @@ def test_generated_terms_against_quadrature_for_random_beams(model, beam, l, see
     qd = np.r_[rng.uniform(-1.0, 1.0), rng.standard_normal(N)]
     coef = np.asarray(model["coefficients"](l, params, *model.atoms_and_bounds(basis, l)[0])).ravel()
     quad = QuadratureModel(basis, ALL, params)
-    got = {"M": casadi_dense(model["mass"], q, coef)[0], "h": casadi_dense(model["bias"], q, qd, coef)[0],
-           "k": casadi_dense(model["stiffness"], q, coef)[0], "dD": casadi_dense(model["damping"], q, qd, coef)[0]}
+    got = {
+        "M": casadi_dense(model["mass"], q, coef)[0],
+        "h": casadi_dense(model["bias"], q, qd, coef)[0],
+        "k": casadi_dense(model["stiffness"], q, coef)[0],
+        "dD": casadi_dense(model["damping"], q, qd, coef)[0],
+    }
     ref = {"M": quad.M(q), "h": quad.h(q, qd), "k": quad.k(q), "dD": quad.dD(q, qd)}
     errs = {key: rel(np.ravel(got[key]), np.ravel(ref[key])) for key in got}
     assert all(errs[k] < TOL[k] for k in errs), (beam, l, errs)
@@ -74,12 +91,17 @@ def test_generated_terms_against_quadrature_for_random_beams(model, beam, l, see
 @given(beam=run_beams, l_start=st.floats(0.6, 2.0), speed=st.floats(-0.25, 0.4), xi=st.floats(1e-4, 1e-2))
 def test_energy_balance_holds_for_random_beams(beam, l_start, speed, xi):
     """A 0.3 s run with every effect on (BDF, rtol 1e-10): the balance, largest 2.8e-8 over 25 draws."""
-    scene = axbeam.scene_from_dict({
-        "beam": dict(beam, l0=3.0), "modes": {"basis": "clamped-mass", "n": N},
-        "effects": {"convection": True, "shape_rate": True},
-        "motion": {"axial": "prescribed", "l": f"{l_start} + {speed}*t"},
-        "initial": {"xi": [xi]}, "solver": {"method": "cvodes-bdf", "rtol": 1e-10, "atol": 1e-13},
-        "time": {"t_end": 0.3, "dt_out": 0.01}})
+    scene = axbeam.scene_from_dict(
+        {
+            "beam": dict(beam, l0=3.0),
+            "modes": {"basis": "clamped-mass", "n": N},
+            "effects": {"convection": True, "shape_rate": True},
+            "motion": {"axial": "prescribed", "l": f"{l_start} + {speed}*t"},
+            "initial": {"xi": [xi]},
+            "solver": {"method": "cvodes-bdf", "rtol": 1e-10, "atol": 1e-13},
+            "time": {"t_end": 0.3, "dt_out": 0.01},
+        }
+    )
     r = axbeam.simulate(scene)
     assert r.success, r.message
     assert r.energy_error < 3e-7, (beam, r.energy_error)

@@ -9,6 +9,7 @@ Only the public API is used (`axbeam.load_scene`, `axbeam.simulate`, `axbeam.mod
 frozen-time eigenvalues come from the independent quadrature route (tests/quadrature.py).
 Runs are shared through a module-level cache (a scene, its overrides and the method).
 """
+
 from __future__ import annotations
 
 import functools
@@ -29,11 +30,11 @@ from quadrature import PARAMS, QuadratureModel  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "scenes"
-REFERENCE = REFERENCE_DIR          # in the package (axbeam/data/reference): never skipped
+REFERENCE = REFERENCE_DIR  # in the package (axbeam/data/reference): never skipped
 SHIPPED = sorted(p.stem for p in SCENES.glob("*.toml"))
 PAPER = ("paper-extension", "paper-retraction")
 PAPER_ALL = PAPER + ("paper-extension-material", "paper-retraction-material")
-FINE = "time.dt_out=0.0005"     # the claims' grid: 8001 points over 0-4 s
+FINE = "time.dt_out=0.0005"  # the claims' grid: 8001 points over 0-4 s
 
 
 @functools.lru_cache(maxsize=None)
@@ -51,9 +52,14 @@ def run(name: str, overrides: tuple[str, ...] = (), method: str | None = None):
 def basis_of(scene):
     """The scene's mode basis through axbeam.modes (a tip body whose effect is off is not in it)."""
     b, e = scene.beam, scene.effects
-    return make_basis(scene.modes.basis, scene.modes.n, rho_A=b.rho_A, M_L=b.M_L if e.tip_mass else 0.0,
-                      J_L=b.J_L if e.rotary_inertia else 0.0,
-                      l_ref=scene.modes.l_ref if scene.modes.basis == "frozen" else None)
+    return make_basis(
+        scene.modes.basis,
+        scene.modes.n,
+        rho_A=b.rho_A,
+        M_L=b.M_L if e.tip_mass else 0.0,
+        J_L=b.J_L if e.rotary_inertia else 0.0,
+        l_ref=scene.modes.l_ref if scene.modes.basis == "frozen" else None,
+    )
 
 
 def rel_max(a, b, scale=None) -> float:
@@ -70,15 +76,26 @@ def tip_values(scene, ls) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 # 1. Energy balance on every shipped scene
 
+
 def test_every_shipped_scene_is_tested():
-    assert set(SHIPPED) >= {"paper-extension", "paper-retraction", "paper-extension-material",
-                            "paper-retraction-material", "force-deployment", "free-vibration",
-                            "gravity-damping-inertia"}
+    assert set(SHIPPED) >= {
+        "paper-extension",
+        "paper-retraction",
+        "paper-extension-material",
+        "paper-retraction-material",
+        "force-deployment",
+        "free-vibration",
+        "gravity-damping-inertia",
+    }
 
 
-BALANCE = {   # bound on max|E - E(0) - W + D| / max E, per shipped scene (see the test's docstring)
-    "paper-extension": 2e-10, "paper-retraction": 2e-10, "paper-extension-material": 1e-10,
-    "paper-retraction-material": 2e-10, "force-deployment": 6e-9, "gravity-damping-inertia": 3e-7,
+BALANCE = {  # bound on max|E - E(0) - W + D| / max E, per shipped scene (see the test's docstring)
+    "paper-extension": 2e-10,
+    "paper-retraction": 2e-10,
+    "paper-extension-material": 1e-10,
+    "paper-retraction-material": 2e-10,
+    "force-deployment": 6e-9,
+    "gravity-damping-inertia": 3e-7,
     "free-vibration": 1e-7,
 }
 
@@ -106,23 +123,25 @@ def test_energy_balance_every_shipped_scene(name):
     # Result.energy_error is the contract's max|E - E(0) - W + D| / max(E)
     assert r.energy_error == pytest.approx(np.max(balance) / np.max(np.abs(r.E)), rel=1e-12)
     if name == "gravity-damping-inertia":
-        assert r.D[-1] > 0 and np.all(np.diff(r.D) >= 0)   # dissipation is integrated and positive
+        assert r.D[-1] > 0 and np.all(np.diff(r.D) >= 0)  # dissipation is integrated and positive
     if name.startswith("paper"):
-        assert np.max(np.abs(r.D)) == 0.0                   # no damping in the paper runs
+        assert np.max(np.abs(r.D)) == 0.0  # no damping in the paper runs
 
 
 # --------------------------------------------------------------------------------------------
 # 2. Fixed-length free vibration: frequencies from the simulated signals
 
+
 def _fit_sinusoids(t, y, w0):
     """Nonlinear least squares y ~ sum_j A_j cos w_j t + B_j sin w_j t; returns (w, max residual / max|y|)."""
     from scipy.optimize import least_squares
+
     k = len(w0)
     X = np.column_stack([f(w * t) for w in w0 for f in (np.cos, np.sin)])
     c = np.linalg.lstsq(X, y, rcond=None)[0]
 
     def residual(x):
-        w, A, B = x[:k], x[k:2 * k], x[2 * k:]
+        w, A, B = x[:k], x[k : 2 * k], x[2 * k :]
         return sum(A[j] * np.cos(w[j] * t) + B[j] * np.sin(w[j] * t) for j in range(k)) - y
 
     s = least_squares(residual, np.r_[w0, c[0::2], c[1::2]], x_scale="jac", xtol=1e-15, ftol=1e-15, gtol=1e-15)
@@ -131,7 +150,7 @@ def _fit_sinusoids(t, y, w0):
 
 def _omega(scene, l: float) -> np.ndarray:
     b = scene.beam
-    return basis_of(scene).roots(l) ** 2 * np.sqrt(b.EI / b.rho_A) / l ** 2
+    return basis_of(scene).roots(l) ** 2 * np.sqrt(b.EI / b.rho_A) / l**2
 
 
 def test_free_vibration_tip_frequencies():
@@ -147,7 +166,7 @@ def test_free_vibration_tip_frequencies():
     om = _omega(scene, l)
     w, resid = _fit_sinusoids(r.t, r.tip, om[:2] * 1.001)
     assert np.all(np.abs(w / om[:2] - 1) <= 1e-9), (w, om[:2])
-    assert resid < 5e-8            # the tip really is two sinusoids: the modes are uncoupled at U = 0
+    assert resid < 5e-8  # the tip really is two sinusoids: the modes are uncoupled at U = 0
 
 
 def test_free_vibration_modes_uncoupled():
@@ -176,8 +195,12 @@ def test_free_vibration_all_modal_frequencies():
 # --------------------------------------------------------------------------------------------
 # 3. The paper's claims (section 5), each with the number it finds
 
-SHARE = {"paper-extension": 364.30, "paper-retraction": 357.91,          # measured mode-1 share
-         "paper-extension-material": 1560.9, "paper-retraction-material": 1507.5}
+SHARE = {
+    "paper-extension": 364.30,
+    "paper-retraction": 357.91,  # measured mode-1 share
+    "paper-extension-material": 1560.9,
+    "paper-retraction-material": 1507.5,
+}
 
 
 @pytest.mark.parametrize("name", PAPER_ALL)
@@ -243,7 +266,7 @@ def _frozen_eigenvalues(qm: QuadratureModel, l: float, U: float, eps: float = 1e
     Ap = np.linalg.solve(M, np.column_stack([(g(e, z) - g(-e, z)) / (2 * eps) for e in E]))
     Av = np.linalg.solve(M, np.column_stack([(g(z, e) - g(z, -e)) / (2 * eps) for e in E]))
     ev = np.linalg.eigvals(np.block([[np.zeros((n, n)), np.eye(n)], [-Ap, -Av]]))
-    return ev[np.argsort(np.abs(ev.imag))]        # mode 1: the lowest frequency pair first
+    return ev[np.argsort(np.abs(ev.imag))]  # mode 1: the lowest frequency pair first
 
 
 RE_LAMBDA1 = {"paper-extension": (-0.157880, -0.0706673), "paper-extension-material": (-0.157899, -0.0707096)}
@@ -269,7 +292,7 @@ def test_frozen_time_eigenvalue_sign(name):
         ev = _frozen_eigenvalues(qm, l, U)
         first[t] = ev[0].real
         assert sign * ev[0].real > 0, (name, t, ev[0])
-        assert abs(ev[0].imag) > 1.0                              # an oscillatory pair
+        assert abs(ev[0].imag) > 1.0  # an oscillatory pair
         assert np.all(sign * ev.real > 0), (name, t, ev)
         mirrored = np.sort_complex(-_frozen_eigenvalues(qm, l, -U))
         assert np.max(np.abs(np.sort_complex(ev) - mirrored) / np.abs(ev)) < 1e-11
@@ -281,10 +304,10 @@ def test_frozen_time_eigenvalue_sign(name):
 def _vibration_energy(r, scene):
     """E minus the rigid kinetic energy of the whole beam and the tip mass (constant U)."""
     b = scene.beam
-    return r.E - 0.5 * (b.rho_A * b.l0 + b.M_L) * r.U ** 2
+    return r.E - 0.5 * (b.rho_A * b.l0 + b.M_L) * r.U**2
 
 
-TREND = {   # measured E_vib(4)/E_vib(0), max|xi_1| over t <= 0.5 s and over t >= 3.5 s
+TREND = {  # measured E_vib(4)/E_vib(0), max|xi_1| over t <= 0.5 s and over t >= 3.5 s
     "paper-extension": (0.0579598, 4.04646e-3, 8.35298e-3),
     "paper-retraction": (17.0120, 3.55069e-2, 1.69056e-2),
     "paper-extension-material": (0.0598493, 4.04650e-3, 8.34884e-3),
@@ -320,6 +343,7 @@ def test_vibration_energy_and_amplitude_trend(name):
 
 # --------------------------------------------------------------------------------------------
 # 4. Against the independent reference trajectories
+
 
 def _reference(name):
     """The reference trajectory shipped in axbeam/data/reference (an independent implementation)."""
@@ -369,9 +393,9 @@ def test_against_reference(name):
 # --------------------------------------------------------------------------------------------
 # 5. Convergence in the number of modes
 
-CONVERGENCE = {   # measured max|tip_n - tip_8| (m), n = 2, 4, 6
-    "paper-extension": (3.250e-5, 6.569e-6, 1.868e-6),      # max|tip| = 0.01686 m
-    "paper-retraction": (4.168e-5, 9.207e-6, 2.704e-6),     # max|tip| = 0.07164 m
+CONVERGENCE = {  # measured max|tip_n - tip_8| (m), n = 2, 4, 6
+    "paper-extension": (3.250e-5, 6.569e-6, 1.868e-6),  # max|tip| = 0.01686 m
+    "paper-retraction": (4.168e-5, 9.207e-6, 2.704e-6),  # max|tip| = 0.07164 m
 }
 
 
@@ -434,7 +458,8 @@ def test_integrator_jacobian_against_differences(name):
     halved: every run and energy balance still passed). Measured per column, max|J - J_fd| /
     max|J_fd|: 7.1e-10 (force-deployment), 2.0e-10 (gravity-damping-inertia), 7.3e-10
     (paper-retraction); asserted 1e-8. The W and D columns are zero in both."""
-    from axbeam.runtime.simulate import Problem
+    from axbeam.runtime.integrate.simulate import Problem
+
     scene, r = scene_of(name), run(name)
     pb = Problem(scene, log=lambda msg: None)
     p = pb.params
@@ -466,6 +491,7 @@ def test_integrator_jacobian_against_differences(name):
 # --------------------------------------------------------------------------------------------
 # 7. Force-driven runs
 
+
 def _rigid(scene, t):
     """Rigid estimate for F = A sin(w t): U = A/(m w)(1 - cos w t), l = l(0) + A/(m w)(t - sin(w t)/w)."""
     A, w = 0.6, np.pi / 2
@@ -483,7 +509,7 @@ def test_force_deployment_rigid_limit_and_vibration_scaling():
     rigid estimate the scene describes -- the vibration energy (0.0623 J -> 0.0143 J) goes into
     the axial motion, as in the prescribed extension where F < 0 holds the beam back. Energy
     balance 8e-11, 1.7e-10, 6.2e-10 (xi_1(0) = 1e-4, 1e-3, 0.01; bound 6e-9)."""
-    assert run("force-deployment").energy_error <= 6e-9          # also in test 1
+    assert run("force-deployment").energy_error <= 6e-9  # also in test 1
     dev = {}
     for xi in ("0.0", "1e-4", "1e-3"):
         ov = (f"initial.xi=[{xi}]",)
@@ -509,8 +535,9 @@ def _stop_time(message: str) -> float:
     return float(m.group(1))
 
 
-@pytest.mark.parametrize("F,where,t_rigid", [("5.0", "out of (0, l0]", 1.1402),
-                                             ("-5.0", "below the tabulated range", 0.7433)])
+@pytest.mark.parametrize(
+    "F,where,t_rigid", [("5.0", "out of (0, l0]", 1.1402), ("-5.0", "below the tabulated range", 0.7433)]
+)
 @pytest.mark.parametrize("method", ("cvodes-adams", "dop853"))
 def test_force_driving_length_out_of_range_stops(F, where, t_rigid, method):
     """A constant force drives l out of range: F = 5 N pushes it past l0 = 3 m, F = -5 N below the
@@ -534,6 +561,7 @@ def test_force_driving_length_out_of_range_stops(F, where, t_rigid, method):
 # --------------------------------------------------------------------------------------------
 # 8. A failed integration is never silent
 
+
 @pytest.mark.parametrize("method", ("cvodes-adams", "cvodes-bdf"))
 def test_max_steps_failure_reported(method):
     """solver.max_steps = 10: CVODES stops with CV_TOO_MUCH_WORK; status -1, the message names the
@@ -556,13 +584,14 @@ def test_per_row_functions_in_chunks_equal_one_map(monkeypatch):
     """Outputs, accelerations, frozen eigenvalues and the motion at 4001 rows through maps of 1024
     instances (runtime/table.map_chunks: a map of 8e5 instances took > 10 s to build, deaf to
     signals) are the ones a single map of every row gives, bit for bit."""
-    from axbeam.runtime import table
-    from axbeam.runtime.loads import accelerations
-    from axbeam.runtime.stability import frozen_eigenvalues
+    from axbeam.runtime.system import coefficients as table
+    from axbeam.runtime.outputs.loads import accelerations
+    from axbeam.runtime.studies.stability import frozen_eigenvalues
+
     r = axbeam.simulate(axbeam.load_scene(SCENES / "paper-retraction.toml", ["time.dt_out=0.001"]))
     pb, X = r.problem, np.column_stack([r.xi, r.xidot])
     every = lambda: [pb.outputs(r.t, X), *accelerations(pb, r.t, X), frozen_eigenvalues(pb, r), *pb.motion(r.t)]
     chunked = every()
-    monkeypatch.setattr(table.map_chunks, "__defaults__", (None, 10 ** 9))
+    monkeypatch.setattr(table.map_chunks, "__defaults__", (None, 10**9))
     assert r.t.size > 2 * table.MAP_BLOCK
     assert all(np.array_equal(a, b) for a, b in zip(chunked, every()))

@@ -65,10 +65,12 @@ dt_out = 0.001
 
 def minimal(**sections) -> dict:
     """A small valid scene as a dict; keyword arguments update its sections."""
-    data = {"beam": {"rho_A": 0.5, "EI": 100.0, "l0": 3.0},
-            "modes": {"basis": "clamped-mass", "n": 4},
-            "motion": {"axial": "prescribed", "l": "2.5 - 0.5*t"},
-            "time": {"t_end": 4.0}}
+    data = {
+        "beam": {"rho_A": 0.5, "EI": 100.0, "l0": 3.0},
+        "modes": {"basis": "clamped-mass", "n": 4},
+        "motion": {"axial": "prescribed", "l": "2.5 - 0.5*t"},
+        "time": {"t_end": 4.0},
+    }
     for name, values in sections.items():
         data.setdefault(name, {}).update(values)
     return data
@@ -83,10 +85,18 @@ def example(tmp_path) -> Path:
 
 # ----------------------------------------------------------------------------- loading
 
+
 def test_shipped_scenes_are_there():
     names = {p.stem for p in SCENES}
-    assert {"paper-extension", "paper-retraction", "paper-extension-material", "paper-retraction-material",
-            "force-deployment", "free-vibration", "gravity-damping-inertia"} <= names
+    assert {
+        "paper-extension",
+        "paper-retraction",
+        "paper-extension-material",
+        "paper-retraction-material",
+        "force-deployment",
+        "free-vibration",
+        "gravity-damping-inertia",
+    } <= names
 
 
 @pytest.mark.parametrize("path", SCENES, ids=lambda p: p.stem)
@@ -124,7 +134,7 @@ def test_force_deployment_stays_in_range_on_a_rigid_estimate():
 def test_contract_example_is_accepted_as_written(example):
     s = load_scene(example)
     assert s.name == "paper-retraction" and s.source == str(example)
-    assert s.modes.l_ref is None          # l_ref only matters for the frozen basis
+    assert s.modes.l_ref is None  # l_ref only matters for the frozen basis
     assert s.initial.xi == (0.02, 0.0, 0.0, 0.0) and s.initial.xidot == (0.0,) * 4 and s.initial.V0 is None
     assert s.motion.l(np.array([0.0, 4.0])).tolist() == [2.5, 0.5]
 
@@ -143,7 +153,7 @@ def test_defaults():
     assert s.effects.enabled() == ("shape_rate",)
     assert scene_from_dict(minimal(modes={"basis": "frozen"})).modes.l_ref == 3.0
     assert scene_from_dict(minimal(modes={"basis": "frozen", "l_ref": 2})).modes.l_ref == 2.0
-    s = scene_from_dict(minimal(beam={"EI": 100}))       # ints where floats are expected
+    s = scene_from_dict(minimal(beam={"EI": 100}))  # ints where floats are expected
     assert isinstance(s.beam.EI, float)
 
 
@@ -237,8 +247,9 @@ def test_bad_input_names_the_key(change, message):
     assert "\n" not in str(info.value)
 
 
-@pytest.mark.parametrize("key", ["beam.rho_A", "beam.EI", "beam.l0", "modes.basis", "modes.n",
-                                 "motion.axial", "motion.l", "time.t_end"])
+@pytest.mark.parametrize(
+    "key", ["beam.rho_A", "beam.EI", "beam.l0", "modes.basis", "modes.n", "motion.axial", "motion.l", "time.t_end"]
+)
 def test_missing_required_key(key):
     data = minimal()
     section, name = key.split(".")
@@ -257,9 +268,20 @@ def test_file_errors(tmp_path):
 
 # ----------------------------------------------------------------------------- overrides
 
+
 def test_overrides_coerce_to_the_keys_type(example):
-    s = load_scene(example, ["modes.n=8", "effects.convection=true", "time.t_end=2", "motion.l=2.5 - 0.25*t",
-                             "initial.xi=[0.01, 0.002]", "modes.basis=frozen", "name=other"])
+    s = load_scene(
+        example,
+        [
+            "modes.n=8",
+            "effects.convection=true",
+            "time.t_end=2",
+            "motion.l=2.5 - 0.25*t",
+            "initial.xi=[0.01, 0.002]",
+            "modes.basis=frozen",
+            "name=other",
+        ],
+    )
     assert s.modes.n == 8 and type(s.modes.n) is int
     assert s.effects.convection is True
     assert s.time.t_end == 2.0 and type(s.time.t_end) is float
@@ -269,22 +291,26 @@ def test_overrides_coerce_to_the_keys_type(example):
     assert load_scene(example, ["initial.xi=0.03"]).initial.xi[0] == 0.03
 
 
-@pytest.mark.parametrize("item, message", [
-    ("modes.m=8", "unknown key `modes.m` in --set modes.m=8"),
-    ("beam=1", "unknown key `beam`"),
-    ("modes.n", "--set expects KEY=VALUE"),
-    ("modes.n=eight", "`modes.n` must be an integer .* in --set modes.n=eight"),
-    ("modes.n=8.5", "`modes.n` must be an integer"),
-    ("effects.convection=yes", "`effects.convection` must be a boolean"),
-    ("beam.EI=-250", r"`beam.EI` must be > 0 \(got -250.0\) in --set beam.EI=-250"),
-    ("time.t_end=6", r"`motion.l` .* must stay in \(0, l0\]"),   # the run now leaves (0, l0]
-])
+@pytest.mark.parametrize(
+    "item, message",
+    [
+        ("modes.m=8", "unknown key `modes.m` in --set modes.m=8"),
+        ("beam=1", "unknown key `beam`"),
+        ("modes.n", "--set expects KEY=VALUE"),
+        ("modes.n=eight", "`modes.n` must be an integer .* in --set modes.n=eight"),
+        ("modes.n=8.5", "`modes.n` must be an integer"),
+        ("effects.convection=yes", "`effects.convection` must be a boolean"),
+        ("beam.EI=-250", r"`beam.EI` must be > 0 \(got -250.0\) in --set beam.EI=-250"),
+        ("time.t_end=6", r"`motion.l` .* must stay in \(0, l0\]"),  # the run now leaves (0, l0]
+    ],
+)
 def test_bad_overrides(example, item, message):
     with pytest.raises(SceneError, match=message):
         load_scene(example, [item])
 
 
 # ----------------------------------------------------------------------------- expressions
+
 
 def test_expression_numpy_and_casadi():
     import casadi
@@ -305,7 +331,7 @@ def test_expression_numpy_and_casadi():
     m = casadi.MX.sym("t")
     assert np.allclose([float(casadi.Function("g", [m], [g(m, casadi)])(x)) for x in tt], ref)
 
-    c = parse_expression("2.0", "motion.l")        # constants take the shape of t
+    c = parse_expression("2.0", "motion.l")  # constants take the shape of t
     assert c(np.zeros(3)).tolist() == [2.0] * 3 and c(1.0) == 2.0
     assert float(casadi.Function("dc", [t], [casadi.jacobian(c(t, casadi), t)])(0.0)) == 0.0
 
@@ -315,14 +341,20 @@ def test_piecewise_expressions_numpy_and_casadi():
     closed forms written out here (away from the kinks, where each side's derivative is exact)."""
     import casadi
 
-    text = "where(t < 1, 1 + 0.25*t**2, 1.25 + 0.5*(t - 1)) + 0.1*min(t, 2) - 0.1*max(t - 3, 0) + abs(t - 2.5) + tanh(t)"
+    text = (
+        "where(t < 1, 1 + 0.25*t**2, 1.25 + 0.5*(t - 1)) + 0.1*min(t, 2) - 0.1*max(t - 3, 0) + abs(t - 2.5) + tanh(t)"
+    )
     e = parse_expression(text, "motion.l")
     tt = np.array([0.0, 0.3, 0.999, 1.2, 1.9, 2.4, 2.6, 3.5, 4.0])
-    ref = (np.where(tt < 1, 1 + 0.25 * tt**2, 1.25 + 0.5 * (tt - 1)) + 0.1 * np.minimum(tt, 2)
-           - 0.1 * np.maximum(tt - 3, 0) + np.abs(tt - 2.5) + np.tanh(tt))
-    dref = (np.where(tt < 1, 0.5 * tt, 0.5) + 0.1 * (tt < 2) - 0.1 * (tt > 3) + np.sign(tt - 2.5)
-            + 1 / np.cosh(tt)**2)
-    ddref = np.where(tt < 1, 0.5, 0.0) - 2 * np.tanh(tt) / np.cosh(tt)**2
+    ref = (
+        np.where(tt < 1, 1 + 0.25 * tt**2, 1.25 + 0.5 * (tt - 1))
+        + 0.1 * np.minimum(tt, 2)
+        - 0.1 * np.maximum(tt - 3, 0)
+        + np.abs(tt - 2.5)
+        + np.tanh(tt)
+    )
+    dref = np.where(tt < 1, 0.5 * tt, 0.5) + 0.1 * (tt < 2) - 0.1 * (tt > 3) + np.sign(tt - 2.5) + 1 / np.cosh(tt) ** 2
+    ddref = np.where(tt < 1, 0.5, 0.0) - 2 * np.tanh(tt) / np.cosh(tt) ** 2
     assert np.allclose(e(tt), ref, rtol=1e-15, atol=1e-15)
     for sym in (casadi.SX, casadi.MX):
         t = sym.sym("t")
@@ -344,17 +376,53 @@ def test_piecewise_expressions_numpy_and_casadi():
         assert guarded(np.array([0.5])).tolist() == [2.0]
 
 
-@pytest.mark.parametrize("text", ["t < 1", "where(t, 1, 2)", "where(t == 1, 1, 2)", "where(t != 1, 1, 2)",
-                                  "where(t < 1, 1)", "min(t)", "max(t, 1, 2)", "abs(t, 1)", "where(t < 1 and t > 0, 1, 2)",
-                                  "where(t is 1, 1, 2)", "where(t in t, 1, 2)", "min(*t)", "max(t, b=1)"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "t < 1",
+        "where(t, 1, 2)",
+        "where(t == 1, 1, 2)",
+        "where(t != 1, 1, 2)",
+        "where(t < 1, 1)",
+        "min(t)",
+        "max(t, 1, 2)",
+        "abs(t, 1)",
+        "where(t < 1 and t > 0, 1, 2)",
+        "where(t is 1, 1, 2)",
+        "where(t in t, 1, 2)",
+        "min(*t)",
+        "max(t, b=1)",
+    ],
+)
 def test_forbidden_piecewise_expressions(text):
     with pytest.raises(SceneError, match="`motion.l`"):
         parse_expression(text, "motion.l")
 
 
-@pytest.mark.parametrize("text", ["__import__('os')", "t.__class__", "().__class__", "lambda: 1", "x",
-                                  "t if t else 1", "[t]", "t[0]", "open('f')", "sin(t, t)", "sin(x=t)",
-                                  "1j", "True", "'a'", "1/0", "t < 1", "t % 2", "pi()", ""])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "__import__('os')",
+        "t.__class__",
+        "().__class__",
+        "lambda: 1",
+        "x",
+        "t if t else 1",
+        "[t]",
+        "t[0]",
+        "open('f')",
+        "sin(t, t)",
+        "sin(x=t)",
+        "1j",
+        "True",
+        "'a'",
+        "1/0",
+        "t < 1",
+        "t % 2",
+        "pi()",
+        "",
+    ],
+)
 def test_forbidden_expressions(text):
     with pytest.raises(SceneError, match="`motion.l`"):
         parse_expression(text, "motion.l")
@@ -362,18 +430,22 @@ def test_forbidden_expressions(text):
 
 # ----------------------------------------------------------------------------- command line
 
-@pytest.mark.parametrize("argv", [
-    ["modes", "{ex}", "--l", "3.5", "--n", "4"],
-    ["modes", "{ex}", "--l", "0", "--n", "4"],
-    ["modes", "{ex}", "--l", "1", "--set", "beam.EI=-250"],
-    ["modes", "{ex}", "--l", "1", "--set", "modes.m=2"],
-    ["modes", "{ex}", "--l", "one"],
-    ["modes", "missing.toml", "--l", "1"],
-    ["run", "{ex}", "--out", "{out}", "--set", "effects.gravity=true"],
-    ["run", "{ex}"],
-    ["derive", "{ex}", "--set", "modes.n=0"],
-    ["nonsense"],
-])
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["modes", "{ex}", "--l", "3.5", "--n", "4"],
+        ["modes", "{ex}", "--l", "0", "--n", "4"],
+        ["modes", "{ex}", "--l", "1", "--set", "beam.EI=-250"],
+        ["modes", "{ex}", "--l", "1", "--set", "modes.m=2"],
+        ["modes", "{ex}", "--l", "one"],
+        ["modes", "missing.toml", "--l", "1"],
+        ["run", "{ex}", "--out", "{out}", "--set", "effects.gravity=true"],
+        ["run", "{ex}"],
+        ["derive", "{ex}", "--set", "modes.n=0"],
+        ["nonsense"],
+    ],
+)
 def test_cli_bad_input_exits_2_with_one_line(argv, example, tmp_path, capsys, monkeypatch):
     import sys
     import types
@@ -414,8 +486,23 @@ def test_cli_run_passes_parsed_arguments(example, tmp_path, monkeypatch):
     stub = types.ModuleType("axbeam.runtime.api")
     stub.run_scene_cli = lambda args: seen.update(vars(args)) or 0
     monkeypatch.setitem(sys.modules, "axbeam.runtime.api", stub)
-    assert main(["run", str(example), "--out", str(tmp_path), "--set", "modes.n=8", "--set", "time.t_end=2",
-                 "--no-plots", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(example),
+                "--out",
+                str(tmp_path),
+                "--set",
+                "modes.n=8",
+                "--set",
+                "time.t_end=2",
+                "--no-plots",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert seen["scene"] == str(example) and seen["out"] == str(tmp_path)
     assert seen["set"] == ["modes.n=8", "time.t_end=2"] and seen["no_plots"] and seen["quiet"]
 
@@ -424,6 +511,11 @@ def test_python_m_axbeam():
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "axbeam", "modes", "nope.toml", "--l", "1"], cwd=ROOT,
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "axbeam", "modes", "nope.toml", "--l", "1"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and r.stderr.startswith("axbeam: error: scene file not found")

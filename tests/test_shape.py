@@ -1,11 +1,12 @@
-"""shape.csv, shape.png and shape.gif (runtime/shape.py)."""
+"""shape.csv, shape.png and shape.gif (runtime/outputs/shape.py)."""
+
 from pathlib import Path
 
 import numpy as np
 
 import axbeam
 from axbeam.cli import main
-from axbeam.runtime.shape import ETA, deflection
+from axbeam.runtime.outputs.shape import ETA, deflection
 
 SCENE = str(Path(__file__).resolve().parent.parent / "scenes" / "paper-retraction-material.toml")
 

@@ -10,6 +10,7 @@ folder, waits until it demonstrably works (its signal handler installed, then a 
 stderr or a fixed delay past its set-up), sends the signal to its process only and measures the
 time to its exit. The in-process signal points of `axbeam run` are in tests/test_hostile.py.
 """
+
 from __future__ import annotations
 
 import os
@@ -23,14 +24,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test_hostile import _catches_sigterm, _leftovers, snapshot
+from helpers import catches_sigterm, leftovers, snapshot
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "scenes"
 MATERIAL = SCENES / "paper-retraction-material.toml"
 GRAVITY = SCENES / "gravity-damping-inertia.toml"
 MESSAGE = "axbeam: interrupted\n"
-STOPPED_WITHIN = 5.0     # s from the signal to the exit (measured 0.1 to 1.5 s on 2 loaded cores)
+STOPPED_WITHIN = 5.0  # s from the signal to the exit (measured 0.1 to 1.5 s on 2 loaded cores)
 OCP_SCENE = """name = "ocp-small"
 [beam]
 rho_A = 0.5
@@ -65,10 +66,16 @@ class Command:
         env = dict(os.environ, MPLBACKEND="Agg")
         # a shell without job control starts background jobs with SIGINT ignored, and Python then
         # keeps it ignored: the command gets the default disposition, as in a terminal
-        self.proc = subprocess.Popen([sys.executable, "-m", "axbeam", *map(str, argv)], cwd=folder, env=env,
-                                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                     start_new_session=True,
-                                     preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "axbeam", *map(str, argv)],
+            cwd=folder,
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            start_new_session=True,
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        )
         self.err, self._lock = [], threading.Lock()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -86,7 +93,7 @@ class Command:
         """Until main() has installed its handler and ready(stderr so far) holds."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and self.proc.poll() is None:
-            if _catches_sigterm(self.proc.pid) and ready(self.stderr()):
+            if catches_sigterm(self.proc.pid) and ready(self.stderr()):
                 return
             time.sleep(0.05)
         self.kill()
@@ -106,7 +113,7 @@ class Command:
         self._reader.join(5)
         after = self.stderr()
         assert after.startswith(before)
-        return elapsed, before, after[len(before):]
+        return elapsed, before, after[len(before) :]
 
     def kill(self):
         if self.proc.poll() is None:
@@ -143,14 +150,14 @@ def interrupted(cmd: Command, sig, folder: Path, before: dict, progress: str | N
     assert cmd.proc.returncode == 128 + sig, err
     assert elapsed < STOPPED_WITHIN, (elapsed, err)
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
-    if progress is None:                     # nothing but the one line, ever
+    if progress is None:  # nothing but the one line, ever
         assert err == MESSAGE, err
-    else:                                    # the progress bar, then the one line of its own
+    else:  # the progress bar, then the one line of its own
         assert all(seg.startswith(progress) or not seg.strip() for seg in prior.replace("\r", "\n").split("\n")), prior
         assert _bars(after) in (MESSAGE, "\n" + MESSAGE), after
     time.sleep(0.2)
     assert not cmd.session_left(), cmd.session_left()
-    assert snapshot(folder) == before and not _leftovers(folder)
+    assert snapshot(folder) == before and not leftovers(folder)
     print(f"{sig.name}: exit {cmd.proc.returncode} {elapsed:.2f} s after the signal")
     return elapsed
 
@@ -162,6 +169,7 @@ def delay(seconds: float):
     def ready(_err):
         start.append(time.monotonic())
         return time.monotonic() - start[0] >= seconds
+
     return ready
 
 
@@ -175,8 +183,7 @@ def test_long_run_with_a_large_l_table(folder):
     """`run` of 200 000 table rows over 20 s: SIGTERM during the integration (CVODES inside the
     CasADi interpolant's calls; once, a swallowed signal made the run retry in chunks for minutes)."""
     t = np.linspace(0.0, 20.0, 200_000)
-    np.savetxt(folder / "l.csv", np.c_[t, 1.5 + 0.1 * np.sin(t)], delimiter=",", header="t,l", comments="",
-               fmt="%.10g")
+    np.savetxt(folder / "l.csv", np.c_[t, 1.5 + 0.1 * np.sin(t)], delimiter=",", header="t,l", comments="", fmt="%.10g")
     (folder / "s.toml").write_text(TABLE_SCENE)
     before = snapshot(folder)
     cmd = Command(["run", "s.toml", "--out", "out", "--quiet"], folder)
@@ -218,8 +225,10 @@ def test_floquet_chart_on_two_worker_processes(folder):
     """The chart's workers: SIGTERM to the command ends them too (none left in its session) and
     their CVODES reports do not reach stderr."""
     before = snapshot(folder)
-    cmd = Command(["floquet", MATERIAL, "--lm", "1.5", "--chart", "a=0:0.05:8,Omega=1.9:2.1:10", "--out", "chart",
-                   "--jobs", "2"], folder)
+    cmd = Command(
+        ["floquet", MATERIAL, "--lm", "1.5", "--chart", "a=0:0.05:8,Omega=1.9:2.1:10", "--out", "chart", "--jobs", "2"],
+        folder,
+    )
     cmd.wait_for(delay(4.0))
     interrupted(cmd, signal.SIGTERM, folder, before)
 
@@ -228,11 +237,29 @@ def test_fit_inside_the_sensitivity_integration(folder):
     """`fit` of a synthetic tip signal: SIGINT in CVODES' forward sensitivities (CasADi dumps the
     integrator's inputs when a callback fails: none of it reaches stderr); no fit.json."""
     t = np.linspace(0.0, 0.3, 61)
-    np.savetxt(folder / "tip.csv", np.c_[t, 0.01 * np.cos(40 * t) * np.exp(-t)], delimiter=",", header="t,tip",
-               comments="")
+    np.savetxt(
+        folder / "tip.csv", np.c_[t, 0.01 * np.cos(40 * t) * np.exp(-t)], delimiter=",", header="t,tip", comments=""
+    )
     before = snapshot(folder)
-    cmd = Command(["fit", GRAVITY, "--data", "tip.csv", "--params", "EI,kv,M_L", "--out", "fit",
-                   "--set", "time.t_end=0.3", "--set", "time.dt_out=0.005", "--set", "beam.EI=110"], folder)
+    cmd = Command(
+        [
+            "fit",
+            GRAVITY,
+            "--data",
+            "tip.csv",
+            "--params",
+            "EI,kv,M_L",
+            "--out",
+            "fit",
+            "--set",
+            "time.t_end=0.3",
+            "--set",
+            "time.dt_out=0.005",
+            "--set",
+            "beam.EI=110",
+        ],
+        folder,
+    )
     cmd.wait_for(delay(8.0))
     interrupted(cmd, signal.SIGINT, folder, before)
 
@@ -265,9 +292,14 @@ def test_optimize_refuses_a_transcription_beyond_the_limit_up_front(folder):
     (folder / "s.toml").write_text(OCP_SCENE)
     before = snapshot(folder)
     t0 = time.monotonic()
-    r = subprocess.run([sys.executable, "-m", "axbeam", "optimize", "s.toml", "--out", "out", "--quiet",
-                        "--set", "ocp.T=1e6"], cwd=folder, capture_output=True, text=True, timeout=60,
-                       env=dict(os.environ, MPLBACKEND="Agg"))
+    r = subprocess.run(
+        [sys.executable, "-m", "axbeam", "optimize", "s.toml", "--out", "out", "--quiet", "--set", "ocp.T=1e6"],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=dict(os.environ, MPLBACKEND="Agg"),
+    )
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1, r.stderr
     assert "ocp.T" in lines[0] and "the limit is 20000" in lines[0], lines[0]
@@ -279,7 +311,20 @@ def test_sweep_on_two_worker_processes(folder):
     """`sweep` of 8 runs on 2 workers: SIGINT to the command (its workers ignore a terminal's
     Ctrl-C and are ended by it): 130, no worker left, no sweep.csv."""
     before = snapshot(folder)
-    cmd = Command(["sweep", GRAVITY, "--grid", "beam.EI=80:120:4,beam.M_L=0:0.25:2", "--set", "time.t_end=3",
-                   "--jobs", "2", "--out", "sweep"], folder)
+    cmd = Command(
+        [
+            "sweep",
+            GRAVITY,
+            "--grid",
+            "beam.EI=80:120:4,beam.M_L=0:0.25:2",
+            "--set",
+            "time.t_end=3",
+            "--jobs",
+            "2",
+            "--out",
+            "sweep",
+        ],
+        folder,
+    )
     cmd.wait_for(delay(5.0))
     interrupted(cmd, signal.SIGINT, folder, before)

@@ -1,5 +1,6 @@
 """Issue 12 (items 1 and 3): the vectorised table route gives what the per-length route gives, and
 simulate_many gives what a loop of simulate gives."""
+
 import numpy as np
 import pytest
 
@@ -21,6 +22,7 @@ def test_roots_many_equal_the_scalar_roots():
         assert np.max(np.abs(many - one) / one) < 1e-14
     # a coarse grid: cells that may hold two roots send their rows to the scalar route
     from axbeam.modes import eigen
+
     calls = []
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(eigen, "clamped_mass_roots", lambda *a: calls.append(a) or clamped_mass_roots(*a))
@@ -39,12 +41,18 @@ def test_atoms_of_many_lengths_equal_one_length_at_a_time(sets):
     ls = np.linspace(0.5, 1.0, 7)
     values, bounds = model.atoms_and_bounds_many(scene_basis(scene), ls)
     from axbeam.models import _parse_atom
+
     for i, l in enumerate(ls):
-        basis = scene_basis(scene)                  # nothing cached from the batch
+        basis = scene_basis(scene)  # nothing cached from the batch
         for name, v, b in zip(model.manifest["atoms"], values, bounds):
             kind, P, R, k = _parse_atom(name)
-            ref = (basis.integral(l, k, P, R) if kind == "I" else basis.tip(l, *P) if kind == "t"
-                   else basis.moment(l, k, P))
+            ref = (
+                basis.integral(l, k, P, R)
+                if kind == "I"
+                else basis.tip(l, *P)
+                if kind == "t"
+                else basis.moment(l, k, P)
+            )
             assert np.max(np.abs(v[..., i] - ref)) <= 3e-15 * np.max(b[..., i]), name
 
 
@@ -61,9 +69,13 @@ def test_simulate_many_equals_a_loop_of_simulate():
     fails), in two threads, against simulate one by one. Measured: tip, xi, E identical (0.0) and
     the same CVODES step counts; the failure carries simulate's message."""
     sets = ["time.t_end=0.5", "solver.rtol=1e-9", "solver.atol=1e-11"]
-    scenes = [axbeam.load_scene("scenes/paper-retraction.toml", [*sets, f"beam.EI={90 + 20 * i}",
-                                                                  f"beam.M_L={0.1 + 0.05 * i}", f"initial.V0={0.02 * (i + 1)}"])
-              for i in range(3)]
+    scenes = [
+        axbeam.load_scene(
+            "scenes/paper-retraction.toml",
+            [*sets, f"beam.EI={90 + 20 * i}", f"beam.M_L={0.1 + 0.05 * i}", f"initial.V0={0.02 * (i + 1)}"],
+        )
+        for i in range(3)
+    ]
     scenes[2] = scenes[2].replace(**{"solver.max_steps": 5})
     many = axbeam.simulate_many(scenes, workers=2)
     loop = [axbeam.simulate(s) for s in scenes]
@@ -76,7 +88,7 @@ def test_simulate_many_equals_a_loop_of_simulate():
         assert np.max(np.abs(a.E - b.E)) <= 1e-15 * np.max(np.abs(b.E))
         assert a.stats["nsteps"] == b.stats["nsteps"] and a.method == b.method and a.energy_error < 1e-9
         assert a.scene is not None and a.scene.beam.EI == b.scene.beam.EI
-    assert not np.allclose(many[0].tip, many[1].tip)      # the scenes differ
+    assert not np.allclose(many[0].tip, many[1].tip)  # the scenes differ
 
 
 def test_simulate_many_refuses_scenes_of_two_models():

@@ -2,6 +2,7 @@
 
 Energy-balance bounds are 10x the values measured (CVODES at the stated tolerances); they are
 integration error and may move with the right-hand side's rounding."""
+
 from pathlib import Path
 
 import numpy as np
@@ -20,8 +21,15 @@ def run(scene_file, *overrides, method="cvodes-adams"):
     return res
 
 
-INERTIA = ("beam.g=0", "beam.kv=0", "effects.gravity=false", "effects.damping=false",
-           "initial.xi=[0.01, 0.0, 0.0, 0.002]", "solver.rtol=1e-12", "solver.atol=1e-14")
+INERTIA = (
+    "beam.g=0",
+    "beam.kv=0",
+    "effects.gravity=false",
+    "effects.damping=false",
+    "initial.xi=[0.01, 0.0, 0.0, 0.002]",
+    "solver.rtol=1e-12",
+    "solver.atol=1e-14",
+)
 
 
 def test_avoided_crossing_with_tip_inertia_conserves_energy():
@@ -44,12 +52,11 @@ def test_field_continuous_through_the_tip_zero_of_mode_4():
     warns about) makes the ratio 2.94 at mid-span (at the tip, where psi_4 vanishes, it stays
     1.001: hence the mid-span point). Energy balance measured 1.2e-9 (2.0e-10 before the
     matrix-form rewrite; bound 1e-8)."""
-    res = run("gravity-damping-inertia.toml", "motion.l=1.466 + 0.1*t", "time.t_end=0.6", "time.dt_out=0.001",
-              *INERTIA)
+    res = run("gravity-damping-inertia.toml", "motion.l=1.466 + 0.1*t", "time.t_end=0.6", "time.dt_out=0.001", *INERTIA)
     assert res.l.min() < 1.4962 < res.l.max()
     assert res.energy_error < 1e-8, res.energy_error
     basis = make_basis("clamped-mass", 4, rho_A=0.5, M_L=0.125, J_L=0.002)
-    psi = np.array([basis.shapes([0.5, 1.0], l) for l in res.l])             # (t, mode, eta)
+    psi = np.array([basis.shapes([0.5, 1.0], l) for l in res.l])  # (t, mode, eta)
     psi_l = np.array([basis.shapes([0.5, 1.0], l, 0, 1) for l in res.l])
     dt = res.t[1] - res.t[0]
     for j, eta in enumerate((0.5, 1.0)):
@@ -64,8 +71,13 @@ def test_field_continuous_through_the_tip_zero_of_mode_4():
 def test_axial_reversal_through_zero_speed():
     """l = 1.5 + 0.5 sin(pi t): U changes sign four times; the balance holds across every reversal
     (measured 5.4e-13, 3.0e-12 before the matrix-form rewrite; bound 3e-11)."""
-    res = run("paper-retraction-material.toml", "motion.l=1.5 + 0.5*sin(pi*t)", "time.t_end=4",
-              "time.dt_out=0.002", "solver.rtol=1e-10")
+    res = run(
+        "paper-retraction-material.toml",
+        "motion.l=1.5 + 0.5*sin(pi*t)",
+        "time.t_end=4",
+        "time.dt_out=0.002",
+        "solver.rtol=1e-10",
+    )
     assert np.sum(np.diff(np.sign(res.U)) != 0) == 4
     assert res.energy_error < 3e-11, res.energy_error
     assert np.all(np.isfinite(res.F))
@@ -92,7 +104,7 @@ def test_more_modes_stay_stable():
 
 
 # ---------------------------------------------------------------- Floquet multipliers
-from axbeam.runtime.stability import floquet  # noqa: E402
+from axbeam.runtime.studies.stability import floquet  # noqa: E402
 
 MATERIAL = ROOT / "scenes" / "paper-retraction-material.toml"
 L_MEAN = 1.5
@@ -143,11 +155,12 @@ def test_floquet_command(capsys):
     import json
 
     from axbeam.cli import main
+
     P = 0.37
     assert main(["floquet", str(MATERIAL), "--period", str(P), "--set", f"motion.l={L_MEAN}", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["period"] == P and len(out["modulus"]) == 8
     assert max(abs(m - 1) for m in out["modulus"]) < 1e-6
-    assert main(["floquet", str(MATERIAL), "--period", "1"]) == 2      # not periodic: one-line error
+    assert main(["floquet", str(MATERIAL), "--period", "1"]) == 2  # not periodic: one-line error
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not periodic" in err[0]

@@ -1,5 +1,6 @@
 """Tabulated motion (issue 11): `motion.F_table` / `motion.l_table` against the same motion as an
 expression, the table as data (no recompile for new values), and the validator's one-line errors."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -10,7 +11,7 @@ import pytest
 import axbeam
 from axbeam import tables
 from axbeam.errors import SceneError
-from axbeam.runtime.simulate import Problem
+from axbeam.runtime.integrate.simulate import Problem
 
 ROOT = Path(__file__).resolve().parent.parent
 FORCE = ROOT / "scenes" / "force-deployment.toml"
@@ -29,10 +30,10 @@ def rel_tip(a, b) -> float:
 
 @pytest.fixture(scope="module")
 def force_reference():
-    return axbeam.simulate(axbeam.load_scene(FORCE, BASE))       # F = 0.6 sin(pi t / 2)
+    return axbeam.simulate(axbeam.load_scene(FORCE, BASE))  # F = 0.6 sin(pi t / 2)
 
 
-@pytest.mark.parametrize("h, most", [(1e-3, 1e-6), (1e-4, 1e-8)])   # measured 2.4e-7, 2.5e-9: O(h²)
+@pytest.mark.parametrize("h, most", [(1e-3, 1e-6), (1e-4, 1e-8)])  # measured 2.4e-7, 2.5e-9: O(h²)
 def test_linear_F_table_converges_to_the_expression(tmp_path, force_reference, h, most):
     t = np.linspace(0, 1, int(round(1 / h)) + 1)
     csv = write(tmp_path / "F.csv", "F", t, 0.6 * np.sin(np.pi * t / 2))
@@ -41,16 +42,18 @@ def test_linear_F_table_converges_to_the_expression(tmp_path, force_reference, h
     err = rel_tip(res, force_reference)
     print(f"h = {h}: tip error {err:.2e} of max|tip|")
     assert err < most, err
-    assert err > most / 100, err         # not the expression by accident: interpolation error is there
+    assert err > most / 100, err  # not the expression by accident: interpolation error is there
 
 
 def test_zoh_F_table_is_the_piecewise_constant_expression(tmp_path):
-    expr = axbeam.simulate(axbeam.load_scene(FORCE, BASE + ["motion.F=where(t < 0.5, 0.6, where(t < 0.75, -0.2, 0.1))"]))
+    expr = axbeam.simulate(
+        axbeam.load_scene(FORCE, BASE + ["motion.F=where(t < 0.5, 0.6, where(t < 0.75, -0.2, 0.1))"])
+    )
     csv = write(tmp_path / "F.csv", "F", [0, 0.5, 0.75, 1], [0.6, -0.2, 0.1, 0.1])
     scene = axbeam.load_scene(FORCE, BASE + [f"motion.F_table={csv}", "motion.F_interp=zoh"])
     res = axbeam.simulate(scene)
     assert res.success
-    assert rel_tip(res, expr) < 1e-12          # measured 0: the same F at every t
+    assert rel_tip(res, expr) < 1e-12  # measured 0: the same F at every t
     assert np.array_equal(res.F, expr.F)
     # new values of the same size: the same glue (its name is a digest of the graph), no compile
     write(csv, "F", [0, 0.5, 0.75, 1], [0.5, -0.1, 0.2, 0.0])
@@ -70,8 +73,8 @@ def test_l_table_spline_against_the_expression(tmp_path):
     csv = write(tmp_path / "l.csv", "l", t, 2.5 - 0.5 * t + 0.1 * np.sin(3 * t))
     res = axbeam.simulate(axbeam.load_scene(RETRACT, base + [f"motion.l_table={csv}"]))
     assert res.success
-    assert rel_tip(res, expr) < 3e-9, rel_tip(res, expr)                       # measured 3.3e-10
-    assert np.max(np.abs(res.F - expr.F)) < 3e-5 * np.max(np.abs(expr.F))       # measured 2.6e-6 N of ~0.3 N
+    assert rel_tip(res, expr) < 3e-9, rel_tip(res, expr)  # measured 3.3e-10
+    assert np.max(np.abs(res.F - expr.F)) < 3e-5 * np.max(np.abs(expr.F))  # measured 2.6e-6 N of ~0.3 N
     assert np.allclose(res.U, -0.5 + 0.3 * np.cos(3 * res.t), rtol=0, atol=1e-7)
 
 
@@ -86,16 +89,19 @@ def test_relative_path_from_the_scene_folder_and_round_trip(tmp_path):
     assert again.motion.F == scene.motion.F and again.to_dict()["motion"]["F_interp"] == "zoh"
 
 
-@pytest.mark.parametrize("rows, needle", [
-    ("t,G\n0,1\n1,1\n", "header line 't,F'"),
-    ("t,F\n0,1\n", "at least 2 rows"),
-    ("t,F\n0,1\n1,nan\n", "row 2 is not finite"),
-    ("t,F\n0,1\n0,2\n1,2\n", "increase strictly"),
-    ("t,F\n0,1\n0.5,2\n", "must cover [0, t_end]"),
-    ("t,F\n0.1,1\n1,2\n", "must cover [0, t_end]"),
-    ("t,F\n0,1\n1,x\n", "two numbers per row"),
-    ("t,F\n0,1,2\n1,2,3\n", "at least 2 rows of two numbers"),
-])
+@pytest.mark.parametrize(
+    "rows, needle",
+    [
+        ("t,G\n0,1\n1,1\n", "header line 't,F'"),
+        ("t,F\n0,1\n", "at least 2 rows"),
+        ("t,F\n0,1\n1,nan\n", "row 2 is not finite"),
+        ("t,F\n0,1\n0,2\n1,2\n", "increase strictly"),
+        ("t,F\n0,1\n0.5,2\n", "must cover [0, t_end]"),
+        ("t,F\n0.1,1\n1,2\n", "must cover [0, t_end]"),
+        ("t,F\n0,1\n1,x\n", "two numbers per row"),
+        ("t,F\n0,1,2\n1,2,3\n", "at least 2 rows of two numbers"),
+    ],
+)
 def test_bad_tables(tmp_path, rows, needle):
     (tmp_path / "F.csv").write_text(rows)
     with pytest.raises(SceneError, match="motion.F_table") as exc:

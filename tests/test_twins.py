@@ -5,6 +5,7 @@ The roots here come from a route of this file's own: the 2 x 2 determinant of th
 conditions of phi = A (cos - cosh) + B (sin - sinh) (clamped at eta = 0), found by a sign scan
 and brentq, sharing nothing with axbeam/modes/eigen.py (which eliminates nu and a instead).
 """
+
 from pathlib import Path
 
 import numpy as np
@@ -13,9 +14,9 @@ from scipy.optimize import brentq
 
 import axbeam
 from axbeam.modes import make_basis
-from axbeam.runtime.loads import root_loads
-from axbeam.runtime.projection import mass_product
-from axbeam.runtime.simulate import Problem, simulate
+from axbeam.runtime.outputs.loads import root_loads
+from axbeam.runtime.system.projection import mass_product
+from axbeam.runtime.integrate.simulate import Problem, simulate
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 EPS = np.finfo(float).eps
@@ -31,7 +32,7 @@ def _det(b, M, J):
     e = np.exp(-b)
     ce, se = np.cos(b) * e, np.sin(b) * e
     ch, sh = 0.5 * (1 + e * e), 0.5 * (1 - e * e)
-    a11, a12 = -(ce + ch) + J * b ** 3 * (se + sh), -(se + sh) - J * b ** 3 * (ce - ch)
+    a11, a12 = -(ce + ch) + J * b**3 * (se + sh), -(se + sh) - J * b**3 * (ce - ch)
     a21, a22 = (se - sh) + M * b * (ce - ch), -(ce + ch) + M * b * (se - sh)
     return a11 * a22 - a12 * a21
 
@@ -51,7 +52,7 @@ def _tol(b):
 
 
 def _roots_at(l, M_L, J_L, n=6):
-    return _roots(n, M_L / (RHO_A * l), J_L / (RHO_A * l ** 3))
+    return _roots(n, M_L / (RHO_A * l), J_L / (RHO_A * l**3))
 
 
 def test_own_determinant_gives_the_textbook_roots():
@@ -111,8 +112,10 @@ def test_projection_mass_product_makes_the_modes_orthogonal(M_L, J_L):
 def damped_fixed_length():
     """gravity-damping-inertia.toml (gravity, kv = 1e-3 s, M_L, J_L) frozen at l = 1.2 m, free
     vibration from xi_1 = 0.01 m, n = 12."""
-    sc = axbeam.load_scene(SCENES / "gravity-damping-inertia.toml",
-                           {"modes.n": 12, "motion.l": "1.2", "time.t_end": 0.5, "time.dt_out": 0.002})
+    sc = axbeam.load_scene(
+        SCENES / "gravity-damping-inertia.toml",
+        {"modes.n": 12, "motion.l": "1.2", "time.t_end": 0.5, "time.dt_out": 0.002},
+    )
     p = Problem(sc)
     r = simulate(sc, problem=p)
     assert r.success
@@ -129,8 +132,8 @@ def test_modal_route_with_damping_against_momentum_balance(damped_fixed_length):
     Mp, _ = root_loads(p, r.t, r.y.T, "momentum")
     scale = np.max(np.abs(Mp))
     assert np.max(np.abs(Mm - Mp)) / scale < 6e-4
-    elastic = p.scene.beam.EI / 1.2 ** 2 * r.xi @ p.basis.shapes([0.0], 1.2, d_eta=2)[:, 0]
-    assert np.max(np.abs(elastic - Mp)) / scale > 1e-2          # the kv part is what closes the gap
+    elastic = p.scene.beam.EI / 1.2**2 * r.xi @ p.basis.shapes([0.0], 1.2, d_eta=2)[:, 0]
+    assert np.max(np.abs(elastic - Mp)) / scale > 1e-2  # the kv part is what closes the gap
 
 
 def test_modal_route_differs_from_momentum_by_the_static_truncation_only(damped_fixed_length):
@@ -146,20 +149,26 @@ def test_modal_route_differs_from_momentum_by_the_static_truncation_only(damped_
     p, r = damped_fixed_length
     Mm, Qm = root_loads(p, r.t, r.y.T, "modal")
     Mp, Qp = root_loads(p, r.t, r.y.T, "momentum")
-    sc = axbeam.load_scene(SCENES / "gravity-damping-inertia.toml",
-                           {"modes.n": 12, "motion.l": "1.2", "initial.xi": [], "initial.static": True,
-                            "time.t_end": 0.1})
+    sc = axbeam.load_scene(
+        SCENES / "gravity-damping-inertia.toml",
+        {"modes.n": 12, "motion.l": "1.2", "initial.xi": [], "initial.static": True, "time.t_end": 0.1},
+    )
     ps = Problem(sc)
     b, l = sc.beam, 1.2
     Ms, Qs = root_loads(ps, np.zeros(1), ps.initial_state()[None, :], "modal")
-    dM = Ms[0] + (b.rho_A * b.g * l ** 2 / 2 + b.M_L * b.g * l)
+    dM = Ms[0] + (b.rho_A * b.g * l**2 / 2 + b.M_L * b.g * l)
     dQ = Qs[0] + (b.rho_A * b.g * l + b.M_L * b.g)
     assert np.max(np.abs(Mm - Mp - dM)) < 3e-14 * np.max(np.abs(Mp))
     assert np.max(np.abs(Qm - Qp - dQ)) < 3e-13 * np.max(np.abs(Qp))
 
 
-DEPLOY = {"motion.l": "where(t < 1, 1 + 2*(t - sin(2*pi*t)/(2*pi)), 3)", "time.t_end": 1.2,
-          "time.dt_out": 0.005, "initial.static": True, "initial.xi": []}
+DEPLOY = {
+    "motion.l": "where(t < 1, 1 + 2*(t - sin(2*pi*t)/(2*pi)), 3)",
+    "time.t_end": 1.2,
+    "time.dt_out": 0.005,
+    "initial.static": True,
+    "initial.xi": [],
+}
 
 
 @pytest.fixture(scope="module")
@@ -184,12 +193,14 @@ def test_tabulated_momentum_loads_against_per_time_quadrature(fast_deployments, 
     5e-15 (clamped-mass), 3e-14, 7e-14 of max|M| and max|Q|; asserted 1e-12. An l-independent
     basis once took the integrals at the first length only, although the convected derivative's
     1/l changes them: hermite-fe and clamped-free were 4.3e-2 (M) and 7.3e-2 (Q) off."""
-    from axbeam.runtime.loads import _section_loads, accelerations
+    from axbeam.runtime.outputs.loads import _section_loads, accelerations
+
     p, r = fast_deployments[basis]
-    k = np.arange(0, r.t.size, 6)                      # 41 times: the slow route is per time
+    k = np.arange(0, r.t.size, 6)  # 41 times: the slow route is per time
     M, Q = root_loads(p, r.t, r.y.T)
-    Mq, Qq = _section_loads(p, *accelerations(p, r.t[k], r.y.T[k]), 0.0, *axbeam.models.effective_tip(p.scene),
-                            p.scene.beam.g)
+    Mq, Qq = _section_loads(
+        p, *accelerations(p, r.t[k], r.y.T[k]), 0.0, *axbeam.models.effective_tip(p.scene), p.scene.beam.g
+    )
     assert np.max(np.abs(M[k] - Mq)) < 1e-12 * np.max(np.abs(Mq))
     assert np.max(np.abs(Q[k] - Qq)) < 1e-12 * np.max(np.abs(Qq))
 
@@ -215,11 +226,11 @@ def _loads_by_differences(p, r, t0, h=5e-4, points=48):
     ks, weights = np.arange(-2, 3), np.array([-1, 16, -30, 16, -1]) / (12 * h * h)
     ts = t0 + ks * h
     ls = p.motion(ts)[0]
-    xi = r.sol(ts)[:n]                                  # (n, 5)
+    xi = r.sol(ts)[:n]  # (n, 5)
     x, wq = np.polynomial.legendre.leggauss(points)
     s0, wq = ls[2] * (x + 1) / 2, wq * ls[2] / 2
 
-    def w(s, k, d=0):                                   # w or w_s at arclength s, time ts[k]
+    def w(s, k, d=0):  # w or w_s at arclength s, time ts[k]
         eta = s / ls[k]
         inside = eta >= 0
         out = np.zeros_like(s)

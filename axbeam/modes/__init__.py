@@ -4,6 +4,7 @@ make_basis(name, n, rho_A=..., M_L=..., J_L=..., l_ref=...) returns a Basis with
 shapes / tip / integral / moment (and their l-derivatives at fixed eta), roots
 and root_derivatives (eigen bases), quadrature().
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,14 +14,22 @@ from .hermite import HermiteBasis
 from .table import ChebTable
 
 BASES = ("clamped-mass", "clamped-free", "frozen", "hermite-fe")
-Basis = EigenBasis | HermiteBasis   # both implement the same interface
+Basis = EigenBasis | HermiteBasis  # both implement the same interface
 
-__all__ = ["make_basis", "Basis", "ChebTable", "clamped_mass_roots", "freq_eq",
-           "modes_report", "BASES", "EigenBasis", "HermiteBasis"]
+__all__ = [
+    "make_basis",
+    "Basis",
+    "ChebTable",
+    "clamped_mass_roots",
+    "freq_eq",
+    "modes_report",
+    "BASES",
+    "EigenBasis",
+    "HermiteBasis",
+]
 
 
-def make_basis(name: str, n: int, *, rho_A: float, M_L: float = 0.0, J_L: float = 0.0,
-               l_ref: float | None = None):
+def make_basis(name: str, n: int, *, rho_A: float, M_L: float = 0.0, J_L: float = 0.0, l_ref: float | None = None):
     if name not in BASES:
         raise ValueError(f"unknown basis {name!r}; allowed: {', '.join(BASES)}")
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
@@ -44,11 +53,16 @@ def modes_report(basis, l: float, EI: float, rho_A: float) -> dict:
     c = np.sqrt(EI / rho_A)
     if basis.is_eigen:
         beta = basis.roots(l)
-        omega = beta ** 2 * c / l ** 2
+        omega = beta**2 * c / l**2
     else:
         from scipy.linalg import eigh
+
         Mm, K = basis.matrices(l)
         omega = np.sqrt(np.abs(eigh(EI * K, Mm, eigvals_only=True)))
-        beta = np.sqrt(omega * l ** 2 / c)
-    return dict(l=float(l), beta=[float(x) for x in beta], omega=[float(x) for x in omega],
-                f=[float(x) for x in omega / (2 * np.pi)])
+        beta = np.sqrt(omega * l**2 / c)
+    return dict(
+        l=float(l),
+        beta=[float(x) for x in beta],
+        omega=[float(x) for x in omega],
+        f=[float(x) for x in omega / (2 * np.pi)],
+    )

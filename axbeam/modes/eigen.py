@@ -24,6 +24,7 @@ never cross as l (i.e. M, J) changes -- at most they approach (avoided
 crossings) -- so the ordinal of the bracket is continuous in l and the index i
 stays attached to one branch along a run.
 """
+
 from __future__ import annotations
 
 from collections import OrderedDict
@@ -67,8 +68,7 @@ class Jet:
     def __mul__(self, o):
         if not isinstance(o, Jet):
             return Jet(self.v * o, self.d1 * o, self.d2 * o)
-        return Jet(self.v * o.v, self.d1 * o.v + self.v * o.d1,
-                   self.d2 * o.v + 2.0 * self.d1 * o.d1 + self.v * o.d2)
+        return Jet(self.v * o.v, self.d1 * o.v + self.v * o.d1, self.d2 * o.v + 2.0 * self.d1 * o.d1 + self.v * o.d2)
 
     __rmul__ = __mul__
 
@@ -108,11 +108,11 @@ def jexp(x):
 
 
 # ------------------------------------------------ the frequency equation
-def _freq_parts(b):
+def freq_parts(b):
     """e^{-beta} x the four parts of eq. (8): f = A + M B + J C + M J D (b is a Jet)."""
     e = jexp(-b)
     E = e * e
-    chs, shs = (1.0 + E) * 0.5, (1.0 - E) * 0.5      # e^{-b} cosh b, e^{-b} sinh b
+    chs, shs = (1.0 + E) * 0.5, (1.0 - E) * 0.5  # e^{-b} cosh b, e^{-b} sinh b
     c, s = jcos(b), jsin(b)
     b3 = b * b * b
     A = e + chs * c
@@ -125,7 +125,7 @@ def _freq_parts(b):
 def freq_eq(beta, M=0.0, J=0.0, deriv=False):
     """Scaled frequency equation F = e^{-beta} f(beta; M, J) (and dF/dbeta if deriv).
 
-    Plain numpy (hot path of the root solvers); _freq_parts gives the same with jets."""
+    Plain numpy (hot path of the root solvers); freq_parts gives the same with jets."""
     b = np.asarray(beta, float)
     e = np.exp(-b)
     E = e * e
@@ -139,12 +139,11 @@ def freq_eq(beta, M=0.0, J=0.0, deriv=False):
     P1 = chs * c + shs * s - E * (s + c)
     Q1 = chs * c - shs * s + E * (c - s)
     R1 = -e + E * c + chs * s
-    F1 = (-e - E * c - chs * s - M * (P + b * P1) - J * b2 * (3.0 * Q + b * Q1)
-          + M * J * b2 * b * (4.0 * R + b * R1))
+    F1 = -e - E * c - chs * s - M * (P + b * P1) - J * b2 * (3.0 * Q + b * Q1) + M * J * b2 * b * (4.0 * R + b * R1)
     return F, F1
 
 
-def _refine(lo, hi, M, J):
+def refine_roots(lo, hi, M, J):
     """Vectorised Newton safeguarded by bisection inside brackets [lo, hi]."""
     lo, hi = lo.astype(float).copy(), hi.astype(float).copy()
     slo = np.signbit(freq_eq(lo, M, J))
@@ -172,14 +171,16 @@ def clamped_mass_roots(n, M=0.0, J=0.0, h=0.05):
     in one cell: the extremum is located and checked).
     """
     _check_tip(M, J)
-    top = (n + 1.0) * np.pi   # beta_i(M, J) <= clamped-free beta_i < (i - 1/2) pi + 0.32
+    top = (n + 1.0) * np.pi  # beta_i(M, J) <= clamped-free beta_i < (i - 1/2) pi + 0.32
     for _ in range(_MAX_GROWTH + 1):
         g = np.arange(0.0, top + h, h)
         with np.errstate(over="ignore", invalid="ignore"):
             f, fp = freq_eq(g, M, J, deriv=True)
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(fp))):
-            raise ValueError(f"the frequency equation is not finite on [0, {top:.4g}] at M = {M!r}, J = {J!r} "
-                             f"(tip mass and inertia ratios too large for double precision)")
+            raise ValueError(
+                f"the frequency equation is not finite on [0, {top:.4g}] at M = {M!r}, J = {J!r} "
+                f"(tip mass and inertia ratios too large for double precision)"
+            )
         sf, sp = np.signbit(f), np.signbit(fp)
         lo, hi = list(g[:-1][sf[:-1] != sf[1:]]), list(g[1:][sf[:-1] != sf[1:]])
         # cells with no sign change of f but a local minimum of |f| inside (f f' < 0 at
@@ -202,14 +203,15 @@ def clamped_mass_roots(n, M=0.0, J=0.0, h=0.05):
         if len(lo) >= n:
             order = np.argsort(lo)
             lo, hi = np.asarray(lo)[order][:n], np.asarray(hi)[order][:n]
-            return _refine(lo, hi, M, J)
+            return refine_roots(lo, hi, M, J)
         top *= 1.5
     # beta_n < (n - 1/2) pi + 0.32 < top for any M, J >= 0: more grid than that is a broken equation
-    raise ValueError(f"fewer than {n} roots of the frequency equation found below beta = {top / 1.5:.4g} at "
-                     f"M = {M!r}, J = {J!r}")
+    raise ValueError(
+        f"fewer than {n} roots of the frequency equation found below beta = {top / 1.5:.4g} at M = {M!r}, J = {J!r}"
+    )
 
 
-_MAX_GROWTH = 4     # grid extensions (x 1.5 each) before giving up: the first grid already holds n roots
+_MAX_GROWTH = 4  # grid extensions (x 1.5 each) before giving up: the first grid already holds n roots
 
 
 def _check_tip(M, J) -> None:
@@ -217,8 +219,10 @@ def _check_tip(M, J) -> None:
     underflowed length, or an overflowed ratio, would leave the root search without a bracket)."""
     M, J = np.asarray(M, float), np.asarray(J, float)
     if not (np.all(np.isfinite(M)) and np.all(np.isfinite(J))):
-        raise ValueError(f"the tip ratios M = M_L/(rho_A l) and J = J_L/(rho_A l^3) must be finite "
-                         f"(got M = {M.ravel()[:3]}, J = {J.ravel()[:3]}: a length that under- or overflows?)")
+        raise ValueError(
+            f"the tip ratios M = M_L/(rho_A l) and J = J_L/(rho_A l^3) must be finite "
+            f"(got M = {M.ravel()[:3]}, J = {J.ravel()[:3]}: a length that under- or overflows?)"
+        )
     if np.any(M < 0) or np.any(J < 0):
         raise ValueError("M and J must be >= 0")
 
@@ -237,14 +241,14 @@ def clamped_mass_roots_many(n, M, J, h=0.05):
     change = sf[:, :-1] != sf[:, 1:]
     hidden = ~change & ff[:, :-1] & ~ff[:, 1:]
     count = np.cumsum(change, axis=1)
-    nth = np.argmax(count >= n, axis=1)                        # cell of the n-th bracket
+    nth = np.argmax(count >= n, axis=1)  # cell of the n-th bracket
     first_hidden = np.where(hidden.any(axis=1), np.argmax(hidden, axis=1), g.size)
     simple = (count[:, -1] >= n) & (first_hidden > nth)
     out = np.empty((M.size, n))
     if simple.any():
-        pick = change[simple] & (count[simple] <= n)           # exactly n cells per row
+        pick = change[simple] & (count[simple] <= n)  # exactly n cells per row
         idx = np.nonzero(pick)[1].reshape(-1, n)
-        out[simple] = _refine(g[idx], g[idx + 1], M[simple, None], J[simple, None])
+        out[simple] = refine_roots(g[idx], g[idx + 1], M[simple, None], J[simple, None])
     for i in np.nonzero(~simple)[0]:
         out[i] = clamped_mass_roots(n, M[i], J[i])
     return out
@@ -272,7 +276,7 @@ class EigenBasis(QuadratureBasis):
         if name == "clamped-free":
             self._MJ0 = (0.0, 0.0)
         elif name == "frozen":
-            self._MJ0 = (self.M_L / (self.rho_A * l_ref), self.J_L / (self.rho_A * l_ref ** 3))
+            self._MJ0 = (self.M_L / (self.rho_A * l_ref), self.J_L / (self.rho_A * l_ref**3))
         # beta_i <= clamped-free beta_i < (i - 1/2) pi + 0.32: enough nodes for the
         # products of two shapes (frequency <= 2 beta_n) and the e^{-beta(1-eta)} layers
         bmax = (self.n - 0.5) * np.pi + 0.32
@@ -280,7 +284,7 @@ class EigenBasis(QuadratureBasis):
         self._x, self._w = _gauss01(self.nq)
         self.nq = self._x.size
         self._cache = OrderedDict()
-        self._sign = np.where(np.arange(1, self.n + 1) % 2 == 1, -1.0, 1.0)   # sign of C_i
+        self._sign = np.where(np.arange(1, self.n + 1) % 2 == 1, -1.0, 1.0)  # sign of C_i
 
     # -- M(l), J(l) and beta(l) as jets; l is an array (L, 1) of lengths, jets are (L, n)
     def _MJ(self, l):
@@ -288,8 +292,8 @@ class EigenBasis(QuadratureBasis):
             M, J = self._MJ0
             return Jet(M), Jet(J)
         M = self.M_L / (self.rho_A * l)
-        J = self.J_L / (self.rho_A * l ** 3)
-        return Jet(M, -M / l, 2.0 * M / l ** 2), Jet(J, -3.0 * J / l, 12.0 * J / l ** 2)
+        J = self.J_L / (self.rho_A * l**3)
+        return Jet(M, -M / l, 2.0 * M / l**2), Jet(J, -3.0 * J / l, 12.0 * J / l**2)
 
     def _beta_jet(self, l):
         Mj, Jj = self._MJ(l)
@@ -298,15 +302,14 @@ class EigenBasis(QuadratureBasis):
             z = np.zeros_like(beta)
             return Jet(beta, z, z.copy()), Mj, Jj
         beta = clamped_mass_roots_many(self.n, Mj.v, Jj.v)
-        A, B, C, D = _freq_parts(Jet(beta, 1.0, 0.0))
+        A, B, C, D = freq_parts(Jet(beta, 1.0, 0.0))
         M, J, M1, J1, M2, J2 = Mj.v, Jj.v, Mj.d1, Jj.d1, Mj.d2, Jj.d2
         Fb = A.d1 + M * B.d1 + J * C.d1 + M * J * D.d1
         Fbb = A.d2 + M * B.d2 + J * C.d2 + M * J * D.d2
         FM, FJ = B.v + J * D.v, C.v + M * D.v
         FbM, FbJ = B.d1 + J * D.d1, C.d1 + M * D.d1
         b1 = -(FM * M1 + FJ * J1) / Fb
-        b2 = -(Fbb * b1 ** 2 + 2 * b1 * (FbM * M1 + FbJ * J1) + 2 * D.v * M1 * J1
-               + FM * M2 + FJ * J2) / Fb
+        b2 = -(Fbb * b1**2 + 2 * b1 * (FbM * M1 + FbJ * J1) + 2 * D.v * M1 * J1 + FM * M2 + FJ * J2) / Fb
         return Jet(beta, b1, b2), Mj, Jj
 
     @staticmethod
@@ -321,7 +324,7 @@ class EigenBasis(QuadratureBasis):
         # shear condition psi'''(1) = -M beta^4 psi(1)   (paper eq. 7)
         D1 = c * e + chs - Mb * (s * e - shs)
         N1 = s * e - shs + Mb * (c * e - chs)
-        S1 = (s + c) + e + Mb * (c - s - e)             # D + N, unscaled, O(1)
+        S1 = (s + c) + e + Mb * (c - s - e)  # D + N, unscaled, O(1)
         # moment condition psi''(1) = J beta^4 psi'(1)
         D2 = s * e + shs + Jb3 * (c * e - chs)
         N2 = -(c * e + chs - Jb3 * (s * e + shs))
@@ -346,7 +349,7 @@ class EigenBasis(QuadratureBasis):
         em = (1.0 - nu) * jexp(-x)
         out = []
         for k in ks:
-            cs = [(cx, sx), (-sx, cx), (-cx, -sx), (sx, -cx)][k % 4]   # cos, sin of x + k pi/2
+            cs = [(cx, sx), (-sx, cx), (-cx, -sx), (sx, -cx)][k % 4]  # cos, sin of x + k pi/2
             body = cs[0] + nu * cs[1] - ep - (0.5 * (-1.0) ** k) * em
             bk = Jet(np.ones_like(b.v))
             for _ in range(k):
@@ -365,7 +368,7 @@ class EigenBasis(QuadratureBasis):
         phi = dict(zip(ks, self._phis(b, nu, a, eta, ks)))
         p0 = phi[0]
         I = Jet(*((q[..., :-1] * self._w).sum(axis=-1) for q in (p0 * p0)))
-        C = I.comp(I.v ** -0.5, -0.5 * I.v ** -1.5, 0.75 * I.v ** -2.5) * self._sign
+        C = I.comp(I.v**-0.5, -0.5 * I.v**-1.5, 0.75 * I.v**-2.5) * self._sign
         Cb = _last(C)
         return dict(beta=b, nu=nu, a=a, C=C, psi={k: Cb * p for k, p in phi.items()})
 
@@ -394,7 +397,7 @@ class EigenBasis(QuadratureBasis):
         l = np.asarray(ls, float).ravel()
         if not self.depends_on_l:
             return np.tile(clamped_mass_roots(self.n, *self._MJ0), (l.size, 1))
-        return clamped_mass_roots_many(self.n, self.M_L / (self.rho_A * l), self.J_L / (self.rho_A * l ** 3))
+        return clamped_mass_roots_many(self.n, self.M_L / (self.rho_A * l), self.J_L / (self.rho_A * l**3))
 
     def root_derivatives(self, l):
         b = self._state(l)["beta"]
@@ -424,9 +427,10 @@ class EigenBasis(QuadratureBasis):
         shape = (len(ls), self.n, self.nq + 1)
         full = {P: np.broadcast_to(psi[P[0]][P[1]], shape) for P in orders}
         # contiguous copies: numpy's matmul takes BLAS only for them (a strided view: 300x slower)
-        return ({P: np.ascontiguousarray(v[..., :-1]) for P, v in full.items()},
-                {P: v[..., -1].copy() for P, v in full.items()})
-
+        return (
+            {P: np.ascontiguousarray(v[..., :-1]) for P, v in full.items()},
+            {P: v[..., -1].copy() for P, v in full.items()},
+        )
 
     def __repr__(self):
         return f"<Basis {self.name} n={self.n}>"

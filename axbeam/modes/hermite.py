@@ -1,6 +1,7 @@
 """Cubic Hermite finite elements on eta in [0, 1] (the variable-domain FEM of
 Stylianou & Tabarrok): N equal elements, node 0 clamped, dofs (w_1, w'_1, ...,
 w_N, w'_N) node by node, w' the eta-slope. Shapes do not depend on l."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,14 +13,11 @@ def _local(xi, k, h):
     """k-th eta-derivative of the 4 local Hermite cubics (w_L, w'_L, w_R, w'_R), (4, m)."""
     x = xi
     # coefficients in xi of H1..H4 (constant, xi, xi^2, xi^3)
-    P = np.array([[1.0, 0.0, -3.0, 2.0],
-                  [0.0, h, -2.0 * h, h],
-                  [0.0, 0.0, 3.0, -2.0],
-                  [0.0, 0.0, -h, h]])
-    for _ in range(k):                      # differentiate in xi
+    P = np.array([[1.0, 0.0, -3.0, 2.0], [0.0, h, -2.0 * h, h], [0.0, 0.0, 3.0, -2.0], [0.0, 0.0, -h, h]])
+    for _ in range(k):  # differentiate in xi
         P = np.hstack([P[:, 1:] * np.arange(1, P.shape[1]), np.zeros((4, 1))])
     V = np.vander(x, 4, increasing=True).T  # (4, m): 1, xi, xi^2, xi^3
-    return (P @ V) / h ** k                 # d/deta = (1/h) d/dxi
+    return (P @ V) / h**k  # d/deta = (1/h) d/dxi
 
 
 class HermiteBasis(QuadratureBasis):
@@ -42,10 +40,10 @@ class HermiteBasis(QuadratureBasis):
         eta = np.atleast_1d(np.asarray(eta, float))
         N, h = self.N, 1.0 / self.N
         el = np.clip(np.floor(eta * N).astype(int), 0, N - 1)
-        loc = _local(eta * N - el, k, h)            # (4, m)
-        out = np.zeros((self.n + 2, eta.size))      # rows 0,1: the clamped node 0
+        loc = _local(eta * N - el, k, h)  # (4, m)
+        out = np.zeros((self.n + 2, eta.size))  # rows 0,1: the clamped node 0
         cols = np.arange(eta.size)
-        for j in range(4):                          # left node el, right node el+1
+        for j in range(4):  # left node el, right node el+1
             out[2 * el + j, cols] += loc[j]
         return out[2:]
 
@@ -55,13 +53,9 @@ class HermiteBasis(QuadratureBasis):
         s = self._eval(eta, d_eta)
         return s if d_l == 0 else np.zeros_like(s)
 
-
     def nodal(self, l=None, d_eta=0, d_l=0):
         s = self._nodal[d_eta]
         return s if d_l == 0 else np.zeros_like(s)
-
-
-
 
     def roots(self, l=None):
         return None
@@ -71,10 +65,12 @@ class HermiteBasis(QuadratureBasis):
 
     def matrices(self, l):
         """Physical (mass, stiffness) matrices at length l with the tip body, per EI = 1."""
-        Mm = (self.rho_A * l * self.integral(l, 0, (0, 0), (0, 0))
-              + self.M_L * np.outer(self.tip(l), self.tip(l))
-              + self.J_L / l ** 2 * np.outer(self.tip(l, 1), self.tip(l, 1)))
-        K = self.integral(l, 0, (2, 0), (2, 0)) / l ** 3
+        Mm = (
+            self.rho_A * l * self.integral(l, 0, (0, 0), (0, 0))
+            + self.M_L * np.outer(self.tip(l), self.tip(l))
+            + self.J_L / l**2 * np.outer(self.tip(l, 1), self.tip(l, 1))
+        )
+        K = self.integral(l, 0, (2, 0), (2, 0)) / l**3
         return Mm, K
 
     def __repr__(self):

@@ -1,4 +1,5 @@
 """What every basis derives from its shapes at the quadrature nodes: tip values and integrals."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -22,11 +23,11 @@ class QuadratureBasis:
     def integral(self, l, k, a, b):
         """(n, n): ∫ eta^k D_a psi_i D_b psi_j d eta, a = (d_eta, d_l), b = (d_eta, d_l)."""
         Pa, Pb = self.nodal(l, *a), self.nodal(l, *b)
-        return (Pa * (self._w * self._x ** k)) @ Pb.T
+        return (Pa * (self._w * self._x**k)) @ Pb.T
 
     def moment(self, l, k, a):
         """(n,): ∫ eta^k D_a psi_i d eta."""
-        return self.nodal(l, *a) @ (self._w * self._x ** k)
+        return self.nodal(l, *a) @ (self._w * self._x**k)
 
     def evaluate(self, ls, orders):
         """Shapes at the quadrature nodes, (L, n, nq), and at the tip, (L, n), at the lengths ls for

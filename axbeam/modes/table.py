@@ -1,4 +1,5 @@
 """Chebyshev interpolants of functions of l (roots, shape integrals) on [a, b]."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,7 +13,7 @@ class ChebTable:
     coefficients: (k, degree+1) so that column j is chebval(x, coefficients[j]).
     """
 
-    achieved = None     # the tolerance a fit reached (tol, or a noise floor above it)
+    achieved = None  # the tolerance a fit reached (tol, or a noise floor above it)
 
     def __init__(self, a, b, coefficients, scalar=False):
         self.a, self.b = float(a), float(b)
@@ -41,11 +42,11 @@ class ChebTable:
                 y = np.asarray(func(l), float)
                 scalar = y.ndim == 1
                 vals = y.reshape(N + 1, -1)
-            else:                       # reuse the old points (even indices)
+            else:  # reuse the old points (even indices)
                 ynew = np.asarray(func(l[1::2]), float).reshape(N // 2, -1)
                 v = np.empty((N + 1, vals.shape[1]))
                 v[0::2], v[1::2] = vals, ynew
-                if prev is not None:    # the previous interpolant, checked at new points
+                if prev is not None:  # the previous interpolant, checked at new points
                     # the previous interpolant at the new points, as one matrix product (numpy's
                     # chebval loops over the degree on (columns x points) arrays: 3 s at n = 60)
                     T = C.chebvander(prev.x(l[1::2]), prev.degree)
@@ -79,20 +80,20 @@ class ChebTable:
         coef = dct(vals, type=1, axis=0) / N
         coef[0] /= 2
         coef[N] /= 2
-        coef = coef.T                           # (k, N+1)
+        coef = coef.T  # (k, N+1)
         size = np.maximum(np.abs(vals).max(axis=0), 1e-300)
         if scale is not None:
             size = np.maximum(size, scale())
         big = np.abs(coef) > 0.1 * (tol * size[:, None] + atol)
-        deg = int(np.nonzero(big.any(axis=0))[0].max()) if big.any() else 0   # last column any row needs
-        return cls(a, b, coef[:, :deg + 1], scalar)
+        deg = int(np.nonzero(big.any(axis=0))[0].max()) if big.any() else 0  # last column any row needs
+        return cls(a, b, coef[:, : deg + 1], scalar)
 
     def x(self, l):
         return (2.0 * np.asarray(l, float) - self.a - self.b) / (self.b - self.a)
 
     def __call__(self, l, deriv=0):
         l = np.asarray(l, float)
-        c = self.coefficients.T                      # (deg+1, k)
+        c = self.coefficients.T  # (deg+1, k)
         if deriv:
             c = C.chebder(c, deriv) * (2.0 / (self.b - self.a)) ** deriv
         # one product with the Chebyshev-Vandermonde matrix: 4x faster than chebval's Clenshaw
@@ -101,11 +102,12 @@ class ChebTable:
         return y[..., 0] if self.scalar else y
 
 
-EXACT_LENGTHS = 64      # per_length: up to this many distinct lengths are evaluated one by one
+EXACT_LENGTHS = 64  # per_length: up to this many distinct lengths are evaluated one by one
 
 
-def per_length(basis, l, f, tol: float, atol: float, cache: dict | None = None,
-               through_basis: bool = False) -> np.ndarray:
+def per_length(
+    basis, l, f, tol: float, atol: float, cache: dict | None = None, through_basis: bool = False
+) -> np.ndarray:
     """f(x) (an array of fixed shape) at each length in l: (len(l), *shape). Once when f depends on
     l only through the basis (through_basis) and the basis does not change with l; exactly per
     distinct length for up to EXACT_LENGTHS of them; else through a Chebyshev table of f over the
@@ -121,8 +123,10 @@ def per_length(basis, l, f, tol: float, atol: float, cache: dict | None = None,
     if ls.size > EXACT_LENGTHS and (found is None or (found and not found[0].a <= ls[0] <= ls[-1] <= found[0].b)):
         shape = f(ls[0]).shape
         try:
-            cache["table"] = (ChebTable.fit(lambda xs: np.array([f(x).ravel() for x in xs]), ls[0], ls[-1],
-                                            tol=tol, atol=atol), shape)
+            cache["table"] = (
+                ChebTable.fit(lambda xs: np.array([f(x).ravel() for x in xs]), ls[0], ls[-1], tol=tol, atol=atol),
+                shape,
+            )
         except ValueError:
             cache["table"] = False
     if ls.size <= EXACT_LENGTHS or not cache["table"]:

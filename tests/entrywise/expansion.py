@@ -12,6 +12,7 @@ l-derivative on either factor). Tip values and single integrals (moments) work
 the same way. The basis supplies the numbers; the derivation never sees a
 formula for psi, so any basis goes through the same equations.
 """
+
 from __future__ import annotations
 
 from collections import defaultdict

@@ -10,6 +10,7 @@ Hessian of T in q' (T is a sum of kinetic fields m * |dv/dq' q'|^2, so the
 Hessian is the sum of their Gram matrices), and h = Σ Γ_ijk q'_j q'_k with the
 Christoffel symbols of M. An effect the scene does not call for adds no term.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -31,21 +32,21 @@ class Derivation:
     basis: str
     l_dependent: bool
     effects: tuple[str, ...]
-    q: sp.Matrix            # (l, xi_1..xi_n)
-    qd: sp.Matrix           # (U, xidot_1..xidot_n)
+    q: sp.Matrix  # (l, xi_1..xi_n)
+    qd: sp.Matrix  # (U, xidot_1..xidot_n)
     params: tuple[sp.Symbol, ...]
     T: sp.Expr
     V: sp.Expr
-    dissipation: sp.Expr    # 𝒟
+    dissipation: sp.Expr  # 𝒟
     M: sp.Matrix
-    N: sp.Matrix            # h = N q', with dM/dt - 2N skew
+    N: sp.Matrix  # h = N q', with dM/dt - 2N skew
     h: sp.Matrix
     k: sp.Matrix
-    dD: sp.Matrix           # d𝒟/dq'
-    tip: sp.Expr            # w(1, t)
+    dD: sp.Matrix  # d𝒟/dq'
+    tip: sp.Expr  # w(1, t)
     coefficients: list = field(default_factory=list)  # Coefficient(index, order, l) in input order
-    definitions: list = field(default_factory=list)   # each coefficient in shape quantities and parameters
-    shapes: list = field(default_factory=list)        # shape quantities the definitions use
+    definitions: list = field(default_factory=list)  # each coefficient in shape quantities and parameters
+    shapes: list = field(default_factory=list)  # shape quantities the definitions use
 
     @property
     def E(self) -> sp.Expr:
@@ -139,9 +140,24 @@ def derive(n: int, basis: str, l_dependent: bool, effects) -> Derivation:
     k = sp.Matrix([sp.diff(V, x) for x in q])
     dD = sp.Matrix([sp.diff(dissipation, y) for y in qd])
 
-    d = Derivation(n=n, basis=basis, l_dependent=l_dependent, effects=effects, q=q, qd=qd,
-                   params=tuple(P[name] for name in PARAMETERS if name in P),
-                   T=T, V=V, dissipation=dissipation, M=M, N=N, h=h, k=k, dD=dD, tip=tip)
+    d = Derivation(
+        n=n,
+        basis=basis,
+        l_dependent=l_dependent,
+        effects=effects,
+        q=q,
+        qd=qd,
+        params=tuple(P[name] for name in PARAMETERS if name in P),
+        T=T,
+        V=V,
+        dissipation=dissipation,
+        M=M,
+        N=N,
+        h=h,
+        k=k,
+        dD=dD,
+        tip=tip,
+    )
     d.coefficients = collect_coefficients([d.M, d.h, d.k, d.dD, d.V, d.tip, d.N])
     d.definitions = [table.definition(c) for c in d.coefficients]
     d.shapes = collect_shapes(d.definitions)
@@ -192,7 +208,7 @@ class CoefficientTable:
             if coeff == 0:
                 continue
             if not coeff.has(*SHAPE_CLASSES) and not coeff.has(l):
-                out.append(coeff * mono)       # a plain parameter product needs no table
+                out.append(coeff * mono)  # a plain parameter product needs no table
                 continue
             if coeff not in self.index:
                 self.index[coeff] = len(self.exprs)

@@ -1,0 +1,1 @@
+"""Optimal control: the force-driven model's transcription (ocp) and `axbeam optimize`."""

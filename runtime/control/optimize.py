@@ -1,0 +1,433 @@
+"""`axbeam optimize SCENE.toml --out DIR`: a rest-to-rest deployment with the scene's [ocp] table.
+
+From static equilibrium at rest at l(0) to static equilibrium at rest at ocp.l_end, in T (or in
+the least T ≤ ocp.T for objective = "time"), with |F| ≤ F_max, |U| ≤ U_max, |tip| ≤ tip_max.
+
+Transcription: multiple shooting over `ocp.dynamics` (the generated rhs_force with the table
+inlined), F constant on each of `intervals` control intervals (zero-order hold), each interval
+`steps` classical RK4 steps with the symbolic step h = T/(intervals·steps), so T may be free.
+Path limits act at every node and at the end of every RK4 step inside the intervals (the check
+points), not only at the nodes. IPOPT solves it, started from the baseline rigid-body profile.
+
+The optimum is then checked by the ordinary runtime: F goes into `motion.F_table` (zoh) and the
+scene is run by `axbeam.simulate` (CVODES at the scene's tolerances); the residual vibration energy
+at T of that run and of the baseline (the same duration, `motion.l` = the rigid profile, also from
+static equilibrium) go into summary.json.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from axbeam import interrupt
+from axbeam.errors import SceneError
+from axbeam.scene import load_scene, scene_from_dict
+from axbeam.runtime.control.ocp import ForceModel, omega_max, shooting
+from axbeam.runtime.outputs.files import OutputFolder
+
+__all__ = ["optimize", "optimize_cli", "baseline_profile", "OCP_FILES"]
+
+OCP_FILES = ("control.csv", "trajectory.csv", "baseline.csv", "summary.json", "optimize.png")
+# the output-folder rule (outputs.OutputFolder); summaries written before "axbeam" was recorded
+# are recognised by their residual vibration energy and "outputs"
+OCP = OutputFolder(
+    "optimize",
+    "summary.json",
+    OCP_FILES,
+    legacy=lambda info: "residual_vibration_energy_J" in info and isinstance(info.get("outputs"), list),
+)
+VIBRATION_REGULARISATION = 1e-6  # J/N²: the ∫F² weight beside ∫E_vib in objective "vibration"
+IPOPT_EXTRA: dict = {}  # more IPOPT options (benchmarks try hessian_approximation here)
+H_OMEGA = 0.5  # RK4 step × highest modal frequency (stability limit 2.8)
+# intervals × RK4 steps per interval (= the RK4 steps over T, ≈ T ω_max / H_OMEGA): the NLP's size.
+# Measured (n = 2, 2 loaded cores): 1 020 steps 1.3 s of IPOPT set-up and 0.25 s per iteration,
+# 5 060 steps 6.5 s and 2 s, 20 200 steps 47 s, +81 MB, 8 s per iteration; ocp.T = 1e6 asked for
+# 3e8 steps and grew without end while the graph was built
+MAX_RK4_STEPS = 20_000
+
+
+def baseline_profile(l_start: float, l_end: float, T: float) -> str:
+    """The smooth rigid-body profile l_start + Δl (τ − sin 2πτ / 2π), τ = t/T, as a motion.l
+    expression (U and dU/dt vanish at both ends)."""
+    return f"{l_start!r} + {l_end - l_start!r}*(t/{T!r} - sin(2*pi*t/{T!r})/(2*pi))"
+
+
+def _mass(scene) -> float:
+    """The axial mass of the rigid beam: all of it moves, inside the hub too."""
+    return scene.beam.rho_A * scene.beam.l0 + (scene.beam.M_L if scene.effects.tip_mass else 0.0)
+
+
+def _l_start(scene) -> float:
+    m = scene.motion
+    return float(np.asarray(m.l(0.0))) if m.axial == "prescribed" else float(m.l_init)
+
+
+def _necessary(scene, fm, l0: float, l1: float) -> None:
+    """Limits that no motion can meet, from rigid-body bounds and the static ends (exit 2)."""
+    o, m, dl = scene.ocp, _mass(scene), abs(l1 - l0)
+    T = o.T
+    margin = 0.98  # the flexible beam's axial mass differs from the rigid one a little
+    if o.U_max is not None and dl / T > o.U_max / margin:
+        raise SceneError(
+            f"`ocp.U_max` = {o.U_max!r} m/s is infeasible: moving {dl:.6g} m in T = {T!r} s needs an "
+            f"average speed of {dl / T:.6g} m/s"
+        )
+    if o.F_max is not None and 4 * m * dl / T**2 > o.F_max / margin:
+        raise SceneError(
+            f"`ocp.F_max` = {o.F_max!r} N is infeasible: moving a mass of {m:.6g} kg by {dl:.6g} m "
+            f"from rest to rest in T = {T!r} s needs at least 4 m Δl / T² = {4 * m * dl / T**2:.6g} N"
+        )
+    if o.F_max is not None and o.U_max is not None and o.U_max**2 * m / o.F_max < dl:
+        t_min = dl / o.U_max + m * o.U_max / o.F_max
+        if t_min > T / margin:
+            raise SceneError(
+                f"`ocp.F_max` = {o.F_max!r} N with `ocp.U_max` = {o.U_max!r} m/s is infeasible: "
+                f"the fastest rigid move of {dl:.6g} m takes {t_min:.6g} s > T = {T!r} s"
+            )
+    if o.tip_max is not None:
+        tip = fm.tip()
+        for where, l in (("l(0)", l0), ("ocp.l_end", l1)):
+            sag = abs(float(tip(fm.static_state(l))))
+            if sag > o.tip_max:
+                raise SceneError(
+                    f"`ocp.tip_max` = {o.tip_max!r} m is infeasible: the static sag at {where} = "
+                    f"{l:.6g} m is already {sag:.6g} m"
+                )
+
+
+def _transcription(scene, fm, l0, l1, limits, steps):
+    """The NLP (casadi.Opti) and its variables, started from the baseline rigid-body profile."""
+    o, n, N = scene.ocp, scene.modes.n, scene.ocp.intervals
+    f = fm.dynamics()
+    tip, e_vib = fm.tip(), fm.vibration_energy()
+    x0, x1 = fm.static_state(l0), fm.static_state(l1)
+    free = o.objective == "time"
+    opti = ca.Opti()
+    T = opti.variable() if free else o.T
+    h = T / N
+    opti, X, Fu, stages = shooting(fm, x0, x1, N, h, steps, limits.get("F_max"), opti)
+    cost_vib = 0
+    if o.objective == "vibration":  # trapezoid over the RK4 check points
+        for k in range(N):
+            ev = ca.horzcat(e_vib(X[:, k]), *[e_vib(stages[k][:, j]) for j in range(steps)])
+            cost_vib += h / steps * (ca.sum2(ev) - (ev[0] + ev[-1]) / 2)
+    P = ca.horzcat(X[:, 0], *stages)  # every node and RK4 check point
+    if limits.get("U_max") is not None:
+        opti.subject_to(opti.bounded(-limits["U_max"], P[n + 1, :], limits["U_max"]))
+    if limits.get("tip_max") is not None:
+        tips = tip.map(P.shape[1])(P)
+        opti.subject_to(opti.bounded(-limits["tip_max"], tips, limits["tip_max"]))
+    effort = ca.sumsqr(Fu) * h
+    objective = {"effort": effort, "time": T, "vibration": cost_vib + VIBRATION_REGULARISATION * effort}[o.objective]
+    opti.minimize(objective)
+
+    # the initial guess: the baseline rigid-body profile (checked below by the caller)
+    m, dl = _mass(scene), l1 - l0
+    T_guess = o.T
+    if free:
+        rigid = 2 * math.pi * m * abs(dl) / limits["F_max"]  # the profile's peak force is 2π m Δl / T²
+        T_guess = min(o.T, max(math.sqrt(rigid), 0.5 * o.T))
+        t_min = 2 * math.sqrt(m * abs(dl) / limits["F_max"])  # rigid bang-bang
+        opti.subject_to(opti.bounded(0.5 * t_min, T, o.T))
+        opti.set_initial(T, T_guess)
+    tau = np.linspace(0, 1, N + 1)
+    lg = l0 + dl * (tau - np.sin(2 * np.pi * tau) / (2 * np.pi))
+    Ug = dl / T_guess * (1 - np.cos(2 * np.pi * tau))
+    Xg = np.zeros((2 * n + 2, N + 1))
+    for k in range(N + 1):
+        Xg[:, k] = fm.static_state(lg[k])
+        Xg[n + 1, k] = Ug[k]
+    mid = (np.arange(N) + 0.5) / N
+    Fg = m * dl / T_guess**2 * 2 * np.pi * np.sin(2 * np.pi * mid)
+    guess = {"max_abs_F": float(np.abs(Fg).max()), "max_abs_U": float(np.abs(Ug).max()), "T": T_guess}
+    if limits.get("F_max") is not None:
+        Fg = np.clip(Fg, -limits["F_max"], limits["F_max"])
+    guess["finite"] = bool(np.isfinite(np.asarray(f(Xg[:, :-1], ca.DM(Fg).T))).all())
+    if not guess["finite"]:
+        raise SceneError(
+            "the initial guess (the rigid-body profile) gives a non-finite right-hand side: "
+            "check `ocp.l_end` and the scene's beam"
+        )
+    guess["within_limits"] = all(
+        limits.get(k) is None or v <= limits[k]
+        for k, v in (("F_max", guess["max_abs_F"]), ("U_max", guess["max_abs_U"]))
+    )
+    opti.set_initial(X, Xg)
+    opti.set_initial(Fu, Fg)
+    return opti, X, Fu, T, guess
+
+
+def _solve(scene, fm, l0, l1, limits, steps, progress):
+    opti, X, Fu, T, guess = _transcription(scene, fm, l0, l1, limits, steps)
+    # quasi-Newton Hessian: measured on n = 2, 20 intervals, 51 RK4 steps each: 32 iterations in
+    # 12.7 s to Solve_Succeeded, where the exact Hessian took 71 iterations and 129 s and stopped at
+    # Solved_To_Acceptable_Level (each exact Hessian differentiates ~1000 RK4 steps twice)
+    opts = {"print_level": 0, "sb": "yes", "tol": 1e-8, "max_iter": 1000, "hessian_approximation": "limited-memory"}
+    # no "NaN detected" lines from trial points outside the model (IPOPT backs off them): the
+    # command's stderr stays one line on failure
+    opti.solver("ipopt", {"print_time": False, "show_eval_warnings": False}, {**opts, **IPOPT_EXTRA})
+    if progress is not None:
+        opti.callback(lambda i: progress(i))
+    t0 = time.perf_counter()
+    try:
+        with interrupt.watched():  # IPOPT's set-up is one C call; signals land in its iterations
+            sol = opti.solve()
+        ok, value = True, sol.value
+    except RuntimeError:
+        interrupt.check()  # a signal IPOPT turned into NonIpopt_Exception_Thrown
+        ok, value = False, opti.debug.value
+    interrupt.check()
+    stats = opti.debug.stats() if not ok else opti.stats()
+    wall = time.perf_counter() - t0
+    return {
+        "ok": ok,
+        "status": stats.get("return_status", "unknown"),
+        "iterations": max(-1, int(stats.get("iter_count", -1))),
+        "solve_s": wall,
+        "X": np.asarray(value(X)),
+        "F": np.atleast_1d(np.asarray(value(Fu)).ravel()),
+        "T": float(value(T)) if not isinstance(T, float) else T,
+        "objective": float(value(opti.f)),
+        "guess": guess,
+    }
+
+
+def _which_limit(scene, fm, l0, l1, limits, steps) -> str:
+    """The limit whose removal makes the problem solvable (each tried alone), for the message."""
+    for name in ("F_max", "U_max", "tip_max"):
+        if limits.get(name) is None or (name == "F_max" and scene.ocp.objective == "time"):
+            continue
+        if _solve(scene, fm, l0, l1, {**limits, name: None}, steps, None)["ok"]:
+            return name
+    return ""
+
+
+def _resimulate(scene, kind: str, T: float, control: Path | None = None, l0=None, l1=None):
+    """The optimum (F_table, zoh) or the baseline (motion.l) through the ordinary runtime."""
+    from axbeam.runtime.integrate.simulate import simulate
+
+    data = scene.to_dict()
+    data.pop("ocp", None)
+    rows = max(100, int(round(T / scene.time.dt_out)))
+    data["time"] = {"t_end": T, "dt_out": T / rows}
+    data["initial"] = {"static": True}
+    if kind == "optimum":
+        data["motion"] = {"axial": "force", "F_table": str(control), "F_interp": "zoh", "l_init": l0, "U_init": 0.0}
+    else:
+        data["motion"] = {"axial": "prescribed", "l": baseline_profile(l0, l1, T)}
+    s = scene_from_dict(data, source=scene.source)
+    return s, simulate(s)
+
+
+def _state(res, k: int) -> np.ndarray:
+    return np.r_[res.l[k], res.xi[k], res.U[k], res.xidot[k]]
+
+
+def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
+    """Solve the scene's [ocp] problem, check it through the runtime; write the outputs into
+    `out` (if given). Returns the summary (a dict). Infeasible limits raise SceneError."""
+    o = scene.ocp
+    if o is None:
+        raise SceneError(f"{Path(scene.source).name} has no [ocp] table (keys ocp.l_end, ocp.T, ...: docs/scenes.md)")
+    if out is not None:
+        check_ocp_out(out, plots)  # before any work
+    l0, l1 = _l_start(scene), o.l_end
+    if abs(l1 - l0) < 1e-9 * scene.beam.l0:
+        raise SceneError(f"`ocp.l_end` = {l1!r} m is the start length l(0): there is nothing to move")
+    nx = 2 * scene.modes.n + 2
+    if o.intervals < nx:
+        raise SceneError(
+            f"`ocp.intervals` = {o.intervals} is too few: F on each interval must steer a state of "
+            f"2 n + 2 = {nx} numbers to rest, which needs at least 2 n + 2 = {nx} intervals"
+        )
+    fm = ForceModel(scene, (min(l0, l1) / 2, scene.beam.l0))
+    _necessary(scene, fm, l0, l1)
+    limits = {"F_max": o.F_max, "U_max": o.U_max, "tip_max": o.tip_max}
+    w_max = omega_max(scene, min(l0, l1))
+    total = o.T * w_max / H_OMEGA
+    if not total <= MAX_RK4_STEPS:  # before any of the transcription is built
+        raise SceneError(
+            f"`ocp.T` = {o.T!r} s is too long for this beam: RK4 steps of {H_OMEGA} / omega_max "
+            f"({H_OMEGA / w_max:.3g} s, omega_max = {w_max:.4g} rad/s at l = {min(l0, l1):.6g} m) over "
+            f"T give ≈ {total:.3g} steps (`ocp.intervals` × steps per interval); the limit is "
+            f"{MAX_RK4_STEPS}: shorten ocp.T or lower modes.n"
+        )
+    steps = max(1, int(math.ceil(o.T / o.intervals * w_max / H_OMEGA)))
+    if o.intervals * steps > MAX_RK4_STEPS:
+        raise SceneError(
+            f"`ocp.intervals` = {o.intervals} with {steps} RK4 steps each (ocp.T = {o.T!r} s) gives "
+            f"{o.intervals * steps} RK4 steps; the limit is {MAX_RK4_STEPS}: fewer intervals or a "
+            f"shorter ocp.T"
+        )
+    r = _solve(scene, fm, l0, l1, limits, steps, progress)
+    if not r["ok"]:
+        culprit = (
+            _which_limit(scene, fm, l0, l1, limits, steps)
+            if r["status"] in ("Infeasible_Problem_Detected", "Restoration_Failed", "Local_Infeasibility")
+            else ""
+        )
+        what = (
+            f"`ocp.{culprit}` = {limits[culprit]!r} cannot be met (without it the problem solves)"
+            if culprit
+            else "no solution within the limits together"
+        )
+        raise SceneError(
+            f"{scene.name}: optimize failed ({r['status']} after {r['iterations']} IPOPT iterations): {what}"
+        )
+    T = r["T"]
+    N = o.intervals
+    t_nodes = np.linspace(0, T, N + 1)
+    with tempfile.TemporaryDirectory(prefix="axbeam-ocp-") as tmp:
+        control = Path(tmp) / "control.csv"
+        np.savetxt(
+            control, np.c_[t_nodes, np.r_[r["F"], r["F"][-1]]], delimiter=",", header="t,F", comments="", fmt="%.17g"
+        )
+        s_opt, opt = _resimulate(scene, "optimum", T, control, l0, l1)
+        s_base, base = _resimulate(scene, "baseline", T, None, l0, l1)
+        if not (opt.success and base.success):
+            bad = opt if not opt.success else base
+            raise SceneError(f"{scene.name}: the re-simulation failed: {bad.message}")
+        e_vib = fm.vibration_energy()
+        res_opt, res_base = float(e_vib(_state(opt, -1))), float(e_vib(_state(base, -1)))
+        info = {
+            "status": r["status"],
+            "iterations": r["iterations"],
+            "solve_time_s": r["solve_s"],
+            "objective": o.objective,
+            "objective_value": r["objective"],
+            "T": T,
+            "l_start": l0,
+            "l_end": l1,
+            "intervals": N,
+            "rk4_steps_per_interval": steps,
+            "control": {
+                "file": "control.csv",
+                "interpolation": "zoh",
+                "meaning": "F_k holds on [t_k, t_k+1); the last row repeats the last F",
+            },
+            "path_limits": "at every node and at the end of every RK4 step inside the intervals "
+            f"({steps} check points per interval)",
+            "limits": limits,
+            "initial_guess": {
+                "profile": "baseline rigid-body profile, xi at the static deflection of l, F = m l''",
+                **r["guess"],
+            },
+            "residual_vibration_energy_J": {
+                "optimum": res_opt,
+                "baseline": res_base,
+                "ratio_baseline_over_optimum": res_base / abs(res_opt) if res_opt else math.inf,
+                "definition": "E_vib at T from the re-simulation by axbeam.simulate (optimum: motion.F_table "
+                "= control.csv, zoh; baseline: motion.l = the rigid-body profile), both from "
+                "static equilibrium: ½ξ̇ᵀMξ̇ + ½(ξ − ξ_s(l))ᵀK(ξ − ξ_s(l))",
+            },
+            "baseline": {"motion.l": baseline_profile(l0, l1, T), "max_abs_F": float(np.abs(base.F).max())},
+            "resimulation": {
+                "l_T_minus_l_end": float(opt.l[-1] - l1),
+                "U_T": float(opt.U[-1]),
+                "max_abs_F": float(np.abs(opt.F).max()),
+                "max_abs_U": float(np.abs(opt.U).max()),
+                "max_abs_tip": float(np.abs(opt.tip).max()),
+                "method": opt.method,
+                "transcription_l_T_minus_l_end": float(r["X"][0, -1] - l1),
+            },
+            "energy_balance_error": opt.energy_error,
+            "scene": scene.to_dict(),
+            "model": {"key": fm.model.key},
+        }
+        if out is not None:
+            _write(out, info, control, opt, base, plots)
+    return info
+
+
+def _earlier(out: Path) -> list[Path]:
+    """An earlier `axbeam optimize` run's files in out (its summary.json lists them; regular files
+    among OCP_FILES only)."""
+    return OCP.earlier(out)
+
+
+def _writes(plots: bool) -> tuple[str, ...]:
+    return tuple(n for n in OCP_FILES if plots or n != "optimize.png")
+
+
+def check_ocp_out(out_dir, plots: bool = True) -> Path:
+    """check_out's rules, for this command's file names (outputs.OutputFolder.check)."""
+    return OCP.check(out_dir, _writes(plots))
+
+
+def _write(out, info, control, opt, base, plots):
+    from axbeam.runtime.outputs.files import write_csv
+
+    with OCP.staging(out, _writes(plots)) as tmp:
+        (tmp / "control.csv").write_bytes(control.read_bytes())
+        write_csv(opt, tmp / "trajectory.csv")
+        write_csv(base, tmp / "baseline.csv")
+        if plots:
+            _plot(info, opt, base, tmp / "optimize.png")
+        info.update(OCP.write_record(tmp, info))
+
+
+def _plot(info, opt, base, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
+    ax[0].step(opt.t, opt.F, where="post", label="optimum (zoh)")
+    ax[0].plot(base.t, base.F, "--", label="baseline (rigid profile)")
+    ax[0].set_ylabel("F [N]")
+    ax[1].plot(opt.t, opt.l, label="optimum")
+    ax[1].plot(base.t, base.l, "--", label="baseline")
+    ax[1].set_ylabel("l [m]")
+    ax[2].plot(opt.t, 1e3 * opt.tip, label="optimum")
+    ax[2].plot(base.t, 1e3 * base.tip, "--", label="baseline")
+    ax[2].set_ylabel("tip [mm]")
+    ax[2].set_xlabel("t [s]")
+    r = info["residual_vibration_energy_J"]
+    ax[0].set_title(
+        f"{info['objective']}: residual vibration {r['optimum']:.2e} J (baseline {r['baseline']:.2e} J)",
+        fontsize="medium",
+    )
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend(fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def optimize_cli(args) -> int:
+    """`axbeam optimize SCENE --out DIR [--set K=V ...] [--no-plots] [--quiet]`."""
+    scene = load_scene(args.scene, args.set)
+    if scene.ocp is None:
+        raise SceneError(
+            f"{Path(args.scene).name} has no [ocp] table; give at least ocp.l_end and ocp.T (docs/scenes.md)"
+        )
+    check_ocp_out(args.out, not args.no_plots)
+    from tqdm import tqdm
+
+    bar = tqdm(desc="IPOPT", unit="it", file=sys.stderr, disable=args.quiet, leave=False)
+    try:
+        info = optimize(
+            scene, out=args.out, plots=not args.no_plots, progress=None if args.quiet else (lambda i: bar.update(1))
+        )
+    finally:
+        bar.close()
+    if not args.quiet:
+        r = info["residual_vibration_energy_J"]
+        print(
+            f"{scene.name}: {info['objective']} {info['objective_value']:.6g}, {info['status']} in "
+            f"{info['iterations']} iterations ({info['solve_time_s']:.2f} s), T = {info['T']:.6g} s"
+        )
+        print(
+            f"residual vibration energy at T (re-simulated): optimum {r['optimum']:.3e} J, baseline "
+            f"{r['baseline']:.3e} J (ratio {r['ratio_baseline_over_optimum']:.3g}); outputs in {args.out}"
+        )
+    return 0

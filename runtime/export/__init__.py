@@ -1,0 +1,1 @@
+"""Export: the scene as a standalone C program."""

@@ -1,0 +1,1 @@
+"""Integration: simulate (one front end), its back ends (exact, adiabatic + C kernels), many runs."""

@@ -1,0 +1,164 @@
+"""Root loads of the outer beam: bending moment M_root and shear force Q_root at the hub (s = 0).
+
+Sign conventions (docs/model.md "Root loads"): M(s) = EI w_ss (+ Kelvin-Voigt part), Q(s) = -dM/ds,
+w along +X, gravity along -X; a beam bent down by its weight has M_root < 0 and Q_root < 0
+(static: M_root = -(rho_A g l^2/2 + M_L g l), Q_root = -(rho_A g l + M_L g)).
+
+Two routes, evaluated per output time, vectorised:
+  modal     M = EI/l^2 sum psi_i''(0) (xi_i + kv xi_i'),  Q = -EI/l^3 sum psi_i'''(0) (xi_i + kv xi_i')
+            (converge like 1/n^2 and 1/n);
+  momentum  the outer beam's balance of transverse momentum and angular momentum about the root:
+            Q = -M_L (a_tip + g) - rho_A l int_0^1 (a + g) d eta
+            M = -J_L theta'' - l M_L (a_tip + g) - rho_A l^2 int_0^1 eta (a + g) d eta
+            with a(eta) the transverse acceleration of the material point, D v / D t, where
+            D = d/dt|_eta + U (1 - eta)/l d/d eta (the material velocity of docs/model.md, c = a = 1),
+            and xi'' from the model's right-hand side at the output states (exact, no differencing).
+The momentum route is the default (the M_root, Q_root columns); it is the exact section load of the
+model's own equations when the kinematics is material (effects.convection and shape_rate on); with the
+paper's kinematics (either off) the model is not the beam's PDE and the two routes differ by O(U).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from axbeam.models import effective_tip
+from axbeam.runtime.system.coefficients import map_chunks
+
+ROUTES = ("momentum", "modal")
+
+
+def accelerations(problem, t, X):
+    """(l, U, Udot, xi, xidot, xiddot) at output times t and states X (rows), xiddot from the model."""
+    n, m, N = problem.n, problem.model, len(t)
+    if problem.prescribed:
+        l, U, Udot = problem.motion(t)
+        xi, xid = X[:, :n], X[:, n : 2 * n]
+        coef = np.atleast_2d(problem.table(l)).T
+        ode = map_chunks(m["rhs_prescribed"], [U, Udot, xi.T, xid.T, coef], N)[0]
+        xidd = ode[n : 2 * n].T
+    else:
+        l, xi, U, xid = X[:, 0], X[:, 1 : n + 1], X[:, n + 1], X[:, n + 2 : 2 * n + 2]
+        coef = np.atleast_2d(problem.table(l)).T
+        F = np.asarray(problem.scene.motion.F(t), float) * np.ones(N)
+        ode = map_chunks(m["rhs_force"], [X[:, : 2 * n + 2].T, F, coef], N)[0]
+        Udot, xidd = ode[n + 1], ode[n + 2 : 2 * n + 2].T
+    return l, U, Udot, xi, xid, xidd
+
+
+def _vectors(basis, l: float) -> np.ndarray:
+    """Shape integrals at one length, rows (each an n-vector):
+    0 int psi, 1 int eta psi, 2 int chi, 3 int eta chi, 4 int Y, 5 int eta Y,
+    6 psi(1), 7 chi(1) = psi_l(1), 8 Y(1) = psi_ll(1), 9-11 g, g', g'' (g = psi_eta(1)/l),
+    12 psi''(0), 13 psi'''(0),
+    with chi = psi_l + (1-eta)/l psi_eta and Y = psi_ll + 2(1-eta)/l psi_eta_l + (1-eta)^2/l^2 psi_eta_eta
+    - 2(1-eta)/l^2 psi_eta (D^2 w = sum psi xi'' + 2U chi xi' + U' chi xi + U^2 Y xi)."""
+    mo = lambda k, de, dl: basis.moment(l, k, (de, dl))
+
+    def om(k, p, de, dl):  # int eta^k (1-eta)^p D psi
+        return sum(c * mo(k + j, de, dl) for j, c in enumerate(np.polynomial.polynomial.polypow([1, -1], p)))
+
+    chi = lambda k: mo(k, 0, 1) + om(k, 1, 1, 0) / l
+    Y = lambda k: mo(k, 0, 2) + 2 * om(k, 1, 1, 1) / l + om(k, 2, 2, 0) / l**2 - 2 * om(k, 1, 1, 0) / l**2
+    tip = lambda de, dl: basis.tip(l, de, dl)
+    g0, g1, g2 = tip(1, 0), tip(1, 1), tip(1, 2)
+    root = lambda de: basis.shapes(np.zeros(1), l, d_eta=de)[:, 0]
+    return np.array(
+        [
+            mo(0, 0, 0),
+            mo(1, 0, 0),
+            chi(0),
+            chi(1),
+            Y(0),
+            Y(1),
+            tip(0, 0),
+            tip(0, 1),
+            tip(0, 2),
+            g0 / l,
+            g1 / l - g0 / l**2,
+            g2 / l - 2 * g1 / l**2 + 2 * g0 / l**3,
+            root(2),
+            root(3),
+        ]
+    )
+
+
+def shape_vectors(problem, l) -> np.ndarray:
+    """_vectors at each length in l: (len(l), 14, n), exact per length or from a Chebyshev table
+    over the run's range (modes.per_length; tolerance 1e-10: far below the routes' truncation in
+    n), kept on the problem for later calls. They change with l even where the shapes do not (the
+    1/l of the convected derivative and of the tip slope), so never once for all lengths."""
+    from axbeam.modes.table import per_length
+
+    if not hasattr(problem, "_load_tables"):
+        problem._load_tables = {}
+    return per_length(problem.basis, l, lambda x: _vectors(problem.basis, x), 1e-10, 1e-12, problem._load_tables)
+
+
+def root_loads(problem, t, X, route: str = "momentum", section: float = 0.0):
+    """(M, Q) in N m and N at the output times t, states X (rows); route 'momentum' or 'modal'.
+
+    section: eta of the cut (momentum route only; 0 = the root): the loads of the piece outboard
+    of it, used by the tests' dM/ds = -Q check."""
+    if route not in ROUTES:
+        raise ValueError(f"route must be one of {ROUTES} (got {route!r})")
+    b = problem.scene.beam
+    M_L, J_L = effective_tip(problem.scene)
+    g = b.g if problem.scene.effects.gravity else 0.0
+    kv = b.kv if problem.scene.effects.damping else 0.0
+    l, U, Udot, xi, xid, xidd = accelerations(problem, np.asarray(t, float), X)
+    if route == "modal":
+        V = shape_vectors(problem, l)
+        dot = lambda row, x: np.einsum("ij,ij->i", V[:, row], x)
+        if section != 0.0:
+            raise ValueError("the modal route is evaluated at the root only (section = 0)")
+        z = xi + kv * xid
+        return b.EI / l**2 * dot(12, z), -b.EI / l**3 * dot(13, z)
+    if section != 0.0:
+        return _section_loads(problem, l, U, Udot, xi, xid, xidd, section, M_L, J_L, g)
+    return momentum_loads(problem, l, U, Udot, xi, xid, xidd)
+
+
+def momentum_loads(problem, l, U, Udot, xi, xid, xidd):
+    """(M_root, Q_root) by the momentum balance from the kinematics (arrays over output times)."""
+    b = problem.scene.beam
+    M_L, J_L = effective_tip(problem.scene)
+    g = b.g if problem.scene.effects.gravity else 0.0
+    V = shape_vectors(problem, l)  # (N, 14, n)
+    dot = lambda row, x: np.einsum("ij,ij->i", V[:, row], x)
+    acc = lambda r0, r1, r2: dot(r0, xidd) + 2 * U * dot(r1, xid) + Udot * dot(r1, xi) + U**2 * dot(r2, xi)
+    A0, A1 = acc(0, 2, 4), acc(1, 3, 5)  # int a d eta, int eta a d eta
+    a_tip = acc(6, 7, 8)
+    theta_dd = acc(9, 10, 11)
+    Q = -M_L * (a_tip + g) - b.rho_A * l * (A0 + g)
+    M = -J_L * theta_dd - l * M_L * (a_tip + g) - b.rho_A * l**2 * (A1 + g / 2)
+    return M, Q
+
+
+def _section_loads(problem, l, U, Udot, xi, xid, xidd, e0, M_L, J_L, g, points=64):
+    """The momentum route at the cut eta = e0, by Gauss quadrature of the acceleration field on
+    [e0, 1] (shapes per length: slow, for checks only)."""
+    from axbeam.modes.quadrature import gauss_panels
+
+    basis, b = problem.basis, problem.scene.beam
+    x, w = gauss_panels(4, points // 4, e0, 1.0)
+    M, Q = np.empty(l.size), np.empty(l.size)
+    for k in range(l.size):
+        L = l[k]
+        S = lambda de, dl, e=x, L=L: basis.shapes(e, L, d_eta=de, d_l=dl)
+        chi = S(0, 1) + (1 - x) / L * S(1, 0)
+        Y = S(0, 2) + 2 * (1 - x) / L * S(1, 1) + (1 - x) ** 2 / L**2 * S(2, 0) - 2 * (1 - x) / L**2 * S(1, 0)
+        a = S(0, 0).T @ xidd[k] + 2 * U[k] * chi.T @ xid[k] + Udot[k] * chi.T @ xi[k] + U[k] ** 2 * Y.T @ xi[k]
+        one = np.ones(1)
+        chi1 = basis.shapes(one, L, 0, 1)[:, 0]
+        a_tip = (
+            basis.shapes(one, L)[:, 0] @ xidd[k]
+            + (2 * U[k] * xid[k] + Udot[k] * xi[k]) @ chi1
+            + U[k] ** 2 * basis.shapes(one, L, 0, 2)[:, 0] @ xi[k]
+        )
+        g0, g1, g2 = (basis.shapes(one, L, 1, d)[:, 0] for d in range(3))
+        G0, G1, G2 = g0 / L, g1 / L - g0 / L**2, g2 / L - 2 * g1 / L**2 + 2 * g0 / L**3
+        th = G0 @ xidd[k] + (2 * U[k] * xid[k] + Udot[k] * xi[k]) @ G1 + U[k] ** 2 * G2 @ xi[k]
+        Q[k] = -M_L * (a_tip + g) - b.rho_A * L * (w @ (a + g))
+        M[k] = -J_L * th - (1 - e0) * L * M_L * (a_tip + g) - b.rho_A * L**2 * (w @ ((x - e0) * (a + g)))
+    return M, Q

@@ -1,0 +1,271 @@
+"""Studies on a scene (issue 13): the output-folder rules they share, and `axbeam linearize`.
+
+Every study writes its files by the output-folder rule of outputs.OutputFolder (all or nothing,
+through staging): a file in DIR named like one of the study's outputs is replaced only when the
+study's own manifest (its JSON file, "axbeam": the command, listing "outputs") says an earlier run
+of it wrote it; links and folders are never replaced, followed or deleted.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from axbeam.errors import SceneError
+from axbeam.scene import MAX_LENGTHS  # `linearize --lengths` count (docs/scenes.md, Limits)
+from axbeam.runtime.outputs.files import OutputFolder
+
+
+# ----------------------------------------------------------------------------- output folders
+
+
+def study_folder(command: str, manifest: str, names) -> OutputFolder:
+    """The output-folder rule of a study: its manifest and the files `names` (outputs.OutputFolder)."""
+    return OutputFolder(command, manifest, tuple(dict.fromkeys([*names, manifest])))
+
+
+def check_study_out(out, command: str, manifest: str, names) -> Path:
+    """check_out's rules, and no entry named like one of `names` that is not a regular file an
+    earlier `command` wrote by its manifest (outputs.OutputFolder.check)."""
+    return study_folder(command, manifest, names).check(out)
+
+
+def write_study(out, command: str, manifest: str, info: dict, writers: dict) -> Path:
+    """writers: file name -> callable(path) writing it; info goes into the manifest (JSON) with
+    "axbeam": command and "outputs". An earlier run's files (those its manifest lists among
+    `writers`) are replaced, all else in the folder is kept."""
+    rule = study_folder(command, manifest, writers)
+    with rule.staging(out) as tmp:
+        for name, write in writers.items():
+            write(tmp / name)
+        rule.write_record(tmp, info)
+    return Path(out)
+
+
+def save_figure(fig):
+    return lambda path: fig.savefig(path, dpi=110)
+
+
+# ----------------------------------------------------------------------------- linearize
+
+
+def frozen_scene(scene, L: float):
+    """The scene made force-driven at rest at length L with F = 0 (the axial motion is then free)."""
+    from axbeam.scene import check_length, scene_from_dict
+
+    check_length(L, scene, "--l")  # (0, l0], >= 1e-6 l0, the tip ratios
+    d = scene.to_dict()
+    d["motion"] = {"axial": "force", "F": "0", "l_init": float(L), "U_init": 0.0}
+    d["initial"] = {"xi": [], "xidot": []}
+    return scene_from_dict(d, scene.source)
+
+
+def linearize(scene, L: float, problem=None) -> dict:
+    """State-space (A, B, C, D) of the scene frozen at length L, about rest in static equilibrium
+    (held there by the axial force F_equilibrium: nonzero with gravity, which pulls a sagged beam).
+
+    State x = (l, xi_1..n, U, xidot_1..n), input F [N], outputs (tip [m], M_root [N m]). A, B and
+    the tip row of C are exact (CasADi derivatives of the model's rhs_force and tip); the M_root row
+    (the momentum balance of runtime/outputs/loads.py, through xi'' = rhs) by central differences, exact
+    for its parts linear in the state and second order (step 1e-5 L) in l."""
+    import casadi as ca
+
+    from axbeam.runtime.outputs.loads import momentum_loads
+    from axbeam.runtime.integrate.simulate import Problem
+
+    fs = frozen_scene(scene, L)
+    p = problem or Problem(fs)
+    n, m = p.n, p.model
+    x = ca.MX.sym("x", 2 * n + 2)
+    F = ca.MX.sym("F")
+    coef = p.table.expression(x[0])
+    ode = m["rhs_force"](x, F, coef)[0]
+    tip = m["tip"](x[: n + 1], coef)
+    f = ca.Function("lin", [x, F], [ca.jacobian(ode, x), ca.jacobian(ode, F), ca.jacobian(tip, x), ode])
+    xs = np.r_[L, p.static_deflection(L), 0.0, np.zeros(n)]
+    # the force that holds the length (gravity pulls a sagged beam along Z: dV/dl != 0); the
+    # axial acceleration is affine in F
+    _, B, _, d0 = (np.asarray(v) for v in f(xs, 0.0))
+    F0 = float(-d0.ravel()[n + 1] / B.ravel()[n + 1])
+    A, B, Ct, _ = (np.asarray(v) for v in f(xs, F0))
+    rhs = ca.Function("rhs", [x, F], [ode])
+
+    def moment(z, u):
+        d = np.asarray(rhs(z, u)).ravel()
+        M, _ = momentum_loads(
+            p,
+            np.array([z[0]]),
+            np.array([z[n + 1]]),
+            np.array([d[n + 1]]),
+            z[None, 1 : n + 1],
+            z[None, n + 2 :],
+            d[None, n + 2 :],
+        )
+        return M[0]
+
+    steps = np.r_[1e-5 * L, np.full(n, 1e-6), 1e-6, np.full(n, 1e-6)]
+    Cm = np.array(
+        [(moment(xs + h * e, F0) - moment(xs - h * e, F0)) / (2 * h) for h, e in zip(steps, np.eye(2 * n + 2))]
+    )
+    Dm = (moment(xs, F0 + 1e-3) - moment(xs, F0 - 1e-3)) / 2e-3
+    C = np.vstack([Ct.reshape(1, -1), Cm])
+    D = np.array([[0.0], [Dm]])
+    lam = np.linalg.eigvals(A)
+    names = ["l", *[f"xi_{i + 1}" for i in range(n)], "U", *[f"xidot_{i + 1}" for i in range(n)]]
+    return {
+        "l": float(L),
+        "state": names,
+        "inputs": ["F"],
+        "outputs": ["tip", "M_root"],
+        "x_equilibrium": xs,
+        "F_equilibrium": F0,
+        "M_root_equilibrium": moment(xs, F0),
+        "A": A,
+        "B": B.reshape(-1, 1),
+        "C": C,
+        "D": D,
+        "eigenvalues": lam[np.argsort(np.abs(lam.imag))],
+        "f_Hz": frequencies(lam),
+    }
+
+
+def frequencies(lam, floor=1e-6) -> np.ndarray:
+    """Natural frequencies [Hz] from eigenvalues: |lambda|/2pi of those with Im > 0, the rigid
+    axial pair (|lambda| ~ 0) left out, ascending."""
+    lam = np.asarray(lam)
+    scale = max(1.0, float(np.max(np.abs(lam))))
+    keep = lam[(lam.imag > 0) & (np.abs(lam) > floor * scale)]
+    return np.sort(np.abs(keep)) / (2 * np.pi)
+
+
+def frequency_response(lin: dict, omega) -> np.ndarray:
+    """G(i omega) = C (i omega - A)^-1 B + D for each omega: (len(omega), outputs)."""
+    A, B, C, D = lin["A"], lin["B"], lin["C"], lin["D"]
+    I = np.eye(A.shape[0])
+    return np.array([(C @ np.linalg.solve(1j * w * I - A, B) + D)[:, 0] for w in omega])
+
+
+def linearize_cli(args) -> int:
+    """`axbeam linearize SCENE --l L --out DIR [--lengths LO:HI:COUNT]`."""
+    import sys
+
+    from tqdm import tqdm
+
+    from axbeam.modes import modes_report
+    from axbeam.models import scene_basis
+    from axbeam.scene import load_scene
+    from axbeam.runtime.outputs.files import new_figure
+    from axbeam.runtime.integrate.simulate import Problem
+
+    scene = load_scene(args.scene, args.set)
+    l0 = scene.beam.l0
+    lo, hi, count = parse_range(args.lengths, "--lengths") if args.lengths else (0.2 * l0, l0, 25)
+    if not (0 < lo <= hi <= l0 and count >= 1):
+        raise SceneError(f"`--lengths` must be LO:HI:COUNT with 0 < LO <= HI <= l0 = {l0!r} (got {args.lengths})")
+    if count > MAX_LENGTHS:
+        raise SceneError(
+            f"`--lengths` asks for {count} lengths; at most {MAX_LENGTHS} are allowed (a mode "
+            f"computation each; the plot resolves far fewer) (got {args.lengths})"
+        )
+    from axbeam.scene import check_length
+
+    check_length(lo, scene, "--lengths LO")
+    frozen_scene(scene, args.l)  # checks --l
+    names = ["A.csv", "B.csv", "C.csv", "D.csv", "bode.png", "frequencies.csv", "frequencies.png"]
+    check_study_out(args.out, "linearize", "linearize.json", names + ["linearize.json"])
+    p = Problem(frozen_scene(scene, min(args.l, lo)))  # its table covers [min(l, lo)/2, l0]
+    lin = linearize(scene, args.l, p)
+    lengths = np.linspace(lo, hi, count)
+    basis = scene_basis(scene)
+    rows = []
+    for L in tqdm(lengths, file=sys.stderr, leave=False, unit="length", disable=None):
+        f = linearize(scene, L, p)["f_Hz"]
+        ref = np.asarray(modes_report(basis, L, scene.beam.EI, scene.beam.rho_A)["f"])
+        rows.append((L, f, ref))
+    n = p.n
+    omega_hi = 2 * np.pi * lin["f_Hz"].max() * 2 if lin["f_Hz"].size else 1e3
+    omega_lo = 2 * np.pi * lin["f_Hz"].min() / 10 if lin["f_Hz"].size else 1.0
+    omega = np.geomspace(omega_lo, omega_hi, 1200)
+    G = frequency_response(lin, omega)
+
+    fig, axes = new_figure(2, 2.8)
+    for k, (name, unit) in enumerate((("tip", "m/N"), ("M_root", "N m/N"))):
+        axes[k].loglog(omega / (2 * np.pi), np.maximum(np.abs(G[:, k]), 1e-300))
+        axes[k].set_ylabel(f"|{name}/F| [{unit}]")
+    axes[-1].set_xlabel("f [Hz]")
+    fig.suptitle(f"{scene.name}: frozen at l = {args.l:g} m, input F (axial force)")
+    bode = fig
+    fig2, (ax,) = new_figure(1, 4.0)
+    for i in range(n):
+        ax.plot(
+            lengths,
+            [r[1][i] if i < r[1].size else np.nan for r in rows],
+            "-",
+            color=f"C{i}",
+            label=f"mode {i + 1}: linearisation",
+        )
+        ax.plot(lengths, [r[2][i] for r in rows], "o", ms=3, mfc="none", color=f"C{i}")
+    ax.set_yscale("log")
+    ax.set_xlabel("l [m]")
+    ax.set_ylabel("natural frequency f_i [Hz]")
+    ax.legend(fontsize="small")
+    fig2.suptitle(
+        f"{scene.name}: frozen natural frequencies against l (lines: |λ| of A; o: the basis, β²√(EI/ρA)/l²/2π)",
+        fontsize="medium",
+    )
+
+    def matrix(M):
+        return lambda path: np.savetxt(path, M, delimiter=",", fmt="%.17g")
+
+    def freq_csv(path):
+        header = "l," + ",".join(f"f_{i + 1}" for i in range(n)) + "," + ",".join(f"f_{i + 1}_basis" for i in range(n))
+        data = [np.r_[L, np.pad(f[:n], (0, n - min(n, f.size)), constant_values=np.nan), ref] for L, f, ref in rows]
+        np.savetxt(path, np.array(data), delimiter=",", fmt="%.12g", header=header, comments="")
+
+    info = {
+        "scene": scene.name,
+        "units": {"state": "SI (m, m/s)", "F": "N", "tip": "m", "M_root": "N m", "f_Hz": "Hz", "eigenvalues": "1/s"},
+        "state_names": lin["state"],
+        "input_names": lin["inputs"],
+        "output_names": lin["outputs"],
+        **{k: lin[k] for k in ("l", "x_equilibrium", "F_equilibrium", "M_root_equilibrium", "f_Hz")},
+        "eigenvalues": [[z.real, z.imag] for z in lin["eigenvalues"]],
+        **{k: lin[k].tolist() for k in ("A", "B", "C", "D")},
+    }
+    writers = {
+        "A.csv": matrix(lin["A"]),
+        "B.csv": matrix(lin["B"]),
+        "C.csv": matrix(lin["C"]),
+        "D.csv": matrix(lin["D"]),
+        "bode.png": save_figure(bode),
+        "frequencies.csv": freq_csv,
+        "frequencies.png": save_figure(fig2),
+    }
+    write_study(args.out, "linearize", "linearize.json", info, writers)
+    print(
+        f"{scene.name}: frozen at l = {args.l:g} m, n = {n}; f_i [Hz] = "
+        + ", ".join(f"{f:.6g}" for f in lin["f_Hz"])
+        + f"; files in {args.out}"
+    )
+    return 0
+
+
+def parse_range(text: str, option: str) -> tuple[float, float, int]:
+    """START:STOP:COUNT -> (start, stop, count); one-line SceneError otherwise."""
+    parts = str(text).split(":")
+    try:
+        if len(parts) != 3:
+            raise ValueError
+        a, b, c = float(parts[0]), float(parts[1]), int(parts[2])
+    except ValueError:
+        raise SceneError(
+            f"`{option}` must be START:STOP:COUNT with numbers and an integer count (got {text!r})"
+        ) from None
+    if not (math.isfinite(a) and math.isfinite(b) and c >= 1 and (c > 1 or a == b) and b >= a):
+        raise SceneError(
+            f"`{option}` must be START:STOP:COUNT with START <= STOP finite and COUNT >= 1 "
+            f"(COUNT = 1 needs START = STOP) (got {text!r})"
+        )
+    return a, b, c

@@ -1,0 +1,1 @@
+"""The system to integrate: coefficient tables over l, the compiled glue, the initial-state projection."""
