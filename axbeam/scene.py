@@ -47,6 +47,9 @@ BASES = ("clamped-mass", "clamped-free", "frozen", "hermite-fe")
 AXIAL = ("prescribed", "force")
 METHODS = ("auto", "exact", "cvodes-bdf", "cvodes-adams", "lsoda", "radau", "bdf", "dop853", "adiabatic")
 TRACKING = ("table", "newton", "ode")
+SECTIONS = ("tube", "rod", "rectangle")
+# the dimensions each cross-section takes (beam.section), in the order the docs list them
+SECTION_DIMENSIONS = {"tube": ("D", "wall"), "rod": ("D",), "rectangle": ("b", "h")}
 EFFECTS = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping")
 # Effects that need a nonzero beam parameter, and their default (on iff the parameter != 0).
 EFFECT_PARAMETER = {"tip_mass": "M_L", "rotary_inertia": "J_L", "gravity": "g", "damping": "kv"}
@@ -62,6 +65,13 @@ SCHEMA: dict[str, dict[str, str]] = {
         "J_L": "float",
         "kv": "float",
         "g": "float",
+        "E": "float",
+        "rho": "float",
+        "section": "str",
+        "D": "float",
+        "wall": "float",
+        "b": "float",
+        "h": "float",
     },
     "modes": {"basis": "str", "n": "int", "l_ref": "float", "tracking": "str"},
     "effects": {name: "bool" for name in EFFECTS},
@@ -211,8 +221,28 @@ _EFFECT_MEANING = {
 KEY_DOCS: dict[str, KeyDoc] = {
     "name": KeyDoc("the file's stem", "-", "any string", "the run's name (titles of plots and messages)"),
     "description": KeyDoc('""', "-", "any string", "free text, copied to summary.json"),
-    "beam.rho_A": KeyDoc("required", "kg/m", "> 0", "mass per unit length ρA"),
-    "beam.EI": KeyDoc("required", "N m²", "> 0", "flexural rigidity EI"),
+    "beam.rho_A": KeyDoc("required, or beam.rho and a section", "kg/m", "> 0", "mass per unit length ρA"),
+    "beam.EI": KeyDoc("required, or beam.E and a section", "N m²", "> 0", "flexural rigidity EI"),
+    "beam.E": KeyDoc(
+        "not set",
+        "Pa",
+        "> 0; with beam.rho and beam.section, not with rho_A, EI",
+        "Young's modulus: EI = E I of the section",
+    ),
+    "beam.rho": KeyDoc("not set", "kg/m³", "> 0; with beam.E and beam.section", "density: ρA = ρ A of the section"),
+    "beam.section": KeyDoc(
+        "not set",
+        "-",
+        " \\| ".join(SECTIONS),
+        "cross-section: tube (beam.D, beam.wall), rod (beam.D), rectangle (beam.b, beam.h); gives "
+        "A, I and the outer-fibre distance c of the sigma_root column",
+    ),
+    "beam.D": KeyDoc("required (tube, rod)", "m", "> 0", "outer diameter; c = D/2"),
+    "beam.wall": KeyDoc(
+        "required (tube)", "m", "(0, D/2)", "wall thickness: A = π(D² − d²)/4, I = π(D⁴ − d⁴)/64, d = D − 2 wall"
+    ),
+    "beam.b": KeyDoc("required (rectangle)", "m", "> 0", "width, normal to the plane of bending: A = b h"),
+    "beam.h": KeyDoc("required (rectangle)", "m", "> 0", "height, in the plane of bending: I = b h³/12, c = h/2"),
     "beam.l0": KeyDoc("required", "m", "> 0", "total length l0 (outside plus inside the hub)"),
     "beam.M_L": KeyDoc("0", "kg", ">= 0", "tip mass M_L"),
     "beam.J_L": KeyDoc("0", "kg m²", ">= 0", "rotary inertia J_L of the tip body"),
@@ -413,6 +443,67 @@ class Beam:
     J_L: float = 0.0
     kv: float = 0.0
     g: float = 0.0
+    section: "Section | None" = None  # given by material and cross-section instead of rho_A, EI
+
+    @property
+    def c(self) -> float | None:
+        """Outer-fibre distance [m] (None when rho_A and EI were given directly)."""
+        return None if self.section is None else self.section.c
+
+    @property
+    def I(self) -> float | None:  # noqa: E743 (the second moment of area is I)
+        """Second moment of area [m⁴] (None when rho_A and EI were given directly)."""
+        return None if self.section is None else self.section.I
+
+    def keys(self) -> dict:
+        """The beam's scene keys as given: rho_A and EI, or the material and section they come from."""
+        out = {k: v for k, v in vars(self).items() if k != "section"}
+        if self.section is not None:
+            del out["rho_A"], out["EI"]
+            out.update(self.section.keys())
+        return out
+
+
+@dataclass(frozen=True)
+class Section:
+    """A beam's material and cross-section (beam.E, beam.rho, beam.section and its dimensions)."""
+
+    E: float
+    rho: float
+    shape: str
+    D: float | None = None
+    wall: float | None = None
+    b: float | None = None
+    h: float | None = None
+
+    @property
+    def A(self) -> float:
+        """Cross-section area [m²]."""
+        if self.shape == "rectangle":
+            return self.b * self.h
+        d = self.D - 2 * self.wall if self.shape == "tube" else 0.0
+        return math.pi * (self.D**2 - d**2) / 4
+
+    @property
+    def I(self) -> float:  # noqa: E743
+        """Second moment of area about the bending axis [m⁴]."""
+        if self.shape == "rectangle":
+            return self.b * self.h**3 / 12
+        d = self.D - 2 * self.wall if self.shape == "tube" else 0.0
+        return math.pi * (self.D**4 - d**4) / 64
+
+    @property
+    def c(self) -> float:
+        """Distance from the neutral axis to the outer fibre [m]."""
+        return self.h / 2 if self.shape == "rectangle" else self.D / 2
+
+    def keys(self) -> dict:
+        return {
+            "E": self.E,
+            "rho": self.rho,
+            "section": self.shape,
+            **{k: getattr(self, k) for k in SECTION_DIMENSIONS[self.shape]},
+        }
 
 
 @dataclass(frozen=True)
@@ -507,7 +598,7 @@ class Scene:
         return {
             "name": self.name,
             "description": self.description,
-            "beam": vars(self.beam).copy(),
+            "beam": self.beam.keys(),
             "modes": vars(self.modes).copy(),
             "effects": vars(self.effects).copy(),
             "motion": (
@@ -873,12 +964,46 @@ def _short(value) -> str:
     return text if len(text) <= 80 else text[:60] + f"... ({len(text)} characters)"
 
 
+def _section(r: _Reader) -> Section | None:
+    """The material and cross-section, if the scene gives them (then not rho_A or EI)."""
+    keys = ("E", "rho", "section", "D", "wall", "b", "h")
+    given = [k for k in keys if r.has(f"beam.{k}")]
+    if not given:
+        return None
+    for direct in ("rho_A", "EI"):
+        if r.has(f"beam.{direct}"):
+            r.fail(
+                f"beam.{direct}",
+                f"`beam.{direct}` and `beam.{given[0]}` are both given: give rho_A and EI, or "
+                f"beam.E, beam.rho and beam.section with its dimensions (not both)",
+            )
+    shape = r.choice("beam.section", SECTIONS)
+    wanted = SECTION_DIMENSIONS[shape]
+    for k in ("D", "wall", "b", "h"):
+        if k not in wanted and r.has(f"beam.{k}"):
+            r.fail(
+                f"beam.{k}",
+                f"`beam.{k}` does not apply to beam.section = {shape!r} (it takes "
+                f"{', '.join('beam.' + w for w in wanted)})",
+            )
+    dims = {k: r.positive(f"beam.{k}") for k in wanted}
+    if shape == "tube" and not dims["wall"] < dims["D"] / 2:
+        r.fail(
+            "beam.wall",
+            f"`beam.wall` must be less than beam.D/2 = {dims['D'] / 2!r} m (got {dims['wall']!r}; "
+            f"a solid section is beam.section = \"rod\")",
+        )
+    return Section(E=r.positive("beam.E"), rho=r.positive("beam.rho"), shape=shape, **dims)
+
+
 def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
     r = _Reader(data, source, set_from)
 
+    section = _section(r)
     beam = Beam(
-        rho_A=r.positive("beam.rho_A"),
-        EI=r.positive("beam.EI"),
+        rho_A=section.rho * section.A if section else r.positive("beam.rho_A"),
+        EI=section.E * section.I if section else r.positive("beam.EI"),
+        section=section,
         l0=r.positive("beam.l0"),
         M_L=r.nonnegative("beam.M_L"),
         J_L=r.nonnegative("beam.J_L"),

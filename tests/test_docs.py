@@ -58,6 +58,8 @@ def test_every_column_has_a_unit_and_a_line():
         "beta_i",
         "M_root",
         "Q_root",
+        "tip_static",
+        "sigma_root",
     ]
     assert dict((c[0], c[1]) for c in COLUMNS)["xi_i"] == "m"
 

@@ -152,7 +152,7 @@ def test_model_key_covers_the_derivation_code(tmp_path, monkeypatch):
 
     def find(name, *a):
         found = real(name, *a)
-        if name == "axbeam.derive":          # a copy of the spec: the imported module's own stays as it was
+        if name == "axbeam.derive":  # a copy of the spec: the imported module's own stays as it was
             found = copy_module.copy(found)
             found.submodule_search_locations = [str(copy)]
         return found

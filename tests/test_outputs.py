@@ -33,7 +33,7 @@ def test_run_writes_contract_files(tmp_path):
         + [f"xi_{i}" for i in range(1, n + 1)]
         + [f"xidot_{i}" for i in range(1, n + 1)]
         + [f"beta_{i}" for i in range(1, n + 1)]
-        + ["M_root", "Q_root"]
+        + ["M_root", "Q_root", "tip_static"]
     )
     assert header == ",".join(expected)
     data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)

@@ -35,7 +35,9 @@ class Result:
 
     Named arrays, one row per output time (units: docs/scenes.md): t [s], l [m], U [m/s], F [N],
     tip [m], E, W, D [J], xi (len(t), n) [m], xidot [m/s], beta [-] (eigen bases, else None),
-    M_root [N m], Q_root [N] (root loads by the momentum balance, runtime/outputs/loads.py).
+    M_root [N m], Q_root [N] (root loads by the momentum balance, runtime/outputs/loads.py),
+    tip_static [m] (the static tip at each length), sigma_root [Pa] (root bending stress, when
+    the scene gives the section).
     `y` is the integrator's state as solve_ivp gives it (one row per state, one column per
     time), `sol(t)` the state at any time; `scene` the scene that was run; `to_csv(path)`,
     `plot(folder)`, `to_dataframe()`."""
@@ -58,6 +60,7 @@ class Result:
     scene: object = field(default=None, repr=False)
     problem: object = field(default=None, repr=False)  # the compiled system, for sol(t)
     _loads: tuple | None = field(default=None, repr=False)  # (M_root, Q_root) once asked for
+    _static: np.ndarray | None = field(default=None, repr=False)  # tip_static once asked for
 
     @property
     def M_root(self) -> np.ndarray | None:
@@ -69,6 +72,28 @@ class Result:
     def Q_root(self) -> np.ndarray | None:
         """Root shear force [N], as M_root."""
         return self._root_loads()[1]
+
+    @property
+    def sigma_root(self) -> np.ndarray | None:
+        """Bending stress at the root's outer fibre on the +w side [Pa], -M_root c / I (tension > 0;
+        the -w fibre carries the opposite); None unless the scene gives the section (beam.section)."""
+        beam = self.scene.beam if self.scene is not None else None
+        if beam is None or beam.c is None or self.M_root is None:
+            return None
+        return -self.M_root * beam.c / beam.I
+
+    @property
+    def tip_static(self) -> np.ndarray | None:
+        """Static tip deflection at each output length [m] (runtime/outputs/loads.py static_tip):
+        tip - tip_static is the vibration about the quasi-static shape."""
+        if self._static is None and self.problem is not None:
+            from axbeam.runtime.outputs.loads import static_tip
+
+            self._static = np.full(self.t.size, np.nan)
+            ok = np.isfinite(self.l) & (self.l > 0)
+            if ok.any():
+                self._static[ok] = static_tip(self.problem, self.l[ok])
+        return self._static
 
     def _root_loads(self) -> tuple:
         if self._loads is None:
@@ -183,6 +208,10 @@ class Result:
             cols.update({f"beta_{i + 1}": self.beta[:, i] for i in range(n)})
         if self.M_root is not None:
             cols.update(M_root=self.M_root, Q_root=self.Q_root)
+        if self.tip_static is not None:
+            cols.update(tip_static=self.tip_static)
+        if self.sigma_root is not None:
+            cols.update(sigma_root=self.sigma_root)
         return cols
 
 

@@ -63,6 +63,16 @@ COLUMNS = (
         "bending moment at the root EI w_ss(0, t), by the momentum balance (docs/model.md \"Root loads\")",
     ),
     ("Q_root", "N", "shear force at the root −EI w_sss(0, t) = −dM/ds, by the momentum balance"),
+    (
+        "tip_static",
+        "m",
+        "static tip deflection at the instantaneous length l(t) (0 without gravity): tip − tip_static is the vibration",
+    ),
+    (
+        "sigma_root",
+        "Pa",
+        "root bending stress at the +w outer fibre, −M_root c / I (tension > 0); with beam.section only",
+    ),
 )
 
 
@@ -401,12 +411,26 @@ def summary(result, scene, extra: dict | None = None) -> dict:
         "max_abs_tip": float(np.nanmax(np.abs(result.tip))),
         "max_abs_M_root": None if result.M_root is None else float(np.nanmax(np.abs(result.M_root))),
         "max_abs_Q_root": None if result.Q_root is None else float(np.nanmax(np.abs(result.Q_root))),
+        "peaks": peaks(result),
         "stats": result.stats,
         "units": units(result.columns()),  # of the trajectory.csv columns
     }
     warning = sampling_warning(result, scene) if result.success else None
     out["warnings"] = [warning] if warning else []
     out.update(extra or {})
+    return out
+
+
+def peaks(result) -> dict:
+    """The largest |value| of tip, M_root, Q_root and sigma_root with its sign and time (summary.json
+    "peaks": {"tip": {"value": ..., "t": ...}, ...}); an output a run lacks is left out."""
+    out = {}
+    for name in ("tip", "M_root", "Q_root", "sigma_root"):
+        x = getattr(result, name)
+        if x is None or not np.isfinite(x).any():
+            continue
+        k = int(np.nanargmax(np.abs(x)))
+        out[name] = {"value": float(x[k]), "t": float(result.t[k])}
     return out
 
 
@@ -591,7 +615,11 @@ def figures(result, title: str = "") -> dict:
         saved[name] = fig
 
     fig, (ax, axl) = new_figure(2, 2.6)
-    ax.plot(t, result.tip * 1e3)
+    ax.plot(t, result.tip * 1e3, label="tip")
+    static = result.tip_static
+    if static is not None and np.any(static != 0):
+        ax.plot(t, static * 1e3, "--", label="static at l(t)")
+        ax.legend()
     ax.set_ylabel("tip deflection w(1,t) [mm]")
     axl.plot(t, result.l, label="l [m]")
     axl.plot(t, result.U, label="U = dl/dt [m/s]")

@@ -162,3 +162,21 @@ def _section_loads(problem, l, U, Udot, xi, xid, xidd, e0, M_L, J_L, g, points=6
         Q[k] = -M_L * (a_tip + g) - b.rho_A * L * (w @ (a + g))
         M[k] = -J_L * th - (1 - e0) * L * M_L * (a_tip + g) - b.rho_A * L**2 * (w @ ((x - e0) * (a + g)))
     return M, Q
+
+
+def static_tip(problem, l) -> np.ndarray:
+    """tip_static [m]: the tip deflection of the static equilibrium at each length l (the beam's
+    weight and the tip load at rest, from the model's stiffness rows; 0 without gravity), so that
+    tip - tip_static is the vibration about the quasi-static shape of the instantaneous length."""
+    import casadi as ca
+
+    l = np.asarray(l, float)
+    if not problem.scene.effects.gravity:
+        return np.zeros_like(l)
+    if getattr(problem, "_static_tip", None) is None:
+        tip = problem.model["tip"]
+        L, C = ca.MX.sym("l"), ca.MX.sym("coef", tip.sparsity_in(1))
+        xi = problem.model.static_xi(L, C)
+        problem._static_tip = ca.Function("static_tip", [L, C], [tip(ca.vertcat(L, xi), C)])
+    coef = np.atleast_2d(problem.table(l)).T
+    return map_chunks(problem._static_tip, [l, coef], l.size)[0].ravel()

@@ -1,0 +1,138 @@
+"""Every tool on every shipped real boom (issue 22 item 7): the wall time of each command, and
+what it reports, on scenes/booms/*.toml.
+
+Tools: run (the first call includes generating and compiling the model once; "run again" is the
+same command with the model cached), linearize, sweep (EI +- 10 %, 3 points), accuracy (a small
+grid: clamped-mass 2-4 modes, hermite-fe 2 and 4 elements), export (C program, make, ./simulate).
+Each command runs as a user would run it, in its own process, into a fresh folder.
+
+Writes DIR/booms.json and DIR/booms.md (a table: boom x tool, seconds and status).
+
+    python benchmarks/booms.py [--out out/booms] [--only steel-tube,...] [--tools run,linearize,...] [--timeout S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+ROOT = Path(__file__).resolve().parent.parent
+BOOMS = sorted((ROOT / "scenes" / "booms").glob("*.toml"))
+
+
+def _l0(scene: Path) -> float:
+    import axbeam
+
+    return axbeam.load_scene(scene).beam.l0
+
+
+def _commands(scene: Path, out: Path) -> dict:
+    """tool -> list of argv (run one after the other; the tool's time is their sum)."""
+    ax = [sys.executable, "-m", "axbeam"]
+    return {
+        "run": [[*ax, "run", scene, "--out", out / "run", "--quiet", "--no-plots"]],
+        "run again": [[*ax, "run", scene, "--out", out / "run2", "--quiet", "--no-plots"]],
+        "linearize": [[*ax, "linearize", scene, "--l", str(_l0(scene)), "--out", out / "linearize"]],
+        "sweep": [
+            [
+                *ax,
+                "sweep",
+                scene,
+                "--grid",
+                "beam.E=0.9e11:1.1e11:3" if "cfrp" in scene.name else "beam.M_L=0.5:2:3",
+                "--jobs",
+                "2",
+                "--out",
+                out / "sweep",
+            ]
+        ],
+        "accuracy": [
+            [
+                *ax,
+                "accuracy",
+                scene,
+                "--grid",
+                "clamped-mass=2-4",
+                "--grid",
+                "hermite-fe=2,4",
+                "--budget",
+                "600",
+                "--out",
+                out / "accuracy",
+            ]
+        ],
+        "export": [
+            [*ax, "export", scene, "--out", out / "export"],
+            ["make", "-s", "-C", out / "export"],
+            [out / "export" / "simulate"],
+        ],
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="out/booms")
+    ap.add_argument("--only", default="", help="boom file stems, comma-separated")
+    ap.add_argument("--tools", default="", help="tools, comma-separated (default: all)")
+    ap.add_argument("--timeout", type=float, default=600.0, help="seconds per command")
+    args = ap.parse_args(argv)
+    booms = [b for b in BOOMS if not args.only or b.stem in args.only.split(",")]
+    rows = []
+    with tempfile.TemporaryDirectory() as scratch:
+        env = dict(os.environ, MPLBACKEND="Agg", AXBEAM_CACHE=str(Path(scratch) / "cache"))
+        jobs = [
+            (b, tool, cmds)
+            for b in booms
+            for tool, cmds in _commands(b, Path(scratch) / b.stem).items()
+            if not args.tools or tool in args.tools.split(",")
+        ]
+        for boom, tool, cmds in tqdm(jobs, file=sys.stderr, unit="command"):
+            t0, status, note = time.perf_counter(), 0, ""
+            for cmd in cmds:
+                try:
+                    res = subprocess.run(
+                        [str(c) for c in cmd], capture_output=True, text=True, env=env, timeout=args.timeout
+                    )
+                except subprocess.TimeoutExpired:
+                    status, note = "timeout", f"{Path(str(cmd[0])).name} ran past {args.timeout:g} s"
+                    break
+                if res.returncode != 0:
+                    status, note = res.returncode, (res.stderr.strip().splitlines() or [""])[-1][:160]
+                    break
+            rows.append(
+                {
+                    "boom": boom.stem,
+                    "tool": tool,
+                    "seconds": round(time.perf_counter() - t0, 2),
+                    "status": status,
+                    "note": note,
+                }
+            )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "booms.json").write_text(json.dumps({"rows": rows, "cpus": os.cpu_count()}, indent=1) + "\n")
+    tools = list(dict.fromkeys(r["tool"] for r in rows))
+    lines = ["| boom | " + " | ".join(tools) + " |", "|---" * (len(tools) + 1) + "|"]
+    for b in dict.fromkeys(r["boom"] for r in rows):
+        cells = {
+            r["tool"]: (f"{r['seconds']:.1f} s" if r["status"] == 0 else f"{r['status']} ({r['seconds']:.0f} s)")
+            for r in rows
+            if r["boom"] == b
+        }
+        lines.append(f"| {b} | " + " | ".join(cells.get(t, "") for t in tools) + " |")
+    failures = [f"- {r['boom']} {r['tool']}: {r['note']}" for r in rows if r["status"]]
+    (out / "booms.md").write_text("\n".join(lines + [""] + failures) + "\n")
+    print("\n".join(lines + failures))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
