@@ -114,3 +114,35 @@ def test_dense_output_between_output_times(name, tol):
         assert np.abs(Y[rows] - ref[rows]).max() / np.abs(ref[rows]).max() < tol
     with pytest.raises(ValueError, match="computed range"):
         r.sol(1.5)
+
+
+@pytest.mark.parametrize("scene", ["paper-retraction", "force-deployment"])
+def test_t_eval_and_resampling_give_the_states_at_those_times(scene):
+    """simulate(t_eval=...) at uneven times against the dt_out run's own rows at those times, and
+    two resamplings of one size on one Problem (its integrators were once cached by the grid's
+    length only, so the second got the first one's times). Both integrations run at rtol 1e-10
+    with their own step sequences: measured 1.4e-9 and 5.6e-9 of max|y| (t_eval), 2e-9 and 3.8e-9
+    (resampled); asserted 5e-8."""
+    path = f"scenes/{scene}.toml"
+    sets = {"time.t_end": 1.0, "time.dt_out": 0.01}
+    r = axbeam.simulate(path, overrides=sets)
+    k = np.r_[0, 3, 10, 11, 40, 77, 100]
+    picked = axbeam.simulate(path, overrides=sets, t_eval=r.t[k])
+    scale = np.max(np.abs(r.y))
+    assert np.array_equal(picked.t, r.t[k])
+    assert np.max(np.abs(picked.y - r.y[:, k])) < 5e-8 * scale
+    r.resampled(np.linspace(0, 1, 7))
+    late = np.r_[0, np.linspace(0.5, 1, 6)]
+    assert np.max(np.abs(r.resampled(late).y - r.y[:, np.searchsorted(r.t, late - 1e-12)])) < 5e-8 * scale
+    with pytest.raises(axbeam.SceneError, match="t_eval"):
+        axbeam.simulate(path, overrides=sets, t_eval=[0.0, 2.0])
+
+
+def test_y_layout_names_the_rows_and_the_counters_are_there():
+    for scene in ("paper-retraction", "force-deployment"):
+        r = axbeam.simulate(f"scenes/{scene}.toml", overrides={"time.t_end": 0.1})
+        for name, rows in r.y_layout.items():
+            value = getattr(r, name)
+            assert np.array_equal(r.y[rows], value.T if value.ndim > 1 else value[None]), name
+        assert sum(s.stop - s.start for s in r.y_layout.values()) == r.y.shape[0]
+        assert r.nfev > 0

@@ -187,12 +187,29 @@ class Result:
         t = np.asarray(t, float)
         if not (t.ndim == 1 and t.size >= 2 and t[0] == 0 and np.all(np.diff(t) > 0) and t[-1] <= self.t[-1]):
             raise ValueError(f"resampled(t): t must increase from 0 to at most {self.t[-1]:g} s")
-        saved = self.problem.t_out
-        try:
-            self.problem.t_out = t
-            return simulate(self.scene, method=self.method, problem=self.problem)
-        finally:
-            self.problem.t_out = saved
+        return simulate(self.scene, method=self.method, problem=self.problem, t_eval=t)
+
+    @property
+    def y_layout(self) -> dict[str, slice]:
+        """Which rows of y hold what: prescribed motion xi, xidot, W, D; force-driven l, xi, U,
+        xidot, W, D (`r.y[r.y_layout["xidot"]]` is r.xidot.T)."""
+        n = self.xi.shape[1]
+        force = self.scene is not None and self.scene.motion.axial == "force"
+        names = (("l", 1), ("xi", n), ("U", 1), ("xidot", n)) if force else (("xi", n), ("xidot", n))
+        out, k = {}, 0
+        for name, size in (*names, ("W", 1), ("D", 1)):
+            out[name], k = slice(k, k + size), k + size
+        return out
+
+    @property
+    def nfev(self) -> int | None:
+        """Right-hand side evaluations (solve_ivp's name; stats["nfevals"])."""
+        return self.stats.get("nfevals")
+
+    @property
+    def njev(self) -> int | None:
+        """Jacobian evaluations (stats["njevals"]; None for methods without one)."""
+        return self.stats.get("njevals")
 
     @property
     def energy_error(self) -> float:
@@ -502,14 +519,29 @@ def simulate(
     atol: float | None = None,
     max_steps: int | None = None,
     overrides=None,
+    t_eval=None,
 ) -> Result:
     """Run a scene; returns a Result (never raises for a failed integration, only for bad input).
 
     method, rtol, atol, max_steps override the scene's [solver] keys; overrides (a dict or a list
-    of "KEY=VALUE" strings) any key, re-validated."""
+    of "KEY=VALUE" strings) any key, re-validated; t_eval the output times (an increasing array
+    from 0 to at most time.t_end, as solve_ivp's t_eval) instead of every time.dt_out."""
     scene, problem, method = start_run(scene, method, problem, log, rtol, atol, max_steps, overrides)
     x0 = problem.initial_state()
-    return finish_run(problem, scene, x0, *integrate_run(problem, scene, method, x0))
+    if t_eval is None:
+        return finish_run(problem, scene, x0, *integrate_run(problem, scene, method, x0))
+    t = np.asarray(t_eval, float)
+    t_end = scene.time.t_end
+    if not (t.ndim == 1 and t.size >= 2 and t[0] == 0 and np.all(np.diff(t) > 0) and t[-1] <= t_end):
+        raise SceneError(
+            f"`t_eval` must be an increasing array of at least 2 times from 0 to at most time.t_end = "
+            f"{t_end!r} s (got {np.array2string(t.ravel()[:4], precision=4)}{'...' if t.size > 4 else ''})"
+        )
+    saved, problem.t_out = problem.t_out, t
+    try:
+        return finish_run(problem, scene, x0, *integrate_run(problem, scene, method, x0))
+    finally:
+        problem.t_out = saved
 
 
 def start_run(scene, method, problem, log, rtol, atol, max_steps, overrides):
@@ -680,7 +712,8 @@ _BUILD_LOCK = threading.Lock()  # CasADi builds integrators one at a time (simul
 
 def _cvodes(problem: Problem, x0, method, rtol, atol, max_steps):
     def integrator(t0, grid):
-        key = (method, rtol, atol, max_steps, t0, len(grid))
+        # the grid itself, not its length: two output grids of one size are two integrators
+        key = (method, rtol, atol, max_steps, t0, np.asarray(grid, float).tobytes())
         with _BUILD_LOCK:
             if key not in problem.integrators:  # built once per Problem and setting (PyBaMM's practice)
                 opts = {
@@ -700,13 +733,16 @@ def _cvodes(problem: Problem, x0, method, rtol, atol, max_steps):
     # t = 0, stopping where l leaves the table
     chunk = t_out.size - 1 if problem.prescribed else max(1, -(-(t_out.size - 1) // 20))
     dt = t_out[1] - t_out[0]
+    # a force-driven chunk runs on its own clock from 0 (the time origin is a parameter): on a
+    # uniform grid one integrator serves every chunk; a t_eval grid gets each chunk's own offsets
+    uniform = np.allclose(np.diff(t_out), dt, rtol=1e-12, atol=0.0)
     X, stats, k = [np.asarray(x0, float)], {}, 0
     while k < t_out.size - 1:
         m = min(chunk, t_out.size - 1 - k)
         integ = (
             integrator(float(t_out[k]), t_out[k + 1 : k + m + 1])
             if problem.prescribed
-            else integrator(0.0, dt * np.arange(1, m + 1))
+            else integrator(0.0, dt * np.arange(1, m + 1) if uniform else t_out[k + 1 : k + m + 1] - t_out[k])
         )
         try:
             params = problem.params if problem.prescribed else np.r_[t_out[k], problem.params[1:]]
