@@ -476,26 +476,34 @@ class Section:
     b: float | None = None
     h: float | None = None
 
+    def _dim(self, name: str) -> float:
+        """A dimension this shape takes (SECTION_DIMENSIONS; the validator made sure it is given)."""
+        value = getattr(self, name)
+        assert value is not None, f"beam.section = {self.shape!r} has no beam.{name}"
+        return value
+
+    def _bore(self) -> float:
+        """The inner diameter d of a tube (0 for a rod)."""
+        return self._dim("D") - 2 * self._dim("wall") if self.shape == "tube" else 0.0
+
     @property
     def A(self) -> float:
         """Cross-section area [m²]."""
         if self.shape == "rectangle":
-            return self.b * self.h
-        d = self.D - 2 * self.wall if self.shape == "tube" else 0.0
-        return math.pi * (self.D**2 - d**2) / 4
+            return self._dim("b") * self._dim("h")
+        return math.pi * (self._dim("D") ** 2 - self._bore() ** 2) / 4
 
     @property
     def I(self) -> float:  # noqa: E743
         """Second moment of area about the bending axis [m⁴]."""
         if self.shape == "rectangle":
-            return self.b * self.h**3 / 12
-        d = self.D - 2 * self.wall if self.shape == "tube" else 0.0
-        return math.pi * (self.D**4 - d**4) / 64
+            return self._dim("b") * self._dim("h") ** 3 / 12
+        return math.pi * (self._dim("D") ** 4 - self._bore() ** 4) / 64
 
     @property
     def c(self) -> float:
         """Distance from the neutral axis to the outer fibre [m]."""
-        return self.h / 2 if self.shape == "rectangle" else self.D / 2
+        return self._dim("h") / 2 if self.shape == "rectangle" else self._dim("D") / 2
 
     def keys(self) -> dict:
         return {
