@@ -32,6 +32,13 @@ def _no_python_path(folder: Path) -> str:
     return str(folder)
 
 
+def _columns(csv: str) -> dict[str, np.ndarray]:
+    """simulate's CSV by column name (its header line)."""
+    lines = csv.splitlines()
+    data = np.loadtxt(lines[1:], delimiter=",", ndmin=2)
+    return {name: data[:, j] for j, name in enumerate(lines[0].split(","))}
+
+
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     base = tmp_path_factory.mktemp("export")
@@ -45,13 +52,9 @@ def built(tmp_path_factory):
 
 def test_no_warnings_from_our_files(built):
     out, log = built
-    ours = (
-        ["simulate.c"]
-        + [p.name for p in out.glob("*_table.c")]
-        + [p.name for p in out.glob("*_motion.c")]
-        + [p.name for p in out.glob("*_scene.c")]
-    )
-    assert len(ours) == 4
+    kinds = ("table", "motion", "scene", "solver", "outputs")
+    ours = ["simulate.c"] + [p.name for k in kinds for p in out.glob(f"*_{k}.c")]
+    assert len(ours) == 6
     for name in ours:
         assert not re.search(re.escape(name) + r":\d+:\d+: (warning|error)", log), log
     assert "warning" not in log, log
@@ -62,14 +65,16 @@ def test_tip_matches_axbeam_simulate(built):
     out, _ = built
     scene = axbeam.load_scene(SCENE, {"time.t_end": 0.5})
     ref = axbeam.simulate(scene)
-    run = subprocess.run([str(out / "simulate"), "20"], capture_output=True, text=True, check=True, env={})
+    run = subprocess.run(
+        [str(out / "simulate"), "--columns", "tip", "20"], capture_output=True, text=True, check=True, env={}
+    )
     assert run.stdout.startswith("t,tip\n")
     t, tip = np.loadtxt(run.stdout.splitlines(), delimiter=",", skiprows=1).T
     np.testing.assert_allclose(t, ref.t, rtol=0, atol=1e-15)
     err = np.max(np.abs(tip - ref.tip)) / np.max(np.abs(ref.tip))
     print(f"C RK4 (20 steps per output) vs axbeam.simulate: max|tip error| / max|tip| = {err:.3g}")
     assert err < 1e-6
-    default = subprocess.run([str(out / "simulate")], capture_output=True, text=True, check=True)
+    default = subprocess.run([str(out / "simulate"), "--columns", "tip"], capture_output=True, text=True, check=True)
     tip_d = np.loadtxt(default.stdout.splitlines(), delimiter=",", skiprows=1)[:, 1]
     assert np.max(np.abs(tip_d - ref.tip)) / np.max(np.abs(ref.tip)) < 1e-6
 
@@ -142,6 +147,6 @@ def test_force_table_scene_exports_and_matches(tmp_path):
     make = subprocess.run(["make", "-C", str(tmp_path / "c")], capture_output=True, text=True)
     assert make.returncode == 0 and "warning" not in make.stdout + make.stderr, make.stderr
     run = subprocess.run([str(tmp_path / "c" / "simulate")], capture_output=True, text=True, check=True)
-    tip = np.loadtxt(run.stdout.splitlines(), delimiter=",", skiprows=1)[:, 1]
+    tip = _columns(run.stdout)["tip"]
     ref = axbeam.simulate(axbeam.load_scene(force, sets))
     assert np.max(np.abs(tip - ref.tip)) / np.max(np.abs(ref.tip)) < 3e-8

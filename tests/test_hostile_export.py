@@ -72,7 +72,8 @@ def test_simulate_runs_normally(built):
     run = _run(out)
     assert run.returncode == 0 and run.stderr == ""
     rows = run.stdout.splitlines()
-    assert rows[0] == "t,tip" and len(rows) == 12 and all(len(r.split(",")) == 2 for r in rows[1:])
+    header = "t,l,U,F,tip,E,W,D,M_root,Q_root"  # the paper's scene gives no section: no sigma_root
+    assert rows[0] == header and len(rows) == 12 and all(len(r.split(",")) == 10 for r in rows[1:])
 
 
 def test_api_preconditions_and_the_name_round_trip(built, tmp_path):
@@ -144,7 +145,9 @@ def test_too_few_substeps_stop_at_the_first_non_finite_state(built):
     err = run.stderr.splitlines()
     assert run.returncode == 1 and len(err) == 1 and "unstable" in err[0] and "SUBSTEPS (1)" in err[0], run.stderr
     assert "nan" not in run.stdout.lower() and "inf" not in run.stdout.lower()
-    assert all(abs(float(r.split(",")[1])) <= 3.0 for r in run.stdout.splitlines()[1:])
+    rows = run.stdout.splitlines()
+    tip = rows[0].split(",").index("tip")
+    assert all(abs(float(r.split(",")[tip])) <= 3.0 for r in rows[1:])
 
 
 def test_a_full_disk_is_a_failure(built):

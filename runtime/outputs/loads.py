@@ -121,11 +121,18 @@ def root_loads(problem, t, X, route: str = "momentum", section: float = 0.0):
 
 def momentum_loads(problem, l, U, Udot, xi, xid, xidd):
     """(M_root, Q_root) by the momentum balance from the kinematics (arrays over output times)."""
-    b = problem.scene.beam
-    M_L, J_L = effective_tip(problem.scene)
-    g = b.g if problem.scene.effects.gravity else 0.0
     V = shape_vectors(problem, l)  # (N, 14, n)
     dot = lambda row, x: np.einsum("ij,ij->i", V[:, row], x)
+    return momentum_balance(problem.scene, dot, l, U, Udot, xi, xid, xidd)
+
+
+def momentum_balance(scene, dot, l, U, Udot, xi, xid, xidd):
+    """(M_root, Q_root) of the momentum route, given dot(row, v) = sum_i V[row, i] v_i with V the
+    rows of load_vectors at l: numpy arrays over output times (momentum_loads) or CasADi
+    expressions (the exported C, runtime/export/c_program.py)."""
+    b = scene.beam
+    M_L, J_L = effective_tip(scene)
+    g = b.g if scene.effects.gravity else 0.0
     acc = lambda r0, r1, r2: dot(r0, xidd) + 2 * U * dot(r1, xid) + Udot * dot(r1, xi) + U**2 * dot(r2, xi)
     A0, A1 = acc(0, 2, 4), acc(1, 3, 5)  # int a d eta, int eta a d eta
     a_tip = acc(6, 7, 8)
@@ -133,6 +140,11 @@ def momentum_loads(problem, l, U, Udot, xi, xid, xidd):
     Q = -M_L * (a_tip + g) - b.rho_A * l * (A0 + g)
     M = -J_L * theta_dd - l * M_L * (a_tip + g) - b.rho_A * l**2 * (A1 + g / 2)
     return M, Q
+
+
+def load_vectors(problem, l: float) -> np.ndarray:
+    """The (14, n) shape integrals of the root loads at one length l (rows as in shape_vectors)."""
+    return _vectors(problem.basis, float(l))
 
 
 def _section_loads(problem, l, U, Udot, xi, xid, xidd, e0, M_L, J_L, g, points=64):
