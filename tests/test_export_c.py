@@ -150,3 +150,128 @@ def test_force_table_scene_exports_and_matches(tmp_path):
     tip = _columns(run.stdout)["tip"]
     ref = axbeam.simulate(axbeam.load_scene(force, sets))
     assert np.max(np.abs(tip - ref.tip)) / np.max(np.abs(ref.tip)) < 3e-8
+
+
+BOOM = ROOT / "scenes" / "booms" / "steel-tube.toml"  # Kelvin-Voigt damped: the top modes overdamped, stiff
+
+
+@pytest.fixture(scope="module")
+def boom(tmp_path_factory):
+    """The steel boom exported as shipped and with kv x 10 (the damping's top rate kv omega_4^2 x 10)."""
+    base, outs = tmp_path_factory.mktemp("boom"), {}
+    for tag, sets in (("kv", []), ("kv10", ["--set", "beam.kv=1.18e-2"])):
+        out = base / tag
+        assert main(["export", str(BOOM), *sets, "--out", str(out)]) == 0
+        make = subprocess.run(["make", "-C", str(out)], capture_output=True, text=True)
+        assert make.returncode == 0 and "warning" not in make.stdout + make.stderr, make.stderr
+        outs[tag] = out
+    return outs
+
+
+def _simulate(out: Path, *args) -> tuple[dict, int]:
+    """simulate's columns and its accepted step count (--stats)."""
+    run = subprocess.run([str(out / "simulate"), "--stats", *args], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    steps = re.search(r"steps (\d+), rejected", run.stderr)
+    assert steps, run.stderr
+    return _columns(run.stdout), int(steps.group(1))
+
+
+def test_stiff_boom_every_column_matches_python(boom):
+    """The default integrator (Radau IIA at the scene's rtol 1e-8, atol 1e-10) on the stiff boom,
+    every column against axbeam.simulate at rtol 1e-11, atol 1e-13 (CVODES BDF; its own error at
+    the scene's tolerance is 2.2e-8 of max|tip|). Measured (relative to each column's max):
+    tip 6.4e-10, F 2.4e-10, M_root 6.8e-10, W 2.0e-9, D 1.1e-9, E 2.2e-12; l and U are the motion's
+    (1e-16). Bounds 5x-15x above; the issue's goal is tip within 10 rtol = 1e-7."""
+    cols, steps = _simulate(boom["kv"])
+    assert list(cols) == ["t", "l", "U", "F", "tip", "E", "W", "D", "M_root", "Q_root", "sigma_root"]
+    ref = axbeam.simulate(axbeam.load_scene(BOOM), rtol=1e-11, atol=1e-13)
+    want = ref.columns()
+    np.testing.assert_allclose(cols["t"], ref.t, rtol=0, atol=1e-15)
+    bound = {"l": 1e-14, "U": 1e-14, "E": 2e-11}
+    errors = {}
+    for name, v in cols.items():
+        if name != "t":
+            errors[name] = np.max(np.abs(v - want[name])) / np.max(np.abs(want[name]))
+    print(
+        f"C Radau IIA ({steps} steps) vs axbeam.simulate at rtol 1e-11: "
+        + ", ".join(f"{k} {e:.2g}" for k, e in errors.items())
+    )
+    for name, e in errors.items():
+        assert e < bound.get(name, 1e-8), (name, e)
+
+
+def test_stiff_boom_steps_do_not_grow_with_the_damping_rate(boom):
+    """kv x 10 multiplies the overdamped modes' rate kv omega^2 by 10 (RK4 would need 10x the
+    steps for stability); Radau IIA's step count does not grow: measured 546 -> 471."""
+    _, steps = _simulate(boom["kv"])
+    _, steps10 = _simulate(boom["kv10"])
+    print(f"Radau IIA steps: kv {steps}, 10 kv {steps10}")
+    assert steps < 1000 and steps10 <= steps
+
+
+def test_columns_are_selected_by_name(boom):
+    out = boom["kv"]
+    run = subprocess.run([str(out / "simulate"), "--columns", "t,tip,F,M_root"], capture_output=True, text=True)
+    assert run.returncode == 0 and run.stdout.startswith("t,tip,F,M_root\n"), run.stderr
+    full = _columns(subprocess.run([str(out / "simulate")], capture_output=True, text=True, check=True).stdout)
+    some = _columns(run.stdout)
+    for name in ("tip", "F", "M_root"):
+        np.testing.assert_array_equal(some[name], full[name])
+    for bad in ("tip,bogus", "tip,tip", "sigma"):
+        run = subprocess.run([str(out / "simulate"), "--columns", bad], capture_output=True, text=True)
+        err = run.stderr.splitlines()
+        assert run.returncode == 2 and run.stdout == "" and len(err) == 1 and "--columns" in err[0], (bad, run.stderr)
+
+
+@pytest.mark.parametrize("args", [["--rtol", "nan"], ["--rtol", "0"], ["--atol", "inf"], ["--method", "rodas"]])
+def test_bad_options_are_refused(boom, args):
+    run = subprocess.run([str(boom["kv"] / "simulate"), *args], capture_output=True, text=True)
+    err = run.stderr.splitlines()
+    assert run.returncode == 2 and run.stdout == "" and len(err) == 2 and args[1] in err[0], run.stderr
+
+
+def test_rk4_on_the_stiff_boom_fails_loudly(boom):
+    """RK4 with too few steps on the stiff scene: one line, exit 1 (it used to print nan rows)."""
+    run = subprocess.run([str(boom["kv"] / "simulate"), "100"], capture_output=True, text=True, timeout=120)
+    err = run.stderr.splitlines()
+    assert run.returncode == 1 and len(err) == 1 and "SUBSTEPS (100)" in err[0], run.stderr
+    assert "nan" not in run.stdout.lower()
+
+
+def test_program_uses_only_libc_and_libm(boom):
+    """Every symbol ./simulate takes from outside is defined by libc or libm (nm)."""
+    nm = shutil.which("nm")
+    if nm is None:
+        pytest.skip("needs nm")
+    lines = subprocess.run([nm, "-u", str(boom["kv"] / "simulate")], capture_output=True, text=True, check=True)
+    needed = {ln.split()[-1].split("@")[0] for ln in lines.stdout.splitlines() if ln.split()[0] == "U"}
+    provided = set()
+    for lib in ("libc.so.6", "libm.so.6"):
+        path = subprocess.run(["cc", f"-print-file-name={lib}"], capture_output=True, text=True).stdout.strip()
+        if not Path(path).is_file():
+            pytest.skip(f"{lib} not found by cc")
+        names = subprocess.run([nm, "-D", "--defined-only", path], capture_output=True, text=True, check=True)
+        provided |= {ln.split()[-1].split("@")[0] for ln in names.stdout.splitlines() if ln.strip()}
+    assert needed and needed <= provided, needed - provided
+
+
+def test_radau_constants_are_the_radau_iia_method():
+    """T L T^-1 = A^-1 for the Radau IIA matrix A (Hairer & Wanner IV.5, Table 5.6), C = A 1, and
+    the dense output's P interpolates the stages: sum_k P[j, k] C_i^(k+1) = delta_ij."""
+    from axbeam.runtime.export.c_program import radau_constants
+
+    R, s6 = radau_constants(), 6**0.5
+    A = np.array(
+        [
+            [(88 - 7 * s6) / 360, (296 - 169 * s6) / 1800, (-2 + 3 * s6) / 225],
+            [(296 + 169 * s6) / 1800, (88 + 7 * s6) / 360, (-2 - 3 * s6) / 225],
+            [(16 - s6) / 36, (16 + s6) / 36, 1 / 9],
+        ]
+    )
+    mu = R["MU_COMPLEX"]
+    L = np.array([[R["MU_REAL"], 0, 0], [0, mu.real, -mu.imag], [0, mu.imag, mu.real]])
+    assert np.max(np.abs(R["T"] @ L @ R["TI"] - np.linalg.inv(A))) < 1e-12
+    np.testing.assert_allclose(A.sum(axis=1), R["C"], rtol=0, atol=1e-15)
+    V = np.array([[c ** (k + 1) for k in range(3)] for c in R["C"]])
+    assert np.max(np.abs(R["P"] @ V.T - np.eye(3))) < 1e-12
