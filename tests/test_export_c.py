@@ -275,3 +275,38 @@ def test_radau_constants_are_the_radau_iia_method():
     np.testing.assert_allclose(A.sum(axis=1), R["C"], rtol=0, atol=1e-15)
     V = np.array([[c ** (k + 1) for k in range(3)] for c in R["C"]])
     assert np.max(np.abs(R["P"] @ V.T - np.eye(3))) < 1e-12
+
+
+def test_uniform_motion_every_column_matches_python(built):
+    """The paper's retraction (l = 2.5 - 0.5 t: dU/dt is a structural zero of the motion function,
+    the dissipation one of the undamped model; CasADi writes no value for either, and the C API
+    writes them as zeros) at the scene's rtol 1e-10, every column against axbeam.simulate at
+    rtol 1e-12 (t_end 0.5 s). Measured: tip 4.6e-13, F 9.4e-11, M_root 3.7e-11, Q_root 2.9e-10,
+    E 4.8e-14, W 1.7e-12; D exactly 0 (unwritten, dU/dt was stack garbage: F off by 13x its max at 1.5 s)."""
+    out, _ = built
+    run = subprocess.run([str(out / "simulate")], capture_output=True, text=True, check=True)
+    cols = _columns(run.stdout)
+    ref = axbeam.simulate(axbeam.load_scene(SCENE, {"time.t_end": 0.5}), rtol=1e-12, atol=1e-14).columns()
+    assert np.all(cols["D"] == 0.0)
+    bound = {"l": 1e-14, "U": 1e-14, "tip": 5e-12, "F": 1e-9, "E": 1e-12, "W": 2e-11, "M_root": 5e-10, "Q_root": 3e-9}
+    for name, v in cols.items():
+        if name not in ("t", "D"):
+            err = np.max(np.abs(v - ref[name])) / np.max(np.abs(ref[name]))
+            print(f"{name}: {err:.2g}")
+            assert err < bound[name], (name, err)
+
+
+def test_no_uninitialised_reads(built):
+    """valgrind's memcheck on ./simulate: no read of an uninitialised value (a structurally zero
+    output left unwritten once fed dU/dt = garbage into the joint force)."""
+    valgrind = shutil.which("valgrind")
+    if valgrind is None:
+        pytest.skip("needs valgrind")
+    out, _ = built
+    run = subprocess.run(
+        [valgrind, "--error-exitcode=9", "-q", str(out / "simulate"), "--columns", "F"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
