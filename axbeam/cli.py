@@ -143,7 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
     scene_args(p)
     p.add_argument("--l", type=float, metavar="L", help="length in (0, l0] (default: l at t = 0)")
     p.add_argument("--n", type=int, metavar="N", help="number of modes (default: the scene's modes.n)")
-    p.add_argument("--json", action="store_true", help='print {"l": L, "beta": [...], "omega": [...], "f": [...]}')
+    p.add_argument(
+        "--json", action="store_true", help='print {"l": L, "beta": [...], "omega": [...], "f": [...], "zeta": [...]}'
+    )
     p.set_defaults(handler=_modes)
 
     p = sub.add_parser("floquet", help="Floquet multipliers of the vibration along a periodic prescribed l(t)")
@@ -330,7 +332,7 @@ def _modes(args) -> int:
     check_length(l, scene, "--l")  # (0, l0], >= 1e-6 l0 and the tip ratios (docs/scenes.md, Limits)
 
     from axbeam.modes import modes_report
-    from axbeam.models import effective_tip, scene_basis
+    from axbeam.models import damping_ratios, effective_tip, scene_basis
 
     # The basis of the system being modelled: a tip load switched off is not in it.
     M_L, J_L = effective_tip(scene)
@@ -339,6 +341,7 @@ def _modes(args) -> int:
     out = {"l": float(report.get("l", l))}
     for key in ("beta", "omega", "f"):
         out[key] = [float(x) for x in report[key]]
+    out["zeta"] = [float(z) for z in damping_ratios(scene, report["omega"])]
     if args.json:
         print(json.dumps(out))
         return EXIT_OK
@@ -346,9 +349,9 @@ def _modes(args) -> int:
         f"{scene.modes.basis} basis of {scene.name}: n = {scene.modes.n}, l = {out['l']:g} m, "
         f"EI = {beam.EI:g} N m^2, rho_A = {beam.rho_A:g} kg/m, M_L = {M_L:g} kg, J_L = {J_L:g} kg m^2"
     )
-    print(f"{'i':>3} {'beta_i':>16} {'omega_i [rad/s]':>18} {'f_i [Hz]':>16}")
-    for i, (b, w, f) in enumerate(zip(out["beta"], out["omega"], out["f"]), start=1):
-        print(f"{i:>3} {b:>16.10g} {w:>18.10g} {f:>16.10g}")
+    print(f"{'i':>3} {'beta_i':>16} {'omega_i [rad/s]':>18} {'f_i [Hz]':>16} {'zeta_i':>12}")
+    for i, (b, w, f, z) in enumerate(zip(out["beta"], out["omega"], out["f"], out["zeta"]), start=1):
+        print(f"{i:>3} {b:>16.10g} {w:>18.10g} {f:>16.10g} {z:>12.6g}")
     return EXIT_OK
 
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from .build import cache_dir, cache_failure, cache_subdir, compile_library, file_hash
 from .errors import BuildError
-from .modes import make_basis
+from .modes import clamped_mass_roots, make_basis
 from .spec import model_key, model_spec
 
 # generated/ is mapped to axbeam.generated (next to axbeam/ in a checkout, inside it when installed)
@@ -52,9 +52,39 @@ def scene_spec(scene) -> dict:
     return model_spec(scene.modes.basis, l_dependent, scene.modes.n, scene.effects.enabled())
 
 
+def beam_frequencies(scene, l: float, count: int = 2) -> np.ndarray:
+    """ω_i [rad/s] of the first `count` modes of the beam with its tip body at length l (the
+    clamped-mass frequency equation, whatever the scene's basis): β_i² sqrt(EI/ρA)/l²."""
+    b = scene.beam
+    M_L, J_L = effective_tip(scene)
+    beta = clamped_mass_roots(count, M_L / (b.rho_A * l), J_L / (b.rho_A * l**3))
+    return beta**2 * np.sqrt(b.EI / b.rho_A) / l**2
+
+
+def damping_parameters(scene) -> tuple[float, float]:
+    """(α [1/s], kv [s]) of the scene's damping: given directly (beam.kv, damping.alpha, damping.kv)
+    or from damping.zeta at damping.l_ref (ζ_i = α/(2ω_i) + kv ω_i/2 for modes 1 and 2)."""
+    d, b = scene.damping, scene.beam
+    if d is None or d.zeta is None:
+        return b.alpha, b.kv
+    assert d.l_ref is not None
+    return d.coefficients(*beam_frequencies(scene, d.l_ref))
+
+
+def damping_ratios(scene, omega) -> np.ndarray:
+    """ζ_i = α/(2ω_i) + kv ω_i/2 of modes of angular frequency ω_i [rad/s] at a fixed length (the
+    effects the scene has switched on; exact for every mode of an eigen basis, as C = αM + kv K)."""
+    alpha, kv = damping_parameters(scene)
+    alpha = alpha if scene.effects.mass_damping else 0.0
+    kv = kv if scene.effects.damping else 0.0
+    omega = np.asarray(omega, float)
+    return alpha / (2 * omega) + kv * omega / 2
+
+
 def parameter_vector(scene) -> np.ndarray:
     b = scene.beam
-    return np.array([b.rho_A, b.EI, b.l0, b.M_L, b.J_L, b.g, b.kv], float)
+    alpha, kv = damping_parameters(scene)
+    return np.array([b.rho_A, b.EI, b.l0, b.M_L, b.J_L, b.g, kv, alpha], float)
 
 
 @dataclass

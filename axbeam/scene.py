@@ -9,6 +9,7 @@ docs/scenes.md, generated from KEY_DOCS below (`axbeam keys` prints the table).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import os
 import tomllib
@@ -26,6 +27,7 @@ __all__ = [
     "Beam",
     "Modes",
     "Effects",
+    "Damping",
     "Motion",
     "Initial",
     "Solver",
@@ -50,9 +52,16 @@ TRACKING = ("table", "newton", "ode")
 SECTIONS = ("tube", "rod", "rectangle")
 # the dimensions each cross-section takes (beam.section), in the order the docs list them
 SECTION_DIMENSIONS = {"tube": ("D", "wall"), "rod": ("D",), "rectangle": ("b", "h")}
-EFFECTS = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping")
+EFFECTS = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping", "mass_damping")
 # Effects that need a nonzero beam parameter, and their default (on iff the parameter != 0).
-EFFECT_PARAMETER = {"tip_mass": "M_L", "rotary_inertia": "J_L", "gravity": "g", "damping": "kv"}
+EFFECT_PARAMETER = {
+    "tip_mass": "M_L",
+    "rotary_inertia": "J_L",
+    "gravity": "g",
+    "damping": "kv",
+    "mass_damping": "alpha",
+}
+DAMPING_MODELS = ("kelvin-voigt", "rayleigh")
 
 # The keys a scene may hold: section -> key -> kind. Top-level strings use section "".
 SCHEMA: dict[str, dict[str, str]] = {
@@ -73,6 +82,7 @@ SCHEMA: dict[str, dict[str, str]] = {
         "b": "float",
         "h": "float",
     },
+    "damping": {"model": "str", "zeta": "floats", "alpha": "float", "kv": "float", "l_ref": "float"},
     "modes": {"basis": "str", "n": "int", "l_ref": "float", "tracking": "str"},
     "effects": {name: "bool" for name in EFFECTS},
     "motion": {
@@ -213,8 +223,12 @@ _EFFECT_MEANING = {
     "tip_mass": "the tip mass M_L in T (and in V under gravity)",
     "rotary_inertia": "the tip's rotary inertia J_L in T",
     "gravity": "the weight of beam and tip mass in V",
-    "damping": "Kelvin-Voigt damping through the Rayleigh function 𝒟",
+    "damping": "Kelvin-Voigt damping through the Rayleigh function 𝒟 (the stiffness-proportional part)",
+    "mass_damping": "mass-proportional damping 𝒟_α = α T_rel, T_rel the kinetic energy of the motion relative "
+    "to the joint (beam and tip body): the mass part of Rayleigh damping",
 }
+_EFFECT_SOURCE = {"kv": "beam.kv or damping.kv or damping.zeta", "alpha": "damping.alpha or damping.zeta"}
+_EFFECT_KEY = {"kv": ("beam.kv", " (or damping.kv, damping.zeta)"), "alpha": ("damping.alpha", " (or damping.zeta)")}
 
 # The scene reference: one entry per SCHEMA key (tests/test_docs.py checks both ways, and that
 # docs/scenes.md holds exactly `key_reference()`); write the entry when you add a key.
@@ -253,6 +267,28 @@ KEY_DOCS: dict[str, KeyDoc] = {
         "any number",
         "gravity along −X, i.e. transverse to the beam: g > 0 pulls w towards negative values",
     ),
+    "damping.model": KeyDoc(
+        "rayleigh with damping.zeta or damping.alpha, else kelvin-voigt",
+        "-",
+        " \\| ".join(DAMPING_MODELS) + "; not with beam.kv",
+        "kelvin-voigt: damping.kv only (as beam.kv); rayleigh: mass- and stiffness-proportional, "
+        "ζ_i = α/(2ω_i) + kv ω_i/2 for each mode at a fixed length",
+    ),
+    "damping.zeta": KeyDoc(
+        "not set",
+        "-",
+        "two numbers in [0, 1): [ζ1, ζ2], with ζ1 ω1/ω2 ≤ ζ2 ≤ ζ1 ω2/ω1 (so that α, kv ≥ 0); not with "
+        "damping.alpha, damping.kv",
+        "rayleigh: the damping ratios of modes 1 and 2 at damping.l_ref (of the beam with its tip body, "
+        "whatever the basis); α and kv follow (summary.json `damping`)",
+    ),
+    "damping.alpha": KeyDoc(
+        "0", "1/s", ">= 0; rayleigh only", "mass-proportional coefficient α (𝒟_α = α T_rel, effect mass_damping)"
+    ),
+    "damping.kv": KeyDoc("0", "s", ">= 0", "stiffness-proportional coefficient: the Kelvin-Voigt time kv (as beam.kv)"),
+    "damping.l_ref": KeyDoc(
+        "l0", "m", "(0, l0], ≥ 10⁻⁶ l0; with damping.zeta", "the length at which damping.zeta holds"
+    ),
     "modes.basis": KeyDoc("required", "-", " \\| ".join(BASES), "the mode basis ψ_i(η; l) (docs/model.md)"),
     "modes.n": KeyDoc(
         "required",
@@ -273,11 +309,14 @@ KEY_DOCS: dict[str, KeyDoc] = {
     ),
     **{
         f"effects.{name}": KeyDoc(
-            "true" if name in ("convection", "shape_rate") else f"true iff beam.{EFFECT_PARAMETER[name]} ≠ 0",
+            "true"
+            if name in ("convection", "shape_rate")
+            else f"true iff {_EFFECT_SOURCE.get(EFFECT_PARAMETER[name], 'beam.' + EFFECT_PARAMETER[name])} ≠ 0",
             "-",
             "true \\| false"
             if name in ("convection", "shape_rate")
-            else f"true \\| false; true needs beam.{EFFECT_PARAMETER[name]} ≠ 0",
+            else f"true \\| false; true needs "
+            f"{_EFFECT_SOURCE.get(EFFECT_PARAMETER[name], 'beam.' + EFFECT_PARAMETER[name])} ≠ 0",
             _EFFECT_MEANING[name],
         )
         for name in EFFECTS
@@ -444,6 +483,7 @@ class Beam:
     kv: float = 0.0
     g: float = 0.0
     section: "Section | None" = None  # given by material and cross-section instead of rho_A, EI
+    alpha: float = 0.0  # mass-proportional damping [1/s] ([damping] alpha); 0 with damping.zeta
 
     @property
     def c(self) -> float | None:
@@ -457,7 +497,7 @@ class Beam:
 
     def keys(self) -> dict:
         """The beam's scene keys as given: rho_A and EI, or the material and section they come from."""
-        out = {k: v for k, v in vars(self).items() if k != "section"}
+        out = {k: v for k, v in vars(self).items() if k not in ("section", "alpha")}
         if self.section is not None:
             del out["rho_A"], out["EI"]
             out.update(self.section.keys())
@@ -515,6 +555,45 @@ class Section:
 
 
 @dataclass(frozen=True)
+class Damping:
+    """The [damping] table: Kelvin-Voigt or Rayleigh damping, by coefficients or by two mode ratios.
+
+    With zeta the coefficients depend on the beam's frequencies ω1, ω2 at l_ref, which the modes
+    stage computes: `axbeam.models.damping_parameters(scene)` gives (α, kv) for every scene."""
+
+    model: str
+    zeta: tuple[float, float] | None = None
+    alpha: float = 0.0
+    kv: float = 0.0
+    l_ref: float | None = None  # with zeta (default l0)
+
+    def coefficients(self, omega1: float, omega2: float) -> tuple[float, float]:
+        """(α, kv) for which ζ_i = α/(2ω_i) + kv ω_i/2 meets zeta at ω1, ω2 (or the given ones);
+        a SceneError when zeta needs a negative coefficient (energy fed into the beam)."""
+        if self.zeta is None:
+            return self.alpha, self.kv
+        z1, z2 = self.zeta
+        w1, w2 = omega1, omega2
+        alpha = 2 * w1 * w2 * (z1 * w2 - z2 * w1) / (w2**2 - w1**2)
+        kv = 2 * (z2 * w2 - z1 * w1) / (w2**2 - w1**2)
+        if alpha < 0 or kv < 0:
+            raise SceneError(
+                f"`damping.zeta` = [{z1!r}, {z2!r}] needs {'α' if alpha < 0 else 'kv'} < 0 (energy fed into the "
+                f"beam): with ω2/ω1 = {w2 / w1:.6g} at l_ref = {self.l_ref!r} m, ζ2 must be in "
+                f"[{z1 * w1 / w2:.6g}, {z1 * w2 / w1:.6g}]"
+            )
+        return alpha, kv
+
+    def keys(self) -> dict:
+        out: dict = {"model": self.model}
+        if self.zeta is not None:
+            out.update(zeta=list(self.zeta), l_ref=self.l_ref)
+        else:
+            out.update({"kv": self.kv, **({"alpha": self.alpha} if self.model == "rayleigh" else {})})
+        return out
+
+
+@dataclass(frozen=True)
 class Modes:
     basis: str
     n: int
@@ -530,6 +609,7 @@ class Effects:
     rotary_inertia: bool
     gravity: bool
     damping: bool
+    mass_damping: bool = False
 
     def enabled(self) -> tuple[str, ...]:
         """Names of the effects that are on, in declaration order."""
@@ -594,6 +674,7 @@ class Scene:
     time: Time
     source: str
     ocp: Ocp | None = None  # the [ocp] table, if the scene has one
+    damping: Damping | None = None  # the [damping] table, if the scene has one (beam.kv alone: None)
     # The input as given (before defaults), so that replace() re-derives defaults.
     _data: dict = field(default_factory=dict, compare=False, hash=False, repr=False)
 
@@ -606,7 +687,8 @@ class Scene:
         return {
             "name": self.name,
             "description": self.description,
-            "beam": self.beam.keys(),
+            "beam": {k: v for k, v in self.beam.keys().items() if self.damping is None or k != "kv"},
+            **({"damping": self.damping.keys()} if self.damping is not None else {}),
             "modes": vars(self.modes).copy(),
             "effects": vars(self.effects).copy(),
             "motion": (
@@ -1018,15 +1100,19 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
         kv=r.nonnegative("beam.kv"),
         g=r.get("beam.g", 0.0),
     )
+    damping = _damping(r, beam.l0)
+    if damping is not None:
+        beam = dataclasses.replace(beam, kv=damping.kv, alpha=damping.alpha)
     lo, hi = BEAM_RANGE
-    for name in ("rho_A", "EI", "l0", "M_L", "J_L", "kv", "g"):
+    for name in ("rho_A", "EI", "l0", "M_L", "J_L", "kv", "g", "alpha"):
         value = abs(getattr(beam, name))
         floor = lo if name in ("rho_A", "EI", "l0") else 0.0
         if value > hi or (value < lo and value != floor):
             allowed = "in [1e-30, 1e30]" if floor else "0 or of magnitude in [1e-30, 1e30]"
+            key = f"damping.{name}" if damping is not None and name in ("kv", "alpha") else f"beam.{name}"
             r.fail(
-                f"beam.{name}",
-                f"`beam.{name}` must be {allowed} (got {getattr(beam, name)!r}): beyond, the "
+                key,
+                f"`{key}` must be {allowed} (got {getattr(beam, name)!r}): beyond, the "
                 f"model's products overflow or underflow double precision (docs/scenes.md, Limits)",
             )
 
@@ -1054,12 +1140,15 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
     switches = {"convection": r.get("effects.convection", True), "shape_rate": r.get("effects.shape_rate", True)}
     for name, parameter in EFFECT_PARAMETER.items():
         value = getattr(beam, parameter)
+        if damping is not None and damping.zeta is not None and parameter in ("kv", "alpha"):
+            value = max(damping.zeta)  # both coefficients follow from the ratios
         on = r.get(f"effects.{name}", value != 0)
         if on and value == 0:
+            source, more = _EFFECT_KEY.get(parameter, (f"beam.{parameter}", ""))
             r.fail(
                 f"effects.{name}",
-                f"`effects.{name}` = true needs a nonzero `beam.{parameter}` "
-                f"(got {value!r}); set beam.{parameter} or switch the effect off",
+                f"`effects.{name}` = true needs a nonzero `{source}`{more} (got {value!r}); set {source} or "
+                f"switch the effect off",
             )
         switches[name] = on
     effects = Effects(**switches)
@@ -1115,8 +1204,46 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
         time=time,
         source=source,
         ocp=_ocp(r, beam.l0),
+        damping=damping,
         _data=data,
     )
+
+
+def _damping(r: _Reader, l0: float) -> Damping | None:
+    """The [damping] table, if given (then not beam.kv)."""
+    given = [k for k in SCHEMA["damping"] if r.has(f"damping.{k}")]
+    if not given:
+        return None
+    if r.has("beam.kv"):
+        r.fail(
+            "beam.kv",
+            f"`beam.kv` and `damping.{given[0]}` are both given: give the damping in one place "
+            f"(beam.kv alone is Kelvin-Voigt; [damping] says kelvin-voigt or rayleigh)",
+        )
+    rayleigh_only = [k for k in ("zeta", "alpha") if k in given]
+    model = r.choice("damping.model", DAMPING_MODELS, "rayleigh" if rayleigh_only else "kelvin-voigt")
+    if model == "kelvin-voigt" and rayleigh_only:
+        r.fail(
+            f"damping.{rayleigh_only[0]}",
+            f"`damping.{rayleigh_only[0]}` needs damping.model = \"rayleigh\" (kelvin-voigt takes damping.kv only)",
+        )
+    if "zeta" not in given:
+        if r.has("damping.l_ref"):
+            r.fail("damping.l_ref", "`damping.l_ref` is the length of damping.zeta: give it with damping.zeta")
+        return Damping(model, alpha=r.nonnegative("damping.alpha"), kv=r.nonnegative("damping.kv"))
+    for k in ("alpha", "kv"):
+        if k in given:
+            r.fail(
+                f"damping.{k}",
+                f"`damping.zeta` and `damping.{k}` are both given: give the two ratios or the coefficients alpha, kv",
+            )
+    zeta = r.get("damping.zeta")
+    if len(zeta) != 2 or not all(0 <= z < 1 for z in zeta):
+        r.fail(
+            "damping.zeta",
+            f"`damping.zeta` must be two damping ratios [ζ1, ζ2] of modes 1 and 2, each in [0, 1) (got {list(zeta)})",
+        )
+    return Damping(model, zeta=(zeta[0], zeta[1]), l_ref=r.in_length_range("damping.l_ref", l0, default=l0))
 
 
 def _ocp(r: _Reader, l0: float) -> Ocp | None:

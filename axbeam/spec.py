@@ -13,9 +13,9 @@ import importlib.util
 from functools import lru_cache
 from pathlib import Path
 
-EFFECTS = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping")
+EFFECTS = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping", "mass_damping")
 # the beam parameters the coefficient functions take, in this order
-PARAMETERS = ("rho_A", "EI", "l0", "M_L", "J_L", "g", "kv")
+PARAMETERS = ("rho_A", "EI", "l0", "M_L", "J_L", "g", "kv", "alpha")
 
 
 @lru_cache(maxsize=1)

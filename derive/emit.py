@@ -217,7 +217,8 @@ def build_functions(d: Derivation, n: int) -> tuple[dict, Layout]:
     dD_x = rest.value(tr["dD_xi"], False)
     Dis = rest.value(tr["D"], True)
     k = ca.vertcat(k_U if not _zero(k_U) else ca.MX(1, 1), k_x if not _zero(k_x) else ca.MX(n, 1))
-    dD = ca.vertcat(ca.MX(1, 1), dD_x if not _zero(dD_x) else ca.MX(n, 1))
+    dD_U = rest.value(tr.get("dD_U", []), True)
+    dD = ca.vertcat(dD_U if not _zero(dD_U) else ca.MX(1, 1), dD_x if not _zero(dD_x) else ca.MX(n, 1))
     h_U, h_x = rest.value(tr["h_U"], True), rest.value(tr["h_xi"], False)
     h = ca.vertcat(h_U if not _zero(h_U) else ca.MX(1, 1), h_x if not _zero(h_x) else ca.MX(n, 1))
     T, V = rest.value(tr["T"], True), rest.value(tr["V"], True)
@@ -243,7 +244,7 @@ def build_functions(d: Derivation, n: int) -> tuple[dict, Layout]:
     dF = ca.horzcat(pre.jacobian(tr["row_U"], True, "xi", 1), pre.jacobian(tr["row_U"], True, "xid", 1)) + ca.mtimes(
         pre.jacobian(tr["row_U"], True, "xidd", 1), dxidd
     )
-    dDis = ca.horzcat(ca.MX(1, n), pre.jacobian(tr["D"], True, "xid", 1))
+    dDis = ca.horzcat(pre.jacobian(tr["D"], True, "xi", 1), pre.jacobian(tr["D"], True, "xid", 1))
     jac_p = ca.vertcat(ca.horzcat(ca.MX(n, n), ca.MX.eye(n)), dxidd, U * dF, 2 * dDis)
 
     # force-driven: the full state x = (l, xi, U, xid); M q'' = (F, 0) - h - k - dD
@@ -263,7 +264,12 @@ def build_functions(d: Derivation, n: int) -> tuple[dict, Layout]:
     eye = ca.horzcat(ca.MX(n + 1, n + 1), ca.MX.eye(n + 1))
     power_f = F * U
     d_power = ca.horzcat(ca.MX(1, n + 1), F, ca.MX(1, n))
-    d_dis = ca.horzcat(fixed.jacobian(tr["D"], True, "l", 1), ca.MX(1, n + 1), fixed.jacobian(tr["D"], True, "xid", 1))
+    if any(t.u or "xi" in (t.left, t.right) for t in tr["D"]):  # mass_damping: 𝒟 also in xi and U
+        d_dis = ca.horzcat(*(fixed.jacobian(tr["D"], True, wrt, 1) for wrt in ("l", "xi", "U", "xid")))
+    else:
+        d_dis = ca.horzcat(
+            fixed.jacobian(tr["D"], True, "l", 1), ca.MX(1, n + 1), fixed.jacobian(tr["D"], True, "xid", 1)
+        )
     jac_f = ca.vertcat(eye, d_qdd, d_power, 2 * d_dis)
 
     fns = {

@@ -31,7 +31,13 @@ from axbeam.spec import EFFECTS
 
 from .fields import ATOMS, Field, U, Udot, d_dt, d_l, d_scalar, gradient, l, n, symmetric_form, xi, xid, xidd
 
-_EFFECT_PARAMETER = {"tip_mass": "M_L", "rotary_inertia": "J_L", "gravity": "g", "damping": "kv"}
+_EFFECT_PARAMETER = {
+    "tip_mass": "M_L",
+    "rotary_inertia": "J_L",
+    "gravity": "g",
+    "damping": "kv",
+    "mass_damping": "alpha",
+}
 VECTORS = {"xi": xi, "xid": xid, "xidd": xidd}
 _ORDER = ("xi", "xid", "xidd")
 
@@ -103,13 +109,15 @@ def derive(basis: str, l_dependent: bool, effects) -> Derivation:
     v = D_t(w) + w.d_eta().scale(U * c / l) + w.d_eta().times_eta().scale(-U / l)
     # rigid axial motion: the part inside the hub, the vibrating part's U^2, the tip mass
     m_axial = P["rho_A"] * (P["l0"] - l) + P["rho_A"] * l + (P["M_L"] if "tip_mass" in on else 0)
-    T = scalar(m_axial * U**2 / 2) + P["rho_A"] * l / 2 * v.inner(v)
+    # the transverse part: the motion relative to the joint (what mass-proportional damping acts on)
+    T_rel = P["rho_A"] * l / 2 * v.inner(v)
     if "tip_mass" in on:
         vt = v.at_tip()
-        T += P["M_L"] / 2 * vt.T * vt
+        T_rel += P["M_L"] / 2 * vt.T * vt
     if "rotary_inertia" in on:
         rate = D_t(w.d_eta().scale(1 / l)).at_tip()
-        T += P["J_L"] / 2 * rate.T * rate
+        T_rel += P["J_L"] / 2 * rate.T * rate
+    T = scalar(m_axial * U**2 / 2) + T_rel
     curvature = w.d_eta().d_eta()
     V = P["EI"] / (2 * l**3) * curvature.inner(curvature)
     if "gravity" in on:
@@ -120,14 +128,20 @@ def derive(basis: str, l_dependent: bool, effects) -> Derivation:
     if "damping" in on:
         rate = Field.expansion(xid, l_dependent).d_eta().d_eta()
         dissipation = P["kv"] * P["EI"] / (2 * l**3) * rate.inner(rate)
+    if "mass_damping" in on:
+        dissipation = dissipation + mass_damping(P["alpha"], T_rel)
+    damped = "damping" in on or "mass_damping" in on
     T, V, dissipation = (tidy(e) for e in (T, V, dissipation))
 
     # Lagrange's equations; the gradient of x^T A y is A y + A^T x, with n symbolic
     p_xi = gradient(T, xid)
     row_xi = dt(p_xi) - gradient(T, xi) + gradient(V, xi)
-    if "damping" in on:
+    if damped:
         row_xi += gradient(dissipation, xid)
     row_U = dt(d_scalar(T, U)) - d_l(T, l_dependent) + d_l(V, l_dependent)
+    dD_U = tidy(d_scalar(dissipation, U)) if "mass_damping" in on else sp.ZeroMatrix(1, 1)
+    if "mass_damping" in on:
+        row_U += dD_U
 
     d = Derivation(
         basis=basis,
@@ -152,17 +166,26 @@ def derive(basis: str, l_dependent: bool, effects) -> Derivation:
         # k = dV/dq and d𝒟/dxid on their own, for the mass/bias/stiffness functions
         "k_U": tidy(d_l(V, l_dependent)),
         "k_xi": tidy(gradient(V, xi)),
-        "dD_xi": tidy(gradient(dissipation, xid)) if "damping" in on else sp.ZeroMatrix(n, 1),
+        "dD_xi": tidy(gradient(dissipation, xid)) if damped else sp.ZeroMatrix(n, 1),
+        "dD_U": dD_U,
     }
     # h on its own, cancelled in sympy: h = row - M q'' - k - d𝒟/dq' (in floating point the large
     # elastic forces would cancel against k and cost digits)
     still = {xidd: sp.ZeroMatrix(n, 1), Udot: 0}
-    parts["h_U"] = tidy(d.row_U.xreplace(still).doit() - parts["k_U"])
+    parts["h_U"] = tidy(d.row_U.xreplace(still).doit() - parts["k_U"] - dD_U)
     parts["h_xi"] = tidy(d.row_xi.xreplace(still).doit() - parts["k_xi"] - parts["dD_xi"])
     for name, expr in parts.items():
         d.terms[name] = groups.terms(expr)
     d.coefficients, d.shapes = groups.coefficients, groups.shapes
     return d
+
+
+def mass_damping(alpha, T_rel):
+    """The mass-proportional part of Rayleigh damping: 𝒟_α = α T_rel, T_rel the kinetic energy of the
+    motion relative to the joint (the transverse velocity v of beam and tip body, the tip's slope
+    rate). With the tip body's share the damping matrix is α times the whole flexible mass matrix, so
+    each mode of the beam at a fixed length gets ζ_i = α/(2ω_i) (+ kv ω_i/2 from Kelvin-Voigt)."""
+    return alpha * T_rel
 
 
 def tidy(expr):

@@ -25,7 +25,7 @@ import casadi as ca
 from axbeam.runtime.system.glue import CFunction
 import numpy as np
 
-PARAMS = ("rho_A", "EI", "l0", "M_L", "J_L", "g", "kv")
+PARAMS = ("rho_A", "EI", "l0", "M_L", "J_L", "g", "kv", "alpha")
 
 
 def gauss01(panels: int = 12, points: int = 16):
@@ -115,15 +115,24 @@ class QuadratureModel:
         return float(V)
 
     def dissipation(self, q, qd):
-        """𝒟 = ½ kv EI/l³ ∫ (Σ psi_i'' xi'_i)²; qd may be a stack."""
-        if "damping" not in self.on:
-            return np.zeros(np.atleast_2d(qd).shape[0])
+        """𝒟 = ½ kv EI/l³ ∫ (Σ psi_i'' xi'_i)² (damping) + ½ α (ρA l ∫ v² + M_L v(1)² + J_L θ̇²)
+        (mass_damping: v the transverse velocity relative to the joint); qd may be a stack."""
         P = self.p
         l = float(q[0])
-        f = self._fields(l)
         qd = np.atleast_2d(np.asarray(qd, float))
-        r = qd[:, 1:] @ f["psi_ee"]
-        return 0.5 * P["kv"] * P["EI"] / l**3 * (r**2 @ self.w)
+        out = np.zeros(qd.shape[0])
+        if "damping" in self.on:
+            r = qd[:, 1:] @ self._fields(l)["psi_ee"]
+            out = out + 0.5 * P["kv"] * P["EI"] / l**3 * (r**2 @ self.w)
+        if "mass_damping" in self.on:
+            B, b_tip, b_rot = self.velocity_operator(q)
+            rel = P["rho_A"] * l * (((qd @ B.T) ** 2) @ self.w)
+            if "tip_mass" in self.on:
+                rel = rel + P["M_L"] * (qd @ b_tip) ** 2
+            if "rotary_inertia" in self.on:
+                rel = rel + P["J_L"] * (qd @ b_rot) ** 2
+            out = out + 0.5 * P["alpha"] * rel
+        return out
 
     # ------------------------------------------------------ finite differences
     @staticmethod

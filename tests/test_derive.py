@@ -30,9 +30,12 @@ from axbeam import models as model_mod  # noqa: E402
 
 ALL = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping")
 PAPER = ("tip_mass",)
-RHO_A, EI, L0, M_L, J_L, G, KV = 0.5, 100.0, 3.0, 0.125, 0.002, 9.81, 1e-3
-P_ALL = np.array([RHO_A, EI, L0, M_L, J_L, G, KV])
-P_PAPER = np.array([RHO_A, EI, L0, M_L, 0.0, G, KV])
+RHO_A, EI, L0, M_L, J_L, G, KV, ALPHA = 0.5, 100.0, 3.0, 0.125, 0.002, 9.81, 1e-3, 0.7
+P_ALL = np.array([RHO_A, EI, L0, M_L, J_L, G, KV, ALPHA])
+P_PAPER = np.array([RHO_A, EI, L0, M_L, 0.0, G, KV, ALPHA])
+# Rayleigh damping's mass part (issue 22): its own effect, so that ALL (and the entrywise route,
+# which predates it) stays as it was; checked against the quadrature route on its own and with ALL
+RAYLEIGH = ALL + ("mass_damping",)
 
 # name: (basis, n, effects, basis tip inertia J_L). Each effect alone uses the
 # clamped-mass basis with the tip body (M_L, J_L) so that its modes depend on l
@@ -45,9 +48,12 @@ CASES = {
     "fe4-paper": ("hermite-fe", 4, PAPER, 0.0),
     "fe4-all": ("hermite-fe", 4, ALL, J_L),
 }
-for _e in ALL:
+for _e in RAYLEIGH:
     CASES[f"cm2-{_e}"] = ("clamped-mass", 2, (_e,), J_L)
     CASES[f"fe2-{_e}"] = ("hermite-fe", 2, (_e,), J_L)
+CASES["cm2-mass_damping-tip"] = ("clamped-mass", 2, ("tip_mass", "rotary_inertia", "mass_damping"), J_L)
+CASES["cm4-rayleigh"] = ("clamped-mass", 4, RAYLEIGH, J_L)
+CASES["fe4-rayleigh"] = ("hermite-fe", 4, RAYLEIGH, J_L)
 
 # functions evaluated only through CasADi (the coefficient definitions, once per table node)
 NOT_IN_C = tuple(getattr(codegen, "NOT_IN_C", ()))
@@ -167,7 +173,7 @@ def test_M_h_k_against_quadrature(cases, name):
                 "dD": ev("damping", q, qd, coef)[0].ravel(),
             }
             for key in got:
-                if key == "dD" and "damping" not in cs.effects:
+                if key == "dD" and not {"damping", "mass_damping"} & set(cs.effects):
                     e = np.abs(got[key]).max()  # no damping: exactly zero
                 elif key == "k" and np.linalg.norm(ref[key]) == 0:
                     e = np.abs(got[key]).max()
@@ -175,7 +181,7 @@ def test_M_h_k_against_quadrature(cases, name):
                     e = rel(got[key], ref[key])
                 errs[(key, route)] = max(errs.get((key, route), 0.0), e)
     for (key, route), e in errs.items():
-        group = name[:3] + "-each-alone" if name.split("-", 1)[1] in ALL else name
+        group = name[:3] + "-each-alone" if name.split("-", 1)[1] in RAYLEIGH else name
         record(f"1 {key:2s} {route:6s} {group}", e)
     bad = {f"{k}/{r}": f"{e:.2e}" for (k, r), e in errs.items() if e > TOL[k]}
     assert not bad, f"{name}: above tolerance {TOL}: {bad}"
@@ -209,7 +215,7 @@ def clamped_free(tmp_path_factory):
     """clamped-free (= clamped-mass with M_L = 0), no effects: the paper's kinematics, M_L = 0."""
     root = tmp_path_factory.mktemp("cf")
     cs = Case("cf4-none", root, ("clamped-free", 4, (), 0.0))
-    cs.p = np.array([RHO_A, EI, L0, 0.0, 0.0, G, KV])
+    cs.p = np.array([RHO_A, EI, L0, 0.0, 0.0, G, KV, ALPHA])
     cs.quad = QuadratureModel(cs.basis, (), cs.p)
     return cs
 
@@ -396,7 +402,9 @@ def test_paper_set_emits_fewer_operations(cases, basis, fname):
 
 
 # ----------------------------------------------------------- 5. energy rate
-@pytest.mark.parametrize("name", ["cm4-all", "fe4-all", "cm4-paper", "cm2-damping", "cm2-gravity"])
+@pytest.mark.parametrize(
+    "name", ["cm4-all", "fe4-all", "cm4-paper", "cm2-damping", "cm2-gravity", "cm4-rayleigh", "fe4-rayleigh"]
+)
 def test_energy_rate_force_driven(cases, name):
     """dE/dt along rhs_force = F U − 2𝒟 (chain rule: CasADi gradient of E, d coef/dl by differences)."""
     import casadi as ca
@@ -432,7 +440,7 @@ def test_energy_rate_force_driven(cases, name):
 
 
 # ------------------------------------------------- Jacobians of both right-hand sides
-@pytest.mark.parametrize("name", ["cm4-all", "fe4-all", "cm4-paper"])
+@pytest.mark.parametrize("name", ["cm4-all", "fe4-all", "cm4-paper", "cm4-rayleigh"])
 def test_rhs_jacobians_against_differences(cases, name):
     """jac_rhs_force (with dcoef = d coef/dl) and jac_rhs_prescribed against central differences."""
     cs = cases(name)

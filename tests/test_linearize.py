@@ -78,7 +78,10 @@ def test_cli_files_and_bad_input(tmp_path, capsys):
     assert np.array(info["A"]).shape == (10, 10) and info["output_names"] == ["tip", "M_root"]
     assert "A.csv" in info["outputs"] and (out / "bode.png").stat().st_size > 1000
     f = np.loadtxt(out / "frequencies.csv", delimiter=",", skiprows=1)
-    assert f.shape == (4, 9)
+    assert f.shape == (4, 17)  # l, f_i, f_i_basis, zeta_i (eigenvalues of A), zeta_i_basis (kv ω_i/2)
+    # the free axial motion of the sagged beam couples to mode 1 (f_1 0.8 % off the basis), and its
+    # ratio with it: measured 2.1 % (mode 1), ≤ 1.4e-4 (modes 2-4); tests/test_rayleigh.py has g = 0
+    assert np.all(np.abs(f[:, 9:13] / f[:, 13:17] - 1) < [0.05, 1e-3, 1e-3, 1e-3])
     assert main(["linearize", SCENE, "--l", "1.5", "--lengths", "0.8:2:4", "--out", str(out)]) == 0  # rerun: ours
     capsys.readouterr()
     bad = tmp_path / "bad"

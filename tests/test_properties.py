@@ -69,7 +69,7 @@ def rel(a, b):
 @given(beam=beams, l=st.floats(0.3, 2.9), seed=st.integers(0, 2**32 - 1))
 def test_generated_terms_against_quadrature_for_random_beams(model, beam, l, seed):
     p = dict(beam, l0=3.0)
-    params = np.array([p[k] for k in PARAMS])
+    params = np.array([p.get(k, 0.0) for k in PARAMS])  # alpha (mass_damping) is not in ALL: 0
     basis = make_basis("clamped-mass", N, rho_A=p["rho_A"], M_L=p["M_L"], J_L=p["J_L"])
     rng = np.random.default_rng(seed)
     q = np.r_[l, 1e-2 * rng.standard_normal(N)]

@@ -486,7 +486,7 @@ class Problem:
         1.7x / 5.0x / 10x faster at 2 / 4 / 8 elements)."""
         if self.fixed_length:
             return "exact"
-        if not self.scene.effects.damping:
+        if not (self.scene.effects.damping or self.scene.effects.mass_damping):
             return "adiabatic" if self.prescribed and not self.basis.is_eigen else "cvodes-adams"
         x0 = self.initial_state()
         times = [0.0] if not self.prescribed else [0.0, self.scene.time.t_end / 2, self.scene.time.t_end]

@@ -12,7 +12,10 @@ Two routes, evaluated per output time, vectorised:
             M = -J_L theta'' - l M_L (a_tip + g) - rho_A l^2 int_0^1 eta (a + g) d eta
             with a(eta) the transverse acceleration of the material point, D v / D t, where
             D = d/dt|_eta + U (1 - eta)/l d/d eta (the material velocity of docs/model.md, c = a = 1),
-            and xi'' from the model's right-hand side at the output states (exact, no differencing).
+            and xi'' from the model's right-hand side at the output states (exact, no differencing);
+            with Rayleigh damping's mass part (effect mass_damping) a + g gains α v, v the transverse
+            velocity relative to the joint (the distributed viscous force whose 𝒟 is α T_rel), and
+            theta'' gains α theta'.
 The momentum route is the default (the M_root, Q_root columns); it is the exact section load of the
 model's own equations when the kinematics is material (effects.convection and shape_rate on); with the
 paper's kinematics (either off) the model is not the beam's PDE and the two routes differ by O(U).
@@ -22,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from axbeam.models import effective_tip
+from axbeam.models import damping_parameters, effective_tip
 from axbeam.runtime.system.coefficients import map_chunks
 
 ROUTES = ("momentum", "modal")
@@ -105,7 +108,7 @@ def root_loads(problem, t, X, route: str = "momentum", section: float = 0.0):
     b = problem.scene.beam
     M_L, J_L = effective_tip(problem.scene)
     g = b.g if problem.scene.effects.gravity else 0.0
-    kv = b.kv if problem.scene.effects.damping else 0.0
+    kv = damping_parameters(problem.scene)[1] if problem.scene.effects.damping else 0.0
     l, U, Udot, xi, xid, xidd = accelerations(problem, np.asarray(t, float), X)
     if route == "modal":
         V = shape_vectors(problem, l)
@@ -127,12 +130,20 @@ def momentum_loads(problem, l, U, Udot, xi, xid, xidd):
     V = shape_vectors(problem, l)  # (N, 14, n)
     dot = lambda row, x: np.einsum("ij,ij->i", V[:, row], x)
     acc = lambda r0, r1, r2: dot(r0, xidd) + 2 * U * dot(r1, xid) + Udot * dot(r1, xi) + U**2 * dot(r2, xi)
-    A0, A1 = acc(0, 2, 4), acc(1, 3, 5)  # int a d eta, int eta a d eta
-    a_tip = acc(6, 7, 8)
-    theta_dd = acc(9, 10, 11)
+    alpha = _alpha(problem)
+    # + alpha v, v = D w: the velocity's atoms are the acceleration's first two (psi xi' + U chi xi)
+    acc_d = lambda r0, r1, r2: acc(r0, r1, r2) + alpha * (dot(r0, xid) + U * dot(r1, xi)) if alpha else acc(r0, r1, r2)
+    A0, A1 = acc_d(0, 2, 4), acc_d(1, 3, 5)  # int a d eta, int eta a d eta
+    a_tip = acc_d(6, 7, 8)
+    theta_dd = acc_d(9, 10, 11)
     Q = -M_L * (a_tip + g) - b.rho_A * l * (A0 + g)
     M = -J_L * theta_dd - l * M_L * (a_tip + g) - b.rho_A * l**2 * (A1 + g / 2)
     return M, Q
+
+
+def _alpha(problem) -> float:
+    """α [1/s] of the scene's mass-proportional damping (0 when effect mass_damping is off)."""
+    return damping_parameters(problem.scene)[0] if problem.scene.effects.mass_damping else 0.0
 
 
 def _section_loads(problem, l, U, Udot, xi, xid, xidd, e0, M_L, J_L, g, points=64):
@@ -141,6 +152,7 @@ def _section_loads(problem, l, U, Udot, xi, xid, xidd, e0, M_L, J_L, g, points=6
     from axbeam.modes.quadrature import gauss_panels
 
     basis, b = problem.basis, problem.scene.beam
+    alpha = _alpha(problem)
     x, w = gauss_panels(4, points // 4, e0, 1.0)
     M, Q = np.empty(l.size), np.empty(l.size)
     for k in range(l.size):
@@ -149,16 +161,19 @@ def _section_loads(problem, l, U, Udot, xi, xid, xidd, e0, M_L, J_L, g, points=6
         chi = S(0, 1) + (1 - x) / L * S(1, 0)
         Y = S(0, 2) + 2 * (1 - x) / L * S(1, 1) + (1 - x) ** 2 / L**2 * S(2, 0) - 2 * (1 - x) / L**2 * S(1, 0)
         a = S(0, 0).T @ xidd[k] + 2 * U[k] * chi.T @ xid[k] + Udot[k] * chi.T @ xi[k] + U[k] ** 2 * Y.T @ xi[k]
+        a = a + alpha * (S(0, 0).T @ xid[k] + U[k] * chi.T @ xi[k])
         one = np.ones(1)
         chi1 = basis.shapes(one, L, 0, 1)[:, 0]
         a_tip = (
             basis.shapes(one, L)[:, 0] @ xidd[k]
             + (2 * U[k] * xid[k] + Udot[k] * xi[k]) @ chi1
             + U[k] ** 2 * basis.shapes(one, L, 0, 2)[:, 0] @ xi[k]
+            + alpha * (basis.shapes(one, L)[:, 0] @ xid[k] + U[k] * chi1 @ xi[k])
         )
         g0, g1, g2 = (basis.shapes(one, L, 1, d)[:, 0] for d in range(3))
         G0, G1, G2 = g0 / L, g1 / L - g0 / L**2, g2 / L - 2 * g1 / L**2 + 2 * g0 / L**3
         th = G0 @ xidd[k] + (2 * U[k] * xid[k] + Udot[k] * xi[k]) @ G1 + U[k] ** 2 * G2 @ xi[k]
+        th = th + alpha * (G0 @ xid[k] + U[k] * G1 @ xi[k])
         Q[k] = -M_L * (a_tip + g) - b.rho_A * L * (w @ (a + g))
         M[k] = -J_L * th - (1 - e0) * L * M_L * (a_tip + g) - b.rho_A * L**2 * (w @ ((x - e0) * (a + g)))
     return M, Q

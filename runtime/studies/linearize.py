@@ -128,6 +128,7 @@ def linearize(scene, L: float, problem=None) -> dict:
         "D": D,
         "eigenvalues": lam[np.argsort(np.abs(lam.imag))],
         "f_Hz": frequencies(lam),
+        "zeta": damping_ratios_of(lam),
     }
 
 
@@ -138,6 +139,16 @@ def frequencies(lam, floor=1e-6) -> np.ndarray:
     scale = max(1.0, float(np.max(np.abs(lam))))
     keep = lam[(lam.imag > 0) & (np.abs(lam) > floor * scale)]
     return np.sort(np.abs(keep)) / (2 * np.pi)
+
+
+def damping_ratios_of(lam, floor=1e-6) -> np.ndarray:
+    """Damping ratios ζ = −Re λ/|λ| of the oscillatory eigenvalues (Im > 0), in the order of
+    `frequencies` (ascending |λ|): the linearisation's own, against the scene's α/(2ω) + kv ω/2."""
+    lam = np.asarray(lam)
+    scale = max(1.0, float(np.max(np.abs(lam))))
+    keep = lam[(lam.imag > 0) & (np.abs(lam) > floor * scale)]
+    keep = keep[np.argsort(np.abs(keep))]
+    return -keep.real / np.abs(keep)
 
 
 def frequency_response(lin: dict, omega) -> np.ndarray:
@@ -154,7 +165,7 @@ def linearize_cli(args) -> int:
     from tqdm import tqdm
 
     from axbeam.modes import modes_report
-    from axbeam.models import scene_basis
+    from axbeam.models import damping_ratios, scene_basis
     from axbeam.scene import load_scene
     from axbeam.runtime.outputs.files import new_figure
     from axbeam.runtime.integrate.simulate import Problem
@@ -181,9 +192,9 @@ def linearize_cli(args) -> int:
     basis = scene_basis(scene)
     rows = []
     for L in tqdm(lengths, file=sys.stderr, leave=False, unit="length", disable=None):
-        f = linearize(scene, L, p)["f_Hz"]
+        at = linearize(scene, L, p)
         ref = np.asarray(modes_report(basis, L, scene.beam.EI, scene.beam.rho_A)["f"])
-        rows.append((L, f, ref))
+        rows.append((L, at["f_Hz"], ref, at["zeta"], damping_ratios(scene, 2 * np.pi * ref)))
     n = p.n
     omega_hi = 2 * np.pi * lin["f_Hz"].max() * 2 if lin["f_Hz"].size else 1e3
     omega_lo = 2 * np.pi * lin["f_Hz"].min() / 10 if lin["f_Hz"].size else 1.0
@@ -220,17 +231,33 @@ def linearize_cli(args) -> int:
         return lambda path: np.savetxt(path, M, delimiter=",", fmt="%.17g")
 
     def freq_csv(path):
-        header = "l," + ",".join(f"f_{i + 1}" for i in range(n)) + "," + ",".join(f"f_{i + 1}_basis" for i in range(n))
-        data = [np.r_[L, np.pad(f[:n], (0, n - min(n, f.size)), constant_values=np.nan), ref] for L, f, ref in rows]
+        header = ",".join(
+            ["l"]
+            + [
+                f"{name}_{i + 1}{tail}"
+                for name, tail in (("f", ""), ("f", "_basis"), ("zeta", ""), ("zeta", "_basis"))
+                for i in range(n)
+            ]
+        )
+        pad = lambda v: np.pad(v[:n], (0, n - min(n, v.size)), constant_values=np.nan)  # noqa: E731
+        data = [np.r_[L, pad(f), ref, pad(z), z_ref] for L, f, ref, z, z_ref in rows]
         np.savetxt(path, np.array(data), delimiter=",", fmt="%.12g", header=header, comments="")
 
     info = {
         "scene": scene.name,
-        "units": {"state": "SI (m, m/s)", "F": "N", "tip": "m", "M_root": "N m", "f_Hz": "Hz", "eigenvalues": "1/s"},
+        "units": {
+            "state": "SI (m, m/s)",
+            "F": "N",
+            "tip": "m",
+            "M_root": "N m",
+            "f_Hz": "Hz",
+            "zeta": "-",
+            "eigenvalues": "1/s",
+        },
         "state_names": lin["state"],
         "input_names": lin["inputs"],
         "output_names": lin["outputs"],
-        **{k: lin[k] for k in ("l", "x_equilibrium", "F_equilibrium", "M_root_equilibrium", "f_Hz")},
+        **{k: lin[k] for k in ("l", "x_equilibrium", "F_equilibrium", "M_root_equilibrium", "f_Hz", "zeta")},
         "eigenvalues": [[z.real, z.imag] for z in lin["eigenvalues"]],
         **{k: lin[k].tolist() for k in ("A", "B", "C", "D")},
     }
@@ -247,6 +274,8 @@ def linearize_cli(args) -> int:
     print(
         f"{scene.name}: frozen at l = {args.l:g} m, n = {n}; f_i [Hz] = "
         + ", ".join(f"{f:.6g}" for f in lin["f_Hz"])
+        + "; zeta_i = "
+        + ", ".join(f"{z:.4g}" for z in lin["zeta"])
         + f"; files in {args.out}"
     )
     return 0
