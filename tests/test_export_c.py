@@ -152,14 +152,15 @@ def test_force_table_scene_exports_and_matches(tmp_path):
     assert np.max(np.abs(tip - ref.tip)) / np.max(np.abs(ref.tip)) < 3e-8
 
 
-BOOM = ROOT / "scenes" / "booms" / "steel-tube.toml"  # Kelvin-Voigt damped: the top modes overdamped, stiff
+BOOM = ROOT / "scenes" / "booms" / "steel-tube.toml"  # Rayleigh damped (kv > 0): the top modes overdamped, stiff
 
 
 @pytest.fixture(scope="module")
 def boom(tmp_path_factory):
-    """The steel boom exported as shipped and with kv x 10 (the damping's top rate kv omega_4^2 x 10)."""
+    """The steel boom exported as shipped and with its damping ratios x 10 (Rayleigh alpha and kv are
+    linear in zeta: the damping's top rate kv omega_4^2 x 10)."""
     base, outs = tmp_path_factory.mktemp("boom"), {}
-    for tag, sets in (("kv", []), ("kv10", ["--set", "beam.kv=1.18e-2"])):
+    for tag, sets in (("kv", []), ("kv10", ["--set", "damping.zeta=[0.1, 0.1]"])):
         out = base / tag
         assert main(["export", str(BOOM), *sets, "--out", str(out)]) == 0
         make = subprocess.run(["make", "-C", str(out)], capture_output=True, text=True)
