@@ -50,7 +50,17 @@ TRACKING = ("table", "newton", "ode")
 SECTIONS = ("tube", "rod", "rectangle")
 # the dimensions each cross-section takes (beam.section), in the order the docs list them
 SECTION_DIMENSIONS = {"tube": ("D", "wall"), "rod": ("D",), "rectangle": ("b", "h")}
-EFFECTS = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping")
+EFFECTS = (
+    "convection",
+    "shape_rate",
+    "tip_mass",
+    "rotary_inertia",
+    "gravity",
+    "damping",
+    "hub_rotation",
+    "axial_stress",
+)
+HUB_MOTIONS = ("fixed", "prescribed", "torque")
 # Effects that need a nonzero beam parameter, and their default (on iff the parameter != 0).
 EFFECT_PARAMETER = {"tip_mass": "M_L", "rotary_inertia": "J_L", "gravity": "g", "damping": "kv"}
 
@@ -84,6 +94,15 @@ SCHEMA: dict[str, dict[str, str]] = {
         "F_table": "str",
         "F_interp": "str",
         "l_table": "str",
+    },
+    "hub": {
+        "motion": "str",
+        "theta": "expr",
+        "torque": "expr",
+        "theta_init": "float",
+        "omega_init": "float",
+        "J_h": "float",
+        "r_h": "float",
     },
     "initial": {"xi": "floats", "xidot": "floats", "V0": "float", "xi_basis": "str", "static": "bool"},
     "solver": {"method": "str", "rtol": "float", "atol": "float", "max_steps": "int"},
@@ -214,6 +233,10 @@ _EFFECT_MEANING = {
     "rotary_inertia": "the tip's rotary inertia J_L in T",
     "gravity": "the weight of beam and tip mass in V",
     "damping": "Kelvin-Voigt damping through the Rayleigh function 𝒟",
+    "hub_rotation": "the rotating hub of [hub]: coordinates (θ, l, ξ), the rotation's inertial terms, "
+    "gravity along −Y on the rotated beam (docs/model.md)",
+    "axial_stress": "the axial foreshortening u_f = ½∫w_s² ds where it multiplies θ̇² (centripetal "
+    "tension) and g sin θ (gravity along the beam); off: the linear model, which softens",
 }
 
 # The scene reference: one entry per SCHEMA key (tests/test_docs.py checks both ways, and that
@@ -271,6 +294,33 @@ KEY_DOCS: dict[str, KeyDoc] = {
         "computed: Chebyshev table of exact roots, Newton from the previous root, or "
         "the paper's dβ/dt (drifts); the equations always use exact roots",
     ),
+    "effects.hub_rotation": KeyDoc(
+        "true iff [hub] is given", "-", "true \\| false; true needs [hub]", _EFFECT_MEANING["hub_rotation"]
+    ),
+    "effects.axial_stress": KeyDoc(
+        "true iff hub_rotation and the hub turns or g sin θ ≠ 0",
+        "-",
+        "true \\| false; true needs hub_rotation (off with a turning hub: a warning)",
+        _EFFECT_MEANING["axial_stress"],
+    ),
+    "hub.motion": KeyDoc(
+        "fixed",
+        "-",
+        " \\| ".join(HUB_MOTIONS),
+        "fixed: θ constant (an inclined boom); prescribed: θ(t) given, the torque τ(t) computed; "
+        "torque: τ(t) given, θ, θ̇ integrated",
+    ),
+    "hub.theta": KeyDoc(
+        "0",
+        "rad",
+        "expression in t, twice differentiable; a constant for fixed",
+        "the hub angle θ(t): 0 puts the beam along +X, π/2 stands it up against gravity (−Y), −π/2 hangs it",
+    ),
+    "hub.torque": KeyDoc("required (torque)", "N m", "expression in t", "the torque τ(t) on the hub"),
+    "hub.theta_init": KeyDoc("0", "rad", "any number (torque only)", "θ(0) of a torque-driven hub"),
+    "hub.omega_init": KeyDoc("0", "rad/s", "any number (torque only)", "θ̇(0) of a torque-driven hub"),
+    "hub.J_h": KeyDoc("0", "kg m²", ">= 0", "the hub's rotary inertia J_h"),
+    "hub.r_h": KeyDoc("0", "m", ">= 0", "radius of the joint's exit (the clamp) from the hub's axis"),
     **{
         f"effects.{name}": KeyDoc(
             "true" if name in ("convection", "shape_rate") else f"true iff beam.{EFFECT_PARAMETER[name]} ≠ 0",
@@ -281,6 +331,7 @@ KEY_DOCS: dict[str, KeyDoc] = {
             _EFFECT_MEANING[name],
         )
         for name in EFFECTS
+        if name in ("convection", "shape_rate") or name in EFFECT_PARAMETER
     },
     "motion.axial": KeyDoc(
         "required",
@@ -530,6 +581,8 @@ class Effects:
     rotary_inertia: bool
     gravity: bool
     damping: bool
+    hub_rotation: bool = False
+    axial_stress: bool = False
 
     def enabled(self) -> tuple[str, ...]:
         """Names of the effects that are on, in declaration order."""
@@ -543,6 +596,38 @@ class Motion:
     F: Expression | None
     l_init: float | None
     U_init: float
+
+
+@dataclass(frozen=True)
+class Hub:
+    """The [hub] table: a hub turning by theta about the normal to the plane of motion."""
+
+    motion: str  # fixed | prescribed | torque
+    theta: Expression | None  # fixed, prescribed
+    torque: Expression | None  # torque
+    theta_init: float
+    omega_init: float
+    J_h: float
+    r_h: float
+
+    def _expr(self, name: str) -> Expression:
+        """hub.theta or hub.torque, whichever the motion uses (the validator made sure it is set)."""
+        value = getattr(self, name)
+        assert value is not None, f"hub.motion = {self.motion!r} has no hub.{name}"
+        return value
+
+    @property
+    def angle0(self) -> float:
+        """θ(0) [rad]."""
+        return self.theta_init if self.motion == "torque" else float(self._expr("theta")(0.0))
+
+    def keys(self) -> dict:
+        out: dict = {"motion": self.motion, "J_h": self.J_h, "r_h": self.r_h}
+        if self.motion == "torque":
+            out.update(torque=self._expr("torque").text, theta_init=self.theta_init, omega_init=self.omega_init)
+        else:
+            out.update(theta=self._expr("theta").text)
+        return out
 
 
 @dataclass(frozen=True)
@@ -594,6 +679,7 @@ class Scene:
     time: Time
     source: str
     ocp: Ocp | None = None  # the [ocp] table, if the scene has one
+    hub: Hub | None = None  # the [hub] table, if the scene has one
     # The input as given (before defaults), so that replace() re-derives defaults.
     _data: dict = field(default_factory=dict, compare=False, hash=False, repr=False)
 
@@ -624,6 +710,7 @@ class Scene:
             "solver": vars(self.solver).copy(),
             "time": vars(self.time).copy(),
             **({"ocp": vars(self.ocp).copy()} if self.ocp is not None else {}),
+            **({"hub": self.hub.keys()} if self.hub is not None else {}),
             "source": self.source,
         }
 
@@ -1062,6 +1149,8 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
                 f"(got {value!r}); set beam.{parameter} or switch the effect off",
             )
         switches[name] = on
+    hub = _hub(r, beam)
+    switches.update(_hub_effects(r, hub, beam))
     effects = Effects(**switches)
 
     t_end = r.positive("time.t_end")
@@ -1115,6 +1204,7 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
         time=time,
         source=source,
         ocp=_ocp(r, beam.l0),
+        hub=hub,
         _data=data,
     )
 
@@ -1140,6 +1230,87 @@ def _ocp(r: _Reader, l0: float) -> Ocp | None:
             "`ocp.objective = \"time\"` needs `ocp.F_max` (without a force limit the least time is zero)",
         )
     return Ocp(l_end=l_end, T=T, objective=objective, intervals=intervals, **limits)
+
+
+def _hub(r: _Reader, beam: Beam) -> Hub | None:
+    """The [hub] table (None without one): the motion's keys checked against each other."""
+    if not isinstance(r.data.get("hub"), dict):
+        return None
+    motion = r.choice("hub.motion", HUB_MOTIONS, "fixed")
+    used = {
+        "fixed": ("hub.theta",),
+        "prescribed": ("hub.theta",),
+        "torque": ("hub.torque", "hub.theta_init", "hub.omega_init"),
+    }
+    for key in ("hub.theta", "hub.torque", "hub.theta_init", "hub.omega_init"):
+        if key not in used[motion] and r.has(key):
+            r.fail(key, f"`{key}` does not apply to hub.motion = {motion!r} (it uses {', '.join(used[motion])})")
+    grid = numpy.linspace(0.0, float(r.get("time.t_end", 1.0)), 2001)
+    theta = torque = None
+    if motion == "torque":
+        torque = r.get("hub.torque")
+        with numpy.errstate(all="ignore"):
+            taus = numpy.broadcast_to(numpy.asarray(torque(grid, numpy), float), grid.shape)
+        if not numpy.all(numpy.isfinite(taus)):
+            at = grid[~numpy.isfinite(taus)][0]
+            r.fail("hub.torque", f"`hub.torque` = {torque.text!r} is not finite at t = {at:.6g}")
+    else:
+        theta = r.get("hub.theta", parse_expression("0", "hub.theta"))
+        values = _on_grid(theta, grid)
+        for name, v in zip(("θ", "dθ/dt", "d²θ/dt²"), values):
+            bad = ~numpy.isfinite(v)
+            if bad.any():
+                r.fail(
+                    "hub.theta",
+                    f"`hub.theta` = {theta.text!r} must be twice differentiable on [0, t_end]: {name} is not "
+                    f"finite at t = {grid[bad.argmax()]:.6g}",
+                )
+        if motion == "fixed" and numpy.ptp(values[0]) > 0:
+            r.fail(
+                "hub.theta",
+                f"`hub.theta` = {theta.text!r} must be a constant for hub.motion = \"fixed\" "
+                f"(it varies by {numpy.ptp(values[0]):.3g} rad); a θ(t) is hub.motion = \"prescribed\"",
+            )
+    return Hub(
+        motion=motion,
+        theta=theta,
+        torque=torque,
+        theta_init=r.get("hub.theta_init", 0.0),
+        omega_init=r.get("hub.omega_init", 0.0),
+        J_h=r.nonnegative("hub.J_h"),
+        r_h=r.nonnegative("hub.r_h"),
+    )
+
+
+def _hub_effects(r: _Reader, hub: Hub | None, beam: Beam) -> dict:
+    """hub_rotation (default: iff [hub] is given) and axial_stress (default: iff the hub may turn, or
+    gravity has a component along a fixed inclined beam)."""
+    rotation = r.get("effects.hub_rotation", hub is not None)
+    if rotation and hub is None:
+        r.fail("effects.hub_rotation", "`effects.hub_rotation` = true needs a [hub] table (hub.motion, ...)")
+    if hub is not None and not rotation and (hub.motion != "fixed" or hub.angle0 != 0 or hub.r_h or hub.J_h):
+        r.fail(
+            "effects.hub_rotation",
+            "`effects.hub_rotation` = false leaves out the [hub] table, which is not at rest at θ = 0; "
+            "remove [hub] or switch the effect on",
+        )
+    along = hub is not None and hub.motion == "fixed" and beam.g != 0 and abs(math.sin(hub.angle0)) > 0
+    turning = hub is not None and hub.motion != "fixed"
+    stress = r.get("effects.axial_stress", rotation and (turning or along))
+    if stress and not rotation:
+        r.fail("effects.axial_stress", "`effects.axial_stress` = true needs effects.hub_rotation (a [hub] table)")
+    return {"hub_rotation": rotation, "axial_stress": stress}
+
+
+def hub_warning(scene: "Scene") -> str | None:
+    """One line when a turning hub runs without axial_stress (the linear model softens), else None."""
+    if scene.hub is not None and scene.effects.hub_rotation and not scene.effects.axial_stress:
+        if scene.hub.motion != "fixed":
+            return (
+                "effects.axial_stress = false with a turning hub: the centripetal tension is left out and "
+                "the beam softens with speed (it diverges past its first frequency; docs/model.md)"
+            )
+    return None
 
 
 def _motion_keys(name: str, f) -> dict:

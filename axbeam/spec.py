@@ -13,7 +13,16 @@ import importlib.util
 from functools import lru_cache
 from pathlib import Path
 
-EFFECTS = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping")
+EFFECTS = (
+    "convection",
+    "shape_rate",
+    "tip_mass",
+    "rotary_inertia",
+    "gravity",
+    "damping",
+    "hub_rotation",
+    "axial_stress",
+)
 # the beam parameters the coefficient functions take, in this order
 PARAMETERS = ("rho_A", "EI", "l0", "M_L", "J_L", "g", "kv")
 

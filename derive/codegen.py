@@ -99,8 +99,11 @@ def generate(spec: dict, folder: Path | None = None, progress=None) -> Generated
                 )
                 body = f"#ifndef {guard}\n#define {guard}\n{sizes}{body}#endif /* {guard} */\n"
             path.write_text(banner + body)
-        (tmp / "Makefile").write_text(MAKEFILE.format(prefix=prefix))
-        (tmp / "example.c").write_text(EXAMPLE.format(prefix=prefix, P=prefix.upper(), key=key))
+        if "energy" in fns:
+            (tmp / "Makefile").write_text(MAKEFILE.format(prefix=prefix))
+            (tmp / "example.c").write_text(EXAMPLE.format(prefix=prefix, P=prefix.upper(), key=key))
+        else:  # a hub model (q = (theta, l, xi)): its functions are hub_*, the example is for the others
+            (tmp / "Makefile").write_text(MAKEFILE_LIB.format(prefix=prefix))
         manifest = {
             "key": key,
             "spec": spec,
@@ -147,6 +150,16 @@ example: example.c {prefix}model.c {prefix}model.h
 \t$(CC) $(CFLAGS) example.c {prefix}model.c -o $@ -lm
 clean:
 \trm -f lib{prefix}model.so example
+"""
+
+MAKEFILE_LIB = """# Build the model as a shared library (axbeam generated; do not edit).
+CC ?= gcc
+CFLAGS ?= -O2 -fPIC
+all: lib{prefix}model.so
+lib{prefix}model.so: {prefix}model.c {prefix}model.h
+\t$(CC) $(CFLAGS) -shared $< -o $@ -lm
+clean:
+\trm -f lib{prefix}model.so
 """
 
 EXAMPLE = """/* Evaluate the energy and the tip deflection of model {key} at one state.

@@ -45,7 +45,8 @@ class Layout:
 
     @classmethod
     def of(cls, d: Derivation, n: int):
-        used = {t.coef.removesuffix(".T") for row in ("row_U", "row_xi", "D") for t in d.terms[row]}
+        rows = ("row_U", "row_xi", "D") + (("row_theta",) if "row_theta" in d.terms else ())
+        used = {t.coef.removesuffix(".T") for row in rows for t in d.terms[row]}
         names = sorted(used, key=_index) + sorted(set(d.coefficients) - used, key=_index)
         sps = {c: sparsity(d.basis, n, d.shapes[c]) for c in names}
         offsets, k = {}, 0
@@ -129,14 +130,17 @@ def matrix_to_mx(e, atoms: dict, symbols: dict, absolute: bool = False):
 class Terms:
     """Values and Jacobians of rows given as lists of Terms, at one state."""
 
-    def __init__(self, C: dict, vectors: dict, U, Udot, dC: dict | None = None):
+    def __init__(self, C: dict, vectors: dict, U, Udot, dC: dict | None = None, hub=None):
         self.C, self.v, self.U, self.Udot, self.dC = C, vectors, U, Udot, dC
+        self.hub = hub  # the values of fields.HUB (Om, Omd, S, C, r_h, J_h), for Term.hub
 
     def X(self, name, d=False):
         C = self.dC if d else self.C
         return C[name[:-2]].T if name.endswith(".T") else C[name]
 
     def _s(self, t: Term, du: bool = False):
+        if t.hub:
+            return self._s(Term(t.u, t.ud, t.left, t.right, t.coef), du) * _monomial(self.hub, t.hub)
         if du:
             return t.u * self.U ** (t.u - 1) * self.Udot**t.ud if t.u else 0
         return self.U**t.u * self.Udot**t.ud
@@ -180,6 +184,14 @@ class Terms:
         return out
 
 
+def _monomial(values, exponents):
+    out = 1
+    for v, e in zip(values, exponents):
+        if e:
+            out = out * v**e
+    return out
+
+
 def spd_solve(A, B):
     """A^-1 B for a symmetric (mass) matrix: sparse LDL^T, which keeps a band banded."""
     return ca.solve(A, B, "ldl")
@@ -187,6 +199,8 @@ def spd_solve(A, B):
 
 def build_functions(d: Derivation, n: int) -> tuple[dict, Layout]:
     """The model's CasADi Functions for n modes, keyed by name, and the coef layout."""
+    if "hub_rotation" in d.effects:
+        return build_hub_functions(d, n)
     lay = Layout.of(d, n)
     coef = ca.MX.sym("coef", lay.size)
     dcoef = ca.MX.sym("dcoef", lay.size)
@@ -330,3 +344,44 @@ def coefficient_functions(d: Derivation, n: int, lay: Layout):
             parts.append(ca.project(X, lay.sparsities[c]).nz[:])
         fns.append(ca.Function(fname, [l, p, *ins], [ca.vertcat(*parts)], ["l", "p", *names], ["coef"]))
     return fns
+
+
+def build_hub_functions(d: Derivation, n: int) -> tuple[dict, Layout]:
+    """The Functions of a model with the rotating hub (q = (theta, l, xi), qd = (Om, U, xid)).
+
+    hub = (Om, sin theta, cos theta, r_h, J_h) is an input: the hub's numbers are data. Lagrange's
+    rows are linear in the accelerations (Omd, Udot, xidd): the mass matrix is their Jacobian
+    (exact: a linear function's), `hub_rest` the rows at zero acceleration (h + k + d𝒟/dqd); the
+    runtime (runtime/system/hub.py) solves for whichever accelerations the scene leaves free."""
+    lay = Layout.of(d, n)
+    coef = ca.MX.sym("coef", lay.size)
+    C = lay.unpack(coef)
+    xi, xid, xidd = ca.MX.sym("xi", n), ca.MX.sym("xidot", n), ca.MX.sym("xiddot", n)
+    U, Udot, Omd = ca.MX.sym("U"), ca.MX.sym("Udot"), ca.MX.sym("Omd")
+    hub = ca.MX.sym("hub", 5)
+    Om, S, Cth, r_h, J_h = (hub[i] for i in range(5))
+    at = Terms(C, {"xi": xi, "xid": xid, "xidd": xidd}, U, Udot, hub=[Om, Omd, S, Cth, r_h, J_h])
+    tr = d.terms
+    rows = ca.vertcat(at.value(tr["row_theta"], True), at.value(tr["row_U"], True), at.value(tr["row_xi"], False))
+    acc = ca.vertcat(Omd, Udot, xidd)
+    M = ca.jacobian(rows, acc)
+    zero = ca.DM.zeros(n + 2)
+    M = ca.substitute(M, acc, zero)
+    rest = ca.substitute(rows, acc, zero)
+    value = lambda name, scalar_row=True: at.value(tr[name], scalar_row) if tr.get(name) else ca.MX(1, 1)
+    T, V, Dis = value("T"), value("V"), value("D")
+    tip, along = value("tip"), value("tip_x")
+    tip_X, tip_Y = Cth * along - S * tip, S * along + Cth * tip
+    fns = {
+        "hub_mass": ([xi, hub, coef], ["xi", "hub", "coef"], [M], ["M"]),
+        "hub_rest": ([xi, U, xid, hub, coef], ["xi", "U", "xidot", "hub", "coef"], [rest], ["r"]),
+        "hub_energy": ([xi, U, xid, hub, coef], ["xi", "U", "xidot", "hub", "coef"], [T + V, T, V], ["E", "T", "V"]),
+        "hub_dissipation": ([xid, coef], ["xidot", "coef"], [Dis], ["D"]),
+        "hub_tip": ([xi, hub, coef], ["xi", "hub", "coef"], [tip, tip_X, tip_Y], ["tip", "tip_X", "tip_Y"]),
+    }
+    out = {}
+    for name, (ins, in_names, outs, out_names) in fns.items():
+        outs = [ca.densify(ca.MX(o)) for o in outs]
+        out[name] = ca.Function(name, ins, outs, in_names, out_names)
+    out["coefficients"], out["coefficient_scales"] = coefficient_functions(d, n, lay)
+    return out, lay

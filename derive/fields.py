@@ -26,6 +26,11 @@ l = sp.Symbol("l", positive=True)
 U, Udot = sp.symbols("U Udot")
 xi, xid, xidd = (sp.MatrixSymbol(name, n, 1) for name in ("xi", "xid", "xidd"))
 STATE = {xi: xid, xid: xidd}  # d/dt of the modal vectors
+# the rotating hub (effect hub_rotation): its rate and acceleration, sin and cos of its angle, and the
+# hub's radius and inertia. Terms carry them as a monomial (Term.hub), never inside a coefficient:
+# a coefficient is a function of l alone, and r_h, J_h are numbers given at run time.
+Om, Omd, S, C, r_h, J_h = sp.symbols("Om Omd S C r_h J_h")
+HUB = (Om, Omd, S, C, r_h, J_h)
 
 
 @dataclass(frozen=True)
@@ -119,7 +124,21 @@ def d_dt(expr, l_dependent: bool):
             return U * atom_d_l(X, l_dependent)
         raise ValueError(f"no time derivative for {X}")
 
-    return derivative(expr, matrix_rule, lambda s: sp.diff(s, l) * U + sp.diff(s, U) * Udot)
+    return derivative(expr, matrix_rule, _scalar_d_dt)
+
+
+def _scalar_d_dt(s):
+    """d/dt of a scalar factor: through l (U), U (Udot) and, for the hub, Om (Omd) and the angle
+    (d sin = cos Om, d cos = -sin Om)."""
+    out = sp.diff(s, l) * U + sp.diff(s, U) * Udot
+    if s.has(Om, S, C):
+        out += sp.diff(s, Om) * Omd + (sp.diff(s, S) * C - sp.diff(s, C) * S) * Om
+    return out
+
+
+def d_theta(expr):
+    """Partial derivative in the hub angle at fixed (l, xi, rates): sin -> cos, cos -> -sin."""
+    return derivative(expr, lambda X: sp.ZeroMatrix(*X.shape), lambda s: sp.diff(s, S) * C - sp.diff(s, C) * S)
 
 
 def d_l(expr, l_dependent: bool):

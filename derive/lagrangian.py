@@ -29,7 +29,8 @@ import sympy as sp
 
 from axbeam.spec import EFFECTS
 
-from .fields import ATOMS, Field, U, Udot, d_dt, d_l, d_scalar, gradient, l, n, symmetric_form, xi, xid, xidd
+from .fields import HUB, ATOMS, Field, Om, U, Udot, d_dt, d_l, d_scalar, d_theta, gradient, l, n, symmetric_form
+from .fields import xi, xid, xidd
 
 _EFFECT_PARAMETER = {"tip_mass": "M_L", "rotary_inertia": "J_L", "gravity": "g", "damping": "kv"}
 VECTORS = {"xi": xi, "xid": xid, "xidd": xidd}
@@ -41,13 +42,15 @@ class Term:
     """U^u Udot^ud x^T X y (scalar rows) or U^u Udot^ud X y (vector rows), X = coefficient[coef].
 
     left/right name a state vector or are None; a vector row has left None; with
-    left None in a scalar row X is a column vector a and the term is a^T y."""
+    left None in a scalar row X is a column vector a and the term is a^T y. hub: the exponents of
+    fields.HUB (Om, Omd, S, C, r_h, J_h) multiplying the term, () without the hub."""
 
     u: int
     ud: int
     left: str | None
     right: str | None
     coef: str
+    hub: tuple = ()
 
 
 @dataclass
@@ -107,12 +110,20 @@ def derive(basis: str, l_dependent: bool, effects) -> Derivation:
     if "tip_mass" in on:
         vt = v.at_tip()
         T += P["M_L"] / 2 * vt.T * vt
+    slope_rate = None
     if "rotary_inertia" in on:
-        rate = D_t(w.d_eta().scale(1 / l)).at_tip()
+        rate = slope_rate = D_t(w.d_eta().scale(1 / l)).at_tip()
         T += P["J_L"] / 2 * rate.T * rate
+    hub = "hub_rotation" in on
+    if hub:  # derive/hub.py: the rotation's terms, and gravity on the rotated beam
+        from .hub import hub_gravity, hub_kinetic
+
+        T += hub_kinetic(P, on, w, v, slope_rate)
     curvature = w.d_eta().d_eta()
     V = P["EI"] / (2 * l**3) * curvature.inner(curvature)
-    if "gravity" in on:
+    if "gravity" in on and hub:
+        V += hub_gravity(P, on, w)
+    elif "gravity" in on:
         V += P["g"] * P["rho_A"] * l * w.integral()
         if "tip_mass" in on:
             V += P["g"] * P["M_L"] * w.at_tip()
@@ -159,6 +170,11 @@ def derive(basis: str, l_dependent: bool, effects) -> Derivation:
     still = {xidd: sp.ZeroMatrix(n, 1), Udot: 0}
     parts["h_U"] = tidy(d.row_U.xreplace(still).doit() - parts["k_U"])
     parts["h_xi"] = tidy(d.row_xi.xreplace(still).doit() - parts["k_xi"] - parts["dD_xi"])
+    if hub:  # the hub's row (= tau) and the tip's hub-frame position along the beam, last
+        from .hub import tip_along
+
+        parts["row_theta"] = tidy(dt(d_scalar(T, Om)) + d_theta(V))
+        parts["tip_x"] = tidy(tip_along(P, on, w))
     for name, expr in parts.items():
         d.terms[name] = groups.terms(expr)
     d.coefficients, d.shapes = groups.coefficients, groups.shapes
@@ -217,22 +233,24 @@ class Grouping:
             for piece in sp.Add.make_args(sp.expand(c)):
                 u = int(sp.degree(piece, U))
                 ud = int(sp.degree(piece, Udot))
-                rest = sp.simplify(piece / (U**u * Udot**ud))
-                if rest.has(U) or rest.has(Udot):
-                    raise ValueError(f"not polynomial in U, Udot: {piece}")
+                hub = tuple(int(sp.degree(piece, s)) for s in HUB) if piece.has(*HUB) else ()
+                monomial = sp.Mul(*[s**e for s, e in zip(HUB, hub)])
+                rest = sp.simplify(piece / (U**u * Udot**ud * monomial))
+                if rest.has(U) or rest.has(Udot) or rest.has(*HUB):
+                    raise ValueError(f"not polynomial in U, Udot and the hub's symbols: {piece}")
                 X = rest * sp.MatMul(*mats) if mats else scalar(rest)
                 if left is None and right is not None and not vector_row:
                     X = X.T  # a^T y: keep a as a column
                 lo, hi = left, right
                 if lo is not None and hi is not None and _ORDER.index(lo) > _ORDER.index(hi):
                     lo, hi, X = hi, lo, X.T  # x^T X y = y^T X^T x
-                groups.setdefault((u, ud, lo, hi), []).append(X)
+                groups.setdefault((u, ud, lo, hi) + ((hub,) if hub else ()), []).append(X)
         out = []
-        for (u, ud, lo, hi), Xs in sorted(groups.items(), key=lambda kv: str(kv[0])):
+        for (u, ud, lo, hi, *hub), Xs in sorted(groups.items(), key=lambda kv: str(kv[0])):
             X = tidy(sp.MatAdd(*Xs)) if len(Xs) > 1 else tidy(Xs[0])
             if isinstance(X, sp.ZeroMatrix) or X == sp.ZeroMatrix(*X.shape):
                 continue
-            out.append(Term(u, ud, lo, hi, self.name(X)))
+            out.append(Term(u, ud, lo, hi, self.name(X), *hub))
         return out
 
     def name(self, X) -> str:
