@@ -60,6 +60,13 @@ class Result:
     scene: object = field(default=None, repr=False)
     problem: object = field(default=None, repr=False)  # the compiled system, for sol(t)
     _loads: tuple | None = field(default=None, repr=False)  # (M_root, Q_root) once asked for
+    # the rotating hub (runtime/system/hub.py; None without one): angle [rad], rate [rad/s], torque
+    # [N m] and the tip's inertial position [m]
+    theta: np.ndarray | None = None
+    omega: np.ndarray | None = None
+    tau: np.ndarray | None = None
+    tip_X: np.ndarray | None = None
+    tip_Y: np.ndarray | None = None
     _static: np.ndarray | None = field(default=None, repr=False)  # tip_static once asked for
 
     @property
@@ -86,7 +93,7 @@ class Result:
     def tip_static(self) -> np.ndarray | None:
         """Static tip deflection at each output length [m] (runtime/outputs/loads.py static_tip):
         tip - tip_static is the vibration about the quasi-static shape."""
-        if self._static is None and self.problem is not None:
+        if self._static is None and self.problem is not None and not self.problem.hub:
             from axbeam.runtime.outputs.loads import static_tip
 
             self._static = np.full(self.t.size, np.nan)
@@ -97,7 +104,7 @@ class Result:
 
     def _root_loads(self) -> tuple:
         if self._loads is None:
-            if self.problem is None:
+            if self.problem is None or self.problem.hub:  # the root loads of a hub run: not yet
                 return None, None
             from axbeam.runtime.outputs.loads import root_loads
 
@@ -119,7 +126,12 @@ class Result:
         prescribed (ξ, ξ̇, W, D), force-driven (l, ξ, U, ξ̇, W, D)."""
         force = self.scene is not None and self.scene.motion.axial == "force"
         rows = ([self.l], self.xi.T, [self.U], self.xidot.T) if force else (self.xi.T, self.xidot.T)
-        return np.vstack([*rows, [self.W], [self.D]])
+        spin = ([self.theta], [self.omega]) if self._torque_hub else ()
+        return np.vstack([*rows, *spin, [self.W], [self.D]])
+
+    @property
+    def _torque_hub(self) -> bool:
+        return self.scene is not None and self.scene.hub is not None and self.scene.hub.motion == "torque"
 
     def to_csv(self, path) -> None:
         """trajectory.csv's format: a header line of column names, one row per output time."""
@@ -197,7 +209,8 @@ class Result:
         force = self.scene is not None and self.scene.motion.axial == "force"
         names = (("l", 1), ("xi", n), ("U", 1), ("xidot", n)) if force else (("xi", n), ("xidot", n))
         out, k = {}, 0
-        for name, size in (*names, ("W", 1), ("D", 1)):
+        spin = (("theta", 1), ("omega", 1)) if self._torque_hub else ()
+        for name, size in (*names, *spin, ("W", 1), ("D", 1)):
             out[name], k = slice(k, k + size), k + size
         return out
 
@@ -229,6 +242,8 @@ class Result:
             cols.update(tip_static=self.tip_static)
         if self.sigma_root is not None:
             cols.update(sigma_root=self.sigma_root)
+        if self.theta is not None:
+            cols.update({k: getattr(self, k) for k in ("theta", "omega", "tau", "tip_X", "tip_Y")})
         return cols
 
 
@@ -240,6 +255,12 @@ class Problem:
         self.basis = scene_basis(scene)
         self.n = scene.modes.n
         self.prescribed = scene.motion.axial == "prescribed"
+        self.hub = scene.hub is not None and scene.effects.hub_rotation  # runtime/system/hub.py
+        if self.hub and self.motion_table is not None:
+            raise SceneError(
+                "a rotating hub ([hub]) with `motion.l_table` / `motion.F_table` is not supported yet: "
+                "give motion.l or motion.F as an expression"
+            )
         self.t_out = np.linspace(0.0, scene.time.t_end, int(round(scene.time.t_end / scene.time.dt_out)) + 1)
         a, b = self.l_range = self.length_range()  # checked before the model is built
         self.model = model or ensure_model(scene_spec(scene), log=log)
@@ -309,6 +330,8 @@ class Problem:
             self.params = np.r_[0.0, self.params]
         if self.motion_table is not None:
             self.params = np.r_[self.params, self.motion_table.params()]
+        if self.hub:  # the hub's numbers are data too
+            self.params = np.r_[self.params, self.scene.hub.r_h, self.scene.hub.J_h]
         self.ops = {
             "rhs_glue": int(rhs.n_instructions()),
             "table_nonzeros": int(np.count_nonzero(self.table.table.coefficients[:rows])),
@@ -334,10 +357,12 @@ class Problem:
         # a tabulated motion's glue depends on its kind and size only (its values are data in p)
         shape = None if self.motion_table is None else (self.motion_table.kind, self.motion_table.params().size)
         key = (self.model.key, self.prescribed, motion.text if shape is None else shape, D, name)
+        if self.hub:  # the hub's motion is compiled in as the axial one is
+            key += (tuple(sorted(self.scene.hub.keys().items())),)
         if key not in _GLUES:
             if name:
                 rows, tag = self.model.n_dynamics, self.model.key.rsplit("-", 1)[-1]
-                base = f"axb_{tag}_{'pre' if self.prescribed else 'frc'}_d{D}_r{rows}"
+                base = f"axb_{tag}_{'pre' if self.prescribed else 'frc'}{'_hub' if self.hub else ''}_d{D}_r{rows}"
                 _GLUES[key] = base + "_" + graph_digest(self._make_glue(D, probe_rows=1))
             else:
                 _GLUES[key] = self._make_glue(D)
@@ -347,6 +372,10 @@ class Problem:
         return self._glue(D, name=True)
 
     def _make_glue(self, D: int, probe_rows: int | None = None):
+        if self.hub:
+            from axbeam.runtime.system import hub
+
+            return hub.glue(self, D, probe_rows)
         n, m = self.n, self.model
         rows = m.n_dynamics if probe_rows is None else probe_rows
         pad = ca.MX(m.n_coef - rows, 1)
@@ -386,6 +415,10 @@ class Problem:
     def outputs(self, t, X) -> np.ndarray:
         """(l, U, F, tip, E) at the given times and states (rows), from the full table."""
         n, m = self.n, self.model
+        if self.hub:
+            from axbeam.runtime.system import hub
+
+            return hub.outputs(self, t, X)
         if self.prescribed:
             l, U, Udot = self.motion(t)
             xi, xid = X[:, :n], X[:, n : 2 * n]
@@ -427,6 +460,23 @@ class Problem:
         xi = np.array(s.initial.xi, float)
         xid = np.array(s.initial.xidot, float)
         l0 = float(np.asarray(s.motion.l(0.0))) if self.prescribed else s.motion.l_init
+        if self.hub and (s.initial.xi_basis is not None or s.initial.V0 is not None):
+            raise SceneError(
+                "`initial.V0` and `initial.xi_basis` do not support a rotating hub yet; give initial.xi and "
+                "initial.xidot, or initial.static"
+            )
+        if self.hub and s.initial.static:  # at rest in the hub's frame at the start's speeds
+            from axbeam.runtime.system import hub
+
+            U0 = float(self.motion(0.0)[1][0]) if self.prescribed else s.motion.U_init
+            if s.hub.motion == "torque":
+                th0, Om0 = s.hub.theta_init, s.hub.omega_init
+            else:
+                th0, Om0 = hub.angle_at(s, 0.0)
+            xi = hub.static_xi(self, l0, U0, th0, Om0)
+            spin = [th0, Om0] if s.hub.motion == "torque" else []
+            rest = [[l0], xi, [U0], xid, spin, [0.0, 0.0]] if not self.prescribed else [xi, xid, spin, [0.0, 0.0]]
+            return np.concatenate(rest)
         if s.initial.static:  # a physical state: the same in every basis, no projection
             xi = self.static_deflection(l0)
         elif s.initial.xi_basis is not None:  # another basis's coordinates: runtime/system/projection.py
@@ -437,9 +487,10 @@ class Problem:
             xi, xid = project_initial(s, self.basis, l0, U0, size)
         elif s.initial.V0 is not None:
             xi = self._mode1_for_energy(l0, s.initial.V0)
+        spin = [s.hub.theta_init, s.hub.omega_init] if self.hub and s.hub.motion == "torque" else []
         if self.prescribed:
-            return np.concatenate([xi, xid, [0.0, 0.0]])
-        return np.concatenate([[l0], xi, [s.motion.U_init], xid, [0.0, 0.0]])
+            return np.concatenate([xi, xid, spin, [0.0, 0.0]])
+        return np.concatenate([[l0], xi, [s.motion.U_init], xid, spin, [0.0, 0.0]])
 
     def static_deflection(self, l: float) -> np.ndarray:
         """xi solving dV/dxi = 0 at length l (V is quadratic in xi, affine with gravity)."""
@@ -484,7 +535,10 @@ class Problem:
         under prescribed motion: its fastest element mode grows as elements^2 and sets Adams'
         steps, while the adiabatic method's do not depend on the mesh (l = 2 -> 1 m at rtol 1e-9:
         1.7x / 5.0x / 10x faster at 2 / 4 / 8 elements)."""
-        if self.fixed_length:
+        if self.hub:  # exact and adiabatic know no hub: Adams, BDF when damping makes it stiff
+            if not self.scene.effects.damping:
+                return "cvodes-adams"
+        elif self.fixed_length:
             return "exact"
         if not self.scene.effects.damping:
             return "adiabatic" if self.prescribed and not self.basis.is_eigen else "cvodes-adams"
@@ -601,6 +655,8 @@ def integrate_run(problem: Problem, scene, method: str, x0):
     t0 = time.perf_counter()
     status, message, stats = 0, "integration finished", {}
     try:
+        if method in ("exact", "adiabatic") and problem.hub:
+            raise SceneError(f"`solver.method` = {method!r} does not support a rotating hub yet; use cvodes-adams")
         if method == "exact":
             if not problem.fixed_length:
                 raise SceneError(
@@ -828,10 +884,11 @@ def _scipy(problem: Problem, x0, method, rtol, atol, max_steps):
 def _result(problem: Problem, X, status, message, method, stats) -> Result:
     n, t = problem.n, problem.t_out
     ok = np.all(np.isfinite(X), axis=1)
-    out = np.full((t.size, 5), np.nan)
+    out = np.full((t.size, 10 if problem.hub else 5), np.nan)
     if ok.any():
         out[ok] = problem.outputs(t[ok], X[ok])
-    l, U, F, tip, E = out.T
+    l, U, F, tip, E = out.T[:5]
+    spin = dict(zip(("theta", "omega", "tau", "tip_X", "tip_Y"), out.T[5:])) if problem.hub else {}
     if problem.prescribed:
         xi, xid = X[:, :n], X[:, n : 2 * n]
     else:
@@ -853,6 +910,7 @@ def _result(problem: Problem, X, status, message, method, stats) -> Result:
         message=message,
         method=method,
         stats=stats,
+        **spin,
     )
 
 

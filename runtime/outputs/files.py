@@ -52,7 +52,7 @@ COLUMNS = (
     ("F", "N", "axial force on the beam (prescribed: what the joint must apply; force: the input)"),
     ("tip", "m", "tip deflection w(1, t)"),
     ("E", "J", "total energy T + V"),
-    ("W", "J", "work of F, ∫₀ᵗ F U dt"),
+    ("W", "J", "work of F, ∫₀ᵗ F U dt (with a rotating hub also the torque's, + ∫₀ᵗ τ θ̇ dt)"),
     ("D", "J", "energy dissipated, ∫₀ᵗ 2𝒟 dt"),
     ("xi_i", "m", "modal coordinate ξ_i (w = Σ ψ_i ξ_i with ∫ψ_i² dη = 1, so ξ is a length)"),
     ("xidot_i", "m/s", "modal velocity dξ_i/dt"),
@@ -73,6 +73,11 @@ COLUMNS = (
         "Pa",
         "root bending stress at the +w outer fibre, −M_root c / I (tension > 0); with beam.section only",
     ),
+    ("theta", "rad", "hub angle θ (with [hub] only; 0: the beam along +X)"),
+    ("omega", "rad/s", "hub rate θ̇ (with [hub] only)"),
+    ("tau", "N m", "torque on the hub (prescribed or fixed hub: what it must apply; torque: the input)"),
+    ("tip_X", "m", "inertial X of the tip, cos θ (r_h + l − u_f(l)) − sin θ w(1) (with [hub] only)"),
+    ("tip_Y", "m", "inertial Y of the tip (up, against gravity), sin θ (r_h + l − u_f(l)) + cos θ w(1)"),
 )
 
 
@@ -100,6 +105,7 @@ RUN_FILES = (
     "energy.png",
     "beta.png",
     "loads.png",
+    "hub.png",
     "shape.csv",
     "shape.png",
     "shape.gif",
@@ -117,7 +123,7 @@ def check_out(out_dir, plots: bool = True, animate: bool = True) -> Path:
 
 def run_files(plots: bool = True, animate: bool = True) -> tuple[str, ...]:
     """The files a run with these options may write (RUN_FILES without the plots or the GIF)."""
-    plots_ = {"tip.png", "modes.png", "force.png", "energy.png", "beta.png", "loads.png", "shape.png"}
+    plots_ = {"tip.png", "modes.png", "force.png", "energy.png", "beta.png", "loads.png", "hub.png", "shape.png"}
     return tuple(n for n in RUN_FILES if (plots or n not in plots_) and (animate or n != "shape.gif"))
 
 
@@ -677,6 +683,20 @@ def figures(result, title: str = "") -> dict:
         axq.plot(t, result.Q_root)
         axq.set_ylabel("root shear Q_root [N]")
         save(fig, "loads.png")
+
+    if result.theta is not None:
+        fig, (ax, axt, axp) = new_figure(3, 2.4)
+        ax.plot(t, result.theta, label="θ [rad]")
+        ax.plot(t, result.omega, label="θ̇ [rad/s]")
+        ax.set_ylabel("hub")
+        ax.legend()
+        axt.plot(t, result.tau)
+        axt.set_ylabel("hub torque τ [N m]")
+        axp.plot(t, result.tip_X, label="tip X")
+        axp.plot(t, result.tip_Y, label="tip Y")
+        axp.set_ylabel("tip, inertial [m]")
+        axp.legend()
+        save(fig, "hub.png")
 
     if result.scene is not None:
         from axbeam.runtime.outputs.shape import shape_figure

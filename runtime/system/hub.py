@@ -1,0 +1,204 @@
+"""The rotating hub at run time: the free accelerations of a hub model, its glue and its outputs.
+
+A hub model (effect hub_rotation, derive/hub.py) gives Lagrange's rows for q = (theta, l, xi) as
+M(q) qdd + r(q, qd) = (tau, F, 0) (`hub_mass`, `hub_rest`). Each of theta and l is either given
+(its acceleration known, its generalised force an output: the torque tau, the joint force F) or
+driven (its force known, its acceleration solved for), the same pattern for both:
+
+  l prescribed  x = (xi, xid, [theta, Om], W, D)          l(t) from motion.l
+  l force       x = (l, xi, U, xid, [theta, Om], W, D)    F(t) from motion.F
+  [theta, Om]   states of a torque-driven hub only; a fixed or prescribed hub has theta(t) given.
+
+W = ∫(F U + tau Om) dt and D = ∫ 2𝒟 dt, so that E - E(0) = W - D.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from axbeam.errors import SceneError
+
+from .coefficients import CoefficientTable, map_chunks
+
+__all__ = ["accelerations", "glue", "outputs", "check_supported", "hub_states", "HUB_COLUMNS"]
+
+HUB_COLUMNS = ("theta", "omega", "tau", "tip_X", "tip_Y")
+
+
+def hub_states(scene) -> int:
+    """Rows of the state the hub adds: 2 (theta, Om) for a torque-driven hub, else 0."""
+    return 2 if scene.hub is not None and scene.hub.motion == "torque" else 0
+
+
+def check_supported(scene, what: str) -> None:
+    """Refuse a hub scene in a tool that does not model the hub yet (one line, exit 2)."""
+    if scene.hub is not None and scene.effects.hub_rotation:
+        raise SceneError(
+            f"{what} does not support a rotating hub yet ([hub] with effects.hub_rotation); "
+            f"`axbeam run` does (docs/model.md)"
+        )
+
+
+def accelerations(model, coef, xi, U, xid, Om, theta, par, *, Udot=None, F=None, Omd=None, tau=None):
+    """(qdd = (Omd, Udot, xidd), tau, F): the accelerations left free and the forces of the given
+    ones. Give one of Udot / F and one of Omd / tau (CasADi or numbers); par = (r_h, J_h)."""
+    n = xi.shape[0]
+    hub = ca.vertcat(Om, ca.sin(theta), ca.cos(theta), par[0], par[1])
+    M = model["hub_mass"](xi, hub, coef)
+    r = model["hub_rest"](xi, U, xid, hub, coef)
+    known = [i for i, a in ((0, Omd), (1, Udot)) if a is not None]
+    free = [i for i in range(n + 2) if i not in known]
+    forces = {0: tau, 1: F}
+    Q = ca.vertcat(*[forces[i] if i < 2 else 0 for i in free])
+    rhs = Q - r[free]
+    a_known = ca.vertcat(*[(Omd, Udot)[i] for i in known]) if known else None
+    if known:
+        rhs = rhs - ca.mtimes(M[free, known], a_known)
+    a_free = ca.solve(M[free, free], rhs)
+    qdd = [None] * (n + 2)
+    for k, i in enumerate(free):
+        qdd[i] = a_free[k]
+    for k, i in enumerate(known):
+        qdd[i] = a_known[k]
+    qdd = ca.vertcat(*qdd)
+    given = ca.mtimes(M, qdd) + r  # the generalised forces: tau, F in rows 0, 1
+    return qdd, (tau if tau is not None else given[0]), (F if F is not None else given[1])
+
+
+def _angle(scene, t):
+    """theta, Om, Omd of a fixed or prescribed hub at CasADi time t."""
+    th = scene.hub.theta(t, ca)
+    th = th if isinstance(th, (ca.MX, ca.SX)) else ca.MX(th) + 0 * t
+    Om = ca.jacobian(th, t)
+    return th, Om, ca.jacobian(Om, t)
+
+
+def glue(problem, D: int, probe_rows: int | None = None):
+    """(dae inputs, xdot, d xdot/dx) of a hub run's right-hand side for table degree D (or, with
+    probe_rows, a small Function of the same structure, whose graph names the compiled glue)."""
+    scene, m, n = problem.scene, problem.model, problem.n
+    rows = m.n_dynamics if probe_rows is None else probe_rows
+    pad = ca.MX(m.n_coef - rows, 1)
+    torque = scene.hub.motion == "torque"
+    h = hub_states(scene)
+    t = ca.MX.sym("t")
+    size = 2 + rows * (D + 1)
+    if problem.prescribed:
+        p = ca.MX.sym("p", size + 2)
+        data, clock = p[:size], t
+        l = scene.motion.l(t, ca)
+        l = l if isinstance(l, ca.MX) else ca.MX(l) + 0 * t
+        U = ca.jacobian(l, t)
+        Udot = ca.jacobian(U, t)
+        x = ca.MX.sym("x", 2 * n + h + 2)
+        xi, xid, k = x[:n], x[n : 2 * n], 2 * n
+        coef = ca.vertcat(CoefficientTable.casadi(l, data, rows, D), pad)
+        axial = {"Udot": Udot}
+    else:
+        p = ca.MX.sym("p", 1 + size + 2)
+        data, clock = p[1 : 1 + size], t + p[0]
+        x = ca.MX.sym("x", 2 * n + h + 4)
+        l, xi, U, xid, k = x[0], x[1 : n + 1], x[n + 1], x[n + 2 : 2 * n + 2], 2 * n + 2
+        coef = ca.vertcat(CoefficientTable.casadi(l, data, rows, D), pad)
+        axial = {"F": scene.motion.F(clock, ca) + 0 * t}
+    par = p[p.numel() - 2 :]
+    if torque:
+        theta, Om = x[k], x[k + 1]
+        spin = {"tau": scene.hub.torque(clock, ca) + 0 * t}
+    else:
+        theta, Om, Omd = _angle(scene, clock)
+        spin = {"Omd": Omd}
+    qdd, tau, F = accelerations(m, coef, xi, U, xid, Om, theta, par, **axial, **spin)
+    power = F * U + tau * Om
+    dis = 2 * m["hub_dissipation"](xid, coef)
+    if problem.prescribed:
+        parts = [xid, qdd[2:]]
+    else:
+        parts = [U, xid, qdd[1], qdd[2:]]
+    if torque:
+        parts += [Om, qdd[0]]
+    xdot = ca.vertcat(*parts, power, dis)
+    jac = ca.densify(ca.jacobian(xdot, x))
+    z, u = ca.MX.sym("z", 0), ca.MX.sym("u", 0)
+    if probe_rows is not None:
+        return ca.Function("probe", [t, x, p], [xdot, jac])
+    return (t, x, z, p, u), xdot, jac
+
+
+def _point_function(problem) -> ca.Function:
+    """One output row: (t, x, coef, U, Udot, par) -> (F, tip, E, theta, Om, tau, tip_X, tip_Y)."""
+    scene, m, n = problem.scene, problem.model, problem.n
+    t = ca.MX.sym("t")
+    coef = ca.MX.sym("coef", m.n_coef)
+    U_in, Udot_in, par = ca.MX.sym("U"), ca.MX.sym("Udot"), ca.MX.sym("par", 2)
+    h = hub_states(scene)
+    if problem.prescribed:
+        x = ca.MX.sym("x", 2 * n + h)
+        xi, xid, U, k = x[:n], x[n : 2 * n], U_in, 2 * n
+        axial = {"Udot": Udot_in}
+    else:
+        x = ca.MX.sym("x", 2 * n + h + 2)
+        xi, U, xid, k = x[1 : n + 1], x[n + 1], x[n + 2 : 2 * n + 2], 2 * n + 2
+        axial = {"F": scene.motion.F(t, ca) + 0 * t}
+    if h:
+        theta, Om = x[k], x[k + 1]
+        spin = {"tau": scene.hub.torque(t, ca) + 0 * t}
+    else:
+        theta, Om, Omd = _angle(scene, t)
+        spin = {"Omd": Omd}
+    _, tau, F = accelerations(m, coef, xi, U, xid, Om, theta, par, **axial, **spin)
+    hub = ca.vertcat(Om, ca.sin(theta), ca.cos(theta), par[0], par[1])
+    E = m["hub_energy"](xi, U, xid, hub, coef)[0]
+    tip, tip_X, tip_Y = m["hub_tip"](xi, hub, coef)
+    out = ca.vertcat(F, tip, E, theta, Om, tau, tip_X, tip_Y)
+    return ca.Function("hub_point", [t, x, coef, U_in, Udot_in, par], [out])
+
+
+_POINTS: dict = {}  # output functions by (model, motions): a scene with new numbers reuses them
+
+
+def outputs(problem, t, X) -> np.ndarray:
+    """(l, U, F, tip, E, theta, omega, tau, tip_X, tip_Y) at the times t and states X (rows)."""
+    n, h = problem.n, hub_states(problem.scene)
+    t = np.asarray(t, float)
+    if problem.prescribed:
+        l, U, Udot = problem.motion(t)
+        l, U, Udot = (np.broadcast_to(v, t.shape) for v in (l, U, Udot))
+        states = X[:, : 2 * n + h]
+    else:
+        l, U, Udot = X[:, 0], X[:, n + 1], np.zeros(t.size)
+        states = X[:, : 2 * n + h + 2]
+    coef = np.atleast_2d(problem.table(np.asarray(l, float))).T
+    par = np.array([problem.scene.hub.r_h, problem.scene.hub.J_h], float)
+    s = problem.scene
+    key = (problem.model.key, problem.prescribed, repr(s.motion.l or s.motion.F), tuple(sorted(s.hub.keys().items())))
+    if key not in _POINTS:
+        if len(_POINTS) > 64:
+            _POINTS.clear()
+        _POINTS[key] = _point_function(problem)
+    args = [t[None, :], states.T, coef, U[None, :], Udot[None, :], par[:, None]]
+    out = map_chunks(_POINTS[key], args, t.size)[0]
+    F, tip, E, theta, Om, tau, tip_X, tip_Y = out
+    return np.column_stack([l, U, F, tip, E, theta, Om, tau, tip_X, tip_Y])
+
+
+def static_xi(problem, l: float, U: float, theta: float, Om: float) -> np.ndarray:
+    """xi at rest relative to the hub (xid = 0, no accelerations) at length l, speeds U, Om and
+    angle theta: the flexible rows are affine in xi, so one linear solve (`initial.static`)."""
+    m, n = problem.model, problem.n
+    xi = ca.MX.sym("xi", n)
+    hub = ca.vertcat(Om, np.sin(theta), np.cos(theta), problem.scene.hub.r_h, problem.scene.hub.J_h)
+    r = m["hub_rest"](xi, U, ca.DM.zeros(n), hub, problem.table(l))[2:]
+    zero = ca.DM.zeros(n)
+    K, r0 = ca.substitute(ca.jacobian(r, xi), xi, zero), ca.substitute(r, xi, zero)
+    return np.asarray(ca.evalf(-ca.solve(K, r0))).ravel()
+
+
+def angle_at(scene, t: float) -> tuple[float, float]:
+    """theta(t), dtheta/dt of a fixed or prescribed hub at a time t (numbers)."""
+    ts = ca.SX.sym("t")
+    th = scene.hub.theta(ts, ca)
+    th = th if isinstance(th, ca.SX) else ca.SX(th) + 0 * ts
+    f = ca.Function("angle", [ts], [th, ca.jacobian(th, ts)])
+    return tuple(float(v) for v in f(t))
