@@ -43,12 +43,15 @@ def _interrupt_in(exc: BaseException):
     return None
 
 
-def _lazy(module: str, name: str):
-    """A command handler imported only when its command runs (keeps `axbeam --help` fast)."""
+def _lazy(module: str, name: str, hub: bool = True):
+    """A command handler imported only when its command runs (keeps `axbeam --help` fast);
+    hub=False: the command refuses a scene with a rotating hub (it does not model one yet)."""
 
     def handler(args):
         import importlib
 
+        if not hub:
+            _refuse_hub(args)
         return getattr(importlib.import_module(module), name)(args)
 
     return handler
@@ -123,7 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SECONDS",
         help="stop starting runs after this many seconds (default 300)",
     )
-    p.set_defaults(handler=_lazy("axbeam.runtime.studies.accuracy", "accuracy_cli"))
+    p.set_defaults(handler=_lazy("axbeam.runtime.studies.accuracy", "accuracy_cli", hub=False))
 
     p = sub.add_parser("keys", help="list the scene keys: default, unit, allowed values (docs/scenes.md)")
     p.add_argument("--markdown", action="store_true", help="the Markdown tables of docs/scenes.md")
@@ -182,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--l", type=float, required=True, metavar="L", help="length in (0, l0] [m]")
     p.add_argument("--lengths", metavar="LO:HI:COUNT", help="lengths of the frequency plot (default 0.2 l0:l0:25)")
     out_arg(p)
-    p.set_defaults(handler=_lazy("axbeam.runtime.studies.linearize", "linearize_cli"))
+    p.set_defaults(handler=_lazy("axbeam.runtime.studies.linearize", "linearize_cli", hub=False))
 
     p = sub.add_parser(
         "sweep",
@@ -200,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ADDRESS",
         help="run the tasks on a Dask scheduler (tcp://HOST:PORT, or `local` for a LocalCluster of --jobs workers)",
     )
-    p.set_defaults(handler=_lazy("axbeam.runtime.studies.sweep", "sweep_cli"))
+    p.set_defaults(handler=_lazy("axbeam.runtime.studies.sweep", "sweep_cli", hub=False))
 
     p = sub.add_parser(
         "fit",
@@ -215,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--params", required=True, metavar="NAMES", help="comma-separated: EI, rho_A, kv, M_L, J_L, g")
     out_arg(p)
-    p.set_defaults(handler=_lazy("axbeam.runtime.studies.fit", "fit_cli"))
+    p.set_defaults(handler=_lazy("axbeam.runtime.studies.fit", "fit_cli", hub=False))
 
     p = sub.add_parser(
         "export",
@@ -226,7 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     scene_args(p)
     out_arg(p, "output folder (new or empty)")
-    p.set_defaults(handler=_lazy("axbeam.runtime.export.c_program", "export_c_cli"))
+    p.set_defaults(handler=_lazy("axbeam.runtime.export.c_program", "export_c_cli", hub=False))
 
     p = sub.add_parser(
         "optimize",
@@ -240,7 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     out_arg(p)
     p.add_argument("--no-plots", action="store_true", help="skip optimize.png")
     p.add_argument("--quiet", action="store_true", help="no iteration display or summary")
-    p.set_defaults(handler=_lazy("axbeam.runtime.control.optimize", "optimize_cli"))
+    p.set_defaults(handler=_lazy("axbeam.runtime.control.optimize", "optimize_cli", hub=False))
     return parser
 
 
@@ -352,9 +355,21 @@ def _modes(args) -> int:
     return EXIT_OK
 
 
+def _refuse_hub(args) -> None:
+    """SceneError (exit 2) for a scene with a rotating hub in a command that does not model it."""
+    from axbeam.runtime.system.hub import check_supported
+    from axbeam.scene import load_scene
+
+    if getattr(args, "scene", None) is not None:
+        command = getattr(args, "command", None) or "this command"
+        check_supported(load_scene(args.scene, getattr(args, "set", None) or ()), f"`axbeam {command}`")
+
+
 def _floquet(args) -> int:
     from axbeam.runtime.studies.stability import UNSTABLE, floquet
     from axbeam.scene import load_scene
+
+    _refuse_hub(args)
 
     if args.chart is not None:
         from axbeam.runtime.studies.chart import chart_cli

@@ -118,7 +118,7 @@ def glue(problem, D: int, probe_rows: int | None = None):
         parts = [U, xid, qdd[1], qdd[2:]]
     if torque:
         parts += [Om, qdd[0]]
-    xdot = ca.vertcat(*parts, power, dis)
+    xdot = ca.densify(ca.vertcat(*parts, power, dis))
     jac = ca.densify(ca.jacobian(xdot, x))
     z, u = ca.MX.sym("z", 0), ca.MX.sym("u", 0)
     if probe_rows is not None:

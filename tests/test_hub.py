@@ -1,0 +1,320 @@
+"""The rotating hub and axial stress (issue 25) against independent references.
+
+- Spinning cantilever (fixed length, r_h = 0, M_L = 0): in-plane λ² = λ_flap² − γ² with the published
+  flapwise values (Hodges & Rutkowski 1981; Wright et al. 1982), converging in n; with axial_stress
+  off the closed form λ² = λ₀² − γ² (the centripetal tension left out: the beam softens, diverges).
+- Standing boom: self-weight buckling at ρA g l³/EI = 7.8373 (Greenhill); a hanging boom stiffens.
+- Lagrange's rows of a hub model (mass matrix and the velocity/stiffness rows) against finite
+  differences of T, V computed by quadrature straight from docs/model.md's kinematics (inertial
+  velocity = hub-frame velocity + Ω ẑ × position; u_f(s) by its own quadrature on [0, s], not by
+  the parts-integrated form the derivation uses).
+- The energy balance E − E(0) = ∫(F U + τ θ̇) dt − ∫2𝒟 dt on prescribed and torque-driven runs.
+- θ = 0, θ̇ = 0: the hub model runs the scene the model without the hub runs.
+"""
+
+from __future__ import annotations
+
+import sys
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from quadrature import QuadratureModel  # noqa: E402
+
+import axbeam  # noqa: E402
+from axbeam.errors import SceneError  # noqa: E402
+from axbeam.models import ensure_model  # noqa: E402
+from axbeam.modes import make_basis  # noqa: E402
+from axbeam.runtime.system.coefficients import CoefficientTable  # noqa: E402
+from axbeam.spec import model_spec  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+SPIN = ("convection", "shape_rate", "gravity", "hub_rotation", "axial_stress")
+ALL = ("convection", "shape_rate", "tip_mass", "rotary_inertia", "gravity", "damping", "hub_rotation", "axial_stress")
+# flapwise first-mode λ at γ (Hodges & Rutkowski 1981, Wright et al. 1982); in-plane λ² = λ_flap² − γ²
+FLAP = {0: 3.5160, 1: 3.6816, 2: 4.1373, 5: 6.4495, 10: 11.2023}
+
+
+@lru_cache(maxsize=None)
+def model(basis: str, n: int, effects: tuple, l_dependent: bool = False):
+    return ensure_model(model_spec(basis, l_dependent, n, effects), log=lambda m: None)
+
+
+def coef_at(m, basis, p, l):
+    return CoefficientTable.build(m, basis, np.asarray(p, float), l, l)(l)
+
+
+def stiffness_and_mass(m, coef, n, Om=0.0, theta=0.0, r_h=0.0):
+    """K_eff = d r_xi / d xi at rest relative to the hub (U = 0, xid = 0) and M_ff, from the model."""
+    xi = ca.MX.sym("xi", n)
+    hub = ca.vertcat(Om, np.sin(theta), np.cos(theta), r_h, 0.0)
+    r = m["hub_rest"](xi, 0.0, ca.DM.zeros(n), hub, coef)[2:]
+    K = np.asarray(ca.evalf(ca.substitute(ca.jacobian(r, xi), xi, ca.DM.zeros(n))))
+    M = np.asarray(m["hub_mass"](np.zeros(n), hub, coef))[2:, 2:]
+    return K, M
+
+
+def lowest(K, M, k):
+    """λ² of the k x k leading block (the first k modes: an eigen basis' truncation to k)."""
+    from scipy.linalg import eigh
+
+    return np.sort(eigh(K[:k, :k], M[:k, :k], eigvals_only=True))
+
+
+# unit beam: λ = ω, γ = Ω, ρA g l³/EI = g
+P_UNIT = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0]
+
+
+def test_spinning_cantilever_in_plane_frequencies_converge_to_the_published_values():
+    n = 6
+    m = model("clamped-free", n, SPIN)
+    basis = make_basis("clamped-free", n, rho_A=1.0)
+    coef = coef_at(m, basis, P_UNIT, 1.0)
+    errors = {}
+    for gamma, flap in FLAP.items():
+        K, M = stiffness_and_mass(m, coef, n, Om=gamma)
+        ref = np.sqrt(flap**2 - gamma**2)
+        errors[gamma] = [np.sqrt(lowest(K, M, k)[0]) / ref - 1 for k in (2, 4, 6)]
+    # measured (n = 2, 4, 6): γ=0: 4.3e-6 (the table's rounding: λ = 3.51602); γ=1: 2.1e-5, 1.4e-5,
+    # 1.4e-5; γ=2: 1.2e-4, 1.1e-5, 6.9e-6; γ=5: 3.4e-3, 2.2e-4, 4.9e-5; γ=10: 3.0e-2, 3.0e-3, 5.8e-4.
+    # The published values carry 5 digits (±5e-5 in λ_flap: ≤ 2.2e-5 relative in λ at γ = 10).
+    tol6 = {0: 2e-5, 1: 5e-5, 2: 5e-5, 5: 3e-4, 10: 3e-3}
+    for gamma, (e2, e4, e6) in errors.items():
+        assert abs(e6) < tol6[gamma], (gamma, errors[gamma])
+        if gamma >= 2:  # converging from above (Rayleigh-Ritz): each n closer than the last
+            assert e2 > e4 > e6 > -tol6[gamma], (gamma, errors[gamma])
+
+
+def test_spinning_with_axial_stress_off_softens_by_the_closed_form_and_diverges():
+    n = 2
+    m = model("clamped-free", n, ("convection", "shape_rate", "hub_rotation"))
+    basis = make_basis("clamped-free", n, rho_A=1.0)
+    coef = coef_at(m, basis, P_UNIT, 1.0)
+    lam0 = lowest(*stiffness_and_mass(m, coef, n), n)
+    for gamma in (1, 2, 3):
+        lam = lowest(*stiffness_and_mass(m, coef, n, Om=float(gamma)), n)
+        # without the tension only -Om^2 ∫ w^2 is left: every λ_i² falls by exactly γ²
+        np.testing.assert_allclose(lam, lam0 - gamma**2, rtol=1e-12, atol=1e-10 * lam0[-1])
+        assert lam[0] < 3.5160**2 - 0.99 * gamma**2  # below the unloaded beam; the tension would raise it
+        if gamma in FLAP:
+            assert np.sqrt(lam[0]) < np.sqrt(FLAP[gamma] ** 2 - gamma**2)
+    # past γ = λ₁ = 3.516 the linear model has a negative stiffness: it diverges (Kane, Ryan & Banerjee)
+    assert lowest(*stiffness_and_mass(m, coef, n, Om=4.0), n)[0] < 0
+
+
+def test_standing_boom_buckles_at_greenhill_and_a_hanging_one_stiffens():
+    n = 6
+    m = model("clamped-free", n, SPIN)
+    basis = make_basis("clamped-free", n, rho_A=1.0)
+    p = list(P_UNIT)
+    p[5] = 1.0  # g = 1: the coefficients carry g linearly, so K(g) = K0 - g Kg
+    coef = coef_at(m, basis, p, 1.0)
+    K1, M = stiffness_and_mass(m, coef, n, theta=np.pi / 2)
+    K0, _ = stiffness_and_mass(m, coef_at(m, basis, P_UNIT, 1.0), n, theta=np.pi / 2)
+    from scipy.linalg import eigh
+
+    q = {k: np.min(eigh(K0[:k, :k], (K0 - K1)[:k, :k], eigvals_only=True)) for k in (2, 4, 6)}
+    # Greenhill: ρA g l³/EI = 7.8373 (the first zero of J_{-1/3}(2/3 sqrt(q))). Measured: n = 2:
+    # 7.85295, 4: 7.83816, 6: 7.83747 (relative 2.0e-3, 1.0e-4, 1.6e-5 above: Rayleigh-Ritz, from above)
+    for k, tol in ((2, 5e-3), (4, 3e-4), (6, 5e-5)):
+        assert 0 <= q[k] / 7.837347 - 1 < tol, q
+    # the first frequency goes to zero there: at 0.99 of the load λ₁² is 1.5 % of its unloaded value
+    ratio = lowest(K0 - 0.99 * q[6] * (K0 - K1), M, n)[0] / lowest(K0, M, n)[0]
+    assert 0 < ratio < 0.02
+    # hanging (θ = -π/2): tension; λ₁ rises with g
+    Kh, _ = stiffness_and_mass(m, coef, n, theta=-np.pi / 2)
+    lam = [np.sqrt(lowest(K0 + g * (Kh - K0), M, n)[0]) for g in (0.0, 2.0, 4.0)]
+    assert lam[0] < lam[1] < lam[2]
+    assert abs(lam[0] - 3.51602) < 1e-4
+
+
+# ------------------------------------------------------------------ Lagrange's rows by quadrature
+class HubQuadrature(QuadratureModel):
+    """T, V of the hub model by quadrature of the inertial kinematics; q = (θ, l, ξ), qd = (Ω, U, ξ̇)."""
+
+    def __init__(self, basis, effects, params, r_h, J_h):
+        super().__init__(basis, effects, params)
+        self.r_h, self.J_h = r_h, J_h
+        g, w = np.polynomial.legendre.leggauss(20)
+        self.sub = (g + 1) / 2, w / 2  # on [0, 1], scaled to [0, x_j] per node
+
+    def _u_f(self, l, xi):
+        """u_f(s) at the nodes and the tip, each by its own Gauss rule on [0, s]."""
+        key = ("u_f", float(l))
+        if key not in self._memo:
+            g, _ = self.sub
+            pts = (np.r_[self.x, 1.0][:, None] * g[None, :]).ravel()
+            self._memo[key] = self.basis.shapes(pts, l, 1, 0)  # (n, (m + 1) * 20)
+        slope = (xi @ self._memo[key]).reshape(self.x.size + 1, -1)  # w_eta at the sub-points
+        lengths = np.r_[self.x, 1.0] * l
+        # u_f(s) = 1/2 ∫0^s w_s^2 ds, w_s = w_eta / l
+        u = 0.5 * lengths * ((slope / l) ** 2 @ self.sub[1])
+        return u[:-1], u[-1]
+
+    def T(self, q, qd):
+        P, on = self.p, self.on
+        q = np.asarray(q, float)
+        l, xi = q[1], q[2:]
+        qd = np.atleast_2d(np.asarray(qd, float))
+        Om, U = qd[:, 0], qd[:, 1]
+        B, b_tip, b_rot = self.velocity_operator(q[1:])
+        f = self._fields(l)
+        v = qd[:, 1:] @ B.T
+        w = xi @ f["psi"]
+        radius = self.r_h + self.x * l
+        u_f, u_tip = self._u_f(l, xi) if "axial_stress" in on else (0.0 * self.x, 0.0)
+        Vx = U[:, None] - Om[:, None] * w[None, :]
+        Vy = v + Om[:, None] * radius[None, :]
+        stress = -2 * Om[:, None] ** 2 * radius[None, :] * u_f[None, :]
+        T = 0.5 * P["rho_A"] * l * ((Vx**2 + Vy**2 + stress) @ self.w)
+        r_in = self.r_h - (P["l0"] - l)
+        T = T + 0.5 * P["rho_A"] * (P["l0"] - l) * U**2 + 0.5 * P["rho_A"] * Om**2 * (self.r_h**3 - r_in**3) / 3
+        T = T + 0.5 * self.J_h * Om**2
+        if "tip_mass" in on:
+            wt, vt, R = xi @ f["t"], qd[:, 1:] @ b_tip, self.r_h + l
+            T = T + 0.5 * P["M_L"] * ((U - Om * wt) ** 2 + (vt + Om * R) ** 2 - 2 * Om**2 * R * u_tip)
+        if "rotary_inertia" in on:
+            T = T + 0.5 * P["J_L"] * (Om + qd[:, 1:] @ b_rot) ** 2
+        return T
+
+    def V(self, q):
+        P, on = self.p, self.on
+        q = np.asarray(q, float)
+        theta, l, xi = q[0], q[1], q[2:]
+        f = self._fields(l)
+        V = 0.5 * P["EI"] / l**3 * ((xi @ f["psi_ee"]) ** 2 @ self.w)
+        if "gravity" in on:
+            S, C = np.sin(theta), np.cos(theta)
+            u_f, u_tip = self._u_f(l, xi) if "axial_stress" in on else (0.0 * self.x, 0.0)
+            Y = S * (self.r_h + self.x * l - u_f) + C * (xi @ f["psi"])
+            r_in = self.r_h - (P["l0"] - l)
+            V += P["g"] * (P["rho_A"] * l * (Y @ self.w) + P["rho_A"] * S * (self.r_h**2 - r_in**2) / 2)
+            if "tip_mass" in on:
+                V += P["g"] * P["M_L"] * (S * (self.r_h + l - u_tip) + C * (xi @ f["t"]))
+        return float(V)
+
+    def M(self, q):
+        return self._polarize(lambda Y: self.T(q, Y), self.n + 2)
+
+    def rest(self, q, qd, h=1e-4):
+        """d/dt(M qd) at qdd = 0 − ∂T/∂q + ∂V/∂q (Richardson-extrapolated central differences)."""
+        q, qd = np.asarray(q, float), np.asarray(qd, float)
+        ddt = self._richardson(lambda s: self.M(q + s * qd) @ qd, h)
+        grad = np.array(
+            [self._richardson(lambda s: float(self.T(q + s * e, qd)[0]) - self.V(q + s * e), h) for e in np.eye(q.size)]
+        )
+        return ddt - grad
+
+
+def test_lagrange_rows_of_the_hub_match_finite_differences_of_quadrature_energies():
+    n, l, r_h, J_h = 3, 1.3, 0.2, 0.05
+    p = np.array([0.5, 100.0, 3.0, 0.125, 0.002, 9.81, 0.0])  # kv = 0: 𝒟 is the existing model's
+    m = model("clamped-mass", n, ALL, l_dependent=True)
+    basis = make_basis("clamped-mass", n, rho_A=0.5, M_L=0.125, J_L=0.002)
+    coef = coef_at(m, basis, p, l)
+    quad = HubQuadrature(basis, ALL, p, r_h, J_h)
+    rng = np.random.default_rng(25)
+    worst_M = worst_r = 0.0
+    for _ in range(3):
+        theta, Om, U = rng.uniform(-2, 2), rng.uniform(-3, 3), rng.uniform(-0.5, 0.5)
+        xi, xid = rng.normal(0, 0.03, n), rng.normal(0, 0.3, n)
+        q, qd = np.r_[theta, l, xi], np.r_[Om, U, xid]
+        hub = [Om, np.sin(theta), np.cos(theta), r_h, J_h]
+        M = np.asarray(m["hub_mass"](xi, hub, coef))
+        r = np.asarray(m["hub_rest"](xi, U, xid, hub, coef)).ravel()
+        Mq, rq = quad.M(q), quad.rest(q, qd)
+        worst_M = max(worst_M, np.max(np.abs(M - Mq)) / np.max(np.abs(Mq)))
+        worst_r = max(worst_r, np.max(np.abs(r - rq)) / np.max(np.abs(rq)))
+    # measured: M 4e-16, rows 1e-10 (M exact polarization; rows Richardson differences, step 1e-4)
+    assert worst_M < 1e-13, worst_M
+    assert worst_r < 1e-8, worst_r
+
+
+# ------------------------------------------------------------------ runs: energy balance, θ = 0
+def scene(*sets, base="free-vibration.toml"):
+    common = ["modes.n=3", "time.t_end=1", "time.dt_out=0.005", "solver.rtol=1e-10", "solver.atol=1e-12"]
+    return axbeam.load_scene(ROOT / "scenes" / base, [*common, *sets])
+
+
+ALL_SETS = ["beam.J_L=0.002", "beam.g=9.81", "beam.kv=0.0005", "effects.axial_stress=true"]
+
+
+@pytest.mark.parametrize(
+    "sets,base",
+    [
+        (["hub.motion=prescribed", "hub.theta=0.8*sin(3*t)", "hub.r_h=0.2", "hub.J_h=0.05"], "free-vibration.toml"),
+        (["hub.motion=torque", "hub.torque=2*sin(4*t)", "hub.r_h=0.2", "hub.J_h=0.05"], "free-vibration.toml"),
+        (
+            ["hub.motion=torque", "hub.torque=2*sin(4*t)", "hub.J_h=0.3", "hub.omega_init=0.5", "time.t_end=0.4"],
+            "force-deployment.toml",
+        ),
+    ],
+    ids=["prescribed-hub", "torque-hub", "torque-hub-force-l"],
+)
+def test_energy_balance_with_the_hub_torque(sets, base):
+    r = axbeam.simulate(scene(*ALL_SETS, *sets, base=base), method="cvodes-adams")
+    assert r.success, r.message
+    work_tau = np.abs(np.trapezoid(r.tau * r.omega, r.t))
+    assert work_tau > 0.01 * np.max(np.abs(r.E))  # the hub does real work
+    assert r.D[-1] > 0  # and damping dissipates
+    # measured 2e-10 .. 1e-8 at rtol 1e-10 (the integrated W, D against E from the states)
+    assert r.energy_error < 1e-7, r.energy_error
+    np.testing.assert_allclose(np.gradient(r.theta, r.t)[5:-5], r.omega[5:-5], rtol=0, atol=2e-3 * np.ptp(r.omega))
+
+
+def test_a_hub_at_rest_at_theta_zero_runs_the_model_without_the_hub():
+    plain = axbeam.simulate(scene(*ALL_SETS[:3]), method="cvodes-adams")
+    hub = axbeam.simulate(scene(*ALL_SETS[:3], "hub.motion=fixed", "hub.theta=0"), method="cvodes-adams")
+    assert hub.scene.effects.hub_rotation and not hub.scene.effects.axial_stress  # g sin θ = 0: none needed
+    for name in ("tip", "F", "E"):
+        a, b = getattr(plain, name), getattr(hub, name)
+        # measured 3e-12 of the range: the same equations, solved by another linear algebra
+        assert np.max(np.abs(a - b)) < 1e-9 * np.ptp(a), name
+    assert np.all(hub.theta == 0) and np.all(hub.omega == 0)
+    np.testing.assert_allclose(hub.tip_Y, hub.tip, rtol=0, atol=1e-15)
+
+
+def test_a_boom_at_rest_standing_or_hanging_holds_its_weight_and_an_inclined_one_stays_at_rest():
+    weight = (0.5 * 3.0 + 0.125) * 9.81  # the whole beam, inside part included, and the tip mass
+    for theta, sign in ((np.pi / 2, 1), (-np.pi / 2, -1), (np.pi / 3, None)):
+        sets = ("beam.g=9.81", "hub.motion=fixed", f"hub.theta={theta!r}", "initial.static=true", "initial.xi=[0]")
+        r = axbeam.simulate(scene(*sets), method="cvodes-adams")
+        assert r.success and r.scene.effects.axial_stress
+        if sign is not None:  # along the beam only: no sag, the joint carries the weight (measured 1e-16)
+            np.testing.assert_allclose(r.F, sign * weight, rtol=1e-12)
+            assert np.max(np.abs(r.tip)) < 1e-12
+        else:  # inclined: a sag, and the static state stays put (measured ptp 1e-13 of the sag)
+            assert np.ptp(r.tip) < 1e-9 * abs(r.tip[0]) and np.ptp(r.F) < 1e-9 * abs(r.F[0])
+        np.testing.assert_allclose(r.tau, r.tau[0], rtol=1e-9)  # the hub holds a constant moment
+
+
+@pytest.mark.parametrize(
+    "sets,message",
+    [
+        (["hub.motion=fixed", "hub.theta=t"], "must be a constant"),
+        (["hub.motion=spin"], "fixed | prescribed | torque"),
+        (["hub.motion=torque"], "`hub.torque` is required"),
+        (["hub.motion=prescribed", "hub.torque=1"], "does not apply"),
+        (["hub.r_h=-0.1"], "`hub.r_h` must be >= 0"),
+        (["effects.axial_stress=true"], "needs effects.hub_rotation"),
+        (["hub.motion=prescribed", "hub.theta=t", "effects.hub_rotation=false"], "hub_rotation` = false"),
+    ],
+)
+def test_bad_hub_input_is_one_line(sets, message):
+    with pytest.raises(SceneError, match=message.replace("|", "\\|")):
+        scene(*sets)
+
+
+def test_tools_without_the_hub_refuse_a_hub_scene(tmp_path):
+    from axbeam import cli
+
+    path = tmp_path / "spin.toml"
+    text = (ROOT / "scenes" / "rp-arm-slew.toml").read_text()
+    path.write_text(text)
+    for command in ("linearize", "optimize", "export", "accuracy"):
+        argv = [command, str(path)] + (["--l", "1.0"] if command == "linearize" else ["--out", str(tmp_path / command)])
+        assert cli.main(argv) == 2, command
