@@ -229,9 +229,10 @@ def test_lagrange_rows_of_the_hub_match_finite_differences_of_quadrature_energie
         Mq, rq = quad.M(q), quad.rest(q, qd)
         worst_M = max(worst_M, np.max(np.abs(M - Mq)) / np.max(np.abs(Mq)))
         worst_r = max(worst_r, np.max(np.abs(r - rq)) / np.max(np.abs(rq)))
-    # measured: M 4e-16, rows 1e-10 (M exact polarization; rows Richardson differences, step 1e-4)
-    assert worst_M < 1e-13, worst_M
-    assert worst_r < 1e-8, worst_r
+    # measured: M 2.5e-16, rows 3.7e-14 of their largest entry (M: exact polarization; rows:
+    # Richardson-extrapolated differences, step 1e-4, of energies polynomial in the state)
+    assert worst_M < 3e-15, worst_M
+    assert worst_r < 5e-13, worst_r
 
 
 # ------------------------------------------------------------------ runs: energy balance, θ = 0
@@ -261,8 +262,8 @@ def test_energy_balance_with_the_hub_torque(sets, base):
     work_tau = np.abs(np.trapezoid(r.tau * r.omega, r.t))
     assert work_tau > 0.01 * np.max(np.abs(r.E))  # the hub does real work
     assert r.D[-1] > 0  # and damping dissipates
-    # measured 2e-10 .. 1e-8 at rtol 1e-10 (the integrated W, D against E from the states)
-    assert r.energy_error < 1e-7, r.energy_error
+    # measured 2.2e-12, 1.3e-12, 4.2e-10 at rtol 1e-10 (the integrated W, D against E from the states)
+    assert r.energy_error < 3e-9, r.energy_error
     np.testing.assert_allclose(np.gradient(r.theta, r.t)[5:-5], r.omega[5:-5], rtol=0, atol=2e-3 * np.ptp(r.omega))
 
 
@@ -272,8 +273,9 @@ def test_a_hub_at_rest_at_theta_zero_runs_the_model_without_the_hub():
     assert hub.scene.effects.hub_rotation and not hub.scene.effects.axial_stress  # g sin θ = 0: none needed
     for name in ("tip", "F", "E"):
         a, b = getattr(plain, name), getattr(hub, name)
-        # measured 3e-12 of the range: the same equations, solved by another linear algebra
-        assert np.max(np.abs(a - b)) < 1e-9 * np.ptp(a), name
+        # measured 9e-12 (tip), 1.4e-10 (F) of their range, E 2.8e-10 of its (small) range: the same
+        # equations, solved by another linear algebra (the hub's full M against the axial-first one)
+        assert np.max(np.abs(a - b)) < 3e-9 * np.ptp(a), name
     assert np.all(hub.theta == 0) and np.all(hub.omega == 0)
     np.testing.assert_allclose(hub.tip_Y, hub.tip, rtol=0, atol=1e-15)
 
