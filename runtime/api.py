@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from axbeam.scene import Scene, apply_overrides, load_scene
+from axbeam.scene import Scene, apply_overrides, hub_warning, load_scene
 from axbeam.runtime.outputs.files import check_out, sampling_warning, write_outputs
 from axbeam.runtime.integrate.simulate import Problem, Result, simulate
 
@@ -55,6 +55,8 @@ def run(
     warning = sampling_warning(result, scene) if result.success else None
     if warning:
         warnings.warn(f"{scene.name}: {warning}", stacklevel=2)
+    if hub_warning(scene):
+        warnings.warn(f"{scene.name}: {hub_warning(scene)}", stacklevel=2)
     return result
 
 
@@ -127,6 +129,8 @@ def run_scene_cli(args) -> int:
     warning = sampling_warning(result, scene)
     if warning:  # also in summary.json's "warnings"; shown even with --quiet
         print(f"axbeam: warning: {scene.name}: {warning}", file=sys.stderr)
+    if hub_warning(scene):
+        print(f"axbeam: warning: {scene.name}: {hub_warning(scene)}", file=sys.stderr)
     if not quiet:
         s = result.stats
         print(

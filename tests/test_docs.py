@@ -60,6 +60,11 @@ def test_every_column_has_a_unit_and_a_line():
         "Q_root",
         "tip_static",
         "sigma_root",
+        "theta",
+        "omega",
+        "tau",
+        "tip_X",
+        "tip_Y",
     ]
     assert dict((c[0], c[1]) for c in COLUMNS)["xi_i"] == "m"
 

@@ -269,8 +269,8 @@ def test_energy_balance_with_the_hub_torque(sets, base):
 
 def test_a_hub_at_rest_at_theta_zero_runs_the_model_without_the_hub():
     plain = axbeam.simulate(scene(*ALL_SETS[:3]), method="cvodes-adams")
-    hub = axbeam.simulate(scene(*ALL_SETS[:3], "hub.motion=fixed", "hub.theta=0"), method="cvodes-adams")
-    assert hub.scene.effects.hub_rotation and not hub.scene.effects.axial_stress  # g sin θ = 0: none needed
+    hub = axbeam.simulate(scene(*ALL_SETS, "hub.motion=fixed", "hub.theta=0"), method="cvodes-adams")
+    assert hub.scene.effects.hub_rotation and hub.scene.effects.axial_stress  # at θ = 0 it adds nothing
     for name in ("tip", "F", "E"):
         a, b = getattr(plain, name), getattr(hub, name)
         # measured 9e-12 (tip), 1.4e-10 (F) of their range, E 2.8e-10 of its (small) range: the same
@@ -283,7 +283,7 @@ def test_a_hub_at_rest_at_theta_zero_runs_the_model_without_the_hub():
 def test_a_boom_at_rest_standing_or_hanging_holds_its_weight_and_an_inclined_one_stays_at_rest():
     weight = (0.5 * 3.0 + 0.125) * 9.81  # the whole beam, inside part included, and the tip mass
     for theta, sign in ((np.pi / 2, 1), (-np.pi / 2, -1), (np.pi / 3, None)):
-        sets = ("beam.g=9.81", "hub.motion=fixed", f"hub.theta={theta!r}", "initial.static=true", "initial.xi=[0]")
+        sets = (*ALL_SETS, "hub.motion=fixed", f"hub.theta={theta!r}", "initial.static=true", "initial.xi=[0]")
         r = axbeam.simulate(scene(*sets), method="cvodes-adams")
         assert r.success and r.scene.effects.axial_stress
         if sign is not None:  # along the beam only: no sag, the joint carries the weight (measured 1e-16)

@@ -331,7 +331,7 @@ class Problem:
         if self.motion_table is not None:
             self.params = np.r_[self.params, self.motion_table.params()]
         if self.hub:  # the hub's numbers are data too
-            self.params = np.r_[self.params, self.scene.hub.r_h, self.scene.hub.J_h]
+            self.params = np.r_[self.params, self.scene.hub.r_h, self.scene.hub.J_h, self.scene.hub.angle0]
         self.ops = {
             "rhs_glue": int(rhs.n_instructions()),
             "table_nonzeros": int(np.count_nonzero(self.table.table.coefficients[:rows])),
@@ -357,8 +357,9 @@ class Problem:
         # a tabulated motion's glue depends on its kind and size only (its values are data in p)
         shape = None if self.motion_table is None else (self.motion_table.kind, self.motion_table.params().size)
         key = (self.model.key, self.prescribed, motion.text if shape is None else shape, D, name)
-        if self.hub:  # the hub's motion is compiled in as the axial one is
-            key += (tuple(sorted(self.scene.hub.keys().items())),)
+        if self.hub:  # the hub's motion is compiled in as the axial one is (a fixed angle is data)
+            hub = self.scene.hub
+            key += ("fixed" if hub.motion == "fixed" else repr(hub.theta or hub.torque),)
         if key not in _GLUES:
             if name:
                 rows, tag = self.model.n_dynamics, self.model.key.rsplit("-", 1)[-1]

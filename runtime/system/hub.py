@@ -85,7 +85,7 @@ def glue(problem, D: int, probe_rows: int | None = None):
     t = ca.MX.sym("t")
     size = 2 + rows * (D + 1)
     if problem.prescribed:
-        p = ca.MX.sym("p", size + 2)
+        p = ca.MX.sym("p", size + 3)
         data, clock = p[:size], t
         l = scene.motion.l(t, ca)
         l = l if isinstance(l, ca.MX) else ca.MX(l) + 0 * t
@@ -96,16 +96,18 @@ def glue(problem, D: int, probe_rows: int | None = None):
         coef = ca.vertcat(CoefficientTable.casadi(l, data, rows, D), pad)
         axial = {"Udot": Udot}
     else:
-        p = ca.MX.sym("p", 1 + size + 2)
+        p = ca.MX.sym("p", 1 + size + 3)
         data, clock = p[1 : 1 + size], t + p[0]
         x = ca.MX.sym("x", 2 * n + h + 4)
         l, xi, U, xid, k = x[0], x[1 : n + 1], x[n + 1], x[n + 2 : 2 * n + 2], 2 * n + 2
         coef = ca.vertcat(CoefficientTable.casadi(l, data, rows, D), pad)
         axial = {"F": scene.motion.F(clock, ca) + 0 * t}
-    par = p[p.numel() - 2 :]
+    par = p[p.numel() - 3 : p.numel() - 1]  # (r_h, J_h, theta of a fixed hub): data, as the table
     if torque:
         theta, Om = x[k], x[k + 1]
         spin = {"tau": scene.hub.torque(clock, ca) + 0 * t}
+    elif scene.hub.motion == "fixed":
+        theta, Om, spin = p[p.numel() - 1], 0, {"Omd": 0}
     else:
         theta, Om, Omd = _angle(scene, clock)
         spin = {"Omd": Omd}
