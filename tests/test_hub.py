@@ -320,3 +320,29 @@ def test_tools_without_the_hub_refuse_a_hub_scene(tmp_path):
     for command in ("linearize", "optimize", "export", "accuracy"):
         argv = [command, str(path)] + (["--l", "1.0"] if command == "linearize" else ["--out", str(tmp_path / command)])
         assert cli.main(argv) == 2, command
+
+
+def test_hub_radius_stiffens_by_the_first_order_perturbation_of_mode_one():
+    """dλ²/dγ² at γ → 0 is ⟨ψ₁, (tension) ψ₁⟩ − 1 (in-plane) with the tension's weight
+    G(η) = δ(1 − η) + (1 − η²)/2, δ = r_h/l (here l = 1): a quadrature of the closed-form clamped-free mode 1,
+    independent of the model (first-order perturbation: exact to O(γ²) for any n ≥ 1). At δ = 0 it
+    is Southwell's coefficient 1.1933 less 1."""
+    n = 6
+    m = model("clamped-free", n, SPIN)
+    coef = coef_at(m, make_basis("clamped-free", n, rho_A=1.0), P_UNIT, 1.0)
+    beta = 1.8751040687119611
+    nu = -(np.cos(beta) + np.cosh(beta)) / (np.sin(beta) + np.sinh(beta))
+    x, w = np.polynomial.legendre.leggauss(40)
+    x, w = (x + 1) / 2, w / 2
+    psi = np.cos(beta * x) - np.cosh(beta * x) + nu * (np.sin(beta * x) - np.sinh(beta * x))
+    slope = beta * (-np.sin(beta * x) - np.sinh(beta * x) + nu * (np.cos(beta * x) - np.cosh(beta * x)))
+    lam0 = lowest(*stiffness_and_mass(m, coef, n), n)[0]
+    gamma = 1e-2  # the O(γ²) remainder dominates rounding (λ² eps / γ² ~ 1e-11)
+    for delta in (0.0, 0.5, 2.0):
+        G = delta * (1 - x) + (1 - x**2) / 2
+        phi = (G * slope**2) @ w / ((psi**2) @ w) - 1
+        lam = lowest(*stiffness_and_mass(m, coef, n, Om=gamma, r_h=delta), n)[0]
+        # measured: (1.2, 2.3, 7.7)e-7 at δ = 0, 0.5, 2, i.e. ≤ 1.8e-7 (1 + φ): the O(γ²) remainder
+        assert abs((lam - lam0) / gamma**2 - phi) < 1e-6 * (1 + phi), (delta, (lam - lam0) / gamma**2, phi)
+        if delta == 0.0:
+            assert abs(phi + 1 - 1.1933) < 1e-4  # Southwell's coefficient of the fundamental
