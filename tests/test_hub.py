@@ -346,3 +346,44 @@ def test_hub_radius_stiffens_by_the_first_order_perturbation_of_mode_one():
         assert abs((lam - lam0) / gamma**2 - phi) < 1e-6 * (1 + phi), (delta, (lam - lam0) / gamma**2, phi)
         if delta == 0.0:
             assert abs(phi + 1 - 1.1933) < 1e-4  # Southwell's coefficient of the fundamental
+
+
+def collocation_lambda2(gamma, delta=0.0, q=0.0, N=40):
+    """Lowest λ² of the in-plane rotating-beam equation on [0, 1] by Chebyshev collocation (an
+    independent route: the strong form, no modes): w'''' − (T w')' − γ² w = λ² w, clamped at s = 0,
+    free at s = 1 (w'' = w''' = 0; T(1) = 0), T = γ²(δ(1 − s) + (1 − s²)/2) − q(1 − s) (q: the
+    weight along a standing beam). At N = 40, λ₀ = 3.51601529 against the exact 3.51601527."""
+    from scipy.linalg import eig
+
+    x = np.cos(np.pi * np.arange(N + 1) / N)
+    c = np.r_[2, np.ones(N - 1), 2] * (-1) ** np.arange(N + 1)
+    dX = x[:, None] - x[None, :]
+    D = np.outer(c, 1 / c) / (dX + np.eye(N + 1))
+    D -= np.diag(D.sum(axis=1))
+    s, D = (1 - x) / 2, -2 * D  # s = 0 at x = 1 (index 0), s = 1 at index N; d/ds
+    D2 = D @ D
+    T = gamma**2 * (delta * (1 - s) + (1 - s**2) / 2) - q * (1 - s)
+    dT = -(gamma**2) * (delta + s) + q
+    A = D2 @ D2 - dT[:, None] * D - T[:, None] * D2 - gamma**2 * np.eye(N + 1)
+    B = np.eye(N + 1)
+    # boundary rows replace the collocation rows next to each end
+    for row, value in ((0, np.eye(N + 1)[0]), (1, D[0]), (N, D2[N]), (N - 1, (D2 @ D)[N])):
+        A[row], B[row] = value, 0
+    ev = eig(A, B, right=False)
+    ev = ev[np.isfinite(ev)]
+    return np.min(ev[np.abs(ev.imag) < 1e-9 * np.abs(ev.real) + 1e-9].real)
+
+
+def test_spinning_with_a_hub_radius_converges_to_the_strong_form():
+    n = 6
+    m = model("clamped-free", n, SPIN)
+    coef = coef_at(m, make_basis("clamped-free", n, rho_A=1.0), P_UNIT, 1.0)
+    for gamma, delta, tol in ((5.0, 0.5, 1.5e-4), (10.0, 1.0, 2e-3)):
+        ref = np.sqrt(collocation_lambda2(gamma, delta))
+        K, M = stiffness_and_mass(m, coef, n, Om=gamma, r_h=delta)
+        errors = [np.sqrt(lowest(K, M, k)[0]) / ref - 1 for k in (2, 4, 6)]
+        # measured (k = 2, 4, 6 modes): γ = 5, δ = 0.5: (4.2e-3, 3.3e-4, 5.9e-5); γ = 10, δ = 1:
+        # (1.7e-2, 2.7e-3, 6.9e-4); from above (Rayleigh-Ritz), each n closer
+        assert errors[0] > errors[1] > errors[2] > 0 and errors[2] < tol, (gamma, delta, errors)
+    # the strong form also gives Greenhill's load: λ² changes sign between q = 7.8373 and 7.8374
+    assert collocation_lambda2(0.0, q=7.8373) > 0 > collocation_lambda2(0.0, q=7.8374)
