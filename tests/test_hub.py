@@ -387,3 +387,11 @@ def test_spinning_with_a_hub_radius_converges_to_the_strong_form():
         assert errors[0] > errors[1] > errors[2] > 0 and errors[2] < tol, (gamma, delta, errors)
     # the strong form also gives Greenhill's load: λ² changes sign between q = 7.8373 and 7.8374
     assert collocation_lambda2(0.0, q=7.8373) > 0 > collocation_lambda2(0.0, q=7.8374)
+
+
+def test_a_turning_hub_without_axial_stress_warns():
+    sets = ["beam.M_L=0", "modes.basis=clamped-free", "modes.n=2", "initial.xi=[0.001]", "time.t_end=0.2"]
+    spin = scene(*sets, "hub.motion=prescribed", "hub.theta=0.5*t", "effects.axial_stress=false")
+    with pytest.warns(UserWarning, match="axial_stress = false with a turning hub"):
+        r = axbeam.run(spin)
+    assert r.success and r.energy_error < 1e-9
