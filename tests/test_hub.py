@@ -317,9 +317,25 @@ def test_tools_without_the_hub_refuse_a_hub_scene(tmp_path):
     path = tmp_path / "spin.toml"
     text = (ROOT / "scenes" / "rp-arm-slew.toml").read_text()
     path.write_text(text)
-    for command in ("linearize", "optimize", "export", "accuracy"):
-        argv = [command, str(path)] + (["--l", "1.0"] if command == "linearize" else ["--out", str(tmp_path / command)])
+    extra = {
+        "linearize": ["--l", "1.0"],
+        "floquet": ["--period", "1.0"],
+        "sweep": ["--grid", "beam.EI=50:100:2", "--out", str(tmp_path / "sweep")],
+        "fit": ["--data", str(tmp_path / "data.csv"), "--params", "beam.EI", "--out", str(tmp_path / "fit")],
+    }
+    for command in ("linearize", "optimize", "export", "accuracy", "floquet", "sweep", "fit"):
+        argv = [command, str(path), *extra.get(command, ["--out", str(tmp_path / command)])]
         assert cli.main(argv) == 2, command
+        assert not (tmp_path / command).exists()
+    # and the Python entry points, one line each (SceneError), never a wrong answer
+    from axbeam.runtime.control import ocp
+    from axbeam.runtime.studies.linearize import linearize
+    from axbeam.runtime.studies.stability import floquet
+
+    hub_scene = axbeam.load_scene(path)
+    for call in (lambda: ocp.dynamics(hub_scene), lambda: linearize(hub_scene, 1.0), lambda: floquet(hub_scene, 1.0)):
+        with pytest.raises(SceneError, match="does not support a rotating hub yet"):
+            call()
 
 
 def test_hub_radius_stiffens_by_the_first_order_perturbation_of_mode_one():

@@ -498,6 +498,9 @@ clean:
 def export_c(scene, out, substeps: int | None = None, log=None) -> Path:
     """Write the scene's C program into `out` (new or empty folder); returns the folder."""
     from axbeam.runtime.integrate.simulate import Problem
+    from axbeam.runtime.system.hub import check_supported
+
+    check_supported(scene, '`axbeam export`')
 
     out = Path(out)
     _refuse_out(out)

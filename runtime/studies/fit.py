@@ -200,6 +200,10 @@ def fit(scene, names, t, tip, theta0=None, progress=None) -> dict:
     from scipy import optimize, stats
     from tqdm import tqdm
 
+    from axbeam.runtime.system.hub import check_supported
+
+    check_supported(scene, '`axbeam fit`')
+
     model = TipModel(scene, names, t)
     theta0 = np.array([getattr(scene.beam, k) for k in names], float) if theta0 is None else np.asarray(theta0, float)
     scale = np.array([max(abs(v), 1e-3 * _typical(k, scene)) for k, v in zip(names, theta0)])

@@ -74,6 +74,9 @@ def linearize(scene, L: float, problem=None) -> dict:
 
     from axbeam.runtime.outputs.loads import momentum_loads
     from axbeam.runtime.integrate.simulate import Problem
+    from axbeam.runtime.system.hub import check_supported
+
+    check_supported(scene, '`axbeam linearize`')
 
     fs = frozen_scene(scene, L)
     p = problem or Problem(fs)

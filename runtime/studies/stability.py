@@ -90,6 +90,9 @@ def _check_periodic(scene, period: float, kinematics: ca.Function) -> None:
 
 def floquet(scene, period: float, problem: Problem | None = None, rtol: float = 1e-11) -> dict:
     """Monodromy matrix of (xi, xi') over one period of a periodic prescribed l(t), and its multipliers."""
+    from axbeam.runtime.system.hub import check_supported
+
+    check_supported(scene, "`axbeam floquet`")
     if scene.motion.axial != "prescribed":
         raise SceneError("`motion.axial` must be 'prescribed' for Floquet multipliers (got 'force')")
     if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):

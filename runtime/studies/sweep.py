@@ -132,6 +132,10 @@ def sweep(
     """Run the grid; returns {"points", "rows" (metrics per point, grid order), "tasks", timings}."""
     from tqdm import tqdm
 
+    from axbeam.runtime.system.hub import check_supported
+
+    check_supported(scene, '`axbeam sweep`')
+
     points = grid_points(grid)
     workers = max(1, jobs or os.cpu_count() or 1)
     t0 = time.perf_counter()
