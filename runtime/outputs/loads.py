@@ -164,7 +164,7 @@ def _section_loads(problem, l, U, Udot, xi, xid, xidd, e0, M_L, J_L, g, points=6
     from axbeam.modes.quadrature import gauss_panels
 
     basis, b = problem.basis, problem.scene.beam
-    alpha = mass_damping_rate(scene)
+    alpha = mass_damping_rate(problem.scene)
     x, w = gauss_panels(4, points // 4, e0, 1.0)
     M, Q = np.empty(l.size), np.empty(l.size)
     for k in range(l.size):
