@@ -382,7 +382,8 @@ def build_hub_functions(d: Derivation, n: int) -> tuple[dict, Layout]:
         "hub_mass": ([xi, hub, coef], ["xi", "hub", "coef"], [M], ["M"]),
         "hub_rest": ([xi, U, xid, hub, coef], ["xi", "U", "xidot", "hub", "coef"], [rest], ["r"]),
         "hub_energy": ([xi, U, xid, hub, coef], ["xi", "U", "xidot", "hub", "coef"], [T + V, T, V], ["E", "T", "V"]),
-        "hub_dissipation": ([xid, coef], ["xidot", "coef"], [Dis], ["D"]),
+        # 𝒟 in (xi, U) too with mass_damping (α times the kinetic energy relative to the joint)
+        "hub_dissipation": ([xi, U, xid, coef], ["xi", "U", "xidot", "coef"], [Dis], ["D"]),
         "hub_tip": ([xi, hub, coef], ["xi", "hub", "coef"], [tip, tip_X, tip_Y], ["tip", "tip_X", "tip_Y"]),
     }
     out = {}

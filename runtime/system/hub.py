@@ -113,7 +113,7 @@ def glue(problem, D: int, probe_rows: int | None = None):
         spin = {"Omd": Omd}
     qdd, tau, F = accelerations(m, coef, xi, U, xid, Om, theta, par, **axial, **spin)
     power = F * U + tau * Om
-    dis = 2 * m["hub_dissipation"](xid, coef)
+    dis = 2 * m["hub_dissipation"](xi, U, xid, coef)
     if problem.prescribed:
         parts = [xid, qdd[2:]]
     else:
