@@ -70,7 +70,8 @@ def test_generated_c_says_what_made_it():
         folder = GENERATED_DIR / model_key(spec)
         head = next(folder.glob("*_model.c")).read_text().splitlines()[0]
         assert "axbeam generated model" in head and spec["basis"] in head
-        for other in ("example.c", "Makefile"):
+        hub = "hub_rotation" in spec["effects"]  # a hub model ships its library's Makefile, no example
+        for other in ("Makefile",) if hub else ("example.c", "Makefile"):
             assert "axbeam" in (folder / other).read_text().splitlines()[0] + (folder / other).read_text()[:400]
         assert "/work" not in (folder / "manifest.json").read_text()  # no machine paths
 

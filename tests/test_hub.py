@@ -30,7 +30,7 @@ from axbeam.errors import SceneError  # noqa: E402
 from axbeam.models import ensure_model  # noqa: E402
 from axbeam.modes import make_basis  # noqa: E402
 from axbeam.runtime.system.coefficients import CoefficientTable  # noqa: E402
-from axbeam.spec import model_spec  # noqa: E402
+from axbeam.spec import PARAMETERS, model_spec  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SPIN = ("convection", "shape_rate", "gravity", "hub_rotation", "axial_stress")
@@ -66,7 +66,7 @@ def lowest(K, M, k):
 
 
 # unit beam: λ = ω, γ = Ω, ρA g l³/EI = g
-P_UNIT = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0]
+P_UNIT = [1.0, 1.0, 1.0] + [0.0] * (len(PARAMETERS) - 3)  # rho_A, EI, l0 = 1; the rest 0
 
 
 def test_spinning_cantilever_in_plane_frequencies_converge_to_the_published_values():
@@ -212,7 +212,7 @@ class HubQuadrature(QuadratureModel):
 
 def test_lagrange_rows_of_the_hub_match_finite_differences_of_quadrature_energies():
     n, l, r_h, J_h = 3, 1.3, 0.2, 0.05
-    p = np.array([0.5, 100.0, 3.0, 0.125, 0.002, 9.81, 0.0])  # kv = 0: 𝒟 is the existing model's
+    p = np.array([0.5, 100.0, 3.0, 0.125, 0.002, 9.81] + [0.0] * (len(PARAMETERS) - 6))  # kv = alpha = 0
     m = model("clamped-mass", n, ALL, l_dependent=True)
     basis = make_basis("clamped-mass", n, rho_A=0.5, M_L=0.125, J_L=0.002)
     coef = coef_at(m, basis, p, l)
