@@ -220,9 +220,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "export",
         aliases=["export-c"],
-        help="the scene as C with no Python: model, table, motion, RK4 simulate.c",
-        description="Write the model's C, the scene's coefficient table and motion as C, "
-        "simulate.c (fixed-step RK4, prints t and tip) and a Makefile into DIR.",
+        help="the scene as C with no Python: model, table, motion, integrators, simulate.c",
+        description="Write the model's C, the scene's coefficient table, motion and output columns as C, "
+        "a plain-C API with Radau IIA (stiff-safe, error control) and RK4, simulate.c (prints every "
+        "output column; --columns, --rtol, --method) and a Makefile into DIR (docs/export.md).",
     )
     scene_args(p)
     out_arg(p, "output folder (new or empty)")

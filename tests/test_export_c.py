@@ -310,3 +310,55 @@ def test_no_uninitialised_reads(built):
         timeout=300,
     )
     assert run.returncode == 0, run.stderr[-2000:]
+
+
+def test_the_api_integrates_in_a_users_program(boom, tmp_path):
+    """docs/export.md's use of the API (radau_init, radau_to at times of the user's choosing,
+    scene_outputs) in a C program linked against the library: its tip at t = 0.01 k equals
+    ./simulate's rows at those times (output times do not change Radau's steps, only where its
+    polynomial is read: measured 3.3e-16 of max|tip|, rounding)."""
+    out = boom["kv"]
+    prefix = next(out.glob("*scene.h")).name[: -len("scene.h")]
+    M = prefix.upper()
+    (tmp_path / "user.c").write_text(f"""#include <stdio.h>
+#include <string.h>
+#include "{prefix}scene.h"
+#include "{prefix}solver.h"
+int main(void) {{
+  static {prefix}radau r;
+  double x[{M}NX], y[{M}NY];
+  if ({prefix}scene_init()) return 1;
+  memcpy(x, {prefix}scene_x0, sizeof x);
+  if ({prefix}radau_init(&r, 0.0, x, {M}T_END, {prefix}scene_rtol, {prefix}scene_atol, 100000)) return 2;
+  for (int k = 1; k <= 700; ++k) {{
+    if ({prefix}radau_to(&r, 0.01 * k, x) || {prefix}scene_outputs(0.01 * k, x, y)) return 3;
+    printf("%.17g\\n", y[3]);
+  }}
+  return {prefix}radau_to(&r, 0.005, x) == 7 ? 0 : 4;   /* going back in time: a bad argument */
+}}
+""")
+    exe = tmp_path / "user"
+    cc = subprocess.run(
+        [
+            "cc",
+            "-Wall",
+            "-Wextra",
+            "-I",
+            str(out),
+            str(tmp_path / "user.c"),
+            str(out / f"lib{prefix}scene.a"),
+            "-lm",
+            "-o",
+            str(exe),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert cc.returncode == 0 and "warning" not in cc.stderr, cc.stderr
+    run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.returncode
+    tip = np.array(run.stdout.split(), float)
+    ref = _columns(subprocess.run([str(out / "simulate")], capture_output=True, text=True, check=True).stdout)
+    err = np.max(np.abs(tip - ref["tip"][2::2])) / np.max(np.abs(ref["tip"]))
+    print(f"the API at t = 0.01 k vs ./simulate: {err:.2g}")
+    assert err < 1e-13
