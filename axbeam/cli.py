@@ -227,6 +227,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     scene_args(p)
     out_arg(p, "output folder (new or empty)")
+    p.add_argument(
+        "--fmu", action="store_true", help="also DIR/<scene name>.fmu (FMI 2.0, model exchange and co-simulation)"
+    )
     p.set_defaults(handler=_lazy("axbeam.runtime.export.c_program", "export_c_cli"))
 
     p = sub.add_parser(

@@ -170,3 +170,27 @@ def test_a_closed_stdout_is_a_failure(built):
     assert run.returncode == 3 and len(err) == 1 and err[0].startswith("simulate: writing the output failed"), (
         run.stderr
     )
+
+
+def test_the_fmu_escapes_the_name(tmp_path):
+    """The hostile name in modelDescription.xml: XML-escaped (it parses, and modelName is the name
+    byte for byte); the archive's file name is [A-Za-z0-9_-] only; FMPy's validation is clean."""
+    fmpy_validation = pytest.importorskip("fmpy.validation")
+    import zipfile
+    from xml.etree import ElementTree
+
+    text = SCENE.read_text().replace('name = "paper-retraction"', "name = " + json.dumps(NAME, ensure_ascii=False))
+    scene = tmp_path / "scene.toml"
+    scene.write_text(text)
+    out = tmp_path / "c"
+    args = ["export", str(scene), "--set", "time.t_end=0.5", "--set", "time.dt_out=0.05", "--out", str(out), "--fmu"]
+    assert main(args) == 0
+    (fmu,) = out.glob("*.fmu")
+    assert re.fullmatch(r"[A-Za-z0-9_-]+\.fmu", fmu.name)
+    root = ElementTree.fromstring(zipfile.ZipFile(fmu).read("modelDescription.xml"))
+    assert root.get("modelName") == NAME
+    assert fmpy_validation.validate_fmu(str(fmu)) == []
+    source = zipfile.ZipFile(fmu).read("sources/fmu.c").decode()
+    for fragment in FRAGMENTS:
+        assert fragment not in source, fragment
+    assert not list(tmp_path.rglob("pwned*"))

@@ -298,7 +298,8 @@ def _scene_files(prefix: str, P) -> tuple[str, str]:
             "x = (l [m], xi [m] (N), U [m/s], xidot [m/s] (N), W [J], D [J]), 2N + 4 entries; the force "
             "F(t) [N] is the scene's motion.F"
         )
-        drive = f"""  if (call(&F_MOTION, (const double *[]){{&t}}, (double *[]){{&mo[0]}})) return 1;
+        drive = f"""  if (force_in != NULL) mo[0] = *force_in;
+  else if (call(&F_MOTION, (const double *[]){{&t}}, (double *[]){{&mo[0]}})) return 1;
   if ({prefix}coef(x[0], coef, {{dcoef}})) return 2;"""
         rhs = (
             drive.replace("{dcoef}", "NULL")
@@ -362,7 +363,14 @@ def _scene_files(prefix: str, P) -> tuple[str, str]:
        in  t [s]; x[{M}NX].  out *tip [m], the tip deflection w(1, t).
    int {prefix}scene_length(double t, const double *x, double *l)
        in  t [s]; x[{M}NX].  out *l [m], the length outside the hub.
-   Each returns 0 when done, else one of these codes:
+{
+        ""
+        if pre
+        else f'''   void {prefix}scene_set_force(const double *F)
+       F [N]: the axial force the functions above use instead of the scene's motion.F (read at each
+       call, so the caller may change *F between calls; the memory stays the caller's); NULL: motion.F.
+'''
+    }   Each returns 0 when done, else one of these codes:
      {M}OK         0  done
      {M}EFUNCTION  1  a generated function failed
      {M}ERANGE     2  l is outside the coefficient table's range [{M}L_MIN, {M}L_MAX] m (see
@@ -396,7 +404,12 @@ int {prefix}scene_rhs(double t, const double *x, double *xdot);
 int {prefix}scene_jac(double t, const double *x, double *jac);
 int {prefix}scene_outputs(double t, const double *x, double *y);
 int {prefix}scene_tip(double t, const double *x, double *tip);
-int {prefix}scene_length(double t, const double *x, double *l);
+int {prefix}scene_length(double t, const double *x, double *l);{
+        ""
+        if pre
+        else f'''
+void {prefix}scene_set_force(const double *F);'''
+    }
 #ifdef __cplusplus
 }}
 #endif
@@ -495,6 +508,13 @@ static int call(fun_t *fn, const double **arg, double **res) {{
   return 0;
 }}
 
+{
+        ""
+        if pre
+        else f'''static const double *force_in = NULL;   /* {prefix}scene_set_force's F, or NULL: motion.F */
+void {prefix}scene_set_force(const double *F) {{ force_in = F; }}
+'''
+    }
 int {prefix}scene_init(void) {{
   if (!ready) {{
     ready = !(prepare(&F_RHS) || prepare(&F_JAC) || prepare(&F_TIP) || prepare(&F_MOTION) || prepare(&F_OUT));
@@ -1210,8 +1230,9 @@ clean:
 """
 
 
-def export_c(scene, out, substeps: int | None = None, log=None) -> Path:
-    """Write the scene's C program into `out` (new or empty folder); returns the folder."""
+def export_c(scene, out, substeps: int | None = None, log=None, fmu: bool = False) -> Path:
+    """Write the scene's C program into `out` (new or empty folder), with fmu=True also
+    out/<name>.fmu (runtime/export/fmu.py); returns the folder."""
     from axbeam.runtime.integrate.simulate import Problem
 
     out = Path(out)
@@ -1236,6 +1257,10 @@ def export_c(scene, out, substeps: int | None = None, log=None) -> Path:
     (out / f"{prefix}solver.c").write_text(source)
     (out / "simulate.c").write_text(_program(prefix, P, substeps or _default_substeps(P)))
     (out / "Makefile").write_text(_makefile(prefix))
+    if fmu:
+        from axbeam.runtime.export.fmu import write_fmu
+
+        write_fmu(P, out)
     return out
 
 
@@ -1253,11 +1278,15 @@ def export_c_cli(args) -> int:
     scene = load_scene(args.scene, args.set)
     out = Path(args.out)
     with staging(out) as tmp:  # all or nothing
-        export_c(scene, tmp)
+        export_c(scene, tmp, fmu=getattr(args, "fmu", False))
         _refuse_out(out)  # still new or empty
     print(
         f"wrote {out}: `make -C {out}` builds ./simulate (CSV t,{','.join(output_names(scene))} at the "
         f"scene's output times; Radau IIA at the scene's tolerances, or --method rk4) and "
         f"lib{scene_prefix(out)}scene.a"
     )
+    if getattr(args, "fmu", False):
+        from axbeam.runtime.export.fmu import fmu_name
+
+        print(f"wrote {out / fmu_name(scene)} (FMI 2.0, model exchange and co-simulation)")
     return 0
