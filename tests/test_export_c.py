@@ -304,7 +304,7 @@ def test_no_uninitialised_reads(built):
         pytest.skip("needs valgrind")
     out, _ = built
     run = subprocess.run(
-        [valgrind, "--error-exitcode=9", "-q", str(out / "simulate"), "--columns", "F"],
+        [valgrind, "--error-exitcode=9", "-q", str(out / "simulate"), "--columns", "F", "--rtol", "1e-6"],
         capture_output=True,
         text=True,
         timeout=300,

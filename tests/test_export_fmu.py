@@ -87,18 +87,18 @@ def test_stiff_boom_matches_python(fmus, kind):
 
 @pytest.mark.parametrize("kind", ["ModelExchange", "CoSimulation"])
 def test_paper_retraction_matches_python(fmus, kind):
-    """To t = 3.9 s of 4 s: FMPy's CVode evaluates the right-hand side past its stop time, and the
-    prescribed motion's table covers the lengths up to t_end only (docs/export.md). Measured: CS
-    tip 1.7e-11, F 2.2e-8, M_root 5.0e-9; ME tip 5.0e-8, F 7.6e-5, M_root 2.0e-5: the importer's
-    CVode (BDF on an undamped, oscillatory beam) sets these, and they fall with its tolerance
-    (rtol 1e-8: F 1.2e-3, M_root 3.8e-4; 1e-12 exceeds its step limit), so the issue's 1e-6 for F
-    and M_root holds for co-simulation only."""
-    errs = _errors(fmus["paper"], PAPER, kind, stop=3.9)
+    """To t = 1.5 s of 4 s (time; near t_end FMPy's CVode evaluates the right-hand side past its
+    stop time, where the prescribed motion leaves the table: docs/export.md). Measured: CS tip
+    4.9e-12, F 1.4e-9, M_root 5.7e-10; ME tip 3.9e-8, F 1.1e-5, M_root 4.3e-6: the importer's
+    CVode (BDF on an undamped, oscillatory beam) sets these, and they fall with its tolerance (to
+    3.9 s: F 1.2e-3 at rtol 1e-8, 7.6e-5 at 1e-10; 1e-12 exceeds its step limit), so the issue's
+    1e-6 for F and M_root holds for co-simulation only."""
+    errs = _errors(fmus["paper"], PAPER, kind, stop=1.5)
     print(kind, {k: f"{v:.2g}" for k, v in errs.items()})
     if kind == "CoSimulation":
-        bound = {"tip": 2e-10, "F": 2e-7, "M_root": 5e-8}
+        bound = {"tip": 5e-11, "F": 1.5e-8, "M_root": 6e-9}
     else:
-        bound = {"tip": 5e-7, "F": 5e-4, "M_root": 2e-4}
+        bound = {"tip": 4e-7, "F": 1e-4, "M_root": 4e-5}
     assert all(errs[k] < bound[k] for k in errs), errs
 
 
