@@ -85,8 +85,13 @@ def test_adiabatic_matches_cvodes_on_shipped_prescribed_scenes(name):
     assert np.max(np.abs(r.W - ref.W)) < BALANCE[name] * np.max(np.abs(ref.E))
     if pb.scene.effects.damping:
         assert r.D[-1] > 0 and np.max(np.abs(r.D - ref.D)) < BALANCE[name] * np.max(np.abs(ref.E))
-    # far fewer steps than the fastest mode asks of Adams
-    assert r.stats["nsteps"] <= (pb.t_out.size - 1) * 2
+    # far fewer steps than the fastest mode asks of Adams (17 000 on the paper retraction at this
+    # rtol): 4 per output interval, which W and D's error control sets (issue 22; xi alone took 2)
+    assert r.stats["nsteps"] <= (pb.t_out.size - 1) * 4
+    # W and D under the error control: the balance within rtol (measured 1.3e-13 to 6.2e-9), and
+    # the energy estimate not optimistic (estimate / balance measured 1.0-1.1; 0.4 with damping)
+    assert r.energy_error < 1e-8 and r.stats["energy_error_estimate"] <= 1e-8
+    assert r.stats["energy_error_estimate"] >= 0.3 * r.energy_error or r.energy_error < 1e-12
     # the estimate is honest: tip error / estimate measured 0.6-1.1 on the paper runs; where the
     # reference's own error is larger (REFERENCE_ERROR) the tip error is that
     floor = REFERENCE_ERROR.get(name, 5e-11)
@@ -96,12 +101,15 @@ def test_adiabatic_matches_cvodes_on_shipped_prescribed_scenes(name):
 def test_adiabatic_estimate_is_not_optimistic_before_the_asymptotic_range():
     """On the paper retraction 100 / 200 / 400 steps are not yet in the 4th-order range (the errors
     fall 8.8x per doubling, not 16x): the 2^4 - 1 estimate took 400 steps at rtol 1e-8 with a tip
-    error of 1.3e-8 > rtol. With the observed order (measured 3.08) the run goes on to 800 steps:
-    tip error 1.0e-9, estimate 1.7e-9."""
+    error of 1.3e-8 > rtol; with the observed order (3.08) xi alone was accepted at 800 steps (tip
+    1.0e-9, estimate 1.7e-9). W and D converge with a larger constant (the balance was 9.5e-8 at 800
+    steps): under their control (issue 22) the run goes on to 1600 steps, where the energy estimate
+    6.8e-9 meets the balance 6.2e-9 and xi's 7.7e-11 its tip error 6.9e-11."""
     pb, ref = problem("paper-retraction"), reference("paper-retraction")
     r = simulate(pb.scene, problem=pb, method="adiabatic", rtol=1e-8)
-    assert r.stats["nsteps"] == 800 and 2.8 < r.stats["observed_order"] < 3.4, r.stats
+    assert r.stats["nsteps"] == 1600 and 3.4 < r.stats["observed_order"] < 4.0, r.stats
     assert rel(r.tip, ref.tip) < 1e-8 and r.stats["error_estimate"] > rel(r.tip, ref.tip) / 2
+    assert r.energy_error < 1e-8 and r.stats["energy_error_estimate"] > r.energy_error / 2
 
 
 @pytest.mark.parametrize("p", [1.5, 2.0, 3.0, 3.7])
@@ -257,7 +265,7 @@ def test_adiabatic_error_control_stops_at_a_rounding_floor(monkeypatch):
     from types import SimpleNamespace
 
     t = np.linspace(0.0, 1.0, 11)
-    pb = SimpleNamespace(n=1, t_out=t)
+    pb = SimpleNamespace(n=1, t_out=t, outputs=lambda t, X: np.ones((t.size, 5)))  # E = 1; W = D = 0
     monkeypatch.setattr(ad, "Frame", lambda problem: None)
 
     def runs(floor):

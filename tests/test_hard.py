@@ -147,6 +147,33 @@ def test_damped_retraction_to_one_percent_goes_implicit():
     assert r.energy_error < 1e-6
 
 
+def test_undamped_retraction_to_one_percent_completes_under_auto():
+    """The same retraction undamped (issue 22): Adams would need ~2e6 steps (more than the default
+    max_steps between two outputs); `auto` sees the fastest mode turn through ~13 000 cycles per unit
+    of ln l (Problem.phase_ratio > 1500) and takes the adiabatic method, whose error control covers
+    W and D: the balance holds to rtol = 1e-8 (measured 4.5e-10 with 32 000 steps, 16 per output
+    interval; asserted 5e-9), and xi's estimate is below rtol too."""
+    r = axbeam.simulate(
+        scene(t_end=2.0, dt_out=0.001, motion__l="0.025 + 2.475*(1 - t/2)**2", solver__rtol=1e-8, solver__atol=1e-10)
+    )
+    assert r.success, r.message
+    assert r.method == "adiabatic" and "auto_fallback" not in r.stats
+    assert r.problem.phase_ratio() > 1e4
+    assert abs(r.l[-1] / 0.025 - 1) < 1e-12
+    assert r.energy_error < 5e-9
+    assert r.stats["error_estimate"] <= 1e-8 and r.stats["energy_error_estimate"] <= 1e-8
+
+
+def test_paper_retraction_keeps_adams_under_auto():
+    """Below the phase ratio (paper retraction: 481) Adams is the faster at equal accuracy and auto
+    keeps it."""
+    scene_ = axbeam.load_scene(ROOT / "scenes" / "paper-retraction.toml")
+    from axbeam.runtime.integrate.simulate import Problem
+
+    p = Problem(scene_)
+    assert 400 < p.phase_ratio() < 600 and p.choose_method() == "cvodes-adams"
+
+
 def test_n40_moving_beam_holds_the_energy_balance():
     """n = 40 clamped-mass, every effect of the kinematics (convection, shape_rate, tip body),
     deploying at 0.5 m/s for 0.01 s: the balance (issue 9 asks 1e-7) measured 2.5e-10 at rtol 1e-10

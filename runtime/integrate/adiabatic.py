@@ -32,8 +32,9 @@ states), which computes one mode of each conjugate pair and mirrors the other.
 
 Error control (adiabatic_flow): two probes without the forms (one step per four and per two output
 intervals) predict the step count; the run at that count (with the forms) is compared with a run
-at half its steps, err ~ max|xi_s - xi_s/2| / (2^p - 1) with p the order the runs show (at most 4),
-accepted at rtol max|xi| or refined (W and D are not compared).
+at half its steps (with the forms too), err ~ max|xi_s - xi_s/2| / (2^p - 1) with p the order the
+runs show (at most 4), accepted at rtol max|xi| and, for W and D alike, at rtol max E, or refined:
+the energy balance E - E(0) = W - D then checks the run at the requested tolerance.
 """
 
 from __future__ import annotations
@@ -583,6 +584,21 @@ def _difference(fine: np.ndarray, coarse: np.ndarray, n: int) -> float:
     return float(np.max(np.abs(fine[both, :n] - coarse[both, :n]))) / scale
 
 
+def _energy_difference(fine: np.ndarray, coarse: np.ndarray, n: int, scale: float) -> float:
+    """max(|W_f - W_c|, |D_f - D_c|) at the output times of the coarse run, relative to scale (max E
+    of the fine run); NaN if either is not finite there."""
+    both = np.all(np.isfinite(coarse), axis=1)
+    d = np.abs(fine[both, 2 * n :] - coarse[both, 2 * n :])
+    return float(np.max(d)) / max(scale, 1e-300) if np.all(np.isfinite(d)) else math.nan
+
+
+def _energy_scale(problem, X: np.ndarray) -> float:
+    """max |E| over a run's states (the denominator of the energy balance error, Result.energy_error)."""
+    if not np.all(np.isfinite(X)):
+        return math.nan
+    return float(np.max(np.abs(problem.outputs(problem.t_out, X)[:, 4])))
+
+
 def _steps_for(err: float, spo: float, rtol: float, order: float = 4.0) -> int:
     """Steps per output interval (a power of 2, at least 1) that bring an error err at spo steps
     per interval to rtol at the given order, with a 1.2 margin on the step."""
@@ -619,7 +635,11 @@ def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tupl
     stops reducing the difference (order < 2 between runs with the forms, or between any runs when
     the difference is below ROUNDING_DIFF), the runs differ by the frame's rounding, not by the
     steps (hermite-fe at 16 / 64 elements: ~2e-10 / a few 1e-7): the fine run is returned, with
-    stats "rounding_limited" saying so, instead of refining without end."""
+    stats "rounding_limited" saying so, instead of refining without end.
+
+    W and D are under the same control: the run at s and one at s/2, both with the forms, give
+    err_E ~ max(|ΔW|, |ΔD|) / (2^p - 1) relative to max E of the run (the energy balance's own
+    scale), which must also be at most rtol (stats "energy_error_estimate")."""
     frame = Frame(problem)
     n, intervals = problem.n, problem.t_out.size - 1
     # (steps per output interval, states) from coarse to fine, compared on xi only
@@ -631,6 +651,8 @@ def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tupl
     if diffs:  # the probes' difference: r = 2
         s = max(s, _steps_for(diffs[0] / 15, chain[-1][0], rtol))
     err = math.nan
+    with_forms: dict = {}  # steps per output interval -> a run with the forms (W, D)
+    energy_steps = 0  # steps of the runs made only for W and D
     while True:
         if s > max_steps:
             raise SolverError(
@@ -638,25 +660,41 @@ def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tupl
                 f"output interval; {s} would exceed `solver.max_steps` = {max_steps}: raise it, "
                 f"loosen `solver.rtol` or use \"auto\""
             )
-        for spo, forms in ((s // 2, False), (s, True)):
-            if spo > chain[-1][0]:  # the partner at s/2 when the chain has none
-                chain.append((spo, run(problem, x0, frame, spo, forms=forms)))
+        for spo in (s // 2, s):
+            if spo > chain[-1][0]:  # the partner at s/2 when the chain has none (with the forms)
+                chain.append((spo, run(problem, x0, frame, spo)))
+                with_forms[float(spo)] = chain[-1][1]
                 diffs.append(_difference(chain[-1][1], chain[-2][1], n))
         fine = chain[-1][1]
+        half_level = s / 2
+        if half_level not in with_forms:  # W and D at s/2: the chain's partner was a probe without them
+            half = run(problem, x0, frame, s // 2) if s >= 2 else run(problem, x0, frame, 1, stride=2)
+            with_forms[half_level] = half
+            energy_steps += half_level * intervals
         levels = [spo for spo, _ in chain]
         order = _observed_order(levels, diffs) if len(diffs) >= 2 else 4.0
         err = diffs[-1] / (2**order - 1)
-        total = sum(levels) * intervals
+        scale = _energy_scale(problem, fine)
+        # W and D converge at their own, often lower, order in this range (the 1 % retraction: the
+        # differences fall 2.1x, 3.3x, 10x per doubling while xi's fall 30x): from the last three
+        # levels with the forms, else 4 (as for xi; xi's own order is no guide: near its rounding
+        # floor it reads 1)
+        lv = sorted(k for k in with_forms if k <= s)[-3:]
+        dE = [_energy_difference(with_forms[b], with_forms[a], n, scale) for a, b in zip(lv[:-1], lv[1:])]
+        order_E = _observed_order(lv, dE) if len(dE) == 2 else 4.0
+        err_E = dE[-1] / (2**order_E - 1)
+        total = sum(levels) * intervals + energy_steps
         stats = {
             "nsteps": s * intervals,
             "steps_per_output": s,
             "error_estimate": err,
+            "energy_error_estimate": err_E,
+            "energy_observed_order": order_E,
             "nsteps_total": int(total),
             "observed_order": order,
         }
-        # on xi against max|xi| (W and D converge at the same order with a larger constant: their
-        # balance is reported, as for every method, not controlled; README "adiabatic")
-        if err <= rtol and np.all(np.isfinite(fine)):
+        # xi against max|xi|, W and D against max E
+        if err <= rtol and err_E <= rtol and np.all(np.isfinite(fine)):
             return fine, stats
         # differences that do not fall (order < 2) among runs with the forms, or at any level once
         # they are small (a run far from converged differs by O(1), not by 1e-4 of max|xi|)
@@ -666,4 +704,7 @@ def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tupl
                 f"max|xi| (rtol = {rtol:g}): the frame's rounding"
             )
             return fine, stats
-        s = max(2 * s, _steps_for(err, s, rtol, order))
+        if np.isfinite(err_E) and err_E / rtol > err / rtol:
+            s = 2 * s  # W's order is erratic before its asymptotic range: one doubling at a time
+        else:
+            s = max(2 * s, _steps_for(err, s, rtol, order))

@@ -9,6 +9,7 @@ integrated, not summed afterwards:
 from __future__ import annotations
 
 import threading
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -24,6 +25,11 @@ from axbeam.runtime.system.coefficients import DEGREE_STEP, CoefficientTable, ma
 
 _GLUES: dict = {}  # glue graphs by (model, motion, degree): a scene with new numbers reuses them
 
+# auto takes the adiabatic method for an undamped eigen basis under prescribed motion above this
+# phase_ratio: with W and D under its error control it is then the faster (measured at rtol 1e-8,
+# clamped-mass n = 4, load ~4: ratio 481 (paper retraction) 0.32x Adams' speed, 870 0.58x,
+# 2344 1.6x, 5395 2.7x; the 1 % retraction, ~13 000, completes where Adams stops; docs/results.md)
+ADIABATIC_PHASE_RATIO = 1500.0
 METHODS = ("auto", "exact", "cvodes-adams", "cvodes-bdf", "lsoda", "radau", "bdf", "dop853", "adiabatic")
 _SCIPY = {"lsoda": "LSODA", "radau": "Radau", "bdf": "BDF", "dop853": "DOP853"}
 _IMPLICIT = {"radau", "bdf", "lsoda"}
@@ -61,6 +67,8 @@ class Result:
     problem: object = field(default=None, repr=False)  # the compiled system, for sol(t)
     _loads: tuple | None = field(default=None, repr=False)  # (M_root, Q_root) once asked for
     _static: np.ndarray | None = field(default=None, repr=False)  # tip_static once asked for
+    t_events: list | None = None  # simulate(events=...): one array of times per event (solve_ivp's)
+    y_events: list | None = None  # the states there, one (count, len(y)) array per event
 
     @property
     def M_root(self) -> np.ndarray | None:
@@ -111,7 +119,8 @@ class Result:
 
     @property
     def success(self) -> bool:
-        return self.status == 0
+        """status >= 0: finished (0) or stopped by a terminal event (1), as solve_ivp."""
+        return self.status >= 0
 
     @property
     def y(self) -> np.ndarray:
@@ -472,6 +481,18 @@ class Problem:
             raise SceneError("`initial.V0`: mode 1 has no elastic energy at l(0)")
         return direction * (-b + np.sqrt(b * b + 4 * a * V0)) / (2 * a)
 
+    def phase_ratio(self) -> float:
+        """Cycles of the fastest mode over the run (∫ω_n dt / 2π, what Adams' steps follow) per unit
+        of the frame's turning (Σ|Δ ln l|, what the adiabatic method's steps follow), on 2001 points
+        of a prescribed motion (eigen bases: ω_n = β_n² sqrt(EI/ρA)/l²)."""
+        t = np.linspace(0.0, self.scene.time.t_end, 2001)
+        l = self.motion(t)[0]
+        beta = self.basis.roots_many(l)[:, -1]
+        omega = beta**2 * np.sqrt(self.scene.beam.EI / self.scene.beam.rho_A) / l**2
+        cycles = float(np.sum((omega[1:] + omega[:-1]) * np.diff(t)) / (4 * np.pi))
+        turning = float(np.sum(np.abs(np.diff(np.log(l)))))
+        return cycles / turning if turning > 0 else math.inf
+
     def choose_method(self) -> str:
         """The exact flow at a fixed length; else Adams for the undamped (oscillatory) beam and BDF
         when damping makes it stiff.
@@ -483,11 +504,16 @@ class Problem:
         265k BDF steps against 159k Adams steps), so Adams stays the choice, except for hermite-fe
         under prescribed motion: its fastest element mode grows as elements^2 and sets Adams'
         steps, while the adiabatic method's do not depend on the mesh (l = 2 -> 1 m at rtol 1e-9:
-        1.7x / 5.0x / 10x faster at 2 / 4 / 8 elements)."""
+        1.7x / 5.0x / 10x faster at 2 / 4 / 8 elements), and for an eigen basis when the fastest
+        mode turns through more than ADIABATIC_PHASE_RATIO cycles per unit of ln l (retractions to a
+        few % of l0, long holds), where Adams' steps follow the fastest mode and the adiabatic
+        method's the frame."""
         if self.fixed_length:
             return "exact"
         if not (self.scene.effects.damping or self.scene.effects.mass_damping):
-            return "adiabatic" if self.prescribed and not self.basis.is_eigen else "cvodes-adams"
+            if self.prescribed and (not self.basis.is_eigen or self.phase_ratio() > ADIABATIC_PHASE_RATIO):
+                return "adiabatic"
+            return "cvodes-adams"
         x0 = self.initial_state()
         times = [0.0] if not self.prescribed else [0.0, self.scene.time.t_end / 2, self.scene.time.t_end]
         rate = max(np.max(np.abs(np.linalg.eigvals(self.jac_c(t, x0, self.params)[0]).real)) for t in times)
@@ -520,16 +546,22 @@ def simulate(
     max_steps: int | None = None,
     overrides=None,
     t_eval=None,
+    events=None,
 ) -> Result:
     """Run a scene; returns a Result (never raises for a failed integration, only for bad input).
 
     method, rtol, atol, max_steps override the scene's [solver] keys; overrides (a dict or a list
     of "KEY=VALUE" strings) any key, re-validated; t_eval the output times (an increasing array
-    from 0 to at most time.t_end, as solve_ivp's t_eval) instead of every time.dt_out."""
+    from 0 to at most time.t_end, as solve_ivp's t_eval) instead of every time.dt_out; events a
+    callable g(t, y) or a named event, or a list of them (runtime/integrate/events.py): the
+    Result's t_events, y_events; a terminal one ends the outputs there (status 1)."""
+    from axbeam.runtime.integrate import events as ev
+
     scene, problem, method = start_run(scene, method, problem, log, rtol, atol, max_steps, overrides)
+    wanted = [ev.resolve(e, problem) for e in ev.as_list(events)]
     x0 = problem.initial_state()
     if t_eval is None:
-        return finish_run(problem, scene, x0, *integrate_run(problem, scene, method, x0))
+        return _with_events(finish_run(problem, scene, x0, *integrate_run(problem, scene, method, x0)), wanted)
     t = np.asarray(t_eval, float)
     t_end = scene.time.t_end
     if not (t.ndim == 1 and t.size >= 2 and t[0] == 0 and np.all(np.diff(t) > 0) and t[-1] <= t_end):
@@ -539,9 +571,27 @@ def simulate(
         )
     saved, problem.t_out = problem.t_out, t
     try:
-        return finish_run(problem, scene, x0, *integrate_run(problem, scene, method, x0))
+        return _with_events(finish_run(problem, scene, x0, *integrate_run(problem, scene, method, x0)), wanted)
     finally:
         problem.t_out = saved
+
+
+def _with_events(result: Result, wanted: list) -> Result:
+    """result with t_events, y_events; cut after the first terminal event (status 1)."""
+    if not wanted or result.status < 0:
+        return result
+    from axbeam.runtime.integrate.events import find
+
+    implicit = result.method == "cvodes-bdf" or result.method in _IMPLICIT
+    result.t_events, result.y_events, stop = find(result, wanted, implicit)
+    if stop is not None:
+        keep = result.t <= stop
+        for name in ("t", "l", "U", "F", "tip", "E", "W", "D", "xi", "xidot", "beta"):
+            value = getattr(result, name)
+            if value is not None:
+                setattr(result, name, value[keep])
+        result.status, result.message = 1, f"a terminal event occurred at t = {stop:.9g} s"
+    return result
 
 
 def start_run(scene, method, problem, log, rtol, atol, max_steps, overrides):
