@@ -369,9 +369,8 @@ def _floquet(args) -> int:
     from axbeam.runtime.studies.stability import UNSTABLE, floquet
     from axbeam.scene import load_scene
 
-    _refuse_hub(args)
-
     if args.chart is not None:
+        _refuse_hub(args)  # a stability chart varies l(t) only; the hub's is not charted yet
         from axbeam.runtime.studies.chart import chart_cli
 
         return chart_cli(args)

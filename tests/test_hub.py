@@ -319,7 +319,7 @@ def test_tools_without_the_hub_refuse_a_hub_scene(tmp_path):
     path.write_text(text)
     extra = {
         "linearize": ["--l", "1.0"],
-        "floquet": ["--period", "1.0"],
+        "floquet": ["--chart", "a=0:0.1:2,Omega=1:2:2", "--lm", "1.0", "--out", str(tmp_path / "floquet")],
         "sweep": ["--grid", "beam.EI=50:100:2", "--out", str(tmp_path / "sweep")],
         "fit": ["--data", str(tmp_path / "data.csv"), "--params", "beam.EI", "--out", str(tmp_path / "fit")],
     }
@@ -330,10 +330,9 @@ def test_tools_without_the_hub_refuse_a_hub_scene(tmp_path):
     # and the Python entry points, one line each (SceneError), never a wrong answer
     from axbeam.runtime.control import ocp
     from axbeam.runtime.studies.linearize import linearize
-    from axbeam.runtime.studies.stability import floquet
 
     hub_scene = axbeam.load_scene(path)
-    for call in (lambda: ocp.dynamics(hub_scene), lambda: linearize(hub_scene, 1.0), lambda: floquet(hub_scene, 1.0)):
+    for call in (lambda: ocp.dynamics(hub_scene), lambda: linearize(hub_scene, 1.0)):
         with pytest.raises(SceneError, match="does not support a rotating hub yet"):
             call()
 
@@ -411,3 +410,34 @@ def test_a_turning_hub_without_axial_stress_warns():
     with pytest.warns(UserWarning, match="axial_stress = false with a turning hub"):
         r = axbeam.run(spin)
     assert r.success and r.energy_error < 1e-9
+
+
+def test_floquet_multipliers_of_a_periodic_hub_against_direct_integration():
+    """θ(t) = 1.5 t + 0.2 sin 3t (a spin whose rate is modulated with P = 2π/3) at fixed length:
+    the monodromy of (ξ, ξ̇) over P from the Jacobian route (stability.floquet) against its columns
+    by integrating the right-hand side itself (DOP853 from ξ = e_k). (The model without
+    axial_stress, already built for the softening test: the Floquet route is what is checked.)"""
+    from scipy.integrate import solve_ivp
+
+    from axbeam.runtime.integrate.simulate import Problem
+    from axbeam.runtime.studies.stability import floquet
+
+    P = 2 * np.pi / 3
+    sets = ["beam.M_L=0", "modes.basis=clamped-free", "modes.n=2", "beam.rho_A=1", "beam.EI=1", "beam.l0=1"]
+    sets += ["motion.l=1", "hub.motion=prescribed", "hub.theta=1.5*t + 0.2*sin(3*t)", "effects.axial_stress=false"]
+    s = scene(*sets, "initial.xi=[0]", f"time.t_end={P!r}", f"time.dt_out={P!r}")
+    problem = Problem(s)
+    r = floquet(s, P, problem=problem, rtol=1e-12)
+    n = problem.n
+    rhs = lambda t, y: problem.rhs_c(t, y, problem.params)[0].copy()
+    ends = []
+    for y0 in [np.zeros(2 * n + 2)] + [np.r_[e, 0.0, 0.0] for e in np.eye(2 * n)]:
+        ends.append(solve_ivp(rhs, (0, P), y0, method="DOP853", rtol=1e-12, atol=1e-14).y[: 2 * n, -1])
+    direct = np.column_stack([e - ends[0] for e in ends[1:]])
+    err = np.max(np.abs(r["monodromy"] - direct)) / np.max(np.abs(direct))
+    # measured 8.8e-10 of the largest entry (the direct route at rtol 1e-12 and 1e-13 alike; the
+    # Jacobian route at rtol 1e-11: 1.2e-8); det − 1 = −1.7e-9 (Lagrangian: similar to a symplectic map)
+    assert err < 5e-9, err
+    assert abs(r["determinant"] - 1) < 1e-8
+    with pytest.raises(SceneError, match="`hub.theta` is not periodic"):
+        floquet(s.replace(**{"hub.theta": "1.5*t + 0.2*sin(2*t)"}), P)

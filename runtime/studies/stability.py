@@ -53,7 +53,9 @@ def frozen_spectrum(problem: Problem, l, U, Udot) -> np.ndarray:
 PERIODIC = 1e-9  # |x(t + k P) - x(t)| <= PERIODIC * scale of x, x = l, U, dU/dt (the scale of l: l0)
 
 
-def _check_periodic(scene, period: float, kinematics: ca.Function) -> None:
+def _check_periodic(
+    scene, period: float, kinematics: ca.Function, key: str = "motion.l", names=("l", "U = dl/dt", "dU/dt")
+) -> None:
     """Refuse a period P of a motion that is not periodic with it: l, U and dU/dt at 64 times t in
     [0, P) against t + k P, for k = 1 and for multiples up to max(P, t_end) / P (a P far below the
     motion's own time scale changes l by little in one period, but not in many: P = 1e-9 s of a
@@ -69,30 +71,48 @@ def _check_periodic(scene, period: float, kinematics: ca.Function) -> None:
     with np.errstate(all="ignore"):
         values = [np.asarray(v, float).ravel() for v in map_chunks(kinematics, [times], times.size)]
     half = base.size
-    scale = [max(scene.beam.l0, float(np.max(np.abs(values[0][:half]))))] + [
+    floor = scene.beam.l0 if key == "motion.l" else 1.0  # a length against l0, an angle's rate against 1
+    scale = [max(floor, float(np.max(np.abs(values[0][:half]))))] + [
         float(np.max(np.abs(v[:half]))) for v in values[1:]
     ]
     rate = scale[2] / scale[1] if scale[1] > 0 else 0.0  # the motion's own frequency, ~ |dU| / |U|
     nxt = scale[1:] + [scale[2] * rate]
     eps = np.finfo(float).eps
-    for name, v, s, d in zip(("l", "U = dl/dt", "dU/dt"), values, scale, nxt):
+    for name, v, s, d in zip(names, values, scale, nxt):
         a, b = v[:half], v[half:]
         tol = PERIODIC * s + 64 * eps * np.abs(later.ravel()) * d
         bad = ~(np.abs(b - a) <= tol)
         if bad.any():
             i = int(np.argmax(bad))
             raise SceneError(
-                f"`motion.l` is not periodic with `--period` {period!r}: {name} = {a[i]:.12g} at t = "
+                f"`{key}` is not periodic with `--period` {period!r}: {name} = {a[i]:.12g} at t = "
                 f"{base.ravel()[i]:.6g} s but {b[i]:.12g} at t + {ks[i // t0.size]:.6g} P = "
-                f"{later.ravel()[i]:.6g} s (tolerance {tol[i]:.2g}); give the period of l(t)"
+                f"{later.ravel()[i]:.6g} s (tolerance {tol[i]:.2g}); give the period of {key.split('.')[-1]}(t)"
             )
+
+
+def _check_hub_periodic(scene, period: float) -> None:
+    """A prescribed hub must repeat with the period too: its rate (the angle may grow, a steady spin)
+    and, under gravity, the angle itself up to whole turns (sin and cos of it)."""
+    if scene.hub.motion == "fixed":
+        return
+    t = ca.MX.sym("t")
+    th = scene.hub.theta(t, ca)
+    th = th if isinstance(th, ca.MX) else ca.MX(th) + 0 * t
+    Om = ca.jacobian(th, t)
+    Omd = ca.jacobian(Om, t)
+    rates = ca.Function("hub", [t], [Om, Omd, ca.jacobian(Omd, t)])
+    _check_periodic(scene, period, rates, "hub.theta", ("dθ/dt", "d²θ/dt²", "d³θ/dt³"))
+    if scene.effects.gravity:
+        turn = ca.Function("hub", [t], [ca.sin(th), ca.cos(th), Om])
+        _check_periodic(scene, period, turn, "hub.theta", ("sin θ", "cos θ", "dθ/dt"))
 
 
 def floquet(scene, period: float, problem: Problem | None = None, rtol: float = 1e-11) -> dict:
     """Monodromy matrix of (xi, xi') over one period of a periodic prescribed l(t), and its multipliers."""
-    from axbeam.runtime.system.hub import check_supported
-
-    check_supported(scene, "`axbeam floquet`")
+    hub = scene.hub is not None and scene.effects.hub_rotation
+    if hub and scene.hub.motion == "torque":
+        raise SceneError("`hub.motion` must be 'prescribed' or 'fixed' for Floquet multipliers (got 'torque')")
     if scene.motion.axial != "prescribed":
         raise SceneError("`motion.axial` must be 'prescribed' for Floquet multipliers (got 'force')")
     if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
@@ -101,12 +121,20 @@ def floquet(scene, period: float, problem: Problem | None = None, rtol: float = 
         raise SceneError(f"`--period` must be >= 1e-300 max(1 s, time.t_end) (got {period!r})")
     t, l, U, Udot = _kinematics(problem or scene)
     _check_periodic(scene, period, ca.Function("kinematics", [t], [l, U, Udot]))  # before any build
+    if hub:
+        _check_hub_periodic(scene, period)
     problem = problem or Problem(scene.replace(**{"time.t_end": period, "time.dt_out": period}))
     n = problem.n
     t, l, U, Udot = _kinematics(problem)
     Phi = ca.MX.sym("Phi", 2 * n, 2 * n)
     zero = ca.DM.zeros(n)
-    J = problem.model["jac_rhs_prescribed"](U, Udot, zero, zero, problem.table.expression(l))[: 2 * n, :]
+    if hub:  # the hub's glue (runtime/system/hub.py): its flexible rows are affine in (xi, xid) too
+        from axbeam.runtime.system.hub import glue
+
+        (t, x, _, p, _), _, jac = glue(problem, problem.ops["padded_degree"])
+        J = ca.substitute([jac[: 2 * n, : 2 * n]], [x, p], [ca.DM.zeros(x.numel()), ca.DM(problem.params)])[0]
+    else:
+        J = problem.model["jac_rhs_prescribed"](U, Udot, zero, zero, problem.table.expression(l))[: 2 * n, :]
     dae = {"t": t, "x": ca.vec(Phi), "ode": ca.vec(ca.mtimes(J, Phi))}
     integ = ca.integrator(
         "monodromy", "cvodes", dae, 0.0, [period], {"reltol": rtol, "abstol": rtol * 1e-3, "max_num_steps": 10**7}
