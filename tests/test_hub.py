@@ -268,8 +268,10 @@ def test_energy_balance_with_the_hub_torque(sets, base):
 
 
 def test_a_hub_at_rest_at_theta_zero_runs_the_model_without_the_hub():
-    plain = axbeam.simulate(scene(*ALL_SETS[:3]), method="cvodes-adams")
-    hub = axbeam.simulate(scene(*ALL_SETS, "hub.motion=fixed", "hub.theta=0"), method="cvodes-adams")
+    start = ("initial.xi=[0]", "initial.V0=0.01")  # mode 1 sized to V(ξ) − V(0) = 0.01 J, in both models
+    plain = axbeam.simulate(scene(*ALL_SETS[:3], *start), method="cvodes-adams")
+    hub = axbeam.simulate(scene(*ALL_SETS, *start, "hub.motion=fixed", "hub.theta=0"), method="cvodes-adams")
+    np.testing.assert_allclose(hub.xi[0], plain.xi[0], rtol=1e-13)
     assert hub.scene.effects.hub_rotation and hub.scene.effects.axial_stress  # at θ = 0 it adds nothing
     for name in ("tip", "F", "E"):
         a, b = getattr(plain, name), getattr(hub, name)

@@ -461,10 +461,10 @@ class Problem:
         xi = np.array(s.initial.xi, float)
         xid = np.array(s.initial.xidot, float)
         l0 = float(np.asarray(s.motion.l(0.0))) if self.prescribed else s.motion.l_init
-        if self.hub and (s.initial.xi_basis is not None or s.initial.V0 is not None):
+        if self.hub and s.initial.xi_basis is not None:
             raise SceneError(
-                "`initial.V0` and `initial.xi_basis` do not support a rotating hub yet; give initial.xi and "
-                "initial.xidot, or initial.static"
+                "`initial.xi_basis` does not support a rotating hub yet; give initial.xi and initial.xidot, "
+                "initial.V0 or initial.static"
             )
         if self.hub and s.initial.static:  # at rest in the hub's frame at the start's speeds
             from axbeam.runtime.system import hub
@@ -504,7 +504,21 @@ class Problem:
         discretised (K, M) at l(0), signed so that its tip deflection is positive."""
         coef, n = self.table(l0), self.n
         q = lambda xi: np.r_[l0, xi]
-        if direction is not None:
+        if self.hub:  # the hub model's functions, at rest at θ(0) (V does not depend on the rates)
+            hub = [0.0, np.sin(self.scene.hub.angle0), np.cos(self.scene.hub.angle0)]
+            hub += [self.scene.hub.r_h, self.scene.hub.J_h]
+            zero = np.zeros(n)
+            if direction is None and not self.basis.is_eigen:
+                from scipy.linalg import eigh
+
+                Mff = np.asarray(self.model["hub_mass"](zero, hub, coef))[2:, 2:]
+                rest = lambda xi: np.asarray(self.model["hub_rest"](xi, 0.0, zero, hub, coef)).ravel()[2:]
+                K = np.column_stack([rest(e) - rest(zero) for e in np.eye(n)])
+                direction = eigh((K + K.T) / 2, Mff)[1][:, 0]
+                direction *= np.sign(float(self.model["hub_tip"](direction, hub, coef)[0]))
+            direction = np.eye(n)[0] if direction is None else direction
+            V = lambda s: float(self.model["hub_energy"](s * direction, 0.0, zero, hub, coef)[2])
+        elif direction is not None:
             pass  # mode 1 of initial.xi_basis, projected
         elif self.basis.is_eigen:
             direction = np.eye(n)[0]
@@ -516,7 +530,8 @@ class Problem:
             K = np.column_stack([np.asarray(self.model["stiffness"](q(e), coef)).ravel()[1:] - k0 for e in np.eye(n)])
             direction = eigh((K + K.T) / 2, Mff)[1][:, 0]
             direction *= np.sign(float(self.model["tip"](q(direction), coef)))
-        V = lambda s: float(self.model["energy"](q(s * direction), np.zeros(n + 1), coef)[2])
+        if not self.hub:
+            V = lambda s: float(self.model["energy"](q(s * direction), np.zeros(n + 1), coef)[2])
         c0 = V(0.0)
         a = (V(1.0) + V(-1.0)) / 2 - c0
         b = (V(1.0) - V(-1.0)) / 2
