@@ -21,6 +21,7 @@ from axbeam.models import Model, ensure_model, parameter_vector, scene_basis, sc
 from axbeam.scene import MIN_LENGTH
 from axbeam.runtime.system.glue import CFunction, build_library, cached_library, graph_digest
 from axbeam.runtime.system.coefficients import DEGREE_STEP, CoefficientTable, map_chunks
+from axbeam.runtime.system.hub import HUB_COLUMNS
 
 _GLUES: dict = {}  # glue graphs by (model, motion, degree): a scene with new numbers reuses them
 
@@ -243,7 +244,7 @@ class Result:
         if self.sigma_root is not None:
             cols.update(sigma_root=self.sigma_root)
         if self.theta is not None:
-            cols.update({k: getattr(self, k) for k in ("theta", "omega", "tau", "tip_X", "tip_Y")})
+            cols.update({k: getattr(self, k) for k in HUB_COLUMNS})
         return cols
 
 
@@ -904,7 +905,7 @@ def _result(problem: Problem, X, status, message, method, stats) -> Result:
     if ok.any():
         out[ok] = problem.outputs(t[ok], X[ok])
     l, U, F, tip, E = out.T[:5]
-    spin = dict(zip(("theta", "omega", "tau", "tip_X", "tip_Y"), out.T[5:])) if problem.hub else {}
+    spin = dict(zip(HUB_COLUMNS, out.T[5:])) if problem.hub else {}
     if problem.prescribed:
         xi, xid = X[:, :n], X[:, n : 2 * n]
     else:

@@ -21,9 +21,18 @@ from axbeam.errors import SceneError
 
 from .coefficients import CoefficientTable, map_chunks
 
-__all__ = ["accelerations", "glue", "outputs", "check_supported", "hub_states", "HUB_COLUMNS"]
+__all__ = [
+    "accelerations",
+    "angle_at",
+    "check_supported",
+    "glue",
+    "hub_states",
+    "outputs",
+    "static_xi",
+    "HUB_COLUMNS",
+]
 
-HUB_COLUMNS = ("theta", "omega", "tau", "tip_X", "tip_Y")
+HUB_COLUMNS = ("theta", "omega", "tau", "tip_X", "tip_Y")  # Result's and trajectory.csv's, in this order
 
 
 def hub_states(scene) -> int:
