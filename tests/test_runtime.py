@@ -98,7 +98,7 @@ BALANCE = {  # bound on max|E - E(0) - W + D| / max E, per shipped scene (see th
     "gravity-damping-inertia": 3e-7,
     "free-vibration": 1e-7,
     "rp-arm-slew": 6e-12,  # the hub's slew (measured 6.0e-13; W holds the torque's work)
-    "inclined-boom": 1e-10,  # gravity along the 60° beam (measured 1.1e-11)
+    "inclined-boom": 2e-11,  # gravity along the 60° beam (measured 1.8e-12)
 }
 
 
