@@ -218,6 +218,8 @@ def test_columns_are_selected_by_name(boom):
     some = _columns(run.stdout)
     for name in ("tip", "F", "M_root"):
         np.testing.assert_array_equal(some[name], full[name])
+    helped = subprocess.run([str(out / "simulate"), "--help"], capture_output=True, text=True)
+    assert helped.returncode == 0 and helped.stdout.startswith("usage: ") and "M_root" in helped.stdout
     for bad in ("tip,bogus", "tip,tip", "sigma"):
         run = subprocess.run([str(out / "simulate"), "--columns", bad], capture_output=True, text=True)
         err = run.stderr.splitlines()

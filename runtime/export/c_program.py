@@ -987,7 +987,8 @@ def _program(prefix: str, P, substeps: int) -> str:
      --max-steps K      most steps between two output times (default: the scene's solver.max_steps)
      --method rk4       fixed-step RK4 with --substeps S steps per output interval (default {substeps});
                         a bare number SUBSTEPS means --method rk4 --substeps SUBSTEPS
-     --stats            counters on stderr at the end: steps, rejected, fevals, jevals
+     --stats            counters on stderr at the end: steps, rejected, fevals, jevals, lus
+     --help             this usage line and the column names
            ./simulate --coef L     prints coef and dcoef/dl at length L [m] ({prefix}coef)
    Exit status: 0 done; 1 the integration failed (a generated function failed, l left the table,
    too many steps, or a value stopped being finite or the tip deflection exceeded l0: the message
@@ -1087,6 +1088,12 @@ int main(int argc, char **argv) {{
   for (int a = 1; a < argc; ++a) {{
     const char *o = argv[a], *v = a + 1 < argc ? argv[a + 1] : NULL;
     if (strcmp(o, "--stats") == 0) {{ stats = 1; continue; }}
+    if (strcmp(o, "--help") == 0) {{
+      printf("usage: %s [--columns A,B,...] [--method radau|rk4] [--rtol R] [--atol A] [--max-steps K] [--substeps S] "
+             "[--stats] [SUBSTEPS] | --coef L\\ncolumns: t,%s (units in {prefix}scene.h; the options in simulate.c)\\n",
+             prog, "{names[2:]}");
+      return finish();
+    }}
     if (strncmp(o, "--", 2) != 0) {{                  /* the positional SUBSTEPS */
       if (positional++) return usage(prog, "too many arguments", o);
       if (!count(o, MAX_SUBSTEPS, &substeps))
