@@ -203,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ADDRESS",
         help="run the tasks on a Dask scheduler (tcp://HOST:PORT, or `local` for a LocalCluster of --jobs workers)",
     )
-    p.set_defaults(handler=_lazy("axbeam.runtime.studies.sweep", "sweep_cli", hub=False))
+    p.set_defaults(handler=_lazy("axbeam.runtime.studies.sweep", "sweep_cli"))
 
     p = sub.add_parser(
         "fit",

@@ -322,10 +322,9 @@ def test_tools_without_the_hub_refuse_a_hub_scene(tmp_path):
     extra = {
         "linearize": ["--l", "1.0"],
         "floquet": ["--chart", "a=0:0.1:2,Omega=1:2:2", "--lm", "1.0", "--out", str(tmp_path / "floquet")],
-        "sweep": ["--grid", "beam.EI=50:100:2", "--out", str(tmp_path / "sweep")],
         "fit": ["--data", str(tmp_path / "data.csv"), "--params", "beam.EI", "--out", str(tmp_path / "fit")],
     }
-    for command in ("linearize", "optimize", "export", "accuracy", "floquet", "sweep", "fit"):
+    for command in ("linearize", "optimize", "export", "accuracy", "floquet", "fit"):
         argv = [command, str(path), *extra.get(command, ["--out", str(tmp_path / command)])]
         assert cli.main(argv) == 2, command
         assert not (tmp_path / command).exists()
@@ -443,3 +442,24 @@ def test_floquet_multipliers_of_a_periodic_hub_against_direct_integration():
     assert abs(r["determinant"] - 1) < 1e-8
     with pytest.raises(SceneError, match="`hub.theta` is not periodic"):
         floquet(s.replace(**{"hub.theta": "1.5*t + 0.2*sin(2*t)"}), P)
+
+
+def test_sweep_of_a_hub_scene_reports_the_torque(tmp_path):
+    import csv
+
+    from axbeam import cli
+
+    path = tmp_path / "spin.toml"
+    path.write_text((ROOT / "scenes" / "rp-arm-slew.toml").read_text())
+    sets = ["time.t_end=0.3", "modes.n=2", "beam.M_L=0", "modes.basis=clamped-free", "initial.static=false"]
+    sets += ["initial.xi=[0]", "effects.axial_stress=false"]  # the model the softening test built
+    out = tmp_path / "sw"
+    argv = ["sweep", str(path), "--grid", "hub.J_h=0:0.2:2", *[a for k in sets for a in ("--set", k)]]
+    assert cli.main([*argv, "--jobs", "1", "--out", str(out)]) == 0
+    rows = list(csv.DictReader(open(out / "sweep.csv")))
+    assert [r["status"] for r in rows] == ["0", "0"] and all(r["max_abs_M_root"] == "nan" for r in rows)
+    # θ is prescribed, so J_h changes the torque alone, by J_h θ̈: the peak |τ| is at t_end on this
+    # rising part of the cycloid, θ̈(0.3) = (π²/4) sin(0.3π). Measured 1.8e-8 relative: the work W
+    # (through τ) is in CVODES' error test, so the two runs take other steps (rtol 1e-10)
+    tau = [float(r["max_abs_tau"]) for r in rows]
+    np.testing.assert_allclose(tau[1] - tau[0], 0.2 * np.pi**2 / 4 * np.sin(0.3 * np.pi), rtol=1e-7)

@@ -108,7 +108,7 @@ def dynamics(scene, l_range: tuple[float, float] | None = None) -> ca.Function:
     """xdot = f(x, F) for x = (l, xi, U, xidot); the table spans l_range (default: l0/20 to l0)."""
     from axbeam.runtime.system.hub import check_supported
 
-    check_supported(scene, 'optimal control (ocp.dynamics)')
+    check_supported(scene, "optimal control (ocp.dynamics)")
     return ForceModel(scene, l_range).dynamics()
 
 

@@ -235,7 +235,7 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
     `out` (if given). Returns the summary (a dict). Infeasible limits raise SceneError."""
     from axbeam.runtime.system.hub import check_supported
 
-    check_supported(scene, '`axbeam optimize`')
+    check_supported(scene, "`axbeam optimize`")
     o = scene.ocp
     if o is None:
         raise SceneError(f"{Path(scene.source).name} has no [ocp] table (keys ocp.l_end, ocp.T, ...: docs/scenes.md)")

@@ -500,7 +500,7 @@ def export_c(scene, out, substeps: int | None = None, log=None) -> Path:
     from axbeam.runtime.integrate.simulate import Problem
     from axbeam.runtime.system.hub import check_supported
 
-    check_supported(scene, '`axbeam export`')
+    check_supported(scene, "`axbeam export`")
 
     out = Path(out)
     _refuse_out(out)

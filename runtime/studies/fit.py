@@ -202,7 +202,7 @@ def fit(scene, names, t, tip, theta0=None, progress=None) -> dict:
 
     from axbeam.runtime.system.hub import check_supported
 
-    check_supported(scene, '`axbeam fit`')
+    check_supported(scene, "`axbeam fit`")
 
     model = TipModel(scene, names, t)
     theta0 = np.array([getattr(scene.beam, k) for k in names], float) if theta0 is None else np.asarray(theta0, float)

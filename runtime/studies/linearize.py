@@ -76,7 +76,7 @@ def linearize(scene, L: float, problem=None) -> dict:
     from axbeam.runtime.integrate.simulate import Problem
     from axbeam.runtime.system.hub import check_supported
 
-    check_supported(scene, '`axbeam linearize`')
+    check_supported(scene, "`axbeam linearize`")
 
     fs = frozen_scene(scene, L)
     p = problem or Problem(fs)

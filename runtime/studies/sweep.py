@@ -21,13 +21,22 @@ import numpy as np
 
 from axbeam.errors import SceneError
 
-METRICS = ("status", "max_abs_tip", "max_abs_M_root", "max_abs_Q_root", "energy_balance_error", "wall_s")
+METRICS = (
+    "status",
+    "max_abs_tip",
+    "max_abs_M_root",
+    "max_abs_Q_root",
+    "energy_balance_error",
+    "wall_s",
+    "max_abs_tau",  # the hub's torque ([hub] scenes; NaN without one, and their root loads are NaN)
+)
 UNITS = {
     "max_abs_tip": "m",
     "max_abs_M_root": "N m",
     "max_abs_Q_root": "N",
     "energy_balance_error": "-",
     "wall_s": "s",
+    "max_abs_tau": "N m",
     "status": "0 ok, -1 the integration failed",
 }
 
@@ -110,16 +119,18 @@ def run_batch(data: dict, source, batch: list) -> dict:
         r = simulate(sc, problem=Problem(sc, model=model, log=lambda m: None))
         ok = r.success
         nan = float("nan")
+        loads, hub = ok and r.M_root is not None, ok and r.tau is not None
         rows.append(
             (
                 i,
                 {
                     "status": r.status,
                     "max_abs_tip": float(np.nanmax(np.abs(r.tip))) if ok else nan,
-                    "max_abs_M_root": float(np.nanmax(np.abs(r.M_root))) if ok else nan,
-                    "max_abs_Q_root": float(np.nanmax(np.abs(r.Q_root))) if ok else nan,
+                    "max_abs_M_root": float(np.nanmax(np.abs(r.M_root))) if loads else nan,
+                    "max_abs_Q_root": float(np.nanmax(np.abs(r.Q_root))) if loads else nan,
                     "energy_balance_error": r.energy_error if ok else nan,
                     "wall_s": time.perf_counter() - t1,
+                    "max_abs_tau": float(np.nanmax(np.abs(r.tau))) if hub else nan,
                 },
             )
         )
@@ -131,10 +142,6 @@ def sweep(
 ) -> dict:
     """Run the grid; returns {"points", "rows" (metrics per point, grid order), "tasks", timings}."""
     from tqdm import tqdm
-
-    from axbeam.runtime.system.hub import check_supported
-
-    check_supported(scene, '`axbeam sweep`')
 
     points = grid_points(grid)
     workers = max(1, jobs or os.cpu_count() or 1)
@@ -224,7 +231,7 @@ def sweep_figure(scene, grid: dict, report: dict):
     from matplotlib.figure import Figure
 
     keys = list(grid)
-    shown = ("max_abs_tip", "max_abs_M_root")
+    shown = ("max_abs_tip", "max_abs_tau" if scene.hub is not None else "max_abs_M_root")
     fig = Figure(figsize=(11, 4.2), layout="constrained")
     axes = fig.subplots(1, 2)
     for ax, name in zip(axes, shown):
