@@ -1243,7 +1243,7 @@ def export_c(scene, out, substeps: int | None = None, log=None, fmu: bool = Fals
     from axbeam.runtime.integrate.simulate import Problem
     from axbeam.runtime.system.hub import check_supported
 
-    check_supported(scene, '`axbeam export`')
+    check_supported(scene, "`axbeam export`")
 
     out = Path(out)
     _refuse_out(out)
