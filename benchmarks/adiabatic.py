@@ -4,14 +4,16 @@
 
 Per scene (default: the paper runs and the two -material runs): a cvodes-adams reference at
 rtol 1e-12, then cvodes-adams and the adiabatic method (with its error control) at rtol 1e-6 …
-1e-11, and the adiabatic step at fixed steps per output interval (1, 2, 4, 8: the error against
+1e-10, and the adiabatic step at fixed steps per output interval (1, 2, 4, 8: the error against
 steps and the fitted order). Times are `simulate` on a built Problem (its table and compiled code
 shared), the best of --repeat runs in this process, the two methods alternating run by run, so
 the ratios compare like with like on a loaded machine.
 
 "× Adams, equal tip" is Adams' time at the adiabatic run's tip error, interpolated on Adams'
 own time-against-error curve (log-log; "-" outside it), divided by the adiabatic run's time;
-"× Adams, same rtol" divides the times at the same rtol. Prints markdown tables; writes
+"× Adams, same rtol" divides the times at the same rtol; "× Adams, equal tip and balance" takes
+Adams' time where it meets both the tip error and the energy balance of the adiabatic run (W and
+D are under the adiabatic method's error control since issue 22). Prints markdown tables; writes
 adiabatic.json and the work-precision plot adiabatic.png into --out.
 """
 
@@ -30,7 +32,7 @@ from axbeam.runtime.integrate import adiabatic as ad
 from axbeam.runtime.integrate.simulate import Problem, simulate
 
 DEFAULT = ("paper-retraction", "paper-extension", "paper-retraction-material", "paper-extension-material")
-RTOLS = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
+RTOLS = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
 SCENES = Path(__file__).resolve().parents[1] / "scenes"
 
 
@@ -81,10 +83,14 @@ def measure(name, repeat):
             )
     adams = {r["rtol"]: r for r in runs if r["method"] == "cvodes-adams"}
     curve = [(r["tip_error"], r["seconds"]) for r in adams.values()]
+    balance = [(r["energy_error"], r["seconds"]) for r in adams.values()]
     for r in runs:
         if r["method"] == "adiabatic":
             equal = time_at(r["tip_error"], curve)
             r["x_adams_equal_tip"] = equal / r["seconds"] if equal else None
+            both = time_at(max(r["energy_error"], 1e-300), balance)
+            # equal accuracy in tip and balance: Adams' time where it meets both
+            r["x_adams_equal_both"] = max(equal or 0, both or 0) / r["seconds"] if (equal or both) else None
             r["x_adams_same_rtol"] = adams[r["rtol"]]["seconds"] / r["seconds"]
     frame, x0, fixed = ad.Frame(pb), pb.initial_state(), []
     for spo in (1, 2, 4, 8):
@@ -135,17 +141,19 @@ def main(argv=None):
     plot(results, out / "adiabatic.png")
     x = lambda v: f"{v:.1f}" if v else "-"
     print(
-        "| scene | rtol | adams: ms, tip | adiabatic: ms, tip, steps (total) | × Adams same rtol | × Adams equal tip |"
+        "| scene | rtol | adams: ms, tip, balance | adiabatic: ms, tip, balance, steps (total) | × Adams same rtol "
+        "| × Adams equal tip | × Adams equal tip and balance |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     for res in results:
         adams = {r["rtol"]: r for r in res["runs"] if r["method"] == "cvodes-adams"}
         for r in (r for r in res["runs"] if r["method"] == "adiabatic"):
             c = adams[r["rtol"]]
             print(
-                f"| {res['scene']} | {r['rtol']:g} | {1e3 * c['seconds']:.0f}, {c['tip_error']:.1e} | "
-                f"{1e3 * r['seconds']:.1f}, {r['tip_error']:.1e}, {r['steps']} ({r['steps_total']}) | "
-                f"{x(r['x_adams_same_rtol'])} | {x(r['x_adams_equal_tip'])} |"
+                f"| {res['scene']} | {r['rtol']:g} | {1e3 * c['seconds']:.0f}, {c['tip_error']:.1e}, "
+                f"{c['energy_error']:.1e} | {1e3 * r['seconds']:.1f}, {r['tip_error']:.1e}, {r['energy_error']:.1e}, "
+                f"{r['steps']} ({r['steps_total']}) | {x(r['x_adams_same_rtol'])} | {x(r['x_adams_equal_tip'])} | "
+                f"{x(r['x_adams_equal_both'])} |"
             )
     print()
     print("| scene | adiabatic steps (fixed) | tip error | time [ms] |")

@@ -518,31 +518,36 @@ def _stiffness(kv, l, t_end):
 
 @pytest.mark.parametrize(
     "kv,t_end,method",
-    [(0.0, 4.0, "cvodes-adams"), (0.002, 4.0, "cvodes-adams"), (0.01, 4.0, "cvodes-bdf"), (0.01, 0.1, "cvodes-adams")],
+    [(0.0, 4.0, "adiabatic"), (0.002, 4.0, "cvodes-adams"), (0.01, 4.0, "cvodes-bdf"), (0.01, 0.1, "cvodes-adams")],
 )
 def test_auto_method_choice(kv, t_end, method):
     """l = 2 m: max|Re λ| t_end = 0 (undamped), 603 (kv = 0.002: ζ_4 = 0.39), 5590 (kv = 0.01:
-    mode 4 overdamped, fast root 1398 s⁻¹) and 140 (the same over 0.1 s)."""
+    mode 4 overdamped, fast root 1398 s⁻¹) and 140 (the same over 0.1 s). Undamped, the barely
+    moving beam's fastest mode turns through ~2e7 cycles per unit of ln l (the frame hardly turns):
+    since issue 22 auto takes the adiabatic method there (Problem.phase_ratio > 1500)."""
     stiff = _stiffness(kv, 2.0, t_end)
     assert (stiff > 1e3) == (method == "cvodes-bdf"), stiff
     extra = {"kv": kv} if kv else {}
     # a barely moving beam (at a fixed length `auto` takes the exact flow, tested below)
     r = run(l="2 + 1e-4*t", xi=(0.01, 0.002), t_end=t_end, dt_out=0.002 if t_end == 4.0 else 0.001, **extra)
-    assert r.method == method, (kv, t_end, stiff, r.method)
+    assert r.method == method and r.success, (kv, t_end, stiff, r.method, r.message)
 
 
 def test_auto_takes_adiabatic_for_hermite_fe_under_prescribed_motion(monkeypatch):
-    """hermite-fe, 4 elements, a retraction at 0.5 m/s: auto runs the adiabatic method (1600 steps
-    against Adams' 157 000 at rtol 1e-11), whose tip agrees with Adams at rtol 1e-11 (measured
-    3.5e-10 of max|tip|); so does 2 elements (1.7x faster than Adams at rtol 1e-9, 3.4e-9 apart),
-    while the eigen bases stay with Adams; when the method cannot follow the frame, auto runs
-    Adams and says why."""
+    """hermite-fe, 4 elements, a retraction at 0.5 m/s: auto runs the adiabatic method (6400 steps
+    against Adams' 156 000 at rtol 1e-11), whose tip agrees with Adams at rtol 1e-11 (measured
+    3.5e-10 of max|tip|); so does 2 elements (3.4e-9 apart; 1.7x faster than Adams at rtol 1e-9
+    before W and D were controlled), while the eigen bases of a short run stay with Adams; when the
+    method cannot follow the frame, auto runs Adams and says why."""
     scene = _scene(l="2 - 0.5*t", n=8, basis="hermite-fe", xi=(0.01,) + (0.0,) * 7, t_end=2.0, rtol=1e-9)
     r = axbeam.simulate(scene)
     ref = axbeam.simulate(scene, method="cvodes-adams", rtol=1e-11, atol=1e-13)
     assert r.success and r.method == "adiabatic", r.message
     assert np.abs(r.tip - ref.tip).max() / np.abs(ref.tip).max() < 3.5e-9
-    assert r.stats["nsteps"] * 50 < ref.stats["nsteps"]
+    # 6400 steps since W and D are under the method's error control (issue 22; 1600 before, whose
+    # balance was not controlled) against Adams' 156 000 at rtol 1e-11
+    assert r.stats["nsteps"] * 20 < ref.stats["nsteps"]
+    assert r.energy_error < 1e-9  # measured 4.0e-10 (Adams at rtol 1e-9: 9.8e-8)
     coarse = _scene(l="2 - 0.5*t", n=4, basis="hermite-fe", xi=(0.01, 0.0, 0.0, 0.0), t_end=0.1)
     assert axbeam.simulate(coarse).method == "adiabatic"
     modes = _scene(l="2 - 0.5*t", n=4, xi=(0.01, 0.0, 0.0, 0.0), t_end=0.1)

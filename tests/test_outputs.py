@@ -204,7 +204,11 @@ def test_stored_converged_fem_is_what_its_settings_give():
     assert r.method == "adiabatic" and np.array_equal(stored["t"], r.t)
     claimed = r.stats["error_estimate"]
     assert 0 < claimed < 3e-10
-    assert np.abs(stored["tip_fe4"] - r.tip).max() / np.abs(r.tip).max() < 2 * claimed
+    # the stored run claimed 1.0e-10 (its estimate when made, 1600 steps under the control of xi
+    # alone); since issue 22 W and D are controlled too and the live run takes 3200 steps (estimate
+    # 7.2e-12): the two differ by 9.2e-11, within the sum of their claims
+    stored_claim = 1.0e-10
+    assert np.abs(stored["tip_fe4"] - r.tip).max() / np.abs(r.tip).max() < 2 * (claimed + stored_claim)
     adams = axbeam.simulate(
         axbeam.load_scene(scene, fem_settings(4, "cvodes-adams") + ["time.t_end=0.5"]), rtol=1e-11, atol=1e-13
     )

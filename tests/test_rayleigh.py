@@ -228,3 +228,16 @@ def test_root_loads_carry_the_viscous_force():
     v_tip = np.einsum("ij,ij->i", V[:, 6], xid) + r.U * np.einsum("ij,ij->i", V[:, 7], xi)
     viscous_Q = alpha * (s.beam.M_L * v_tip + s.beam.rho_A * r.l * v0)
     assert np.abs(Q + viscous_Q - Qd).max() > 0.1 * np.abs(Q).max()
+
+
+def test_summary_gives_the_coefficients_the_run_used(tmp_path):
+    """`axbeam run` on a zeta scene: summary.json's `damping` has α, kv (as damping_parameters) and
+    ζ1, ζ2 at l_ref equal to the targets (rounding: 1e-14); the resolved scene keeps zeta as given."""
+    s = scene(**{"time.t_end": 0.05})
+    src = _write(tmp_path / "s.toml", s)
+    assert main(["run", str(src), "--out", str(tmp_path / "out"), "--no-plots", "--quiet"]) == 0
+    info = json.loads((tmp_path / "out" / "summary.json").read_text())
+    d = info["damping"]
+    assert (d["alpha"], d["kv"]) == tuple(float(x) for x in damping_parameters(s)) and d["l_ref"] == 2.0
+    np.testing.assert_allclose(d["zeta_at_l_ref"], ZETA, rtol=1e-14)
+    assert info["scene"]["damping"] == {"model": "rayleigh", "zeta": list(ZETA), "l_ref": 2.0}

@@ -412,6 +412,7 @@ def summary(result, scene, extra: dict | None = None) -> dict:
         "max_abs_M_root": None if result.M_root is None else float(np.nanmax(np.abs(result.M_root))),
         "max_abs_Q_root": None if result.Q_root is None else float(np.nanmax(np.abs(result.Q_root))),
         "peaks": peaks(result),
+        "damping": damping_summary(scene),
         "stats": result.stats,
         "units": units(result.columns()),  # of the trajectory.csv columns
     }
@@ -419,6 +420,26 @@ def summary(result, scene, extra: dict | None = None) -> dict:
     out["warnings"] = [warning] if warning else []
     out.update(extra or {})
     return out
+
+
+def damping_summary(scene) -> dict | None:
+    """The damping the run used: alpha [1/s], kv [s] (from damping.zeta when given) and ζ_1, ζ_2
+    at the scene's reference length (damping.l_ref, else l0); None without damping."""
+    from axbeam.models import beam_frequencies, damping_parameters, damping_ratios
+
+    e = scene.effects
+    if not (e.damping or e.mass_damping):
+        return None
+    alpha, kv = damping_parameters(scene)
+    d = scene.damping
+    l_ref = d.l_ref if d is not None and d.l_ref is not None else scene.beam.l0
+    return {
+        "model": d.model if d is not None else "kelvin-voigt",
+        "alpha": float(alpha) if e.mass_damping else 0.0,
+        "kv": float(kv) if e.damping else 0.0,
+        "l_ref": float(l_ref),
+        "zeta_at_l_ref": [float(z) for z in damping_ratios(scene, beam_frequencies(scene, l_ref))],
+    }
 
 
 def peaks(result) -> dict:
