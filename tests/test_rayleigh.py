@@ -116,18 +116,18 @@ def test_energy_balance_on_a_moving_beam(damping):
 
 def test_modes_and_linearize_report_the_ratios(capsys, tmp_path):
     """`axbeam modes --json` gives ζ_i = α/(2ω_i) + kv ω_i/2 (z1, z2 at l_ref to 1e-13); the
-    linearisation's eigenvalues (−Re λ/|λ| of A, force-driven at rest, g = 0) agree to 1e-9
-    (measured 2e-13 clamped-mass; hermite-fe against its own FE frequencies, 5e-13)."""
+    linearisation's eigenvalues (−Re λ/|λ| of A, force-driven at rest, g = 0) agree to 5e-13 and 3e-11
+    (measured 4.9e-14 clamped-mass; hermite-fe against its own FE frequencies, 3.3e-12)."""
     s = scene()
     assert main(["modes", str(_write(tmp_path / "s.toml", s)), "--l", "2.0", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     np.testing.assert_allclose(out["zeta"][:2], ZETA, rtol=1e-13)
     lin = linearize(s, 2.0)
-    np.testing.assert_allclose(lin["zeta"], out["zeta"], rtol=1e-9)
+    np.testing.assert_allclose(lin["zeta"], out["zeta"], rtol=5e-13)
     fe = s.replace(**{"modes.basis": "hermite-fe", "modes.n": 6})
     lin = linearize(fe, 1.2)
     omega = 2 * np.pi * lin["f_Hz"]
-    np.testing.assert_allclose(lin["zeta"], damping_ratios(fe, omega), rtol=1e-9)
+    np.testing.assert_allclose(lin["zeta"], damping_ratios(fe, omega), rtol=3e-11)
 
 
 def _write(path, s):

@@ -82,7 +82,7 @@ def _table_files(prefix: str, P) -> tuple[str, str]:
      a Chebyshev interpolant extrapolates silently, so outside is an error.
    The table: Chebyshev series of degree {deg1 - 1} in x = (2 s - S_A - S_B)/(S_B - S_A), s = ln l,
    evaluated by Clenshaw's recurrence (and its derivative). The beam's numbers (rho_A, EI, l0,
-   M_L, J_L, g, kv) are inside the table's values. */
+   M_L, J_L, g, kv, alpha) are inside the table's values. */
 #ifndef {M}TABLE_H
 #define {M}TABLE_H
 #define {M}TABLE_DEGREE {deg1 - 1}
