@@ -43,10 +43,15 @@ def test_heavy_tip_root_approaches_the_lumped_mass_limit(M, tol):
 
 def test_heavy_tip_run_holds_the_energy_balance():
     """M = 100 at l = 0.5 (M_L = 25 kg on a 1.5 kg beam), l = 0.5 + 0.1 sin t: the table fit reaches
-    its noise floor and the run holds the balance (measured 5.8e-14)."""
-    r = axbeam.simulate(scene(beam__M_L=25.0, motion__l="0.5 + 0.1*sin(t)"))
+    its noise floor and the run holds the balance (Adams: measured 5.8e-14). `auto` now takes the
+    adiabatic method here (phase ratio 6245: a short, fast beam that hardly turns; 800 steps against
+    Adams' 46 707, about as fast), whose balance is held to rtol = 1e-10 (measured 2.8e-11)."""
+    s = scene(beam__M_L=25.0, motion__l="0.5 + 0.1*sin(t)")
+    r = axbeam.simulate(s, method="cvodes-adams")
     assert r.success, r.message
     assert r.energy_error < 1e-11
+    a = axbeam.simulate(s)
+    assert a.success and a.method == "adiabatic" and a.energy_error < 1e-10, (a.method, a.energy_error)
 
 
 def test_heavy_rotary_inertia_run_holds_the_energy_balance():
