@@ -116,18 +116,18 @@ def test_energy_balance_on_a_moving_beam(damping):
 
 def test_modes_and_linearize_report_the_ratios(capsys, tmp_path):
     """`axbeam modes --json` gives ζ_i = α/(2ω_i) + kv ω_i/2 (z1, z2 at l_ref to 1e-13); the
-    linearisation's eigenvalues (−Re λ/|λ| of A, force-driven at rest, g = 0) agree to 1e-9
-    (measured 2e-13 clamped-mass; hermite-fe against its own FE frequencies, 5e-13)."""
+    linearisation's eigenvalues (−Re λ/|λ| of A, force-driven at rest, g = 0) agree to 5e-13 and 3e-11
+    (measured 4.9e-14 clamped-mass; hermite-fe against its own FE frequencies, 3.3e-12)."""
     s = scene()
     assert main(["modes", str(_write(tmp_path / "s.toml", s)), "--l", "2.0", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     np.testing.assert_allclose(out["zeta"][:2], ZETA, rtol=1e-13)
     lin = linearize(s, 2.0)
-    np.testing.assert_allclose(lin["zeta"], out["zeta"], rtol=1e-9)
+    np.testing.assert_allclose(lin["zeta"], out["zeta"], rtol=5e-13)
     fe = s.replace(**{"modes.basis": "hermite-fe", "modes.n": 6})
     lin = linearize(fe, 1.2)
     omega = 2 * np.pi * lin["f_Hz"]
-    np.testing.assert_allclose(lin["zeta"], damping_ratios(fe, omega), rtol=1e-9)
+    np.testing.assert_allclose(lin["zeta"], damping_ratios(fe, omega), rtol=3e-11)
 
 
 def _write(path, s):
@@ -228,3 +228,16 @@ def test_root_loads_carry_the_viscous_force():
     v_tip = np.einsum("ij,ij->i", V[:, 6], xid) + r.U * np.einsum("ij,ij->i", V[:, 7], xi)
     viscous_Q = alpha * (s.beam.M_L * v_tip + s.beam.rho_A * r.l * v0)
     assert np.abs(Q + viscous_Q - Qd).max() > 0.1 * np.abs(Q).max()
+
+
+def test_summary_gives_the_coefficients_the_run_used(tmp_path):
+    """`axbeam run` on a zeta scene: summary.json's `damping` has α, kv (as damping_parameters) and
+    ζ1, ζ2 at l_ref equal to the targets (rounding: 1e-14); the resolved scene keeps zeta as given."""
+    s = scene(**{"time.t_end": 0.05})
+    src = _write(tmp_path / "s.toml", s)
+    assert main(["run", str(src), "--out", str(tmp_path / "out"), "--no-plots", "--quiet"]) == 0
+    info = json.loads((tmp_path / "out" / "summary.json").read_text())
+    d = info["damping"]
+    assert (d["alpha"], d["kv"]) == tuple(float(x) for x in damping_parameters(s)) and d["l_ref"] == 2.0
+    np.testing.assert_allclose(d["zeta_at_l_ref"], ZETA, rtol=1e-14)
+    assert info["scene"]["damping"] == {"model": "rayleigh", "zeta": list(ZETA), "l_ref": 2.0}

@@ -111,7 +111,7 @@ def _table_files(prefix: str, P, V) -> tuple[str, str]:
                  column-major; rows as runtime/outputs/loads.py shape_vectors), same range and codes.
    The tables: Chebyshev series of degree {deg1 - 1} (load vectors: {CV.shape[1] - 1}) in
    x = (2 s - S_A - S_B)/(S_B - S_A), s = ln l, evaluated by Clenshaw's recurrence (and its
-   derivative). The beam's numbers (rho_A, EI, l0, M_L, J_L, g, kv) are inside the table's values. */
+   derivative). The beam's numbers (rho_A, EI, l0, M_L, J_L, g, kv, alpha) are inside the table's values. */
 #ifndef {M}TABLE_H
 #define {M}TABLE_H
 #define {M}TABLE_DEGREE {deg1 - 1}
