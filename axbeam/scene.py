@@ -96,10 +96,19 @@ SCHEMA: dict[str, dict[str, str]] = {
         "U_max": "float",
         "tip_max": "float",
         "intervals": "int",
+        "transcription": "str",
+        "elements": "int",
+        "hessian": "str",
+        "F_rate_max": "float",
+        "F_ends": "str",
     },
 }
 OBJECTIVES = ("effort", "time", "vibration")
 MAX_INTERVALS = 2000
+TRANSCRIPTIONS = ("rk4-shooting", "collocation")
+HESSIANS = ("exact", "limited-memory")
+F_ENDS = ("free", "zero", "static")
+MAX_ELEMENTS = 200  # collocation elements per control interval
 
 # Resource limits: a scene beyond one is refused before any work (exit 2, one line naming the key,
 # the value and the limit). Each is stated, with its reason, in docs/scenes.md (LIMITS below).
@@ -398,13 +407,43 @@ KEY_DOCS: dict[str, KeyDoc] = {
         "energy ½ξ̇ᵀMξ̇ + ½(ξ − ξ_s(l))ᵀK(ξ − ξ_s(l))",
     ),
     "ocp.F_max": KeyDoc("none", "N", "> 0", "|F| ≤ F_max throughout"),
-    "ocp.U_max": KeyDoc("none", "m/s", "> 0", "|U| ≤ U_max throughout (nodes and every RK4 stage point)"),
-    "ocp.tip_max": KeyDoc("none", "m", "> 0", "|tip| ≤ tip_max throughout (nodes and every RK4 stage point)"),
+    "ocp.U_max": KeyDoc(
+        "none", "m/s", "> 0", "|U| ≤ U_max throughout (nodes and every collocation or RK4 check point)"
+    ),
+    "ocp.tip_max": KeyDoc(
+        "none", "m", "> 0", "|tip| ≤ tip_max throughout (nodes and every collocation or RK4 check point)"
+    ),
     "ocp.intervals": KeyDoc(
         "20",
         "-",
         f"integer in [2, {MAX_INTERVALS}]",
-        "control intervals (F constant on each: control.csv is zero-order hold)",
+        "control intervals (F constant on each, zero-order hold; with ocp.F_rate_max or "
+        "ocp.F_ends ≠ free F is continuous, linear on each: control.csv says which)",
+    ),
+    "ocp.transcription": KeyDoc(
+        "rk4-shooting",
+        "-",
+        " \\| ".join(TRANSCRIPTIONS),
+        "collocation: Radau IIA (degree 3) elements, stiffness-safe, compiled and cached NLP; "
+        "rk4-shooting: multiple shooting with RK4 steps at h·ω_max ≤ 0.5 (the earlier route)",
+    ),
+    "ocp.elements": KeyDoc(
+        "auto",
+        "-",
+        f"integer in [1, {MAX_ELEMENTS}]",
+        "collocation elements per control interval; auto: h·ω_osc ≤ 1, ω_osc the highest mode "
+        "that still oscillates (ζ < 1) at the shorter length",
+    ),
+    "ocp.hessian": KeyDoc(
+        "exact", "-", " \\| ".join(HESSIANS), "collocation: IPOPT's Hessian (exact second derivatives or L-BFGS)"
+    ),
+    "ocp.F_rate_max": KeyDoc("none", "N/s", "> 0", "|dF/dt| ≤ F_rate_max (F continuous, piecewise linear)"),
+    "ocp.F_ends": KeyDoc(
+        "free",
+        "-",
+        " \\| ".join(F_ENDS),
+        "F(0) and F(T): free; zero; static = the force that holds the beam at rest at l(0) and "
+        "ocp.l_end (F continuous, piecewise linear)",
     ),
 }
 
@@ -579,6 +618,11 @@ class Ocp:
     U_max: float | None = None
     tip_max: float | None = None
     intervals: int = 20
+    transcription: str = "rk4-shooting"
+    elements: int | None = None  # None: from the accuracy rule
+    hessian: str = "exact"
+    F_rate_max: float | None = None
+    F_ends: str = "free"
 
 
 @dataclass(frozen=True)
@@ -1126,7 +1170,7 @@ def _ocp(r: _Reader, l0: float) -> Ocp | None:
     l_end, T = r.in_length_range("ocp.l_end", l0), r.positive("ocp.T")
     objective = r.choice("ocp.objective", OBJECTIVES, "effort")
     limits = {}
-    for name in ("F_max", "U_max", "tip_max"):
+    for name in ("F_max", "U_max", "tip_max", "F_rate_max"):
         value = r.get(f"ocp.{name}", None)
         if value is not None and not value > 0:
             r.fail(f"ocp.{name}", f"`ocp.{name}` must be > 0 (got {value!r})")
@@ -1139,7 +1183,29 @@ def _ocp(r: _Reader, l0: float) -> Ocp | None:
             "ocp.objective",
             "`ocp.objective = \"time\"` needs `ocp.F_max` (without a force limit the least time is zero)",
         )
-    return Ocp(l_end=l_end, T=T, objective=objective, intervals=intervals, **limits)
+    transcription = r.choice("ocp.transcription", TRANSCRIPTIONS, "rk4-shooting")
+    elements = r.get("ocp.elements", None)
+    if elements is not None and not 1 <= elements <= MAX_ELEMENTS:
+        r.fail("ocp.elements", f"`ocp.elements` must be an integer in [1, {MAX_ELEMENTS}] (got {elements})")
+    hessian = r.choice("ocp.hessian", HESSIANS, "exact")
+    F_ends = r.choice("ocp.F_ends", F_ENDS, "free")
+    if transcription == "rk4-shooting" and (limits["F_rate_max"] is not None or F_ends != "free"):
+        r.fail(
+            "ocp.transcription",
+            "`ocp.F_rate_max` and `ocp.F_ends` need `ocp.transcription = \"collocation\"` "
+            "(rk4-shooting holds F on each interval)",
+        )
+    return Ocp(
+        l_end=l_end,
+        T=T,
+        objective=objective,
+        intervals=intervals,
+        transcription=transcription,
+        elements=elements,
+        hessian=hessian,
+        F_ends=F_ends,
+        **limits,
+    )
 
 
 def _motion_keys(name: str, f) -> dict:

@@ -29,6 +29,7 @@ import numpy as np
 from axbeam import interrupt
 from axbeam.errors import SceneError
 from axbeam.scene import load_scene, scene_from_dict
+from axbeam.runtime.control import collocation as C
 from axbeam.runtime.control.ocp import ForceModel, omega_max, shooting
 from axbeam.runtime.outputs.files import OutputFolder
 
@@ -51,6 +52,8 @@ H_OMEGA = 0.5  # RK4 step × highest modal frequency (stability limit 2.8)
 # 5 060 steps 6.5 s and 2 s, 20 200 steps 47 s, +81 MB, 8 s per iteration; ocp.T = 1e6 asked for
 # 3e8 steps and grew without end while the graph was built
 MAX_RK4_STEPS = 20_000
+DEGREE = 3  # Radau IIA collocation degree (order 5 at the nodes)
+COMPILED = True  # collocation: the NLP's functions as C in the cache (False: CasADi's virtual machine)
 
 
 def baseline_profile(l_start: float, l_end: float, T: float) -> str:
@@ -129,23 +132,15 @@ def _transcription(scene, fm, l0, l1, limits, steps):
     opti.minimize(objective)
 
     # the initial guess: the baseline rigid-body profile (checked below by the caller)
-    m, dl = _mass(scene), l1 - l0
-    T_guess = o.T
+    T_guess, state_at, force_at = _rigid(scene, fm, l0, l1, limits)
     if free:
-        rigid = 2 * math.pi * m * abs(dl) / limits["F_max"]  # the profile's peak force is 2π m Δl / T²
-        T_guess = min(o.T, max(math.sqrt(rigid), 0.5 * o.T))
-        t_min = 2 * math.sqrt(m * abs(dl) / limits["F_max"])  # rigid bang-bang
+        t_min = 2 * math.sqrt(_mass(scene) * abs(l1 - l0) / limits["F_max"])  # rigid bang-bang
         opti.subject_to(opti.bounded(0.5 * t_min, T, o.T))
         opti.set_initial(T, T_guess)
-    tau = np.linspace(0, 1, N + 1)
-    lg = l0 + dl * (tau - np.sin(2 * np.pi * tau) / (2 * np.pi))
-    Ug = dl / T_guess * (1 - np.cos(2 * np.pi * tau))
-    Xg = np.zeros((2 * n + 2, N + 1))
-    for k in range(N + 1):
-        Xg[:, k] = fm.static_state(lg[k])
-        Xg[n + 1, k] = Ug[k]
-    mid = (np.arange(N) + 0.5) / N
-    Fg = m * dl / T_guess**2 * 2 * np.pi * np.sin(2 * np.pi * mid)
+    tn = np.linspace(0, T_guess, N + 1)
+    Xg = np.array([state_at(t) for t in tn]).T
+    Ug = Xg[n + 1]
+    Fg = np.array([force_at(t) for t in (np.arange(N) + 0.5) * T_guess / N])
     guess = {"max_abs_F": float(np.abs(Fg).max()), "max_abs_U": float(np.abs(Ug).max()), "T": T_guess}
     if limits.get("F_max") is not None:
         Fg = np.clip(Fg, -limits["F_max"], limits["F_max"])
@@ -162,6 +157,28 @@ def _transcription(scene, fm, l0, l1, limits, steps):
     opti.set_initial(X, Xg)
     opti.set_initial(Fu, Fg)
     return opti, X, Fu, T, guess
+
+
+def _rigid(scene, fm, l0, l1, limits):
+    """The baseline rigid-body profile as a guess: (T, state_at(t), force_at(t)); state_at is the
+    static deflection at l(t) with the profile's U, force_at = m l''. For objective "time" T is
+    the profile's duration at the force limit (within [T/2, T])."""
+    o, m, dl = scene.ocp, _mass(scene), l1 - l0
+    T = o.T
+    if o.objective == "time":
+        rigid = 2 * math.pi * m * abs(dl) / limits["F_max"]  # the profile's peak force is 2π m Δl / T²
+        T = min(o.T, max(math.sqrt(rigid), 0.5 * o.T))
+
+    def state_at(t):
+        tau = t / T
+        x = fm.static_state(l0 + dl * (tau - np.sin(2 * np.pi * tau) / (2 * np.pi)))
+        x[fm.n + 1] = dl / T * (1 - np.cos(2 * np.pi * tau))
+        return x
+
+    def force_at(t):
+        return m * dl / T**2 * 2 * np.pi * np.sin(2 * np.pi * t / T)
+
+    return T, state_at, force_at
 
 
 def _solve(scene, fm, l0, l1, limits, steps, progress):
@@ -199,17 +216,119 @@ def _solve(scene, fm, l0, l1, limits, steps, progress):
     }
 
 
+def holding_force(fm, x) -> float:
+    """The axial force that keeps the beam at rest at the state x (U' is affine in F)."""
+    f, n = fm.dynamics(), fm.n
+    a0, a1 = (float(np.asarray(f(x, F))[n + 1, 0]) for F in (0.0, 1.0))
+    return -a0 / (a1 - a0)
+
+
+# NLPs past this many variables say their size on stderr before they start
+LARGE_NLP = 20_000
+
+
+def _solve_collocation(scene, fm, l0, l1, limits, progress, warm=None):
+    """The [ocp] problem by direct collocation (runtime/control/collocation.py): the compiled,
+    cached NLP of the problem's shape, solved with this problem's numbers."""
+    o = scene.ocp
+    N, d = o.intervals, DEGREE
+    linear = o.F_rate_max is not None or o.F_ends != "free"
+    m = o.elements or C.elements_per_interval(scene, min(l0, l1), o.T, N, d)
+    data, rows, deg = C.parametric_table(fm)
+    shape = C.Shape(fm.model.key, rows, deg, N, m, d, o.objective, "linear" if linear else "zoh")
+    tr = C.Transcription(fm, shape)
+    ng = int(tr.nlp["g"].numel())
+    if tr.nw > LARGE_NLP:
+        print(
+            f"axbeam: a large NLP: {tr.nw} variables, {ng} constraints ({N} intervals × {m} elements of "
+            f"degree {d}); the first solve compiles it",
+            file=sys.stderr,
+        )
+    x0, x1 = fm.static_state(l0), fm.static_state(l1)
+    T_guess, state_at, force_at = _rigid(scene, fm, l0, l1, limits)
+    if limits.get("F_max") is not None:
+        raw = force_at
+        force_at = lambda t: float(np.clip(raw(t), -limits["F_max"], limits["F_max"]))  # noqa: E731
+    ends = None
+    if o.F_ends == "zero":
+        ends = (0.0, 0.0)
+    elif o.F_ends == "static":
+        ends = (holding_force(fm, x0), holding_force(fm, x1))
+    if ends is not None:  # the guess's force starts and ends there, blended over the move
+        raw2 = force_at
+        force_at = lambda t: raw2(t) + ends[0] + (ends[1] - ends[0]) * t / T_guess  # noqa: E731
+    tn = np.linspace(0, T_guess, N * m + 1)
+    nodes = np.array([state_at(t) for t in tn]).T
+    forces = np.array([force_at(t) for t in tn])
+    tr.set_scale(*C.scales(fm.n, nodes, forces, T_guess, linear))
+    guess = {"max_abs_F": float(np.abs(forces).max()), "max_abs_U": float(np.abs(nodes[fm.n + 1]).max()), "T": T_guess}
+    guess["within_limits"] = all(
+        limits.get(k) is None or v <= limits[k]
+        for k, v in (("F_max", guess["max_abs_F"]), ("U_max", guess["max_abs_U"]))
+    )
+    w0 = tr.guess(state_at, force_at, T_guess) if warm is None else warm
+    t_min = 2 * math.sqrt(_mass(scene) * abs(l1 - l0) / limits["F_max"]) if tr.free else 0.0
+    lbx, ubx, lbg, ubg = tr.bounds(fm, x0, x1, limits, ends, (0.5 * t_min, o.T) if tr.free else None)
+    t_build = time.perf_counter()
+    S = C.solver(tr, "ipopt", o.hessian, compiled=COMPILED, progress=progress)
+    build_s = time.perf_counter() - t_build
+    t0 = time.perf_counter()
+    with interrupt.watched():
+        try:
+            sol = S(x0=w0, p=tr.parameters(data, None if tr.free else o.T), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        except RuntimeError:
+            interrupt.check()
+            raise
+    interrupt.check()  # a signal IPOPT turned into an ordinary stop is never reported as infeasibility
+    stats = S.stats()
+    wall = time.perf_counter() - t0
+    z, u, Z, T = tr.layout(sol["x"])
+    T = o.T if T is None else T
+    t_ctrl, F_ctrl = tr.control_table(u, z, T)
+    return {
+        "ok": bool(stats.get("success")),
+        "status": stats.get("return_status", "unknown"),
+        "iterations": int(stats.get("iter_count", -1)),
+        "solve_s": wall,
+        "build_s": build_s,
+        "X": z[: tr.nx],
+        "F": np.asarray(F_ctrl[:-1] if not linear else F_ctrl),
+        "control_t": t_ctrl,
+        "control_F": F_ctrl,
+        "interpolation": "linear" if linear else "zoh",
+        "T": float(T),
+        "objective": float(sol["f"]),
+        "guess": guess,
+        "w": np.asarray(sol["x"]).ravel(),
+        "mesh": {
+            "intervals": N,
+            "elements_per_interval": m,
+            "degree": d,
+            "scheme": "radau",
+            "variables": tr.nw,
+            "constraints": ng,
+            "library": C.library_name(tr, "ipopt", o.hessian) if COMPILED else None,
+        },
+        "ends": ends,
+    }
+
+
 def _which_limit(scene, fm, l0, l1, limits, steps) -> str:
     """The limit whose removal makes the problem solvable (each tried alone), for the message."""
-    for name in ("F_max", "U_max", "tip_max"):
+    for name in ("F_max", "U_max", "tip_max", "F_rate_max"):
         if limits.get(name) is None or (name == "F_max" and scene.ocp.objective == "time"):
             continue
-        if _solve(scene, fm, l0, l1, {**limits, name: None}, steps, None)["ok"]:
+        fewer = {**limits, name: None}
+        if steps is None:
+            ok = _solve_collocation(scene, fm, l0, l1, fewer, None)["ok"]
+        else:
+            ok = _solve(scene, fm, l0, l1, fewer, steps, None)["ok"]
+        if ok:
             return name
     return ""
 
 
-def _resimulate(scene, kind: str, T: float, control: Path | None = None, l0=None, l1=None):
+def _resimulate(scene, kind: str, T: float, control: Path | None = None, l0=None, l1=None, interp="zoh"):
     """The optimum (F_table, zoh) or the baseline (motion.l) through the ordinary runtime."""
     from axbeam.runtime.integrate.simulate import simulate
 
@@ -219,7 +338,7 @@ def _resimulate(scene, kind: str, T: float, control: Path | None = None, l0=None
     data["time"] = {"t_end": T, "dt_out": T / rows}
     data["initial"] = {"static": True}
     if kind == "optimum":
-        data["motion"] = {"axial": "force", "F_table": str(control), "F_interp": "zoh", "l_init": l0, "U_init": 0.0}
+        data["motion"] = {"axial": "force", "F_table": str(control), "F_interp": interp, "l_init": l0, "U_init": 0.0}
     else:
         data["motion"] = {"axial": "prescribed", "l": baseline_profile(l0, l1, T)}
     s = scene_from_dict(data, source=scene.source)
@@ -228,6 +347,28 @@ def _resimulate(scene, kind: str, T: float, control: Path | None = None, l0=None
 
 def _state(res, k: int) -> np.ndarray:
     return np.r_[res.l[k], res.xi[k], res.U[k], res.xidot[k]]
+
+
+def _rk4_steps(scene, l0, l1) -> int:
+    """RK4 steps per interval of the rk4-shooting route (h·ω_max ≤ H_OMEGA), refused past MAX_RK4_STEPS."""
+    o = scene.ocp
+    w_max = omega_max(scene, min(l0, l1))
+    total = o.T * w_max / H_OMEGA
+    if not total <= MAX_RK4_STEPS:  # before any of the transcription is built
+        raise SceneError(
+            f"`ocp.T` = {o.T!r} s is too long for this beam: RK4 steps of {H_OMEGA} / omega_max "
+            f"({H_OMEGA / w_max:.3g} s, omega_max = {w_max:.4g} rad/s at l = {min(l0, l1):.6g} m) over "
+            f"T give ≈ {total:.3g} steps (`ocp.intervals` × steps per interval); the limit is "
+            f"{MAX_RK4_STEPS}: shorten ocp.T, lower modes.n or use ocp.transcription = \"collocation\""
+        )
+    steps = max(1, int(math.ceil(o.T / o.intervals * w_max / H_OMEGA)))
+    if o.intervals * steps > MAX_RK4_STEPS:
+        raise SceneError(
+            f"`ocp.intervals` = {o.intervals} with {steps} RK4 steps each (ocp.T = {o.T!r} s) gives "
+            f"{o.intervals * steps} RK4 steps; the limit is {MAX_RK4_STEPS}: fewer intervals or a "
+            f"shorter ocp.T"
+        )
+    return steps
 
 
 def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
@@ -250,23 +391,16 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
     fm = ForceModel(scene, (min(l0, l1) / 2, scene.beam.l0))
     _necessary(scene, fm, l0, l1)
     limits = {"F_max": o.F_max, "U_max": o.U_max, "tip_max": o.tip_max}
-    w_max = omega_max(scene, min(l0, l1))
-    total = o.T * w_max / H_OMEGA
-    if not total <= MAX_RK4_STEPS:  # before any of the transcription is built
-        raise SceneError(
-            f"`ocp.T` = {o.T!r} s is too long for this beam: RK4 steps of {H_OMEGA} / omega_max "
-            f"({H_OMEGA / w_max:.3g} s, omega_max = {w_max:.4g} rad/s at l = {min(l0, l1):.6g} m) over "
-            f"T give ≈ {total:.3g} steps (`ocp.intervals` × steps per interval); the limit is "
-            f"{MAX_RK4_STEPS}: shorten ocp.T or lower modes.n"
-        )
-    steps = max(1, int(math.ceil(o.T / o.intervals * w_max / H_OMEGA)))
-    if o.intervals * steps > MAX_RK4_STEPS:
-        raise SceneError(
-            f"`ocp.intervals` = {o.intervals} with {steps} RK4 steps each (ocp.T = {o.T!r} s) gives "
-            f"{o.intervals * steps} RK4 steps; the limit is {MAX_RK4_STEPS}: fewer intervals or a "
-            f"shorter ocp.T"
-        )
-    r = _solve(scene, fm, l0, l1, limits, steps, progress)
+    if o.transcription == "collocation":
+        limits["F_rate_max"] = o.F_rate_max
+        r = _solve_collocation(scene, fm, l0, l1, limits, progress)
+        steps = None
+    else:
+        steps = _rk4_steps(scene, l0, l1)
+        r = _solve(scene, fm, l0, l1, limits, steps, progress)
+        N = o.intervals
+        r["control_t"], r["control_F"] = np.linspace(0, r["T"], N + 1), np.r_[r["F"], r["F"][-1]]
+        r["interpolation"] = "zoh"
     if not r["ok"]:
         culprit = (
             _which_limit(scene, fm, l0, l1, limits, steps)
@@ -283,13 +417,12 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
         )
     T = r["T"]
     N = o.intervals
-    t_nodes = np.linspace(0, T, N + 1)
     with tempfile.TemporaryDirectory(prefix="axbeam-ocp-") as tmp:
         control = Path(tmp) / "control.csv"
         np.savetxt(
-            control, np.c_[t_nodes, np.r_[r["F"], r["F"][-1]]], delimiter=",", header="t,F", comments="", fmt="%.17g"
+            control, np.c_[r["control_t"], r["control_F"]], delimiter=",", header="t,F", comments="", fmt="%.17g"
         )
-        s_opt, opt = _resimulate(scene, "optimum", T, control, l0, l1)
+        s_opt, opt = _resimulate(scene, "optimum", T, control, l0, l1, r["interpolation"])
         s_base, base = _resimulate(scene, "baseline", T, None, l0, l1)
         if not (opt.success and base.success):
             bad = opt if not opt.success else base
@@ -306,14 +439,22 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
             "l_start": l0,
             "l_end": l1,
             "intervals": N,
-            "rk4_steps_per_interval": steps,
+            "transcription": o.transcription,
+            **({"rk4_steps_per_interval": steps} if steps is not None else {"mesh": r["mesh"]}),
             "control": {
                 "file": "control.csv",
-                "interpolation": "zoh",
-                "meaning": "F_k holds on [t_k, t_k+1); the last row repeats the last F",
+                "interpolation": r["interpolation"],
+                "meaning": "F_k holds on [t_k, t_k+1); the last row repeats the last F"
+                if r["interpolation"] == "zoh"
+                else "F linear between the rows (continuous)",
             },
-            "path_limits": "at every node and at the end of every RK4 step inside the intervals "
-            f"({steps} check points per interval)",
+            "path_limits": (
+                "at every node and at the end of every RK4 step inside the intervals "
+                f"({steps} check points per interval)"
+                if steps is not None
+                else "at every node and every collocation point"
+            ),
+            **({"build_time_s": r["build_s"]} if "build_s" in r else {}),
             "limits": limits,
             "initial_guess": {
                 "profile": "baseline rigid-body profile, xi at the static deflection of l, F = m l''",
@@ -324,7 +465,7 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
                 "baseline": res_base,
                 "ratio_baseline_over_optimum": res_base / abs(res_opt) if res_opt else math.inf,
                 "definition": "E_vib at T from the re-simulation by axbeam.simulate (optimum: motion.F_table "
-                "= control.csv, zoh; baseline: motion.l = the rigid-body profile), both from "
+                "= control.csv; baseline: motion.l = the rigid-body profile), both from "
                 "static equilibrium: ½ξ̇ᵀMξ̇ + ½(ξ − ξ_s(l))ᵀK(ξ − ξ_s(l))",
             },
             "baseline": {"motion.l": baseline_profile(l0, l1, T), "max_abs_F": float(np.abs(base.F).max())},

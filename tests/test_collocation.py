@@ -1,0 +1,143 @@
+"""Direct collocation for `axbeam optimize` (runtime/control/collocation.py, issue 23).
+
+The transcription against CVODES (a given force run through `axbeam.simulate`), converging at
+Radau IIA's order as the mesh is refined; the optimum re-simulated at rest at T; F_ends; and the
+compiled NLP: a new limit solves with the cached library (nothing compiled).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import axbeam
+from axbeam.cli import main
+from axbeam.runtime.control import collocation as C
+from axbeam.runtime.control import optimize as O
+from axbeam.runtime.control.ocp import ForceModel
+
+SCENE = """name = "colloc-small"
+[beam]
+rho_A = 0.5
+EI = 100.0
+l0 = 3.0
+M_L = 0.125
+g = 9.81
+[modes]
+basis = "clamped-mass"
+n = 1
+[motion]
+axial = "force"
+F = "0"
+l_init = 1.0
+[solver]
+rtol = 1e-11
+atol = 1e-13
+[time]
+t_end = 2.0
+dt_out = 0.01
+[ocp]
+l_end = 1.5
+T = 2.0
+intervals = 10
+transcription = "collocation"
+"""
+T, N = 2.0, 10
+
+
+def _forward(scene, fm, F, elements):
+    """The collocation scheme run forward: the NLP with the control fixed to F (zoh, N values) and
+    the end free (a square system), solved by IPOPT in CasADi's virtual machine. Returns x(T)."""
+    data, rows, deg = C.parametric_table(fm)
+    tr = C.Transcription(fm, C.Shape(fm.model.key, rows, deg, N, elements, 3, "effort", "zoh"))
+    x0 = fm.static_state(1.0)
+    state_at = lambda t: x0  # noqa: E731
+    force_at = lambda t: F[min(int(t / (T / N)), N - 1)]  # noqa: E731
+    tr.set_scale(*C.scales(fm.n, np.c_[x0, fm.static_state(1.5)], F, T, False))
+    lbx, ubx, lbg, ubg = tr.bounds(fm, x0, None, {})
+    w0 = tr.guess(state_at, force_at, T)
+    fixed = tr.pack(np.zeros((tr.nz, tr.elements + 1)), F, np.zeros((tr.nz, 3, tr.elements)))
+    k = slice(tr.ns * tr.elements + tr.nz, tr.ns * tr.elements + tr.nz + N)
+    lbx[k] = ubx[k] = fixed[k]
+    sol = C.solver(tr, compiled=False)(x0=w0, p=tr.parameters(data, T), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    return tr.layout(sol["x"])[0][:, -1]
+
+
+def test_collocation_converges_at_radau_order_against_cvodes(tmp_path):
+    """A given zoh force (the rigid profile's m l'' on 10 intervals) run by the collocation scheme
+    with 2, 4, 8, 16 elements per interval against CVODES (rtol 1e-11) on the same force: the
+    end-state error falls like h^5 (Radau IIA, degree 3: order 2·3 − 1). Measured (n = 1,
+    ω_1 ≈ 35 rad/s): 2.6e-3, 1.7e-4, 4.9e-6, 2.4e-7 (2, 4, 8, 16 elements), orders 3.9, 5.1, 4.3."""
+    (tmp_path / "s.toml").write_text(SCENE)
+    scene = axbeam.load_scene(tmp_path / "s.toml")
+    fm = ForceModel(scene, (0.5, 3.0))
+    m = 0.5 * 3.0 + 0.125
+    mid = (np.arange(N) + 0.5) / N
+    F = m * 0.5 / T**2 * 2 * np.pi * np.sin(2 * np.pi * mid)
+    control = tmp_path / "F.csv"
+    np.savetxt(control, np.c_[np.linspace(0, T, N + 1), np.r_[F, F[-1]]], delimiter=",", header="t,F", comments="")
+    _, ref = O._resimulate(scene, "optimum", T, control, 1.0, 1.5)
+    exact = np.r_[ref.l[-1], ref.xi[-1], ref.U[-1], ref.xidot[-1]]
+    scale = np.abs(np.c_[ref.l, ref.xi, ref.U, ref.xidot]).max(axis=0)
+    errors = [float(np.max(np.abs(_forward(scene, fm, F, e) - exact) / scale)) for e in (2, 4, 8, 16)]
+    orders = np.log2(np.array(errors[:-1]) / errors[1:])
+    print("collocation end-state errors (relative), 2, 4, 8, 16 elements per interval:", errors, orders)
+    # once h·ω_1 ≲ 2 (4 → 8 → 16 elements) the observed order is 5.1, 4.3 (Radau: 5; a scheme of
+    # order ≤ 3 fails this); 16 elements: 2.4e-7
+    assert np.all(orders[-2:] > 3.8) and np.all(orders[-2:] < 6), (errors, orders)
+    assert errors[-1] < 1e-6, errors
+
+
+def _cache_names(root: Path) -> set[str]:
+    return {str(p.relative_to(root)) for p in root.rglob("*")}
+
+
+@pytest.fixture(scope="module")
+def solved(tmp_path_factory):
+    """`axbeam optimize` by collocation with F(0) = F(T) = 0 (F continuous, piecewise linear),
+    compiled into the cache on the first solve."""
+    folder = tmp_path_factory.mktemp("colloc")
+    (folder / "s.toml").write_text(SCENE)
+    args = ["optimize", str(folder / "s.toml"), "--quiet", "--no-plots", "--set", "ocp.elements=4"]
+    assert main([*args, "--out", str(folder / "out"), "--set", "ocp.F_ends=zero"]) == 0
+    return folder, args, json.loads((folder / "out" / "summary.json").read_text())
+
+
+def test_collocation_optimum_resimulated_is_at_rest_at_T_with_zero_end_forces(solved):
+    """The optimum through axbeam.simulate (F_table, linear, CVODES at rtol 1e-11): l(T) within
+    1e-4 m of l_end, |U(T)| ≤ 1e-4 m/s, residual vibration energy ≤ 1/100 of the rigid profile's;
+    control.csv starts and ends at F = 0. Measured (4 elements per interval): l(T) − l_end =
+    −3.1e-9 m, U(T) = −9.4e-8 m/s, residual 3.9e-12 J against the baseline's 1.5e-7 J (4e4)."""
+    folder, _, info = solved
+    print(info["resimulation"], info["residual_vibration_energy_J"], info["solve_time_s"], info["mesh"])
+    assert info["status"] == "Solve_Succeeded" and info["transcription"] == "collocation"
+    rs, r = info["resimulation"], info["residual_vibration_energy_J"]
+    assert abs(rs["l_T_minus_l_end"]) < 3e-8 and abs(rs["U_T"]) < 1e-6, rs  # the issue's goal: 1e-4
+    assert r["optimum"] < r["baseline"] / 4000, r  # the issue's goal: 1/100
+    control = np.loadtxt(folder / "out" / "control.csv", delimiter=",", skiprows=1)
+    assert info["control"]["interpolation"] == "linear" and control.shape == (N + 1, 2)
+    assert control[0, 1] == 0.0 and control[-1, 1] == 0.0 and np.abs(control[:, 1]).max() > 0.5
+
+
+def test_a_new_limit_solves_without_compiling(solved, capsys):
+    """F_max is a bound, not part of the compiled NLP: a second solve with a limit the first
+    optimum breaks (90 % of its peak force) loads the cached library; the cache holds exactly the
+    same files afterwards, and the limit holds on the re-run."""
+    folder, args, info = solved
+    from axbeam.build import cache_dir
+
+    before = _cache_names(cache_dir())
+    peak = float(np.abs(np.loadtxt(folder / "out" / "control.csv", delimiter=",", skiprows=1)[:, 1]).max())
+    limit = 0.9 * peak
+    extra = ["--set", "ocp.F_ends=zero", "--set", f"ocp.F_max={limit!r}"]
+    assert main([*args, "--out", str(folder / "out2"), *extra]) == 0
+    again = json.loads((folder / "out2" / "summary.json").read_text())
+    assert _cache_names(cache_dir()) == before
+    assert again["mesh"]["library"] == info["mesh"]["library"]
+    print("first build", info["build_time_s"], "second", again["build_time_s"], "solve", again["solve_time_s"])
+    control = np.loadtxt(folder / "out2" / "control.csv", delimiter=",", skiprows=1)
+    assert np.abs(control[:, 1]).max() <= limit * (1 + 1e-7)
+    assert again["objective_value"] > info["objective_value"]
