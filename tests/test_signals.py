@@ -328,3 +328,24 @@ def test_sweep_on_two_worker_processes(folder):
     )
     cmd.wait_for(delay(5.0))
     interrupted(cmd, signal.SIGINT, folder, before)
+
+
+COLLOCATION = ["--set", "ocp.transcription=collocation", "--set", "ocp.intervals=17", "--set", "ocp.elements=3"]
+
+
+def test_collocation_optimize_during_the_compile_of_its_nlp(folder):
+    """Collocation (issue 23): SIGTERM 4 s in, while the NLP's derivatives are built, generated as
+    C and compiled (a shape no other test uses, so never cached: the interrupted build leaves
+    nothing): exit 143 within 3 s, the one line last, no traceback, the folder as it was."""
+    (folder / "s.toml").write_text(OCP_SCENE)
+    before = snapshot(folder)
+    cmd = Command(["optimize", "s.toml", "--out", "out", *COLLOCATION], folder)
+    cmd.wait_for(delay(4.0))
+    elapsed, prior, after = cmd.stop(signal.SIGTERM)
+    assert cmd.proc.returncode == 143, prior + after
+    assert elapsed < 3.0, (elapsed, prior + after)
+    assert "Traceback" not in prior + after and (prior + after).endswith(MESSAGE), prior + after
+    assert "iterations" not in after and "failed" not in after, after  # never reported as infeasible
+    time.sleep(0.2)
+    assert not cmd.session_left() and snapshot(folder) == before and not leftovers(folder)
+    print(f"SIGTERM: exit 143 {elapsed:.2f} s after the signal; stderr before: {prior.strip()[-200:]!r}")

@@ -334,11 +334,13 @@ def library_name(tr: Transcription, method: str, hessian: str) -> str:
     return f"ocp_{tr.shape.model.split('-')[-1]}_{hashlib.sha256(text.encode()).hexdigest()[:16]}"
 
 
-def solver(tr: Transcription, method: str = "ipopt", hessian: str = "exact", compiled: bool = True, progress=None):
+def solver(
+    tr: Transcription, method: str = "ipopt", hessian: str = "exact", compiled: bool = True, progress=None, say=None
+):
     """The NLP solver of a transcription. compiled: its functions (objective, constraints, their
     Jacobians, the Lagrangian's Hessian) generated as C once per shape and compiled into the cache
     (axbeam/build.py); later calls, in this or another process, load the library and compile
-    nothing. progress(): called once per iteration."""
+    nothing. progress(): called once per iteration; say(text): told before a compile."""
     from axbeam.runtime.system.glue import build_library, cached_library
 
     opts = solver_options(method, hessian)
@@ -353,6 +355,10 @@ def solver(tr: Transcription, method: str = "ipopt", hessian: str = "exact", com
 
     lib = cached_library(name)
     if lib is None:
+        if say is not None:
+            say(
+                f"compiling the NLP ({tr.nw} variables, {tr.nlp['g'].numel()} constraints) into the cache, once per shape"
+            )
         with interrupt.watched():  # the derivatives are built in one C++ call
             plain = ca.nlpsol(name, method, tr.nlp, solver_options(method, hessian))
             nlp = ca.Function("nlp", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["f"], tr.nlp["g"]], ["x", "p"], ["f", "g"])
@@ -396,7 +402,9 @@ def oscillatory_omega(scene, l: float) -> float:
     return float(live.max()) if live.size else 0.0
 
 
-def elements_per_interval(scene, l_short: float, T: float, intervals: int, degree: int) -> int:
-    """Collocation elements per control interval: h_e · ω_osc ≤ THETA[degree] at the shortest length."""
-    w = oscillatory_omega(scene, l_short)
+def elements_per_interval(scene, l_a: float, l_b: float, T: float, intervals: int, degree: int) -> int:
+    """Collocation elements per control interval: h_e · ω_osc ≤ THETA[degree] over the move's
+    lengths (ω_osc is not monotone in l under damping: a mode that is overdamped at the short
+    length oscillates at a longer one; sampled at 9 lengths from l_a to l_b)."""
+    w = max(oscillatory_omega(scene, float(l)) for l in np.geomspace(min(l_a, l_b), max(l_a, l_b), 9))
     return max(1, int(np.ceil(T / intervals * w / THETA[degree])))

@@ -233,7 +233,7 @@ def _solve_collocation(scene, fm, l0, l1, limits, progress, warm=None):
     o = scene.ocp
     N, d = o.intervals, DEGREE
     linear = o.F_rate_max is not None or o.F_ends != "free"
-    m = o.elements or C.elements_per_interval(scene, min(l0, l1), o.T, N, d)
+    m = o.elements or C.elements_per_interval(scene, l0, l1, o.T, N, d)
     data, rows, deg = C.parametric_table(fm)
     shape = C.Shape(fm.model.key, rows, deg, N, m, d, o.objective, "linear" if linear else "zoh")
     tr = C.Transcription(fm, shape)
@@ -270,7 +270,8 @@ def _solve_collocation(scene, fm, l0, l1, limits, progress, warm=None):
     t_min = 2 * math.sqrt(_mass(scene) * abs(l1 - l0) / limits["F_max"]) if tr.free else 0.0
     lbx, ubx, lbg, ubg = tr.bounds(fm, x0, x1, limits, ends, (0.5 * t_min, o.T) if tr.free else None)
     t_build = time.perf_counter()
-    S = C.solver(tr, "ipopt", o.hessian, compiled=COMPILED, progress=progress)
+    notice = (lambda text: print(f"axbeam: {text}", file=sys.stderr)) if progress is not None else None  # noqa: E731
+    S = C.solver(tr, "ipopt", o.hessian, compiled=COMPILED, progress=progress, say=notice)
     build_s = time.perf_counter() - t_build
     t0 = time.perf_counter()
     with interrupt.watched():
