@@ -141,3 +141,45 @@ def test_a_new_limit_solves_without_compiling(solved, capsys):
     control = np.loadtxt(folder / "out2" / "control.csv", delimiter=",", skiprows=1)
     assert np.abs(control[:, 1]).max() <= limit * (1 + 1e-7)
     assert again["objective_value"] > info["objective_value"]
+
+
+def test_a_force_rate_limit_holds_and_uses_the_same_library(solved):
+    """ocp.F_rate_max bounds dF/dt (F piecewise linear): 70 % of the unlimited optimum's steepest
+    slope is met on every control interval of control.csv (a bound of the same compiled NLP: the
+    library of the F_ends run, nothing compiled) and the optimum is dearer."""
+    folder, args, info = solved
+    control = np.loadtxt(folder / "out" / "control.csv", delimiter=",", skiprows=1)
+    rate = 0.7 * float(np.abs(np.diff(control[:, 1]) / np.diff(control[:, 0])).max())
+    extra = ["--set", "ocp.F_ends=zero", "--set", f"ocp.F_rate_max={rate!r}"]
+    assert main([*args, "--out", str(folder / "out3"), *extra]) == 0
+    again = json.loads((folder / "out3" / "summary.json").read_text())
+    assert again["mesh"]["library"] == info["mesh"]["library"]
+    c = np.loadtxt(folder / "out3" / "control.csv", delimiter=",", skiprows=1)
+    assert np.abs(np.diff(c[:, 1]) / np.diff(c[:, 0])).max() <= rate * (1 + 1e-6)
+    assert again["objective_value"] > info["objective_value"]
+    assert abs(again["resimulation"]["l_T_minus_l_end"]) < 3e-8 and abs(again["resimulation"]["U_T"]) < 1e-6
+
+
+@pytest.mark.parametrize(
+    "setting, needle",
+    [
+        ("ocp.transcription=euler", "`ocp.transcription` must be one of rk4-shooting | collocation"),
+        ("ocp.elements=0", "`ocp.elements` must be an integer in [1, 200]"),
+        ("ocp.F_ends=half", "`ocp.F_ends` must be one of free | zero | static"),
+        ("ocp.hessian=bfgs", "`ocp.hessian` must be one of exact | limited-memory"),
+        ("ocp.F_rate_max=-1", "`ocp.F_rate_max` must be > 0"),
+    ],
+)
+def test_bad_collocation_keys_exit_2(tmp_path, capsys, setting, needle):
+    (tmp_path / "s.toml").write_text(SCENE)
+    code = main(["optimize", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), "--quiet", "--set", setting])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and needle in err[0], err
+    assert not (tmp_path / "out").exists()
+
+
+def test_force_rate_limits_need_collocation(tmp_path, capsys):
+    (tmp_path / "s.toml").write_text(SCENE)
+    argv = ["optimize", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), "--quiet"]
+    assert main([*argv, "--set", "ocp.transcription=rk4-shooting", "--set", "ocp.F_ends=zero"]) == 2
+    assert "need `ocp.transcription = \"collocation\"`" in capsys.readouterr().err

@@ -357,7 +357,8 @@ def solver(
     if lib is None:
         if say is not None:
             say(
-                f"compiling the NLP ({tr.nw} variables, {tr.nlp['g'].numel()} constraints) into the cache, once per shape"
+                f"compiling the NLP ({tr.nw} variables, {tr.nlp['g'].numel()} constraints) "
+                "into the cache, once per shape"
             )
         with interrupt.watched():  # the derivatives are built in one C++ call
             plain = ca.nlpsol(name, method, tr.nlp, solver_options(method, hessian))
