@@ -183,3 +183,20 @@ def test_force_rate_limits_need_collocation(tmp_path, capsys):
     argv = ["optimize", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), "--quiet"]
     assert main([*argv, "--set", "ocp.transcription=rk4-shooting", "--set", "ocp.F_ends=zero"]) == 2
     assert "need `ocp.transcription = \"collocation\"`" in capsys.readouterr().err
+
+
+def test_robustness_check_reruns_the_optimum_on_other_plants(solved):
+    """summary.json `robustness`: the control re-run on n + 4 modes and with EI, M_L ± 10 %. The
+    open-loop force is sensitive to the plant (under gravity the axial push of the sagging beam
+    changes with EI): EI ± 10 % misses l_end by ∓1.4 / ±1.7 cm, n + 4 by 1.0 mm (measured);
+    asserted: the signs (stiffer: shorter), sizes within 3× of those, and every perturbed plant
+    rings far more than the nominal optimum (residual ≥ 100×; measured ≥ 1e3×)."""
+    _, _, info = solved
+    cases = info["robustness"]["cases"]
+    assert set(cases) == {"n+4", "EI+10%", "EI-10%", "M_L+10%", "M_L-10%"} and info["robustness"]["error"] == 0.1
+    assert all(c["success"] for c in cases.values())
+    stiff, soft = cases["EI+10%"]["l_T_minus_l_end"], cases["EI-10%"]["l_T_minus_l_end"]
+    assert -4.2e-2 < stiff < -4.7e-3 and 5.8e-3 < soft < 5.2e-2, (stiff, soft)
+    assert 3e-4 < abs(cases["n+4"]["l_T_minus_l_end"]) < 3e-3, cases["n+4"]
+    nominal = info["residual_vibration_energy_J"]["optimum"]
+    assert all(c["residual_vibration_energy_J"] > 100 * nominal for c in cases.values()), cases

@@ -346,6 +346,42 @@ def _resimulate(scene, kind: str, T: float, control: Path | None = None, l0=None
     return s, simulate(s)
 
 
+ROBUSTNESS_ERROR = 0.1  # the ± relative error in EI and M_L of the robustness check (collocation)
+ROBUSTNESS_EXTRA_MODES = 4  # the check's higher-n model: n + 4
+
+
+def robustness(scene, control: Path, T: float, l0: float, l1: float, interp: str) -> dict:
+    """The optimum's control re-run by axbeam.simulate on other plants than the one it was
+    optimised for: n + 4 modes, and EI, M_L each ± ROBUSTNESS_ERROR. Per case: the residual
+    vibration energy at T [J] (of that plant), l(T) − l_end [m], U(T) [m/s]."""
+    b, e = scene.beam, ROBUSTNESS_ERROR
+    stiff = "beam.E" if b.section is not None else "beam.EI"
+    base = b.section.E if b.section is not None else b.EI
+    cases = {f"n+{ROBUSTNESS_EXTRA_MODES}": {"modes.n": scene.modes.n + ROBUSTNESS_EXTRA_MODES}}
+    for sign in (+1, -1):
+        cases[f"EI{sign * e:+.0%}"] = {stiff: base * (1 + sign * e)}
+        if scene.effects.tip_mass:
+            cases[f"M_L{sign * e:+.0%}"] = {"beam.M_L": b.M_L * (1 + sign * e)}
+    out = {}
+    for name, change in cases.items():
+        interrupt.check()
+        plant = scene.replace(**change)
+        _, res = _resimulate(plant, "optimum", T, control, l0, l1, interp)
+        fm = ForceModel(plant, (min(l0, l1) / 2, plant.beam.l0))
+        out[name] = {
+            "residual_vibration_energy_J": float(fm.vibration_energy()(_state(res, -1))),
+            "l_T_minus_l_end": float(res.l[-1] - l1),
+            "U_T": float(res.U[-1]),
+            "success": bool(res.success),
+        }
+    return {
+        "error": e,
+        "definition": f"the optimum's control.csv re-run by axbeam.simulate on n + {ROBUSTNESS_EXTRA_MODES} "
+        f"modes and with EI (or E) and M_L each ±{e:.0%}; residual vibration at T of that plant",
+        "cases": out,
+    }
+
+
 def _state(res, k: int) -> np.ndarray:
     return np.r_[res.l[k], res.xi[k], res.U[k], res.xidot[k]]
 
@@ -428,6 +464,7 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
         if not (opt.success and base.success):
             bad = opt if not opt.success else base
             raise SceneError(f"{scene.name}: the re-simulation failed: {bad.message}")
+        robust = robustness(scene, control, T, l0, l1, r["interpolation"]) if o.transcription == "collocation" else None
         e_vib = fm.vibration_energy()
         res_opt, res_base = float(e_vib(_state(opt, -1))), float(e_vib(_state(base, -1)))
         info = {
@@ -479,6 +516,7 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
                 "method": opt.method,
                 "transcription_l_T_minus_l_end": float(r["X"][0, -1] - l1),
             },
+            **({"robustness": robust} if robust is not None else {}),
             "energy_balance_error": opt.energy_error,
             "scene": scene.to_dict(),
             "model": {"key": fm.model.key},
