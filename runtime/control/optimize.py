@@ -444,11 +444,15 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
             if r["status"] in ("Infeasible_Problem_Detected", "Restoration_Failed", "Local_Infeasibility")
             else ""
         )
-        what = (
-            f"`ocp.{culprit}` = {limits[culprit]!r} cannot be met (without it the problem solves)"
-            if culprit
-            else "no solution within the limits together"
-        )
+        if culprit:
+            what = f"`ocp.{culprit}` = {limits[culprit]!r} cannot be met (without it the problem solves)"
+        elif all(v is None for v in limits.values()):  # nothing to blame: say what to change
+            what = (
+                "no limits are set, so the transcription found no motion to rest at ocp.l_end: "
+                "try more ocp.intervals or ocp.elements, a longer ocp.T, or ocp.transcription"
+            )
+        else:
+            what = "no solution within the limits together"
         raise SceneError(
             f"{scene.name}: optimize failed ({r['status']} after {r['iterations']} IPOPT iterations): {what}"
         )
