@@ -200,3 +200,30 @@ def test_robustness_check_reruns_the_optimum_on_other_plants(solved):
     assert 3e-4 < abs(cases["n+4"]["l_T_minus_l_end"]) < 3e-3, cases["n+4"]
     nominal = info["residual_vibration_energy_J"]["optimum"]
     assert all(c["residual_vibration_energy_J"] > 100 * nominal for c in cases.values()), cases
+
+
+def test_static_end_forces_hold_the_beam_at_rest(solved, tmp_path):
+    """ocp.F_ends = "static": F(0), F(T) are the forces that hold the sagging beam at rest at l(0)
+    and l_end (optimize.holding_force, from U' affine in F). Independently: CVODES from static
+    equilibrium at l_end under that constant force keeps l still for 0.5 s, while F = 0 lets
+    gravity's outward push move it. Measured: F_hold = −0.0673 N at 1 m, −0.2688 N at 1.5 m; l moves
+    2.0e-12 m held, 2.1e-2 m free."""
+    folder, args, info = solved
+    assert main([*args, "--out", str(folder / "out4"), "--set", "ocp.F_ends=static"]) == 0
+    again = json.loads((folder / "out4" / "summary.json").read_text())
+    assert again["mesh"]["library"] == info["mesh"]["library"]
+    c = np.loadtxt(folder / "out4" / "control.csv", delimiter=",", skiprows=1)
+    scene = axbeam.load_scene(folder / "s.toml")
+    fm = ForceModel(scene, (0.5, 3.0))
+    hold = [O.holding_force(fm, fm.static_state(l)) for l in (1.0, 1.5)]
+    assert c[0, 1] == pytest.approx(hold[0], rel=1e-9) and c[-1, 1] == pytest.approx(hold[1], rel=1e-9)
+    assert hold[0] != 0 and abs(again["resimulation"]["U_T"]) < 1e-6
+    moved = {}
+    for F in (hold[1], 0.0):
+        s = axbeam.load_scene(
+            folder / "s.toml",
+            [f"motion.F={F!r}", "motion.l_init=1.5", "initial.static=true", "time.t_end=0.5", "time.dt_out=0.05"],
+        )
+        moved[F] = float(np.abs(axbeam.simulate(s).l - 1.5).max())
+    print("holding forces", hold, "drift", moved)
+    assert moved[hold[1]] < 2e-11 and moved[0.0] > 2e-3, moved
