@@ -6,6 +6,7 @@ temporary name and renamed into place, so a half-written library is never loaded
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
 import json
@@ -13,6 +14,7 @@ import os
 import platform
 import re
 import shutil
+import signal
 import stat
 import subprocess
 import tempfile
@@ -98,6 +100,20 @@ def _cpu() -> str:
     return platform.processor() or platform.machine()
 
 
+def _compile(cmd: list[str], env: dict) -> subprocess.CompletedProcess:
+    """Run the compiler in a process group of its own; on a signal (or any error) the whole group
+    (the driver and its cc1, as) is killed, so that no compiler outlives the command."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, process_group=0)
+    try:
+        out, err = proc.communicate()
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        raise
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+
+
 def compile_library(c_file: Path, link: tuple[Path, ...] = (), native: bool = False) -> Path:
     """Compile a C file into cache/<stem>-<hash>.so, linked against `link` (other cached libraries).
     native: -O3 -march=native, for hand-written kernels with small dense loops (the adiabatic step:
@@ -121,7 +137,7 @@ def compile_library(c_file: Path, link: tuple[Path, ...] = (), native: bool = Fa
     try:
         with tempfile.TemporaryDirectory(prefix=".cc-", dir=root) as scratch:
             try:
-                res = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "TMPDIR": scratch})
+                res = _compile(cmd, {**os.environ, "TMPDIR": scratch})
             except BaseException:
                 tmp.unlink(missing_ok=True)
                 raise

@@ -496,13 +496,13 @@ def test_sigterm_while_generating_a_model_leaves_no_gen_or_compiler_files(capsys
     """SIGTERM while gcc compiles a new model: no `.gen-*` folder, no compiler scratch, no half library."""
     cache = user / "cache"
     monkeypatch.setenv("AXBEAM_CACHE", str(cache))
-    real = subprocess.run
+    real = subprocess.Popen
 
-    def hit(*args, **kw):
+    def hit(*args, **kw):  # the compiler's start (build._compile)
         os.kill(os.getpid(), signal.SIGTERM)
         return real(*args, **kw)
 
-    monkeypatch.setattr(build.subprocess, "run", hit)
+    monkeypatch.setattr(build.subprocess, "Popen", hit)
     got = main(
         [
             "run",

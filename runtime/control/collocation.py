@@ -32,6 +32,7 @@ from axbeam.runtime.system.coefficients import CoefficientTable
 
 __all__ = ["Shape", "Transcription", "parametric_table"]
 
+MAP = False  # True: the elements through Function.map (its derivatives made the C 7-9x larger)
 VIBRATION_REGULARISATION = 1e-6  # J/N²: the ∫F² weight beside ∫E_vib in objective "vibration"
 
 
@@ -151,8 +152,11 @@ class Transcription:
         Zs = ca.reshape(W[nz:, :], nz, d * E_)  # horzcat(Z_0, …, Z_E-1)
         us = ca.reshape(ca.repmat(Uc, m, 1), 1, E_)  # u_k on each of its m elements
         h = T / E_
-        mapped = interval.map(E_)
-        dfx, zend, costs, tipv = mapped(zs, us, Zs, h, P, SZ, SU)
+        if MAP:
+            dfx, zend, costs, tipv = interval.map(E_)(zs, us, Zs, h, P, SZ, SU)
+        else:  # one call per element: derivative functions (and their sparsity) do not grow with E
+            parts = [interval(zs[:, e], us[e], Zs[:, e * d : (e + 1) * d], h, P, SZ, SU) for e in range(E_)]
+            dfx, zend, costs, tipv = (ca.horzcat(*[q[i] for q in parts]) for i in range(4))
         after = ca.horzcat(zs[:, 1:], zN)
         G = ca.vertcat(dfx, after - zend, tipv)  # per stage: nz·d defects, nz continuity, d tips
         self.ng_stage = nz * d + nz + d
