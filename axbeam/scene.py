@@ -21,6 +21,7 @@ import numpy
 
 from axbeam.errors import SceneError
 from axbeam.expr import Expression, parse_expression
+from axbeam.spec import EFFECTS  # one vocabulary: the model key and the scene share it
 from axbeam.tables import INTERP, MAX_TABLE_BYTES, Tabulated, decode_text, load_tabulated, read_bounded
 
 __all__ = [
@@ -52,17 +53,6 @@ TRACKING = ("table", "newton", "ode")
 SECTIONS = ("tube", "rod", "rectangle")
 # the dimensions each cross-section takes (beam.section), in the order the docs list them
 SECTION_DIMENSIONS = {"tube": ("D", "wall"), "rod": ("D",), "rectangle": ("b", "h")}
-EFFECTS = (
-    "convection",
-    "shape_rate",
-    "tip_mass",
-    "rotary_inertia",
-    "gravity",
-    "damping",
-    "mass_damping",
-    "hub_rotation",
-    "axial_stress",
-)
 HUB_MOTIONS = ("fixed", "prescribed", "torque")
 # Effects that need a nonzero beam parameter, and their default (on iff the parameter != 0).
 EFFECT_PARAMETER = {

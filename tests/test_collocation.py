@@ -160,24 +160,6 @@ def test_a_force_rate_limit_holds_and_uses_the_same_library(solved):
     assert abs(again["resimulation"]["l_T_minus_l_end"]) < 3e-8 and abs(again["resimulation"]["U_T"]) < 1e-6
 
 
-@pytest.mark.parametrize(
-    "setting, needle",
-    [
-        ("ocp.transcription=euler", "`ocp.transcription` must be one of rk4-shooting | collocation"),
-        ("ocp.elements=0", "`ocp.elements` must be an integer in [1, 200]"),
-        ("ocp.F_ends=half", "`ocp.F_ends` must be one of free | zero | static"),
-        ("ocp.hessian=bfgs", "`ocp.hessian` must be one of exact | limited-memory"),
-        ("ocp.F_rate_max=-1", "`ocp.F_rate_max` must be > 0"),
-    ],
-)
-def test_bad_collocation_keys_exit_2(tmp_path, capsys, setting, needle):
-    (tmp_path / "s.toml").write_text(SCENE)
-    code = main(["optimize", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), "--quiet", "--set", setting])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and needle in err[0], err
-    assert not (tmp_path / "out").exists()
-
-
 def test_force_rate_limits_need_collocation(tmp_path, capsys):
     (tmp_path / "s.toml").write_text(SCENE)
     argv = ["optimize", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), "--quiet"]

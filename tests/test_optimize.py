@@ -93,12 +93,18 @@ def test_resimulated_optimum_leaves_under_a_hundredth_of_the_baseline(solved):
         ("ocp.intervals=1", "`ocp.intervals` must be an integer in [2, 2000]"),
         ("ocp.objective=time", "needs `ocp.F_max`"),
         ("ocp.intervals=4", "at least 2 n + 2 = 6 intervals"),
+        ("ocp.transcription=euler", "`ocp.transcription` must be one of rk4-shooting | collocation"),
+        ("ocp.elements=0", "`ocp.elements` must be an integer in [1, 200]"),
+        ("ocp.F_ends=half", "`ocp.F_ends` must be one of free | zero | static"),
+        ("ocp.hessian=bfgs", "`ocp.hessian` must be one of exact | limited-memory"),
+        ("ocp.F_rate_max=-1", "`ocp.F_rate_max` must be > 0"),
     ],
 )
 def test_infeasible_and_bad_ocp_exit_2(tmp_path, capsys, setting, needle):
     (tmp_path / "s.toml").write_text(SCENE)
     code = main(["optimize", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), "--quiet", "--set", setting])
-    err = capsys.readouterr().err.strip().splitlines()
+    # a fresh cache first says that it generates the model; the error itself is one line
+    err = [line for line in capsys.readouterr().err.strip().splitlines() if "generating model" not in line]
     assert code == 2 and len(err) == 1 and needle in err[0], err
     assert not (tmp_path / "out").exists()
 
