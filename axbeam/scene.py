@@ -1462,9 +1462,22 @@ def _hub(r: _Reader, beam: Beam) -> Hub | None:
         torque=torque,
         theta_init=r.get("hub.theta_init", 0.0),
         omega_init=r.get("hub.omega_init", 0.0),
-        J_h=r.nonnegative("hub.J_h"),
-        r_h=r.nonnegative("hub.r_h"),
+        J_h=_beam_number(r, "hub.J_h"),
+        r_h=_beam_number(r, "hub.r_h"),
     )
+
+
+def _beam_number(r: _Reader, key: str) -> float:
+    """A nonnegative number of the hub, 0 or inside BEAM_RANGE like the beam's own."""
+    value = r.nonnegative(key)
+    lo, hi = BEAM_RANGE
+    if value > hi or 0 < value < lo:
+        r.fail(
+            key,
+            f"`{key}` must be 0 or of magnitude in [1e-30, 1e30] (got {value!r}): beyond, the "
+            "model's products overflow or underflow double precision (docs/scenes.md, Limits)",
+        )
+    return value
 
 
 def _hub_effects(r: _Reader, hub: Hub | None, beam: Beam) -> dict:

@@ -167,6 +167,8 @@ def test_a_secret_files_first_line_never_reaches_stderr(capsys, user, how):
         "beam.J_L=1e-300",
         "beam.g=-1e300",
         "beam.kv=1e-300",
+        "hub.r_h=1e300",
+        "hub.J_h=1e-300",
     ],
 )
 def test_extreme_beam_numbers_are_one_line(capsys, user, setting):
