@@ -285,6 +285,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _interrupted(stop: KeyboardInterrupt) -> int:
     interrupt.say()  # the one line, after whatever C code wrote since the signal is dropped
+    interrupt.forget_unhandled()  # exit with 130 / 143, not by SIGINT (an interrupt inside an import)
     return 143 if isinstance(stop, _Terminated) else 130
 
 

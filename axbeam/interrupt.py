@@ -41,6 +41,7 @@ __all__ = [
     "run_task",
     "stopping",
     "say",
+    "forget_unhandled",
     "MESSAGE",
 ]
 
@@ -115,6 +116,18 @@ def say(text: str = MESSAGE) -> None:
     with contextlib.suppress(BaseException):
         stream.write(f"{lead}{text}\n")
         stream.flush()
+
+
+def forget_unhandled() -> None:
+    """Clear CPython's record that a KeyboardInterrupt went unhandled. A signal that lands while a C
+    extension runs Python code through PyRun_String (numpy's and scipy's imports do) sets that record
+    although main() catches the interrupt; the interpreter would then end by killing itself with
+    SIGINT (status -2) instead of returning 130. Every PyRun_String evaluation starts by clearing
+    it, so one empty evaluation does."""
+    import ctypes
+
+    with contextlib.suppress(Exception):
+        ctypes.pythonapi.PyRun_SimpleString(b"")
 
 
 def _say_raw(text: str = MESSAGE) -> None:
