@@ -1,4 +1,4 @@
-"""The Python API and the `axbeam run` handler.
+"""The Python API (`axbeam run` is axbeam/cli/run.py over it).
 
 >>> from axbeam.runtime.api import run
 >>> result = run("scenes/paper-retraction.toml", overrides={"modes.n": 8})
@@ -12,15 +12,13 @@ import contextlib
 import sys
 import time
 import warnings
-from pathlib import Path
 
-import numpy as np
 
 from axbeam.scene import Scene, apply_overrides, hub_warning, load_scene
 from axbeam.runtime.outputs.files import check_out, sampling_warning, write_outputs
 from axbeam.runtime.integrate.simulate import Problem, Result, simulate
 
-__all__ = ["run", "load", "run_scene_cli"]
+__all__ = ["run", "load", "timed_simulate", "run_record"]
 
 
 def load(scene_or_path, overrides=None) -> Scene:
@@ -49,9 +47,9 @@ def run(
     scene = load(scene_or_path, overrides if overrides is not None else set)
     if out is not None:
         check_out(out, plots, animate=False)  # before any work
-    result, wall, problem = _simulate(scene, method, progress)
+    result, wall, problem = timed_simulate(scene, method, progress)
     if out is not None and result.success:
-        write_outputs(result, scene, out, plots=plots, extra=_extra(problem, wall))
+        write_outputs(result, scene, out, plots=plots, extra=run_record(problem, wall))
     warning = sampling_warning(result, scene) if result.success else None
     if warning:
         warnings.warn(f"{scene.name}: {warning}", stacklevel=2)
@@ -90,7 +88,8 @@ def _stages(enabled: bool | None):
         bar.close()
 
 
-def _simulate(scene, method, progress, quiet: bool = False):
+def timed_simulate(scene, method=None, progress=None, quiet: bool = False) -> tuple[Result, float, Problem]:
+    """(result, wall time [s], problem) of one scene; progress as in run; quiet: no model log."""
     t0 = time.perf_counter()
     with _stages(progress) as (stage, bar):
         stage("model and table")
@@ -103,42 +102,7 @@ def _simulate(scene, method, progress, quiet: bool = False):
     return result, time.perf_counter() - t0, problem
 
 
-def _extra(problem: Problem, wall: float) -> dict:
+def run_record(problem: Problem, wall: float) -> dict:
+    """What summary.json adds about a run (write_outputs' extra): the model and the wall time."""
     m = problem.model
     return {"model": {"key": m.key, "folder": str(m.folder), "spec": m.manifest.get("spec")}, "wall_time_s": wall}
-
-
-def run_scene_cli(args) -> int:
-    """`axbeam run SCENE --out DIR [--set K=V ...] [--no-plots] [--quiet]`."""
-    scene = load_scene(args.scene, args.set)  # bad input raises before DIR exists
-    check_out(args.out, not args.no_plots, getattr(args, "animate", False))  # and an unusable DIR, before any work
-    quiet = getattr(args, "quiet", False)
-    result, wall, problem = _simulate(scene, None, False if quiet else None, quiet=quiet)
-    if not result.success:
-        message = " | ".join(s.strip() for s in str(result.message).splitlines() if s.strip())
-        print(f"axbeam: error: {scene.name}: integration failed ({result.method}): {message}", file=sys.stderr)
-        return 1
-    out = write_outputs(
-        result,
-        scene,
-        args.out,
-        plots=not args.no_plots,
-        extra=_extra(problem, wall),
-        animate=getattr(args, "animate", False),
-    )
-    warning = sampling_warning(result, scene)
-    if warning:  # also in summary.json's "warnings"; shown even with --quiet
-        print(f"axbeam: warning: {scene.name}: {warning}", file=sys.stderr)
-    if hub_warning(scene):
-        print(f"axbeam: warning: {scene.name}: {hub_warning(scene)}", file=sys.stderr)
-    if not quiet:
-        s = result.stats
-        print(
-            f"{scene.name}: {result.method}, {s.get('nsteps', s.get('nfevals', '?'))} "
-            f"{'steps' if 'nsteps' in s else 'RHS evaluations'}, n = {scene.modes.n}, "
-            f"model {problem.model.key}"
-        )
-        print(f"wall time {wall:.3f} s (integration {s.get('integration_s', float('nan')):.3f} s)")
-        print(f"energy-balance error max|E - E(0) - W + D| / max E = {result.energy_error:.3e}")
-        print(f"max |tip| = {np.nanmax(np.abs(result.tip)):.6g} m; outputs in {Path(out)}")
-    return 0

@@ -456,6 +456,7 @@ def test_scene_name_with_math_markup_plots(user):
 @pytest.mark.parametrize("where", ["write_csv", "plot_result", "_move_into_place", "simulate", "load_scene"])
 def test_sigterm_at_any_point_leaves_nothing(capsys, user, monkeypatch, where):
     """SIGTERM delivered at a chosen point of an in-process run: exit 143, one line, no staging."""
+    import axbeam.cli.run as command
     from axbeam.runtime import api
 
     module, name = {
@@ -463,7 +464,7 @@ def test_sigterm_at_any_point_leaves_nothing(capsys, user, monkeypatch, where):
         "plot_result": (outputs, "plot_result"),
         "_move_into_place": (outputs, "_move_into_place"),
         "simulate": (api, "simulate"),
-        "load_scene": (api, "load_scene"),
+        "load_scene": (command, "load_scene"),
     }[where]
     real = getattr(module, name)
 
@@ -577,7 +578,7 @@ def test_signal_to_a_running_process(user, sig, code):
 def test_an_interrupt_inside_a_c_extension_is_still_an_interrupt():
     """A signal landing in casadi's SWIG layer surfaces as SystemError caused by the interrupt
     (seen under load: exit 1 with a traceback); main() finds the interrupt behind it."""
-    from axbeam.cli import _interrupt_in, _Terminated
+    from axbeam.cli.app import _interrupt_in, _Terminated
 
     for interrupt in (_Terminated(), KeyboardInterrupt()):
         try:

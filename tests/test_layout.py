@@ -38,7 +38,8 @@ STAGES = [
     ("integrate", ["axbeam.runtime.integrate"]),
     ("tools", ["axbeam.runtime.studies", "axbeam.runtime.control", "axbeam.runtime.export"]),
     ("api", ["axbeam.runtime.api", "axbeam.runtime"]),
-    ("front", ["axbeam.cli", "axbeam.generate", "axbeam.__main__", "axbeam"]),
+    ("front", ["axbeam.generate", "axbeam"]),
+    ("cli", ["axbeam.cli", "axbeam.__main__"]),
 ]
 PREFIXES = sorted(((p, k) for k, (_, ps) in enumerate(STAGES) for p in ps), key=lambda pk: -len(pk[0]))
 

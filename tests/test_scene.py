@@ -450,8 +450,8 @@ def test_cli_bad_input_exits_2_with_one_line(argv, example, tmp_path, capsys, mo
     import sys
     import types
 
-    # Stand-ins for the runtime and derivation entry points: they validate the scene first.
-    for module, name in [("axbeam.runtime.api", "run_scene_cli"), ("axbeam.generate", "derive_scene_cli")]:
+    # Stand-ins for the run and derive handlers (axbeam/cli/): they validate the scene first.
+    for module, name in [("axbeam.cli.run", "run"), ("axbeam.cli.derive", "derive")]:
         stub = types.ModuleType(module)
         setattr(stub, name, lambda args: load_scene(args.scene, args.set) and 0)
         monkeypatch.setitem(sys.modules, module, stub)
@@ -483,9 +483,9 @@ def test_cli_run_passes_parsed_arguments(example, tmp_path, monkeypatch):
     import types
 
     seen = {}
-    stub = types.ModuleType("axbeam.runtime.api")
-    stub.run_scene_cli = lambda args: seen.update(vars(args)) or 0
-    monkeypatch.setitem(sys.modules, "axbeam.runtime.api", stub)
+    stub = types.ModuleType("axbeam.cli.run")
+    stub.run = lambda args: seen.update(vars(args)) or 0
+    monkeypatch.setitem(sys.modules, "axbeam.cli.run", stub)
     assert (
         main(
             [

@@ -28,12 +28,12 @@ import numpy as np
 
 from axbeam import interrupt
 from axbeam.errors import SceneError
-from axbeam.scene import load_scene, scene_from_dict
+from axbeam.scene import scene_from_dict
 from axbeam.runtime.control import collocation as C
 from axbeam.runtime.control.ocp import ForceModel, omega_max, shooting
 from axbeam.runtime.outputs.files import OutputFolder
 
-__all__ = ["optimize", "optimize_cli", "baseline_profile", "OCP_FILES"]
+__all__ = ["optimize", "check_ocp_out", "baseline_profile", "OCP_FILES"]
 
 OCP_FILES = ("control.csv", "trajectory.csv", "baseline.csv", "summary.json", "optimize.png")
 # the output-folder rule (outputs.OutputFolder); summaries written before "axbeam" was recorded
@@ -588,33 +588,3 @@ def _plot(info, opt, base, path):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-def optimize_cli(args) -> int:
-    """`axbeam optimize SCENE --out DIR [--set K=V ...] [--no-plots] [--quiet]`."""
-    scene = load_scene(args.scene, args.set)
-    if scene.ocp is None:
-        raise SceneError(
-            f"{Path(args.scene).name} has no [ocp] table; give at least ocp.l_end and ocp.T (docs/scenes.md)"
-        )
-    check_ocp_out(args.out, not args.no_plots)
-    from tqdm import tqdm
-
-    bar = tqdm(desc="IPOPT", unit="it", file=sys.stderr, disable=args.quiet, leave=False)
-    try:
-        info = optimize(
-            scene, out=args.out, plots=not args.no_plots, progress=None if args.quiet else (lambda i: bar.update(1))
-        )
-    finally:
-        bar.close()
-    if not args.quiet:
-        r = info["residual_vibration_energy_J"]
-        print(
-            f"{scene.name}: {info['objective']} {info['objective_value']:.6g}, {info['status']} in "
-            f"{info['iterations']} iterations ({info['solve_time_s']:.2f} s), T = {info['T']:.6g} s"
-        )
-        print(
-            f"residual vibration energy at T (re-simulated): optimum {r['optimum']:.3e} J, baseline "
-            f"{r['baseline']:.3e} J (ratio {r['ratio_baseline_over_optimum']:.3g}); outputs in {args.out}"
-        )
-    return 0

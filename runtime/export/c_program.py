@@ -22,7 +22,7 @@ import numpy as np
 RK4_H_OMEGA = 0.05  # default RK4 step: h * omega_max(l_min) <= this (error per period ~ 1e-7)
 
 
-def _refuse_out(out: Path) -> None:
+def check_export_out(out: Path) -> None:
     """The output-folder rule of `axbeam export`: outputs.check_folder's refusals (a symbolic link,
     a file, a path under a file, too long, unwritable) and a folder that is not new or empty."""
     from axbeam.runtime.outputs.files import check_new_or_empty
@@ -1246,7 +1246,7 @@ def export_c(scene, out, substeps: int | None = None, log=None, fmu: bool = Fals
     check_supported(scene, "`axbeam export`")
 
     out = Path(out)
-    _refuse_out(out)
+    check_export_out(out)
     P = Problem(scene, log=log)
     prefix, model = P.model.prefix, P.model
     out.mkdir(parents=True, exist_ok=True)
@@ -1277,26 +1277,3 @@ def export_c(scene, out, substeps: int | None = None, log=None, fmu: bool = Fals
 def scene_prefix(out: Path) -> str:
     """The symbol prefix (axb_<hash>_) of an exported folder, from its scene header's name."""
     return next(Path(out).glob("*scene.h")).name[: -len("scene.h")]
-
-
-def export_c_cli(args) -> int:
-    """`axbeam export-c SCENE [--set K=V ...] --out DIR`."""
-    from axbeam.scene import load_scene
-    from axbeam.runtime.outputs.files import staging
-
-    _refuse_out(Path(args.out))  # before any work
-    scene = load_scene(args.scene, args.set)
-    out = Path(args.out)
-    with staging(out) as tmp:  # all or nothing
-        export_c(scene, tmp, fmu=getattr(args, "fmu", False))
-        _refuse_out(out)  # still new or empty
-    print(
-        f"wrote {out}: `make -C {out}` builds ./simulate (CSV t,{','.join(output_names(scene))} at the "
-        f"scene's output times; Radau IIA at the scene's tolerances, or --method rk4) and "
-        f"lib{scene_prefix(out)}scene.a"
-    )
-    if getattr(args, "fmu", False):
-        from axbeam.runtime.export.fmu import fmu_name
-
-        print(f"wrote {out / fmu_name(scene)} (FMI 2.0, model exchange and co-simulation)")
-    return 0

@@ -25,7 +25,7 @@ from axbeam.scene import load_scene
 from axbeam.runtime.outputs.files import OutputFolder
 from axbeam.runtime.integrate.simulate import Problem, simulate
 
-__all__ = ["default_grid", "accuracy", "accuracy_cli", "FAMILIES"]
+__all__ = ["default_grid", "accuracy", "write", "pareto", "fmt", "FAMILIES"]
 
 FAMILIES = ("clamped-mass", "hermite-fe", "effects", "method", "rtol")
 FILES = ("accuracy.csv", "accuracy.json", "accuracy.md", "accuracy.png")
@@ -225,7 +225,8 @@ def pareto(runs) -> list[tuple[int, dict]]:
     return out
 
 
-def _fmt(x, spec=".2e"):
+def fmt(x, spec=".2e"):
+    """x formatted by spec, or "" for None and NaN."""
     return "" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
 
 
@@ -235,15 +236,15 @@ def markdown(report) -> str:
         f"# What accuracy costs: {report['scene']}",
         "",
         f"Reference: `{ref['reference']}`; its tip error is estimated at "
-        f"{_fmt(ref.get('tip_error_estimate'))} ({ref['note']}).",
+        f"{fmt(ref.get('tip_error_estimate'))} ({ref['note']}).",
         "",
         "| settings | tip_error | tip_rms_error | F_error | energy_error | setup_s | run_s | steps |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in report["runs"]:
         lines.append(
-            f"| `{r['settings']}` | {_fmt(r['tip_error'])} | {_fmt(r['tip_rms_error'])} | "
-            f"{_fmt(r['F_error'])} | {_fmt(r['energy_error'])} | {r['setup_s']:.2f} | "
+            f"| `{r['settings']}` | {fmt(r['tip_error'])} | {fmt(r['tip_rms_error'])} | "
+            f"{fmt(r['F_error'])} | {fmt(r['energy_error'])} | {r['setup_s']:.2f} | "
             f"{r['run_s']:.2f} | {r['steps']} |"
         )
     lines += [
@@ -299,32 +300,3 @@ def write(report, out) -> Path:
         plt.close(fig)
         FOLDER.write_record(tmp, js)  # last: it lists the files
     return Path(out)
-
-
-def accuracy_cli(args) -> int:
-    """`axbeam accuracy SCENE --out DIR [--grid ...] [--budget S] [--set K=V ...]`."""
-    if not (args.budget > 0 and math.isfinite(args.budget)):
-        raise SceneError(f"`--budget` must be a number of seconds > 0 (got {args.budget!r})")
-    grid = default_grid(args.grid)
-    for _, ov in grid:  # bad input (scene, --set, grid): before any work
-        load_scene(args.scene, BASE + ov + list(args.set))
-    FOLDER.check(args.out)  # its own files, before any work
-    report = accuracy(args.scene, args.set, grid, args.budget)
-    write(report, args.out)
-    ref = report["reference"]
-    print(
-        f"{Path(args.scene).stem}: {len(report['runs'])} of {len(grid)} runs in {report['total_s']:.0f} s "
-        f"(budget {args.budget:g} s); reference {ref['reference']}"
-    )
-    print(
-        f"reference's tip error estimate {_fmt(ref.get('tip_error_estimate'))} (vs {ref.get('route_settings', '-')}: "
-        f"{_fmt(ref.get('route_tip_difference'))}; vs {ref.get('self_settings', '-')}: "
-        f"{_fmt(ref.get('self_tip_difference'))})"
-    )
-    print(f"{'tip error <=':>12} {'wall_s':>8} {'F_error':>9}  settings")
-    for k, r in pareto(report["runs"]):
-        print(f"{'1e-%d' % k:>12} {r['wall_s']:8.2f} {_fmt(r['F_error']):>9}  {r['settings']}")
-    if report["skipped"]:
-        print(f"skipped (predicted past the budget): {'; '.join(report['skipped'])}")
-    print(f"files: {Path(args.out) / 'accuracy.csv'}, accuracy.json, accuracy.md, accuracy.png")
-    return 0

@@ -24,6 +24,7 @@ from axbeam.errors import SceneError
 from axbeam.runtime.studies.stability import UNSTABLE
 
 _STATE: dict = {}  # per process: the chart's integrator and problem
+CHART_FILES = ("chart.csv", "chart.png")  # and chart.json, the record (linearize.write_study)
 
 
 def parse_chart(text: str) -> dict:
@@ -237,26 +238,14 @@ def chart_figure(scene, lm, grid, report):
     return fig
 
 
-def chart_cli(args) -> int:
-    """`axbeam floquet SCENE --lm L --chart "a=...,Omega=..." --out DIR [--jobs J]`."""
+def write_chart(out, scene, lm: float, chart: str, grid: dict, report: dict) -> dict:
+    """chart.csv, chart.png and chart.json (the study's record, returned) of stability_chart's
+    report into the folder out, checked before by check_study_out; chart is the --chart text."""
     import csv
 
-    from axbeam.scene import load_scene
-    from axbeam.runtime.studies.linearize import check_study_out, save_figure, write_study
+    from axbeam.runtime.studies.linearize import save_figure, write_study
 
-    if args.lm is None or args.out is None:
-        raise SceneError("`--chart` needs `--lm L` (the mean length, m) and `--out DIR`")
-    if args.period is not None:
-        raise SceneError("`--period` does not apply with `--chart` (each point has its own period 2 pi/Omega)")
-    if args.jobs is not None and args.jobs < 1:
-        raise SceneError(f"`--jobs` must be an integer >= 1 (got {args.jobs})")
-    grid = parse_chart(args.chart)
-    scene = load_scene(args.scene, args.set)
-    chart_scene(scene, args.lm, float(grid["a"].max()))  # checks --lm before any work
-    names = ["chart.csv", "chart.png"]
-    check_study_out(args.out, "floquet", "chart.json", names + ["chart.json"])
-    report = stability_chart(scene, args.lm, grid, args.jobs)
-    fig = chart_figure(scene, args.lm, grid, report)
+    fig = chart_figure(scene, lm, grid, report)
 
     def write_csv(path):
         with open(path, "w", newline="") as fh:
@@ -266,12 +255,10 @@ def chart_cli(args) -> int:
                 w.writerow([repr(a), repr(W), repr(rho), int(fr), repr(re), repr(im)])
 
     rows = report["rows"]
-    unstable = sum(r[2] > 1 + UNSTABLE for r in rows)
-    disagree = sum((r[2] <= 1 + UNSTABLE) != r[3] for r in rows)
     info = {
         "scene": scene.name,
-        "lm": args.lm,
-        "chart": args.chart,
+        "lm": lm,
+        "chart": chart,
         "n": scene.modes.n,
         "omega_1": report["omega"][0],
         "omega": report["omega"],
@@ -279,8 +266,8 @@ def chart_cli(args) -> int:
         "points": report["points"],
         "wall_s": report["wall_s"],
         "setup_s": report["setup_s"],
-        "unstable_points": unstable,
-        "disagreeing_points": disagree,
+        "unstable_points": sum(r[2] > 1 + UNSTABLE for r in rows),
+        "disagreeing_points": sum((r[2] <= 1 + UNSTABLE) != r[3] for r in rows),
         "units": {
             "a": "m",
             "Omega": "omega_1(l_m)",
@@ -290,9 +277,5 @@ def chart_cli(args) -> int:
             "mu_im": "- (|Im| of the dominant multiplier)",
         },
     }
-    write_study(args.out, "floquet", "chart.json", info, {"chart.csv": write_csv, "chart.png": save_figure(fig)})
-    print(
-        f"{scene.name}: {report['points']} points in {report['wall_s']:.1f} s on {report['jobs']} "
-        f"process(es); unstable {unstable}, frozen verdict disagrees at {disagree}; files in {args.out}"
-    )
-    return 0
+    write_study(out, "floquet", "chart.json", info, {"chart.csv": write_csv, "chart.png": save_figure(fig)})
+    return info

@@ -249,20 +249,12 @@ def fit(scene, names, t, tip, theta0=None, progress=None) -> dict:
     }
 
 
-def fit_cli(args) -> int:
-    """`axbeam fit SCENE --data tip.csv --params EI,kv,M_L --out DIR`."""
-    import json
-
-    from axbeam.scene import load_scene
+def write_fit(out, scene, names, t, tip, rep: dict) -> None:
+    """fit.png (data, fit, residual) and fit.json ({NAME: {value, ci95}}, "_fit", "_units") of
+    fit's report rep into the folder out, checked before by check_study_out."""
     from axbeam.runtime.outputs.files import new_figure
-    from axbeam.runtime.studies.linearize import check_study_out, save_figure, write_study
+    from axbeam.runtime.studies.linearize import save_figure, write_study
 
-    scene = load_scene(args.scene, args.set)
-    names = [s.strip() for s in str(args.params).split(",") if s.strip()]
-    t, tip = read_tip(args.data)
-    TipModel(scene, names, t)  # checks the names before any work
-    check_study_out(args.out, "fit", "fit.json", ["fit.json", "fit.png"])
-    rep = fit(scene, names, t, tip)
     fig, (ax, axr) = new_figure(2, 2.8)
     ax.plot(t, tip * 1e3, ".", ms=2, label="data")
     ax.plot(t, rep["fitted_tip"] * 1e3, label="fit")
@@ -280,6 +272,4 @@ def fit_cli(args) -> int:
             k: {"EI": "N m^2", "rho_A": "kg/m", "kv": "s", "M_L": "kg", "J_L": "kg m^2", "g": "m/s^2"}[k] for k in names
         },
     }
-    write_study(args.out, "fit", "fit.json", info, {"fit.png": save_figure(fig)})
-    print(json.dumps(rep["params"]))
-    return 0
+    write_study(out, "fit", "fit.json", info, {"fit.png": save_figure(fig)})

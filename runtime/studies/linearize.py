@@ -1,4 +1,5 @@
-"""Studies on a scene (issue 13): the output-folder rules they share, and `axbeam linearize`.
+"""Studies on a scene (issue 13): the output-folder rules they share, and the linearisation
+(`axbeam linearize`, axbeam/cli/linearize.py).
 
 Every study writes its files by the output-folder rule of outputs.OutputFolder (all or nothing,
 through staging): a file in DIR named like one of the study's outputs is replaced only when the
@@ -14,9 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from axbeam.errors import SceneError
-from axbeam.scene import MAX_LENGTHS  # `linearize --lengths` count (docs/scenes.md, Limits)
 from axbeam.runtime.outputs.files import OutputFolder
 
+
+LINEARIZE_FILES = ("A.csv", "B.csv", "C.csv", "D.csv", "bode.png", "frequencies.csv", "frequencies.png")
 
 # ----------------------------------------------------------------------------- output folders
 
@@ -161,37 +163,21 @@ def frequency_response(lin: dict, omega) -> np.ndarray:
     return np.array([(C @ np.linalg.solve(1j * w * I - A, B) + D)[:, 0] for w in omega])
 
 
-def linearize_cli(args) -> int:
-    """`axbeam linearize SCENE --l L --out DIR [--lengths LO:HI:COUNT]`."""
+def linearize_study(out, scene, l: float, lengths) -> tuple[dict, int]:
+    """(linearize's report at l, n) of the scene, with the natural frequencies at `lengths` (an
+    increasing array in (0, l0]); writes linearize.json, A/B/C/D.csv, bode.png, frequencies.csv
+    and frequencies.png into the folder out, checked before by check_study_out."""
     import sys
 
     from tqdm import tqdm
 
     from axbeam.modes import modes_report
     from axbeam.models import damping_ratios, scene_basis
-    from axbeam.scene import load_scene
     from axbeam.runtime.outputs.files import new_figure
     from axbeam.runtime.integrate.simulate import Problem
 
-    scene = load_scene(args.scene, args.set)
-    l0 = scene.beam.l0
-    lo, hi, count = parse_range(args.lengths, "--lengths") if args.lengths else (0.2 * l0, l0, 25)
-    if not (0 < lo <= hi <= l0 and count >= 1):
-        raise SceneError(f"`--lengths` must be LO:HI:COUNT with 0 < LO <= HI <= l0 = {l0!r} (got {args.lengths})")
-    if count > MAX_LENGTHS:
-        raise SceneError(
-            f"`--lengths` asks for {count} lengths; at most {MAX_LENGTHS} are allowed (a mode "
-            f"computation each; the plot resolves far fewer) (got {args.lengths})"
-        )
-    from axbeam.scene import check_length
-
-    check_length(lo, scene, "--lengths LO")
-    frozen_scene(scene, args.l)  # checks --l
-    names = ["A.csv", "B.csv", "C.csv", "D.csv", "bode.png", "frequencies.csv", "frequencies.png"]
-    check_study_out(args.out, "linearize", "linearize.json", names + ["linearize.json"])
-    p = Problem(frozen_scene(scene, min(args.l, lo)))  # its table covers [min(l, lo)/2, l0]
-    lin = linearize(scene, args.l, p)
-    lengths = np.linspace(lo, hi, count)
+    p = Problem(frozen_scene(scene, min(l, float(lengths[0]))))  # its table covers [min(l, lo)/2, l0]
+    lin = linearize(scene, l, p)
     basis = scene_basis(scene)
     rows = []
     for L in tqdm(lengths, file=sys.stderr, leave=False, unit="length", disable=None):
@@ -209,7 +195,7 @@ def linearize_cli(args) -> int:
         axes[k].loglog(omega / (2 * np.pi), np.maximum(np.abs(G[:, k]), 1e-300))
         axes[k].set_ylabel(f"|{name}/F| [{unit}]")
     axes[-1].set_xlabel("f [Hz]")
-    fig.suptitle(f"{scene.name}: frozen at l = {args.l:g} m, input F (axial force)")
+    fig.suptitle(f"{scene.name}: frozen at l = {l:g} m, input F (axial force)")
     bode = fig
     fig2, (ax,) = new_figure(1, 4.0)
     for i in range(n):
@@ -273,15 +259,8 @@ def linearize_cli(args) -> int:
         "frequencies.csv": freq_csv,
         "frequencies.png": save_figure(fig2),
     }
-    write_study(args.out, "linearize", "linearize.json", info, writers)
-    print(
-        f"{scene.name}: frozen at l = {args.l:g} m, n = {n}; f_i [Hz] = "
-        + ", ".join(f"{f:.6g}" for f in lin["f_Hz"])
-        + "; zeta_i = "
-        + ", ".join(f"{z:.4g}" for z in lin["zeta"])
-        + f"; files in {args.out}"
-    )
-    return 0
+    write_study(out, "linearize", "linearize.json", info, writers)
+    return lin, n
 
 
 def parse_range(text: str, option: str) -> tuple[float, float, int]:

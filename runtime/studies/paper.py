@@ -23,7 +23,7 @@ from axbeam.runtime.outputs.files import OutputFolder, new_figure
 from axbeam.runtime.studies.stability import frozen_eigenvalues
 from axbeam.runtime.integrate.simulate import Problem, simulate
 
-__all__ = ["paper_figures", "paper_cli", "frozen_eigenvalues"]
+__all__ = ["paper_figures", "frozen_eigenvalues"]
 
 REPO = Path(__file__).resolve().parents[2]  # the repository (runtime/studies/paper.py)
 CASES = ("extension", "retraction")
@@ -305,31 +305,3 @@ def _figures(runs, fem_run, converged, folder: Path) -> None:
         ax.set_title(f"{scene.name}: l = {scene.motion.l.text} m", fontsize="medium")
     axes[0].legend(ncol=4, fontsize="small")
     save(fig, "fig8.png", "Fig. 8: roots $\\beta_i(t)$ of the frequency equation")
-
-
-def paper_cli(args) -> int:
-    """`axbeam paper --out DIR [--quiet]`."""
-    quiet = getattr(args, "quiet", False)
-    log = (lambda msg: None) if quiet else (lambda msg: print(msg, file=sys.stderr))
-    t0 = time.perf_counter()
-    try:
-        numbers = paper_figures(args.out, log=log)
-    except SolverError as exc:
-        print(f"axbeam: error: {exc}", file=sys.stderr)
-        return 1
-    if not quiet:
-        for case, c in numbers["cases"].items():
-            print(
-                f"{case}: max|tip| {c['max_abs_tip_m']:.6g} m, F in [{c['F_min_N']:.4g}, {c['F_max_N']:.4g}] N, "
-                f"Re lambda_1 {c['re_lambda1_sign']}, energy error {c['energy_balance_error']:.2e}"
-            )
-        fem = numbers.get("fem", {})
-        if "max_abs_tip_m" in fem:
-            print(
-                f"FEM (hermite-fe n = {fem['n']}): max|tip| {fem['max_abs_tip_m']:.6g} m, "
-                f"differs from assumed modes by {fem['max_tip_difference_rel']:.2e} of max|tip|"
-            )
-        elif fem:
-            print(f"FEM overlay skipped: {fem['skipped']}")
-        print(f"figures and paper.json in {args.out} ({time.perf_counter() - t0:.1f} s)")
-    return 0

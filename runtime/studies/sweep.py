@@ -21,6 +21,7 @@ import numpy as np
 
 from axbeam.errors import SceneError
 
+SWEEP_FILES = ("sweep.csv", "sweep.png")  # and sweep.json, the record (linearize.write_study)
 METRICS = (
     "status",
     "max_abs_tip",
@@ -252,21 +253,13 @@ def sweep_figure(scene, grid: dict, report: dict):
     return fig
 
 
-def sweep_cli(args) -> int:
-    """`axbeam sweep SCENE --grid ... --out DIR [--jobs J] [--dask local|ADDRESS]`."""
+def write_sweep(out, scene, grid: dict, grid_text: str, report: dict) -> dict:
+    """sweep.csv, sweep.png and sweep.json (the study's record, returned) of sweep's report into
+    the folder out, checked before by check_study_out; grid_text is the --grid text."""
     import csv
 
-    from axbeam.scene import load_scene
-    from axbeam.runtime.studies.linearize import check_study_out, save_figure, write_study
+    from axbeam.runtime.studies.linearize import save_figure, write_study
 
-    if args.jobs is not None and args.jobs < 1:
-        raise SceneError(f"`--jobs` must be an integer >= 1 (got {args.jobs})")
-    scene = load_scene(args.scene, args.set)
-    grid = parse_grid(args.grid)
-    batches(scene, grid_points(grid), 1)  # every point validated (one line naming the key)
-    names = ["sweep.csv", "sweep.png"]
-    check_study_out(args.out, "sweep", "sweep.json", names + ["sweep.json"])
-    report = sweep(scene, grid, args.jobs, args.dask)
     fig = sweep_figure(scene, grid, report)
 
     def write_csv(path):
@@ -278,15 +271,11 @@ def sweep_cli(args) -> int:
 
     info = {
         "scene": scene.name,
-        "grid": args.grid,
+        "grid": grid_text,
         "runs": len(report["rows"]),
         "failed": sum(r["status"] != 0 for r in report["rows"]),
         **{k: report[k] for k in ("backend", "workers", "tasks", "wall_s", "task_s_sum", "overhead_per_task_s")},
         "units": UNITS,
     }
-    write_study(args.out, "sweep", "sweep.json", info, {"sweep.csv": write_csv, "sweep.png": save_figure(fig)})
-    print(
-        f"{scene.name}: {info['runs']} runs ({info['failed']} failed) in {report['wall_s']:.1f} s, "
-        f"{report['tasks']} tasks on {report['backend']}; files in {args.out}"
-    )
-    return 0
+    write_study(out, "sweep", "sweep.json", info, {"sweep.csv": write_csv, "sweep.png": save_figure(fig)})
+    return info

@@ -1,4 +1,4 @@
-"""The `axbeam` command: a thin layer over the Python API.
+"""The `axbeam` command's parser, `main` and signal handling.
 
 Exit status: 0 ok, 2 bad input (any `AxbeamError`, or a bad command line),
 reported as one line `axbeam: error: <message>` on stderr, without a traceback.
@@ -7,13 +7,11 @@ reported as one line `axbeam: error: <message>` on stderr, without a traceback.
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 from typing import Sequence
 
 from axbeam import interrupt
-from axbeam.errors import AxbeamError, SceneError
+from axbeam.errors import AxbeamError
 
 __all__ = ["main", "build_parser"]
 
@@ -51,10 +49,20 @@ def _lazy(module: str, name: str, hub: bool = True):
         import importlib
 
         if not hub:
-            _refuse_hub(args)
+            refuse_hub(args)
         return getattr(importlib.import_module(module), name)(args)
 
     return handler
+
+
+def refuse_hub(args) -> None:
+    """SceneError (exit 2) for a scene with a rotating hub in a command that does not model it."""
+    from axbeam.runtime.system.hub import check_supported
+    from axbeam.scene import load_scene
+
+    if getattr(args, "scene", None) is not None:
+        command = getattr(args, "command", None) or "this command"
+        check_supported(load_scene(args.scene, getattr(args, "set", None) or ()), f"`axbeam {command}`")
 
 
 class _UsageError(Exception):
@@ -101,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--animate", action="store_true", help="also shape.gif, an animation of the deflected beam")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
-    p.set_defaults(handler=_lazy("axbeam.runtime.api", "run_scene_cli"))
+    p.set_defaults(handler=_lazy("axbeam.cli.run", "run"))
 
     p = sub.add_parser(
         "accuracy",
@@ -126,21 +134,21 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SECONDS",
         help="stop starting runs after this many seconds (default 300)",
     )
-    p.set_defaults(handler=_lazy("axbeam.runtime.studies.accuracy", "accuracy_cli", hub=False))
+    p.set_defaults(handler=_lazy("axbeam.cli.accuracy", "accuracy", hub=False))
 
     p = sub.add_parser("keys", help="list the scene keys: default, unit, allowed values (docs/scenes.md)")
     p.add_argument("--markdown", action="store_true", help="the Markdown tables of docs/scenes.md")
-    p.set_defaults(handler=_keys)
+    p.set_defaults(handler=_lazy("axbeam.cli.info", "keys"))
 
     p = sub.add_parser("derive", help="derive and generate the model of a scene")
     scene_args(p)
     p.add_argument("--force", action="store_true", help="regenerate even if the manifest matches")
-    p.set_defaults(handler=_lazy("axbeam.generate", "derive_scene_cli"))
+    p.set_defaults(handler=_lazy("axbeam.cli.derive", "derive"))
 
     p = sub.add_parser("paper", help="regenerate the paper's figures from the shipped scenes")
     out_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.set_defaults(handler=_lazy("axbeam.runtime.studies.paper", "paper_cli"))
+    p.set_defaults(handler=_lazy("axbeam.cli.paper", "paper"))
 
     p = sub.add_parser("modes", help="mode roots and frequencies of a scene's basis at one length")
     scene_args(p)
@@ -149,7 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--json", action="store_true", help='print {"l": L, "beta": [...], "omega": [...], "f": [...], "zeta": [...]}'
     )
-    p.set_defaults(handler=_modes)
+    p.set_defaults(handler=_lazy("axbeam.cli.info", "modes"))
 
     p = sub.add_parser("floquet", help="Floquet multipliers of the vibration along a periodic prescribed l(t)")
     scene_args(p)
@@ -164,7 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lm", type=float, metavar="LM", help="mean length of the chart [m]")
     p.add_argument("--out", metavar="DIR", help="output folder of the chart")
     p.add_argument("--jobs", type=int, metavar="J", help="worker processes of the chart (default: CPU count)")
-    p.set_defaults(handler=_floquet)
+    p.set_defaults(handler=_lazy("axbeam.cli.floquet", "floquet"))
 
     p = sub.add_parser(
         "cache",
@@ -174,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--clear", action="store_true", help="remove every entry axbeam wrote")
     p.add_argument("--older-than", type=float, metavar="DAYS", help="remove entries unused for DAYS days")
-    p.set_defaults(handler=_cache)
+    p.set_defaults(handler=_lazy("axbeam.cli.info", "cache"))
 
     p = sub.add_parser(
         "linearize",
@@ -187,7 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--l", type=float, required=True, metavar="L", help="length in (0, l0] [m]")
     p.add_argument("--lengths", metavar="LO:HI:COUNT", help="lengths of the frequency plot (default 0.2 l0:l0:25)")
     out_arg(p)
-    p.set_defaults(handler=_lazy("axbeam.runtime.studies.linearize", "linearize_cli", hub=False))
+    p.set_defaults(handler=_lazy("axbeam.cli.linearize", "linearize", hub=False))
 
     p = sub.add_parser(
         "sweep",
@@ -205,7 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ADDRESS",
         help="run the tasks on a Dask scheduler (tcp://HOST:PORT, or `local` for a LocalCluster of --jobs workers)",
     )
-    p.set_defaults(handler=_lazy("axbeam.runtime.studies.sweep", "sweep_cli"))
+    p.set_defaults(handler=_lazy("axbeam.cli.sweep", "sweep"))
 
     p = sub.add_parser(
         "fit",
@@ -220,7 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--params", required=True, metavar="NAMES", help="comma-separated: EI, rho_A, kv, M_L, J_L, g")
     out_arg(p)
-    p.set_defaults(handler=_lazy("axbeam.runtime.studies.fit", "fit_cli", hub=False))
+    p.set_defaults(handler=_lazy("axbeam.cli.fit", "fit", hub=False))
 
     p = sub.add_parser(
         "export",
@@ -235,7 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--fmu", action="store_true", help="also DIR/<scene name>.fmu (FMI 2.0, model exchange and co-simulation)"
     )
-    p.set_defaults(handler=_lazy("axbeam.runtime.export.c_program", "export_c_cli", hub=False))
+    p.set_defaults(handler=_lazy("axbeam.cli.export", "export", hub=False))
 
     p = sub.add_parser(
         "optimize",
@@ -249,7 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     out_arg(p)
     p.add_argument("--no-plots", action="store_true", help="skip optimize.png")
     p.add_argument("--quiet", action="store_true", help="no iteration display or summary")
-    p.set_defaults(handler=_lazy("axbeam.runtime.control.optimize", "optimize_cli", hub=False))
+    p.set_defaults(handler=_lazy("axbeam.cli.optimize", "optimize", hub=False))
     return parser
 
 
@@ -286,128 +294,3 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _interrupted(stop: KeyboardInterrupt) -> int:
     interrupt.say()  # the one line, after whatever C code wrote since the signal is dropped
     return 143 if isinstance(stop, _Terminated) else 130
-
-
-# ----------------------------------------------------------------------------- handlers
-
-
-def _keys(args) -> int:
-    from axbeam.runtime.outputs.files import COLUMNS, column_reference
-    from axbeam.scene import KEY_DOCS, SCHEMA, key_reference
-
-    if args.markdown:
-        print(key_reference() + "\n" + column_reference(), end="")
-        return EXIT_OK
-    for section, keys in SCHEMA.items():
-        for name in keys:
-            key = f"{section}.{name}" if section else name
-            d = KEY_DOCS[key]
-            unit = "" if d.unit == "-" else f" [{d.unit}]"
-            print(f"{key}{unit}: {d.allowed.replace(chr(92), '')}; default {d.default}. {d.meaning}")
-    print("\ntrajectory.csv columns (i = 1 … n):")
-    for name, unit, meaning in COLUMNS:
-        print(f"{name} [{unit}]: {meaning}")
-    return EXIT_OK
-
-
-def _cache(args) -> int:
-    from axbeam.build import entry_size, cache_dir, cache_entries, prune_cache
-
-    if args.older_than is not None and not (math.isfinite(args.older_than) and args.older_than >= 0):
-        raise SceneError(f"`--older-than` must be a number of days >= 0 (got {args.older_than!r})")
-    if args.clear or args.older_than is not None:
-        removed, freed = prune_cache(None if args.clear else args.older_than)
-        print(f"{cache_dir()}: removed {removed} entries, {freed / 1e6:.1f} MB")
-        return EXIT_OK
-    entries = cache_entries()
-    print(
-        f"{cache_dir()}: {len(entries)} entries, {sum(map(entry_size, entries)) / 1e6:.1f} MB "
-        f"(`axbeam cache --clear` or `--older-than DAYS` prunes it; everything is rebuilt on demand)"
-    )
-    return EXIT_OK
-
-
-def _modes(args) -> int:
-    from axbeam.scene import load_scene
-
-    overrides = list(args.set) + ([f"modes.n={args.n}"] if args.n is not None else [])
-    scene = load_scene(args.scene, overrides)
-    beam, m = scene.beam, scene.motion
-    l = args.l if args.l is not None else (float(m.l(0.0)) if m.axial == "prescribed" else m.l_init)
-    from axbeam.scene import check_length
-
-    check_length(l, scene, "--l")  # (0, l0], >= 1e-6 l0 and the tip ratios (docs/scenes.md, Limits)
-
-    from axbeam.modes import modes_report
-    from axbeam.models import damping_ratios, effective_tip, scene_basis
-
-    # The basis of the system being modelled: a tip load switched off is not in it.
-    M_L, J_L = effective_tip(scene)
-    basis = scene_basis(scene)
-    report = modes_report(basis, l, beam.EI, beam.rho_A)
-    out = {"l": float(report.get("l", l))}
-    for key in ("beta", "omega", "f"):
-        out[key] = [float(x) for x in report[key]]
-    out["zeta"] = [float(z) for z in damping_ratios(scene, report["omega"])]
-    if args.json:
-        print(json.dumps(out))
-        return EXIT_OK
-    print(
-        f"{scene.modes.basis} basis of {scene.name}: n = {scene.modes.n}, l = {out['l']:g} m, "
-        f"EI = {beam.EI:g} N m^2, rho_A = {beam.rho_A:g} kg/m, M_L = {M_L:g} kg, J_L = {J_L:g} kg m^2"
-    )
-    print(f"{'i':>3} {'beta_i':>16} {'omega_i [rad/s]':>18} {'f_i [Hz]':>16} {'zeta_i':>12}")
-    for i, (b, w, f, z) in enumerate(zip(out["beta"], out["omega"], out["f"], out["zeta"]), start=1):
-        print(f"{i:>3} {b:>16.10g} {w:>18.10g} {f:>16.10g} {z:>12.6g}")
-    return EXIT_OK
-
-
-def _refuse_hub(args) -> None:
-    """SceneError (exit 2) for a scene with a rotating hub in a command that does not model it."""
-    from axbeam.runtime.system.hub import check_supported
-    from axbeam.scene import load_scene
-
-    if getattr(args, "scene", None) is not None:
-        command = getattr(args, "command", None) or "this command"
-        check_supported(load_scene(args.scene, getattr(args, "set", None) or ()), f"`axbeam {command}`")
-
-
-def _floquet(args) -> int:
-    from axbeam.runtime.studies.stability import UNSTABLE, floquet
-    from axbeam.scene import load_scene
-
-    if args.chart is not None:
-        _refuse_hub(args)  # a stability chart varies l(t) only; the hub's is not charted yet
-        from axbeam.runtime.studies.chart import chart_cli
-
-        return chart_cli(args)
-    if args.period is None:
-        raise SceneError("`axbeam floquet` needs `--period P` (one periodic l(t)) or `--chart ... --lm L --out DIR`")
-    extra = [f"--{k}" for k in ("lm", "out", "jobs") if getattr(args, k) is not None]
-    if extra:
-        raise SceneError(f"`{extra[0]}` applies only with `--chart` (a stability chart)")
-    scene = load_scene(args.scene, args.set)
-    r = floquet(scene, args.period)
-    mu = r["multipliers"]
-    if args.json:
-        print(
-            json.dumps(
-                {
-                    "period": r["period"],
-                    "modulus": [float(x) for x in r["modulus"]],
-                    "multipliers": [[float(z.real), float(z.imag)] for z in mu],
-                    "determinant": r["determinant"],
-                    "growth_rate": r["growth_rate"],
-                }
-            )
-        )
-        return EXIT_OK
-    verdict = "unstable" if r["modulus"][0] > 1 + UNSTABLE else f"stable (all |mu| = 1 to {UNSTABLE:g})"
-    print(f"{scene.name}: Floquet multipliers over P = {r['period']:g} s (n = {scene.modes.n}): {verdict}")
-    print(
-        f"max |mu| = {r['modulus'][0]:.10g}, growth rate ln(max|mu|)/P = {r['growth_rate']:.6g} 1/s, "
-        f"det = {r['determinant']:.10g}"
-    )
-    for z in mu:
-        print(f"  {z.real:+.10f} {z.imag:+.10f}i   |mu| = {abs(z):.10f}")
-    return EXIT_OK
