@@ -13,7 +13,6 @@ import sys
 import time
 import warnings
 
-
 from axbeam.scene import Scene, apply_overrides, hub_warning, load_scene
 from axbeam.runtime.outputs.files import check_out, sampling_warning, write_outputs
 from axbeam.runtime.integrate.simulate import Problem, Result, simulate
