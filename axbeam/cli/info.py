@@ -11,6 +11,7 @@ __all__ = ["keys", "cache", "modes"]
 
 
 def keys(args) -> int:
+    """`axbeam keys [--markdown]`."""
     from axbeam.runtime.outputs.files import COLUMNS, column_reference
     from axbeam.scene import KEY_DOCS, SCHEMA, key_reference
 
@@ -30,6 +31,7 @@ def keys(args) -> int:
 
 
 def cache(args) -> int:
+    """`axbeam cache [--clear] [--older-than DAYS]`."""
     from axbeam.build import entry_size, cache_dir, cache_entries, prune_cache
 
     if args.older_than is not None and not (math.isfinite(args.older_than) and args.older_than >= 0):
@@ -47,6 +49,7 @@ def cache(args) -> int:
 
 
 def modes(args) -> int:
+    """`axbeam modes SCENE [--l L] [--n N] [--json]`."""
     from axbeam.scene import load_scene
 
     overrides = list(args.set) + ([f"modes.n={args.n}"] if args.n is not None else [])
