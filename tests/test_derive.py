@@ -118,11 +118,16 @@ class Case:
         return self._c[name](*args)
 
     def states(self, count, seed):
-        rng = np.random.default_rng(seed)
-        for _ in range(count):
-            q = np.r_[rng.uniform(0.6, 2.8), 1e-2 * rng.standard_normal(self.n)]
-            qd = np.r_[rng.uniform(-1.0, 1.0), 0.5 * rng.standard_normal(self.n)]
-            yield q, qd
+        return random_states(self.n, count, seed)
+
+
+def random_states(n, count, seed):
+    """(q, qd) with l in [0.6, 2.8], small xi, |U| <= 1."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        q = np.r_[rng.uniform(0.6, 2.8), 1e-2 * rng.standard_normal(n)]
+        qd = np.r_[rng.uniform(-1.0, 1.0), 0.5 * rng.standard_normal(n)]
+        yield q, qd
 
 
 @pytest.fixture(scope="module")
@@ -530,6 +535,25 @@ def entrywise_functions(basis, n, effects):
     return evaluate
 
 
+def matrix_vs_entrywise(model, basis, p, effects, states):
+    """The largest difference of M, h, k, d𝒟/dq' between a model's CasADi Functions and the
+    entrywise route over the states, each relative to the entrywise one's largest entry."""
+    old = entrywise_functions(basis, basis.n, effects)
+    worst = {}
+    for q, qd in states:
+        coef = np.asarray(model["coefficients"](q[0], p, *model.atoms_and_bounds(basis, q[0])[0])).ravel()
+        new = [
+            casadi_dense(model["mass"], q, coef)[0],
+            casadi_dense(model["bias"], q, qd, coef)[0].ravel(),
+            casadi_dense(model["stiffness"], q, coef)[0].ravel(),
+            casadi_dense(model["damping"], q, qd, coef)[0].ravel(),
+        ]
+        for key, a, b in zip(("M", "h", "k", "dD"), new, old(q, qd, p)):
+            scale = np.abs(b).max()
+            worst[key] = max(worst.get(key, 0.0), np.abs(a - b).max() / scale if scale else np.abs(a).max())
+    return worst
+
+
 PARAMS_ORDER = ("rho_A", "EI", "l0", "M_L", "J_L", "g", "kv")
 MATRIX_VS_ENTRYWISE = (
     [(n, eff) for n in (1, 2, 3, 4, 5, 6) for eff in (PAPER, ALL)]
@@ -549,22 +573,104 @@ def test_matrix_form_equals_entrywise(cases, tmp_path_factory, n, effects):
         tmp_path_factory.mktemp("mx"),
         ("clamped-mass", n, effects, jl if effects != PAPER else 0.0),
     )
-    old = entrywise_functions(cs.basis, n, effects)
-    worst = {}
-    for q, qd in cs.states(4, seed=n):
-        coef = cs.coef(q[0])
-        new = [
-            cs.casadi("mass", q, coef)[0],
-            cs.casadi("bias", q, qd, coef)[0].ravel(),
-            cs.casadi("stiffness", q, coef)[0].ravel(),
-            cs.casadi("damping", q, qd, coef)[0].ravel(),
-        ]
-        ref = old(q, qd, cs.p)
-        for key, a, b in zip(("M", "h", "k", "dD"), new, ref):
-            scale = np.abs(b).max()
-            worst[key] = max(worst.get(key, 0.0), np.abs(a - b).max() / scale if scale else np.abs(a).max())
+    worst = matrix_vs_entrywise(cs.model, cs.basis, cs.p, effects, cs.states(4, seed=n))
     for key, e in worst.items():
         record(f"6 matrix vs entrywise {key}", e)
     # measured ≤ 1e-15 for all four (h was 3.8e-12 at n = 6 while it was formed as row - k in
     # floating point, where the elastic forces cancelled; it is now cancelled in sympy)
     assert max(worst.values()) < 1e-13, worst
+
+
+# the entrywise route is a second route only if it is its own code: it may take the effect and
+# parameter names from axbeam.spec (vocabularies), nothing else of axbeam
+ENTRYWISE_IMPORTS = {"__future__", "collections", "dataclasses", "sympy", ".expansion", "axbeam.spec"}
+
+
+def test_entrywise_route_imports_nothing_of_the_derivation():
+    import ast
+
+    for path in sorted((Path(__file__).resolve().parent / "entrywise").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names = {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                names = {"." * node.level + (node.module or "")}
+                if node.module == "axbeam.spec":
+                    assert {a.name for a in node.names} <= {"EFFECTS", "PARAMETERS"}, (path.name, ast.dump(node))
+            else:
+                continue
+            assert names <= ENTRYWISE_IMPORTS, (path.name, names)
+
+
+def derive_copy(root: Path, patch=None):
+    """The derivation (axbeam.derive) copied into root and imported from there as its own package,
+    `patch` = (file, old, new) applied to the copy; its model for the comparison's basis, in memory
+    (CasADi Functions, no C). The installed axbeam.derive is left as it is."""
+    import importlib
+    import importlib.util
+    import shutil
+
+    name = "derive_copy"
+    src = Path(importlib.util.find_spec("axbeam.derive").submodule_search_locations[0])
+    shutil.copytree(src, root / name, ignore=shutil.ignore_patterns("__pycache__"))
+    if patch:
+        file, old, new = patch
+        path = root / name / file
+        assert path.read_text().count(old) == 1, patch
+        path.write_text(path.read_text().replace(old, new))
+    spec = importlib.util.spec_from_file_location(
+        name, root / name / "__init__.py", submodule_search_locations=[str(root / name)]
+    )
+    sys.modules[name] = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(sys.modules[name])
+        lagrangian = importlib.import_module(f"{name}.lagrangian")
+        emit = importlib.import_module(f"{name}.emit")
+        assert Path(lagrangian.__file__).parent == root / name
+        d = lagrangian.derive("clamped-mass", True, PLANTED_EFFECTS)
+        fns, _ = emit.build_functions(d, 2)
+    finally:
+        for key in [k for k in sys.modules if k == name or k.startswith(name + ".")]:
+            del sys.modules[key]
+    model = model_mod.Model("copy", root, {"atoms": d.atoms})
+    model.functions = fns  # what the cached property would read from model.casadi
+    return model
+
+
+PLANTED_EFFECTS = ("convection", "shape_rate", "tip_mass")
+# name: (patch of the copy, the difference measured: the largest of M, h, k, d𝒟/dq', each relative)
+PLANTED = {
+    "unpatched": (None, 1.8e-15),  # h; M, k 1.4e-16
+    # the material velocity without its convection term U w_eta / l: h 35, M 1.5e-2
+    "no convection": (("lagrangian.py", "v = D_t(w) + w.d_eta().scale(U * c / l) + ", "v = D_t(w) + "), 35.0),
+    # the shape-rate term a U dpsi/dl with the wrong sign: h 3.3, M 2.1e-3
+    "shape rate sign": (("lagrangian.py", "f.d_l_shapes().scale(a * U)", "f.d_l_shapes().scale(-a * U)"), 3.3),
+    # d/dl of a shape integral with only the first factor's derivative (product rule half done):
+    # h 0.31, k 2.6e-4 (M is right: it has no d/dl)
+    "d/dl product rule": (
+        (
+            "fields.py",
+            'return atom("I", a.k, up(a.P), a.R) + atom("I", a.k, a.P, up(a.R))',
+            'return atom("I", a.k, up(a.P), a.R)',
+        ),
+        0.31,
+    ),
+}
+
+
+@pytest.mark.parametrize("planted", list(PLANTED))
+def test_entrywise_comparison_catches_a_planted_bug(tmp_path, planted):
+    """A bug planted in a copy of the derivation's velocity or field algebra makes the matrix form
+    differ from the entrywise route by 3e-1 .. 35 (relative), 1e12 times and more
+    test_matrix_form_equals_entrywise's 1e-13; the unpatched copy differs by 1.8e-15 (clamped-mass
+    with a tip mass, n = 2; about 5 s each). So the entrywise route does not share the derivation's
+    velocity or field algebra (test_entrywise_route_imports_nothing_of_the_derivation: nor any code)."""
+    patch, measured = PLANTED[planted]
+    basis = make_basis("clamped-mass", 2, rho_A=RHO_A, M_L=M_L, J_L=0.0)
+    model = derive_copy(tmp_path, patch)
+    worst = max(matrix_vs_entrywise(model, basis, P_PAPER, PLANTED_EFFECTS, random_states(2, 4, seed=2)).values())
+    record(f"6 planted bug: {planted}", worst)
+    if patch is None:
+        assert worst < 10 * measured
+    else:  # within 10x of what was measured, and nowhere near the comparison's 1e-13
+        assert measured / 10 < worst < 10 * measured
