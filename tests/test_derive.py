@@ -509,6 +509,7 @@ def entrywise_functions(basis, n, effects):
     exprs = [e.xreplace(dict(zip(coefs, C))) for e in (d.M, d.h, d.k, d.dD)]
     fn = sp.lambdify([*d.q, *d.qd, *d.params, *C], exprs)
     names = [str(s) for s in d.params]
+    il = list(d.q).index(old.l)  # q = (l, xi), or (theta, l, xi) with the hub
 
     def shape_values(l):
         out = []
@@ -527,7 +528,7 @@ def entrywise_functions(basis, n, effects):
 
     def evaluate(q, qd, p):
         pv = [p[PARAMS_ORDER.index(nm)] for nm in names]
-        cv = defs(q[0], *pv, *shape_values(q[0]))
+        cv = defs(q[il], *pv, *shape_values(q[il]))
         return [
             np.array(x, float).reshape(-1) if i else np.array(x, float) for i, x in enumerate(fn(*q, *qd, *pv, *cv))
         ]
@@ -554,7 +555,7 @@ def matrix_vs_entrywise(model, basis, p, effects, states):
     return worst
 
 
-PARAMS_ORDER = ("rho_A", "EI", "l0", "M_L", "J_L", "g", "kv")
+PARAMS_ORDER = ("rho_A", "EI", "l0", "M_L", "J_L", "g", "kv", "alpha", "r_h", "J_h")  # P_ALL, then the hub's
 MATRIX_VS_ENTRYWISE = (
     [(n, eff) for n in (1, 2, 3, 4, 5, 6) for eff in (PAPER, ALL)]
     + [(2, (e,)) for e in ALL if e != "tip_mass"]
@@ -627,12 +628,18 @@ def derive_copy(root: Path, patch=None):
         lagrangian = importlib.import_module(f"{name}.lagrangian")
         emit = importlib.import_module(f"{name}.emit")
         assert Path(lagrangian.__file__).parent == root / name
-        d = lagrangian.derive("clamped-mass", True, PLANTED_EFFECTS)
-        fns, _ = emit.build_functions(d, 2)
+        return memory_model(lagrangian, emit, 2, PLANTED_EFFECTS, root)
     finally:
         for key in [k for k in sys.modules if k == name or k.startswith(name + ".")]:
             del sys.modules[key]
-    model = model_mod.Model("copy", root, {"atoms": d.atoms})
+
+
+def memory_model(lagrangian, emit, n, effects, root):
+    """The clamped-mass (l-dependent) model of a derivation's modules, its CasADi Functions in
+    memory (no C, nothing written): enough for the coefficients and the comparison."""
+    d = lagrangian.derive("clamped-mass", True, effects)
+    fns, _ = emit.build_functions(d, n)
+    model = model_mod.Model("memory", root, {"atoms": d.atoms})
     model.functions = fns  # what the cached property would read from model.casadi
     return model
 
@@ -674,3 +681,48 @@ def test_entrywise_comparison_catches_a_planted_bug(tmp_path, planted):
         assert worst < 10 * measured
     else:  # within 10x of what was measured, and nowhere near the comparison's 1e-13
         assert measured / 10 < worst < 10 * measured
+
+
+# ------------------------------------------- 7. the hub's matrix form against the entrywise form
+HUB_ALL = ALL + ("hub_rotation", "axial_stress")
+HUB_VS_ENTRYWISE = [
+    (2, HUB_ALL),
+    (2, ("convection", "shape_rate", "gravity", "hub_rotation")),  # no centripetal tension
+    (3, ("convection", "shape_rate", "gravity", "hub_rotation", "axial_stress")),  # no tip body
+]
+
+
+def hub_vs_entrywise(model, basis, effects, states, seed):
+    """The largest difference of the hub model's hub_mass and hub_rest (= h + k + d𝒟/dq' at zero
+    acceleration; q = (theta, l, xi), q' = (Om, U, xid)) from the entrywise route's, each relative
+    to the entrywise one's largest entry, at random angles and rates, r_h = 0.2, J_h = 0.05."""
+    old = entrywise_functions(basis, basis.n, effects)
+    r_h, J_h = 0.2, 0.05
+    rng = np.random.default_rng(seed)
+    worst = {}
+    for q, qd in states:
+        theta, Om = rng.uniform(-2, 2), rng.uniform(-3, 3)
+        hub = [Om, np.sin(theta), np.cos(theta), r_h, J_h]
+        coef = np.asarray(model["coefficients"](q[0], P_ALL, *model.atoms_and_bounds(basis, q[0])[0])).ravel()
+        M = casadi_dense(model["hub_mass"], q[1:], hub, coef)[0]
+        rest = casadi_dense(model["hub_rest"], q[1:], qd[0], qd[1:], hub, coef)[0].ravel()
+        Me, h, k, dD = old(np.r_[theta, q], np.r_[Om, qd], np.r_[P_ALL, r_h, J_h])
+        for key, a, b in (("M", M, Me), ("rest", rest, h + k + dD)):
+            worst[key] = max(worst.get(key, 0.0), np.abs(a - b).max() / np.abs(b).max())
+    return worst
+
+
+@pytest.mark.parametrize("n,effects", HUB_VS_ENTRYWISE)
+def test_hub_matrix_form_equals_entrywise(tmp_path, n, effects):
+    """The hub model (derive/hub.py's terms) against the entrywise route's hub terms, written from
+    docs/model.md's inertial velocities and positions (T from them, M its Hessian): measured
+    M 5.5e-16, rest 3.8e-16 (where axial_stress alone changes rest by 4e-4 .. 2e-2 and r_h + 0.01
+    by 1e-3 .. 4e-3). About 17 s for HUB_ALL, 8-14 s for the others (the sympy derivations)."""
+    from axbeam.derive import emit, lagrangian
+
+    basis = make_basis("clamped-mass", n, rho_A=RHO_A, M_L=M_L, J_L=J_L)
+    model = memory_model(lagrangian, emit, n, effects, tmp_path)
+    worst = hub_vs_entrywise(model, basis, effects, random_states(n, 4, seed=n), seed=25 + n)
+    for key, e in worst.items():
+        record(f"7 hub matrix vs entrywise {key}", e)
+    assert max(worst.values()) < 5e-15, worst
