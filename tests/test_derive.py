@@ -603,10 +603,11 @@ def test_entrywise_route_imports_nothing_of_the_derivation():
             assert names <= ENTRYWISE_IMPORTS, (path.name, names)
 
 
-def derive_copy(root: Path, patch=None):
+def derive_copy(root: Path, patch=None, n=2, effects=None):
     """The derivation (axbeam.derive) copied into root and imported from there as its own package,
-    `patch` = (file, old, new) applied to the copy; its model for the comparison's basis, in memory
-    (CasADi Functions, no C). The installed axbeam.derive is left as it is."""
+    `patch` = (file, old, new) applied to the copy; its clamped-mass model of n modes and the effects
+    (PLANTED_EFFECTS by default) in memory (CasADi Functions, no C). The installed axbeam.derive is
+    left as it is."""
     import importlib
     import importlib.util
     import shutil
@@ -628,7 +629,7 @@ def derive_copy(root: Path, patch=None):
         lagrangian = importlib.import_module(f"{name}.lagrangian")
         emit = importlib.import_module(f"{name}.emit")
         assert Path(lagrangian.__file__).parent == root / name
-        return memory_model(lagrangian, emit, 2, PLANTED_EFFECTS, root)
+        return memory_model(lagrangian, emit, n, effects or PLANTED_EFFECTS, root)
     finally:
         for key in [k for k in sys.modules if k == name or k.startswith(name + ".")]:
             del sys.modules[key]
@@ -726,3 +727,21 @@ def test_hub_matrix_form_equals_entrywise(tmp_path, n, effects):
     for key, e in worst.items():
         record(f"7 hub matrix vs entrywise {key}", e)
     assert max(worst.values()) < 5e-15, worst
+
+
+def test_hub_comparison_catches_a_planted_bug(tmp_path):
+    """A sign wrong in the weight G(eta) = ∫_eta^1 (r_h + l x) dx of the centripetal tension, in a
+    copy of derive/hub.py, makes the hub model differ from the entrywise route by 5.6e-4 (rest; M
+    8.8e-5: relative), 1e11 times test_hub_matrix_form_equals_entrywise's 5e-15: the entrywise
+    route does not share the derivation's by-parts form of u_f (n = 2, no tip body; about 13 s)."""
+    effects = HUB_VS_ENTRYWISE[2][1]
+    patch = (
+        "hub.py",
+        "_u_f_weighted(slope, r_h + l / 2, -r_h, -l / 2)",
+        "_u_f_weighted(slope, r_h + l / 2, r_h, -l / 2)",
+    )
+    basis = make_basis("clamped-mass", 2, rho_A=RHO_A, M_L=M_L, J_L=J_L)
+    model = derive_copy(tmp_path, patch, 2, effects)
+    worst = hub_vs_entrywise(model, basis, effects, random_states(2, 4, seed=2), seed=27)
+    record("7 hub planted bug: tension weight sign", max(worst.values()))
+    assert 5.6e-5 < max(worst.values()) < 5.6e-3, worst
