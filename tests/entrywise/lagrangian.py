@@ -132,14 +132,15 @@ def derive(n: int, basis: str, l_dependent: bool, effects) -> Derivation:
     if hub:  # T from the inertial velocities; M its Hessian in q'
         T_hub = hub_kinetic_energy(P, on, w, v, D_t(w.d_eta().scale(1 / l)).at_tip(), U, Om)
         M = sp.hessian(sp.expand(T_hub), qd).applyfunc(sp.expand)
-    for r in range(nq) if not hub else ():
-        for s in range(r, nq):
-            entry = P["rho_A"] * l * dv[r].inner(dv[s])
-            for (mass, _), d in zip(tip_velocity, dtip):
-                entry += mass * d[r] * d[s]
-            if r == s == 0:
-                entry += m_axial
-            M[r, s] = M[s, r] = sp.expand(entry)
+    else:
+        for r in range(nq):
+            for s in range(r, nq):
+                entry = P["rho_A"] * l * dv[r].inner(dv[s])
+                for (mass, _), d in zip(tip_velocity, dtip):
+                    entry += mass * d[r] * d[s]
+                if r == s == 0:
+                    entry += m_axial
+                M[r, s] = M[s, r] = sp.expand(entry)
 
     curvature = w.d_eta().d_eta()
     V = P["EI"] / (2 * l**3) * curvature.inner(curvature)
