@@ -577,8 +577,9 @@ def test_matrix_form_equals_entrywise(cases, tmp_path_factory, n, effects):
     worst = matrix_vs_entrywise(cs.model, cs.basis, cs.p, effects, cs.states(4, seed=n))
     for key, e in worst.items():
         record(f"6 matrix vs entrywise {key}", e)
-    # measured ≤ 1e-15 for all four (h was 3.8e-12 at n = 6 while it was formed as row - k in
-    # floating point, where the elastic forces cancelled; it is now cancelled in sympy)
+    # measured ≤ 1.6e-15 for all four but h at n = 6 with ALL, 1.5e-14 (h was 3.8e-12 at n = 6 while
+    # it was formed as row - k in floating point, where the elastic forces cancelled; it is now
+    # cancelled in sympy)
     assert max(worst.values()) < 1e-13, worst
 
 
