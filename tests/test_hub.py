@@ -457,9 +457,110 @@ def test_sweep_of_a_hub_scene_reports_the_torque(tmp_path):
     argv = ["sweep", str(path), "--grid", "hub.J_h=0:0.2:2", *[a for k in sets for a in ("--set", k)]]
     assert cli.main([*argv, "--jobs", "1", "--out", str(out)]) == 0
     rows = list(csv.DictReader(open(out / "sweep.csv")))
-    assert [r["status"] for r in rows] == ["0", "0"] and all(r["max_abs_M_root"] == "nan" for r in rows)
+    assert [r["status"] for r in rows] == ["0", "0"] and all(float(r["max_abs_M_root"]) > 0 for r in rows)
     # θ is prescribed, so J_h changes the torque alone, by J_h θ̈: the peak |τ| is at t_end on this
     # rising part of the cycloid, θ̈(0.3) = (π²/4) sin(0.3π). Measured 1.8e-8 relative: the work W
     # (through τ) is in CVODES' error test, so the two runs take other steps (rtol 1e-10)
     tau = [float(r["max_abs_tau"]) for r in rows]
     np.testing.assert_allclose(tau[1] - tau[0], 0.2 * np.pi**2 / 4 * np.sin(0.3 * np.pi), rtol=1e-7)
+
+
+# ------------------------------------------------------------------ root loads with a hub
+def balance_of_the_computed_shape(r, times, h=1e-3, nodes=48):
+    """(M_root, Q_root) at the times by the beam's own momentum balance, from the run's shape alone:
+    w(s, t) = Σ ψ_i(s/l, l) ξ_i(t) from the dense output r.sol, each material point's transverse
+    acceleration by a 5-point central difference along its path s(t) = s + l(t) − l(t_k) (the
+    shapes continued to s < 0 for the points next to the joint), the frame's terms
+    2θ̇U + θ̈ (r_h + s) − θ̇² w (θ̇, θ̈ by differences of θ(t)), gravity's components −g cos θ
+    across and −g sin θ along, the axial force N(s) the model keeps (centripetal tension and
+    gravity along the beam) with its moment −∫ N w_s ds, and Gauss-Legendre quadrature on [0, l].
+    Nothing from runtime/outputs/loads.py or the model's accelerations."""
+    s_, b, hub = r.scene, r.scene.beam, r.scene.hub
+    basis, n = r.problem.basis, r.problem.n
+    rho_A, M_L, J_L, r_h = b.rho_A, b.M_L, b.J_L, hub.r_h
+    g = b.g if s_.effects.gravity else 0.0
+    x, wq = np.polynomial.legendre.leggauss(nodes)
+    eta, wq = (x + 1) / 2, wq / 2
+    c = np.array([-1.0, 16.0, -30.0, 16.0, -1.0]) / (12 * h**2)  # d²/dt² on t + (-2..2) h
+    d = np.array([1.0, -8.0, 0.0, 8.0, -1.0]) / (12 * h)  # d/dt
+    M, Q = [], []
+    for tk in times:
+        ts = tk + h * np.arange(-2, 3)
+        Y = r.sol(ts)
+        length = np.asarray(s_.motion.l(ts), float) * np.ones(5)
+        xi = Y[:n].T if r.problem.prescribed else Y[1 : n + 1].T
+        theta = np.asarray(hub.theta(ts), float) * np.ones(5)
+        Om, Omd, U = d @ theta, c @ theta, d @ length
+        l = length[2]
+        s = eta * l
+        w = np.zeros((5, nodes))
+        tip, slope = np.zeros(5), np.zeros(5)
+        for j in range(5):
+            w[j] = basis.shapes((s + length[j] - l) / length[j], length[j]).T @ xi[j]
+            tip[j] = basis.shapes(np.ones(1), length[j])[:, 0] @ xi[j]
+            slope[j] = basis.shapes(np.ones(1), length[j], d_eta=1)[:, 0] @ xi[j] / length[j]
+        w0, ws = w[2], basis.shapes(eta, l, d_eta=1).T @ xi[2] / l
+        a = c @ w + 2 * Om * U + Omd * (r_h + s) - Om**2 * w0 + g * np.cos(theta[2])
+        a_tip = c @ tip + 2 * Om * U + Omd * (r_h + l) - Om**2 * tip[2] + g * np.cos(theta[2])
+        N = np.zeros(nodes)
+        if s_.effects.axial_stress:
+            N = rho_A * Om**2 * (r_h * (l - s) + (l**2 - s**2) / 2) + M_L * Om**2 * (r_h + l)
+            N -= g * np.sin(theta[2]) * (rho_A * (l - s) + M_L)
+        Q.append(-M_L * a_tip - rho_A * l * (wq @ a))
+        M.append(-J_L * (c @ slope + Omd) - l * M_L * a_tip - rho_A * l * (wq @ (s * a)) - l * (wq @ (N * ws)))
+    return np.array(M), np.array(Q)
+
+
+# measured (h = 1e-3, relative to the run's peak |M_root|, |Q_root|): rp-arm-slew M 1.6e-8, Q 4.8e-7;
+# prescribed-hub-tip-mass M 1.1e-8, Q 6.2e-8 (the differences' h^4 truncation on the higher modes
+# and the dense output's rounding over h^2; halving h: 4x smaller). Each frame term is far above:
+# on the second, at their peaks, Euler 20.8, Coriolis 3.6, the centrifugal -θ̇² w 2.0, the axial
+# force's moment 2.2 (tension) and 1.9 (gravity along the beam), J_L θ̈ 0.014 N m (|M_root| ≤ 32.9)
+TOLERANCES = {"rp-arm-slew": (2e-7, 5e-6), "prescribed-hub-tip-mass": (1.5e-7, 1e-6)}
+
+
+@pytest.mark.parametrize("case", list(TOLERANCES))
+def test_root_loads_with_a_hub_against_the_momentum_balance_of_the_computed_shape(case):
+    if case == "rp-arm-slew":
+        s = axbeam.load_scene(ROOT / "scenes" / "rp-arm-slew.toml", ["time.dt_out=0.05"])
+        times = [0.3, 0.7, 1.0, 1.4, 1.8, 2.5]
+    else:  # gravity, the tip body's J_L, Kelvin-Voigt, the hub swinging and the length oscillating
+        sets = [*ALL_SETS, "hub.motion=prescribed", "hub.theta=0.8*sin(3*t)", "hub.r_h=0.2", "hub.J_h=0.05"]
+        s = scene(*sets, "motion.l=2.0 + 0.3*sin(2*t)", "time.dt_out=0.05")
+        times = [0.2, 0.45, 0.6, 0.85]
+    r = axbeam.simulate(s, method="cvodes-adams")
+    assert r.success, r.message
+    k = np.searchsorted(r.t, times)
+    assert np.allclose(r.t[k], times)
+    M, Q = balance_of_the_computed_shape(r, r.t[k])
+    scale_M, scale_Q = np.max(np.abs(r.M_root)), np.max(np.abs(r.Q_root))
+    err_M = np.max(np.abs(r.M_root[k] - M)) / scale_M
+    err_Q = np.max(np.abs(r.Q_root[k] - Q)) / scale_Q
+    tol_M, tol_Q = TOLERANCES[case]
+    assert err_M < tol_M and err_Q < tol_Q, (err_M, err_Q)
+    cols = r.columns()
+    assert "M_root" in cols and "Q_root" in cols and "tip_static" not in cols
+
+
+def test_root_loads_of_a_boom_at_rest_are_the_weight_and_its_lean_on_the_sag():
+    """A fixed boom at rest at θ: M_root = −(ρA l²/2 + M_L l) g cos θ + g sin θ (ρA ∫₀ˡ w ds + M_L w(l))
+    (the weight across the beam, and along it acting on the sag: the axial force's moment), Q_root =
+    −(ρA l + M_L) g cos θ; the modal route EI w_ss(0), independent of both, agrees to its 1/n²
+    truncation (n = 4: 5.3e-3, n = 8: 1.2e-3 measured at θ = 60°), well below the lean's 4.8 %."""
+    from axbeam.runtime.outputs.loads import load_vectors, root_loads
+
+    l, g = 2.0, 9.81
+    for theta in (np.pi / 3, np.pi / 2, -np.pi / 2):
+        sets = ["motion.l=2.0", "time.t_end=0.1", "time.dt_out=0.05", f"hub.theta={theta!r}"]
+        r = axbeam.simulate(axbeam.load_scene(ROOT / "scenes" / "inclined-boom.toml", sets))
+        b, xi = r.scene.beam, r.xi[0]
+        V = load_vectors(r.problem, l)
+        lean = g * np.sin(theta) * (b.rho_A * l * (V[0] @ xi) + b.M_L * (V[6] @ xi))
+        across = -(b.rho_A * l**2 / 2 + b.M_L * l) * g * np.cos(theta)
+        Q = -(b.rho_A * l + b.M_L) * g * np.cos(theta)
+        np.testing.assert_allclose(r.M_root, across + lean, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(r.Q_root, Q, rtol=1e-12, atol=1e-12)
+        if theta == np.pi / 3:
+            assert abs(lean / (across + lean)) > 0.04  # the boom's own measure: 0.0476
+            M_modal = root_loads(r.problem, r.t, r.y.T, route="modal")[0]
+            assert abs(M_modal[0] / r.M_root[0] - 1) < 1e-2

@@ -113,7 +113,7 @@ class Result:
 
     def _root_loads(self) -> tuple:
         if self._loads is None:
-            if self.problem is None or self.problem.hub:  # the root loads of a hub run: not yet
+            if self.problem is None:
                 return None, None
             from axbeam.runtime.outputs.loads import root_loads
 

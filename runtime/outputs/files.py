@@ -60,13 +60,15 @@ COLUMNS = (
     (
         "M_root",
         "N m",
-        "bending moment at the root EI w_ss(0, t), by the momentum balance (docs/model.md \"Root loads\")",
+        "bending moment at the root EI w_ss(0, t), by the momentum balance (docs/model.md \"Root loads\"; "
+        "with [hub] in the turning frame)",
     ),
     ("Q_root", "N", "shear force at the root −EI w_sss(0, t) = −dM/ds, by the momentum balance"),
     (
         "tip_static",
         "m",
-        "static tip deflection at the instantaneous length l(t) (0 without gravity): tip − tip_static is the vibration",
+        "static tip deflection at the instantaneous length l(t) (0 without gravity): tip − tip_static is the "
+        "vibration; not with [hub]",
     ),
     (
         "sigma_root",

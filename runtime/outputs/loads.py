@@ -16,6 +16,9 @@ Two routes, evaluated per output time, vectorised:
             with Rayleigh damping's mass part (effect mass_damping) a + g gains α v, v the transverse
             velocity relative to the joint (the distributed viscous force whose 𝒟 is α T_rel), and
             theta'' gains α theta'.
+With a rotating hub (runtime/system/hub.py load_kinematics) a gains the frame's 2 Om U + Omd (r_h + s)
+- Om^2 w, gravity is g cos(theta) across, theta'' gains Omd, and M the axial force's - int N w_s ds
+(docs/model.md "Root loads with a hub").
 The momentum route is the default (the M_root, Q_root columns); it is the exact section load of the
 model's own equations when the kinematics is material (effects.convection and shape_rate on); with the
 paper's kinematics (either off) the model is not the beam's PDE and the two routes differ by O(U).
@@ -109,7 +112,14 @@ def root_loads(problem, t, X, route: str = "momentum", section: float = 0.0):
     M_L, J_L = effective_tip(problem.scene)
     g = b.g if problem.scene.effects.gravity else 0.0
     kv = damping_parameters(problem.scene)[1] if problem.scene.effects.damping else 0.0
-    l, U, Udot, xi, xid, xidd = accelerations(problem, np.asarray(t, float), X)
+    t, hub = np.asarray(t, float), None
+    if problem.hub:
+        from axbeam.runtime.system.hub import load_kinematics
+
+        *kinematics, hub = load_kinematics(problem, t, X)
+    else:
+        kinematics = accelerations(problem, t, X)
+    l, U, Udot, xi, xid, xidd = kinematics
     if route == "modal":
         V = shape_vectors(problem, l)
         dot = lambda row, x: np.einsum("ij,ij->i", V[:, row], x)
@@ -118,21 +128,24 @@ def root_loads(problem, t, X, route: str = "momentum", section: float = 0.0):
         z = xi + kv * xid
         return b.EI / l**2 * dot(12, z), -b.EI / l**3 * dot(13, z)
     if section != 0.0:
+        if hub is not None:
+            raise ValueError("with a hub the momentum route is evaluated at the root only (section = 0)")
         return _section_loads(problem, l, U, Udot, xi, xid, xidd, section, M_L, J_L, g)
-    return momentum_loads(problem, l, U, Udot, xi, xid, xidd)
+    return momentum_loads(problem, l, U, Udot, xi, xid, xidd, hub)
 
 
-def momentum_loads(problem, l, U, Udot, xi, xid, xidd):
+def momentum_loads(problem, l, U, Udot, xi, xid, xidd, hub=None):
     """(M_root, Q_root) by the momentum balance from the kinematics (arrays over output times)."""
     V = shape_vectors(problem, l)  # (N, 14, n)
     dot = lambda row, x: np.einsum("ij,ij->i", V[:, row], x)
-    return momentum_balance(problem.scene, dot, l, U, Udot, xi, xid, xidd)
+    return momentum_balance(problem.scene, dot, l, U, Udot, xi, xid, xidd, hub)
 
 
-def momentum_balance(scene, dot, l, U, Udot, xi, xid, xidd):
+def momentum_balance(scene, dot, l, U, Udot, xi, xid, xidd, hub=None):
     """(M_root, Q_root) of the momentum route, given dot(row, v) = sum_i V[row, i] v_i with V the
     rows of load_vectors at l: numpy arrays over output times (momentum_loads) or CasADi
-    expressions (the exported C, runtime/export/c_program.py)."""
+    expressions (the exported C, runtime/export/c_program.py). hub = (theta, Om, Omd) of a
+    rotating hub (docs/model.md "Root loads with a hub"), None without one."""
     b = scene.beam
     M_L, J_L = effective_tip(scene)
     g = b.g if scene.effects.gravity else 0.0
@@ -143,8 +156,21 @@ def momentum_balance(scene, dot, l, U, Udot, xi, xid, xidd):
     A0, A1 = acc_d(0, 2, 4), acc_d(1, 3, 5)  # int a d eta, int eta a d eta
     a_tip = acc_d(6, 7, 8)
     theta_dd = acc_d(9, 10, 11)
+    axial = 0.0
+    if hub is not None:
+        theta, Om, Omd = hub
+        r_h, I0, I1, w1 = scene.hub.r_h, dot(0, xi), dot(1, xi), dot(6, xi)
+        # the frame's transverse acceleration: Coriolis 2 Om U, Euler Omd x, centrifugal -Om^2 w
+        A0 = A0 + 2 * Om * U + Omd * (r_h + l / 2) - Om**2 * I0
+        A1 = A1 + Om * U + Omd * (r_h / 2 + l / 3) - Om**2 * I1
+        a_tip = a_tip + 2 * Om * U + Omd * (r_h + l) - Om**2 * w1
+        theta_dd = theta_dd + Omd  # J_L turns with theta + the tip slope
+        gS, g = g * np.sin(theta), g * np.cos(theta)
+        if scene.effects.axial_stress:  # int_0^l N w_s ds, N the axial force the model keeps
+            axial = Om**2 * (b.rho_A * l * (r_h * I0 + l * I1) + M_L * (r_h + l) * w1)
+            axial = axial - gS * (b.rho_A * l * I0 + M_L * w1)
     Q = -M_L * (a_tip + g) - b.rho_A * l * (A0 + g)
-    M = -J_L * theta_dd - l * M_L * (a_tip + g) - b.rho_A * l**2 * (A1 + g / 2)
+    M = -J_L * theta_dd - l * M_L * (a_tip + g) - b.rho_A * l**2 * (A1 + g / 2) - axial
     return M, Q
 
 

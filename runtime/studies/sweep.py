@@ -28,7 +28,7 @@ METRICS = (
     "max_abs_Q_root",
     "energy_balance_error",
     "wall_s",
-    "max_abs_tau",  # the hub's torque ([hub] scenes; NaN without one, and their root loads are NaN)
+    "max_abs_tau",  # the hub's torque ([hub] scenes; NaN without one)
 )
 UNITS = {
     "max_abs_tip": "m",

@@ -27,6 +27,7 @@ __all__ = [
     "check_supported",
     "glue",
     "hub_states",
+    "load_kinematics",
     "outputs",
     "static_xi",
     "HUB_COLUMNS",
@@ -138,7 +139,8 @@ def glue(problem, D: int, probe_rows: int | None = None):
 
 
 def _point_function(problem) -> ca.Function:
-    """One output row: (t, x, coef, U, Udot, par) -> (F, tip, E, theta, Om, tau, tip_X, tip_Y)."""
+    """One output row: (t, x, coef, U, Udot, par) -> (F, tip, E, theta, Om, tau, tip_X, tip_Y, qdd),
+    qdd = (Omd, Udot, xidd) the accelerations (the root loads' momentum route)."""
     scene, m, n = problem.scene, problem.model, problem.n
     t = ca.MX.sym("t")
     coef = ca.MX.sym("coef", m.n_coef)
@@ -158,19 +160,19 @@ def _point_function(problem) -> ca.Function:
     else:
         theta, Om, Omd = _angle(scene, t)
         spin = {"Omd": Omd}
-    _, tau, F = accelerations(m, coef, xi, U, xid, Om, theta, par, **axial, **spin)
+    qdd, tau, F = accelerations(m, coef, xi, U, xid, Om, theta, par, **axial, **spin)
     hub = ca.vertcat(Om, ca.sin(theta), ca.cos(theta), par[0], par[1])
     E = m["hub_energy"](xi, U, xid, hub, coef)[0]
     tip, tip_X, tip_Y = m["hub_tip"](xi, hub, coef)
-    out = ca.vertcat(F, tip, E, theta, Om, tau, tip_X, tip_Y)
+    out = ca.vertcat(F, tip, E, theta, Om, tau, tip_X, tip_Y, qdd)
     return ca.Function("hub_point", [t, x, coef, U_in, Udot_in, par], [out])
 
 
 _POINTS: dict = {}  # output functions by (model, motions): a scene with new numbers reuses them
 
 
-def outputs(problem, t, X) -> np.ndarray:
-    """(l, U, F, tip, E, theta, omega, tau, tip_X, tip_Y) at the times t and states X (rows)."""
+def _points(problem, t, X) -> tuple:
+    """(l, U, rows of _point_function) at the times t and states X (rows)."""
     n, h = problem.n, hub_states(problem.scene)
     t = np.asarray(t, float)
     if problem.prescribed:
@@ -189,9 +191,26 @@ def outputs(problem, t, X) -> np.ndarray:
             _POINTS.clear()
         _POINTS[key] = _point_function(problem)
     args = [t[None, :], states.T, coef, U[None, :], Udot[None, :], par[:, None]]
-    out = map_chunks(_POINTS[key], args, t.size)[0]
-    F, tip, E, theta, Om, tau, tip_X, tip_Y = out
-    return np.column_stack([l, U, F, tip, E, theta, Om, tau, tip_X, tip_Y])
+    return l, U, map_chunks(_POINTS[key], args, t.size)[0]
+
+
+def outputs(problem, t, X) -> np.ndarray:
+    """(l, U, F, tip, E, theta, omega, tau, tip_X, tip_Y) at the times t and states X (rows)."""
+    l, U, out = _points(problem, t, X)
+    return np.column_stack([l, U, *out[:8]])
+
+
+def load_kinematics(problem, t, X) -> tuple:
+    """(l, U, Udot, xi, xid, xidd, (theta, Om, Omd)) at the times t and states X (rows): the root
+    loads' inputs (runtime/outputs/loads.py), the accelerations from the model's rows."""
+    n = problem.n
+    l, U, out = _points(problem, t, X)
+    if problem.prescribed:
+        xi, xid = X[:, :n], X[:, n : 2 * n]
+    else:
+        xi, xid = X[:, 1 : n + 1], X[:, n + 2 : 2 * n + 2]
+    theta, Om, qdd = out[3], out[4], out[8:]
+    return np.asarray(l, float), np.asarray(U, float), qdd[1], xi, xid, qdd[2:].T, (theta, Om, qdd[0])
 
 
 def static_xi(problem, l: float, U: float, theta: float, Om: float) -> np.ndarray:
