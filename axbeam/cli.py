@@ -180,14 +180,14 @@ def build_parser() -> argparse.ArgumentParser:
         "linearize",
         help="state-space (A, B, C, D) of the scene frozen at one length",
         description="Linearise the force-driven scene at rest (static equilibrium) at length L: "
-        "input F, outputs tip and M_root; writes linearize.json, A/B/C/D.csv, bode.png, "
-        "frequencies.csv/.png (natural frequencies against l) into DIR.",
+        "input F (and tau with a torque-driven hub), outputs tip and M_root; writes linearize.json, "
+        "A/B/C/D.csv, bode.png, frequencies.csv/.png (natural frequencies against l) into DIR.",
     )
     scene_args(p)
     p.add_argument("--l", type=float, required=True, metavar="L", help="length in (0, l0] [m]")
     p.add_argument("--lengths", metavar="LO:HI:COUNT", help="lengths of the frequency plot (default 0.2 l0:l0:25)")
     out_arg(p)
-    p.set_defaults(handler=_lazy("axbeam.runtime.studies.linearize", "linearize_cli", hub=False))
+    p.set_defaults(handler=_lazy("axbeam.runtime.studies.linearize", "linearize_cli"))
 
     p = sub.add_parser(
         "sweep",

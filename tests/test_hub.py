@@ -333,9 +333,10 @@ def test_tools_without_the_hub_refuse_a_hub_scene(tmp_path):
     from axbeam.runtime.studies.linearize import linearize
 
     hub_scene = axbeam.load_scene(path)
-    for call in (lambda: ocp.dynamics(hub_scene), lambda: linearize(hub_scene, 1.0)):
-        with pytest.raises(SceneError, match="does not support a rotating hub yet"):
-            call()
+    with pytest.raises(SceneError, match="does not support a rotating hub yet"):
+        ocp.dynamics(hub_scene)
+    with pytest.raises(SceneError, match="does not support a prescribed hub"):  # fixed, torque: it does
+        linearize(hub_scene, 1.0)
 
 
 def test_hub_radius_stiffens_by_the_first_order_perturbation_of_mode_one():
@@ -564,3 +565,81 @@ def test_root_loads_of_a_boom_at_rest_are_the_weight_and_its_lean_on_the_sag():
             assert abs(lean / (across + lean)) > 0.04  # the boom's own measure: 0.0476
             M_modal = root_loads(r.problem, r.t, r.y.T, route="modal")[0]
             assert abs(M_modal[0] / r.M_root[0] - 1) < 1e-2
+
+
+# ------------------------------------------------------------------ linearize with a hub
+STANDING = ["beam.rho_A=1", "beam.EI=1", "beam.l0=1", "motion.l=1", "beam.M_L=0", "modes.basis=clamped-free"]
+STANDING += ["modes.n=6", "hub.motion=fixed", "hub.theta=pi/2"]
+
+
+def test_linearize_a_standing_boom_loses_its_first_frequency_at_greenhill():
+    """The fixed hub at θ = π/2 (unit beam, l = l0 = 1, so ρA g l³/EI = g): linearize's A (the
+    force-driven length free, F its input) against the flexible block's (K, M) of
+    test_standing_boom_buckles_at_greenhill_and_a_hanging_one_stiffens; and at 0.9999 and 1.0001 of
+    that route's load (7.83747, n = 6; Greenhill 7.8373) the first frequency is just above zero,
+    then an eigenvalue is real and positive: the boom buckles."""
+    from scipy.linalg import eigh
+
+    from axbeam.runtime.studies.linearize import linearize
+
+    n, q = 6, 4.0
+    lin = linearize(scene(*STANDING, f"beam.g={q!r}"), 1.0)
+    m = model("clamped-free", n, SPIN)
+    basis = make_basis("clamped-free", n, rho_A=1.0)
+    p = list(P_UNIT)
+    p[5] = q
+    K, M = stiffness_and_mass(m, coef_at(m, basis, p, 1.0), n, theta=np.pi / 2)
+    omega = np.sqrt(eigh(K, M, eigvals_only=True))
+    # measured 7.0e-13 (the length's row does not couple: the standing boom has no sag)
+    np.testing.assert_allclose(2 * np.pi * lin["f_Hz"], omega, rtol=1e-11)
+    assert lin["inputs"] == ["F"] and lin["A"].shape == (2 * n + 2, 2 * n + 2)
+    np.testing.assert_allclose(lin["F_equilibrium"], 1.0 * q, rtol=1e-12)  # the whole weight, along the beam
+    below = linearize(scene(*STANDING, f"beam.g={0.9999 * 7.83747!r}"), 1.0)
+    above = linearize(scene(*STANDING, f"beam.g={1.0001 * 7.83747!r}"), 1.0)
+    # measured λ₁ = 0.0353 below (√1e-4 of 3.516: the stiffness falls linearly to zero there)
+    assert 0 < 2 * np.pi * below["f_Hz"][0] < 0.02 * 3.516 and np.max(below["eigenvalues"].real) < 1e-8
+    assert np.max(above["eigenvalues"].real) > 0.01 and 2 * np.pi * above["f_Hz"][0] > 20  # mode 2 is first
+
+
+def test_linearize_a_torque_driven_hub_swings_as_a_pendulum_and_couples_the_length():
+    """A torque-driven hub (inputs F and τ, states θ, θ̇ added) with a stiff beam (EI = 1e4 N m²:
+    its first mode ~300 rad/s) against the rigid body's closed forms. Hanging (θ = −π/2): a
+    pendulum, ω² = g S / J_O with S = Σ m r and J_O = J_h + Σ m r² about the hub's axis (the piece
+    inside, at radii r_h − (l0 − l) … r_h, included); τ holds nothing, F the whole weight.
+    Horizontal (θ = 0): τ holds g S, and with F and τ held a turn δθ pulls the length by −g δθ
+    while δl turns the hub by −g m δl / J_O (m = ρA l0 + M_L): λ⁴ = g² m / J_O, one pair
+    oscillating, one real."""
+    from axbeam.runtime.studies.linearize import linearize
+
+    rho_A, l0, M_L, r_h, J_h, g, l = 0.5, 3.0, 0.125, 0.2, 0.05, 9.81, 2.0
+    inner = r_h - (l0 - l)
+    J = J_h + rho_A * ((r_h + l) ** 3 - inner**3) / 3 + M_L * (r_h + l) ** 2
+    S, mass = rho_A * ((r_h + l) ** 2 - inner**2) / 2 + M_L * (r_h + l), rho_A * l0 + M_L
+    sets = ["hub.motion=torque", "hub.torque=0", "hub.r_h=0.2", "hub.J_h=0.05", "beam.g=9.81", "beam.EI=1e4"]
+    hanging = linearize(scene(*sets, f"hub.theta_init={-np.pi / 2!r}"), l)
+    level = linearize(scene(*sets, "hub.theta_init=0"), l)
+    for lin in (hanging, level):
+        assert lin["inputs"] == ["F", "tau"] and lin["state"][-2:] == ["theta", "omega"]
+        assert lin["B"].shape == (10, 2) and lin["D"].shape == (2, 2)
+    # measured 1.6e-6 (hanging) and 1.1e-4 (level): the beam's flexibility, falling as 1/EI
+    assert abs(2 * np.pi * hanging["f_Hz"][0] / np.sqrt(g * S / J) - 1) < 1e-5
+    assert abs(hanging["tau_equilibrium"]) < 1e-12 and abs(hanging["F_equilibrium"] + mass * g) < 1e-12
+    assert abs(2 * np.pi * level["f_Hz"][0] / (g**2 * mass / J) ** 0.25 - 1) < 1e-3
+    assert abs(level["tau_equilibrium"] / (g * S) - 1) < 1e-6  # measured 1.7e-7: the sag's foreshortening
+    lam = level["eigenvalues"]
+    real = np.sort(lam[(np.abs(lam.imag) < 1e-9) & (np.abs(lam) > 1e-3)].real)  # not the rigid length's 0
+    np.testing.assert_allclose(real, np.array([-1, 1]) * (g**2 * mass / J) ** 0.25, rtol=1e-3)  # 1.1e-4
+
+
+def test_linearize_cli_takes_a_fixed_hub(tmp_path):
+    import json
+
+    from axbeam import cli
+
+    out = tmp_path / "lin"
+    argv = ["linearize", str(ROOT / "scenes" / "inclined-boom.toml"), "--l", "2.0", "--lengths", "1:2:2"]
+    assert cli.main([*argv, "--out", str(out)]) == 0
+    info = json.loads((out / "linearize.json").read_text())
+    assert info["input_names"] == ["F"] and len(info["f_Hz"]) == 4
+    # the boom at 60°: gravity along it softens it below the level boom's 1.6258 Hz (measured 1.5678)
+    assert 1.5 < info["f_Hz"][0] < 1.6

@@ -62,6 +62,15 @@ def frozen_scene(scene, L: float):
     return scene_from_dict(d, scene.source)
 
 
+def check_hub(scene) -> None:
+    """Refuse a prescribed hub (one line, exit 2): linearize takes a fixed or torque-driven one."""
+    if scene.hub is not None and scene.effects.hub_rotation and scene.hub.motion == "prescribed":
+        raise SceneError(
+            "`axbeam linearize` does not support a prescribed hub (hub.motion = \"prescribed\"): "
+            "it linearises about rest; give hub.motion = \"fixed\" (theta held) or \"torque\" (input tau)"
+        )
+
+
 def linearize(scene, L: float, problem=None) -> dict:
     """State-space (A, B, C, D) of the scene frozen at length L, about rest in static equilibrium
     (held there by the axial force F_equilibrium: nonzero with gravity, which pulls a sagged beam).
@@ -69,70 +78,96 @@ def linearize(scene, L: float, problem=None) -> dict:
     State x = (l, xi_1..n, U, xidot_1..n), input F [N], outputs (tip [m], M_root [N m]). A, B and
     the tip row of C are exact (CasADi derivatives of the model's rhs_force and tip); the M_root row
     (the momentum balance of runtime/outputs/loads.py, through xi'' = rhs) by central differences, exact
-    for its parts linear in the state and second order (step 1e-5 L) in l."""
+    for its parts linear in the state and second order (step 1e-5 L) in l.
+
+    With a rotating hub (docs/model.md) a fixed hub holds its angle (gravity's g sin(theta) along
+    the beam stiffens or softens it); a torque-driven one adds the state (theta, Om) at
+    theta = hub.theta_init and the input tau [N m], the equilibrium's tau_equilibrium holding the
+    weight's moment. A prescribed hub is refused (its motion is not an equilibrium)."""
     import casadi as ca
 
     from axbeam.runtime.outputs.loads import momentum_loads
     from axbeam.runtime.integrate.simulate import Problem
-    from axbeam.runtime.system.hub import check_supported
+    from axbeam.runtime.system import hub as hubs
 
-    check_supported(scene, "`axbeam linearize`")
-
+    check_hub(scene)
     fs = frozen_scene(scene, L)
     p = problem or Problem(fs)
-    n, m = p.n, p.model
-    x = ca.MX.sym("x", 2 * n + 2)
-    F = ca.MX.sym("F")
-    coef = p.table.expression(x[0])
-    ode = m["rhs_force"](x, F, coef)[0]
-    tip = m["tip"](x[: n + 1], coef)
-    f = ca.Function("lin", [x, F], [ca.jacobian(ode, x), ca.jacobian(ode, F), ca.jacobian(tip, x), ode])
-    xs = np.r_[L, p.static_deflection(L), 0.0, np.zeros(n)]
-    # the force that holds the length (gravity pulls a sagged beam along Z: dV/dl != 0); the
-    # axial acceleration is affine in F
-    _, B, _, d0 = (np.asarray(v) for v in f(xs, 0.0))
-    F0 = float(-d0.ravel()[n + 1] / B.ravel()[n + 1])
-    A, B, Ct, _ = (np.asarray(v) for v in f(xs, F0))
-    rhs = ca.Function("rhs", [x, F], [ode])
+    n, m, h = p.n, p.model, hubs.hub_states(fs)
+    x = ca.MX.sym("x", 2 * n + 2 + h)
+    u = ca.MX.sym("u", 1 + h // 2)  # F [, tau]
+    l, xi, U, xid = x[0], x[1 : n + 1], x[n + 1], x[n + 2 : 2 * n + 2]
+    coef = p.table.expression(l)
+    rigid = [n + 1] + ([2 * n + 3] if h else [])  # the rows of Udot [, Omd], zero at equilibrium
+    if p.hub:
+        theta, Om = (x[2 * n + 2], x[2 * n + 3]) if h else (ca.MX(fs.hub.angle0), ca.MX(0))
+        spin = {"tau": u[1]} if h else {"Omd": 0}
+        qdd, _, _ = hubs.accelerations(m, coef, xi, U, xid, Om, theta, [fs.hub.r_h, fs.hub.J_h], F=u[0], **spin)
+        ode = ca.vertcat(U, xid, qdd[1], qdd[2:], *([Om, qdd[0]] if h else []))
+        frame = ca.vertcat(theta, Om, qdd[0])
+        tip = m["hub_tip"](xi, ca.vertcat(Om, ca.sin(theta), ca.cos(theta), fs.hub.r_h, fs.hub.J_h), coef)[0]
+        theta0 = fs.hub.angle0
+        xs = np.r_[L, hubs.static_xi(p, L, 0.0, theta0, 0.0), 0.0, np.zeros(n), [theta0, 0.0][:h]]
+    else:
+        ode, frame = m["rhs_force"](x, u[0], coef)[0], ca.MX.zeros(3)
+        tip = m["tip"](x[: n + 1], coef)
+        xs = np.r_[L, p.static_deflection(L), 0.0, np.zeros(n)]
+    f = ca.Function("lin", [x, u], [ca.jacobian(ode, x), ca.jacobian(ode, u), ca.jacobian(tip, x), ode])
+    # the forces that hold the length [and the angle] (gravity pulls a sagged beam along it: dV/dl
+    # != 0, and turns an inclined one); the rigid accelerations are affine in them
+    _, B, _, d0 = (np.asarray(v) for v in f(xs, np.zeros(u.numel())))
+    u0 = np.linalg.solve(B[rigid], -d0.ravel()[rigid])
+    A, B, Ct, _ = (np.asarray(v) for v in f(xs, u0))
+    rhs = ca.Function("rhs", [x, u], [ode, frame])
 
-    def moment(z, u):
-        d = np.asarray(rhs(z, u)).ravel()
+    def moment(z, v):
+        d, hub = (np.asarray(a).ravel() for a in rhs(z, v))
         M, _ = momentum_loads(
             p,
             np.array([z[0]]),
             np.array([z[n + 1]]),
             np.array([d[n + 1]]),
             z[None, 1 : n + 1],
-            z[None, n + 2 :],
-            d[None, n + 2 :],
+            z[None, n + 2 : 2 * n + 2],
+            d[None, n + 2 : 2 * n + 2],
+            hub=tuple(hub[:, None]) if p.hub else None,
         )
         return M[0]
 
-    steps = np.r_[1e-5 * L, np.full(n, 1e-6), 1e-6, np.full(n, 1e-6)]
+    steps = np.r_[1e-5 * L, np.full(n, 1e-6), 1e-6, np.full(n, 1e-6), np.full(h, 1e-6)]
     Cm = np.array(
-        [(moment(xs + h * e, F0) - moment(xs - h * e, F0)) / (2 * h) for h, e in zip(steps, np.eye(2 * n + 2))]
+        [(moment(xs + k * e, u0) - moment(xs - k * e, u0)) / (2 * k) for k, e in zip(steps, np.eye(x.numel()))]
     )
-    Dm = (moment(xs, F0 + 1e-3) - moment(xs, F0 - 1e-3)) / 2e-3
+    Dm = [(moment(xs, u0 + 1e-3 * e) - moment(xs, u0 - 1e-3 * e)) / 2e-3 for e in np.eye(u.numel())]
     C = np.vstack([Ct.reshape(1, -1), Cm])
-    D = np.array([[0.0], [Dm]])
+    D = np.vstack([np.zeros(u.numel()), Dm])
     lam = np.linalg.eigvals(A)
-    names = ["l", *[f"xi_{i + 1}" for i in range(n)], "U", *[f"xidot_{i + 1}" for i in range(n)]]
-    return {
+    names = [
+        "l",
+        *[f"xi_{i + 1}" for i in range(n)],
+        "U",
+        *[f"xidot_{i + 1}" for i in range(n)],
+        *["theta", "omega"][:h],
+    ]
+    out = {
         "l": float(L),
         "state": names,
-        "inputs": ["F"],
+        "inputs": ["F", "tau"][: u.numel()],
         "outputs": ["tip", "M_root"],
         "x_equilibrium": xs,
-        "F_equilibrium": F0,
-        "M_root_equilibrium": moment(xs, F0),
+        "F_equilibrium": float(u0[0]),
+        "M_root_equilibrium": moment(xs, u0),
         "A": A,
-        "B": B.reshape(-1, 1),
+        "B": B.reshape(-1, u.numel()),
         "C": C,
         "D": D,
         "eigenvalues": lam[np.argsort(np.abs(lam.imag))],
         "f_Hz": frequencies(lam),
         "zeta": damping_ratios_of(lam),
     }
+    if h:
+        out["tau_equilibrium"] = float(u0[1])
+    return out
 
 
 def frequencies(lam, floor=1e-6) -> np.ndarray:
@@ -174,6 +209,7 @@ def linearize_cli(args) -> int:
     from axbeam.runtime.integrate.simulate import Problem
 
     scene = load_scene(args.scene, args.set)
+    check_hub(scene)
     l0 = scene.beam.l0
     lo, hi, count = parse_range(args.lengths, "--lengths") if args.lengths else (0.2 * l0, l0, 25)
     if not (0 < lo <= hi <= l0 and count >= 1):
@@ -261,6 +297,7 @@ def linearize_cli(args) -> int:
         "input_names": lin["inputs"],
         "output_names": lin["outputs"],
         **{k: lin[k] for k in ("l", "x_equilibrium", "F_equilibrium", "M_root_equilibrium", "f_Hz", "zeta")},
+        **({"tau_equilibrium": lin["tau_equilibrium"]} if "tau_equilibrium" in lin else {}),
         "eigenvalues": [[z.real, z.imag] for z in lin["eigenvalues"]],
         **{k: lin[k].tolist() for k in ("A", "B", "C", "D")},
     }
