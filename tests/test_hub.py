@@ -27,7 +27,7 @@ from quadrature import QuadratureModel  # noqa: E402
 
 import axbeam  # noqa: E402
 from axbeam.errors import SceneError  # noqa: E402
-from axbeam.models import ensure_model  # noqa: E402
+from axbeam.models import damping_parameters, ensure_model  # noqa: E402
 from axbeam.modes import make_basis  # noqa: E402
 from axbeam.runtime.system.coefficients import CoefficientTable  # noqa: E402
 from axbeam.spec import PARAMETERS, model_spec  # noqa: E402
@@ -474,12 +474,15 @@ def balance_of_the_computed_shape(r, times, h=1e-3, nodes=48):
     shapes continued to s < 0 for the points next to the joint), the frame's terms
     2θ̇U + θ̈ (r_h + s) − θ̇² w (θ̇, θ̈ by differences of θ(t)), gravity's components −g cos θ
     across and −g sin θ along, the axial force N(s) the model keeps (centripetal tension and
-    gravity along the beam) with its moment −∫ N w_s ds, and Gauss-Legendre quadrature on [0, l].
+    gravity along the beam) with its moment −∫ N w_s ds, mass damping's α v (v by differences
+    along the path too), and Gauss-Legendre quadrature on [0, l]. θ and l from the states when
+    integrated.
     Nothing from runtime/outputs/loads.py or the model's accelerations."""
     s_, b, hub = r.scene, r.scene.beam, r.scene.hub
     basis, n = r.problem.basis, r.problem.n
     rho_A, M_L, J_L, r_h = b.rho_A, b.M_L, b.J_L, hub.r_h
     g = b.g if s_.effects.gravity else 0.0
+    alpha = damping_parameters(s_)[0] if s_.effects.mass_damping else 0.0
     x, wq = np.polynomial.legendre.leggauss(nodes)
     eta, wq = (x + 1) / 2, wq / 2
     c = np.array([-1.0, 16.0, -30.0, 16.0, -1.0]) / (12 * h**2)  # d²/dt² on t + (-2..2) h
@@ -488,9 +491,11 @@ def balance_of_the_computed_shape(r, times, h=1e-3, nodes=48):
     for tk in times:
         ts = tk + h * np.arange(-2, 3)
         Y = r.sol(ts)
-        length = np.asarray(s_.motion.l(ts), float) * np.ones(5)
-        xi = Y[:n].T if r.problem.prescribed else Y[1 : n + 1].T
-        theta = np.asarray(hub.theta(ts), float) * np.ones(5)
+        if r.problem.prescribed:
+            length, xi, k = np.asarray(s_.motion.l(ts), float) * np.ones(5), Y[:n].T, 2 * n
+        else:
+            length, xi, k = Y[0], Y[1 : n + 1].T, 2 * n + 2
+        theta = Y[k] if hub.motion == "torque" else np.asarray(hub.theta(ts), float) * np.ones(5)
         Om, Omd, U = d @ theta, c @ theta, d @ length
         l = length[2]
         s = eta * l
@@ -501,14 +506,17 @@ def balance_of_the_computed_shape(r, times, h=1e-3, nodes=48):
             tip[j] = basis.shapes(np.ones(1), length[j])[:, 0] @ xi[j]
             slope[j] = basis.shapes(np.ones(1), length[j], d_eta=1)[:, 0] @ xi[j] / length[j]
         w0, ws = w[2], basis.shapes(eta, l, d_eta=1).T @ xi[2] / l
-        a = c @ w + 2 * Om * U + Omd * (r_h + s) - Om**2 * w0 + g * np.cos(theta[2])
-        a_tip = c @ tip + 2 * Om * U + Omd * (r_h + l) - Om**2 * tip[2] + g * np.cos(theta[2])
+        # + α v: mass damping's viscous force on the velocity relative to the joint
+        a = (c + alpha * d) @ w + 2 * Om * U + Omd * (r_h + s) - Om**2 * w0 + g * np.cos(theta[2])
+        a_tip = (c + alpha * d) @ tip + 2 * Om * U + Omd * (r_h + l) - Om**2 * tip[2] + g * np.cos(theta[2])
         N = np.zeros(nodes)
         if s_.effects.axial_stress:
             N = rho_A * Om**2 * (r_h * (l - s) + (l**2 - s**2) / 2) + M_L * Om**2 * (r_h + l)
             N -= g * np.sin(theta[2]) * (rho_A * (l - s) + M_L)
         Q.append(-M_L * a_tip - rho_A * l * (wq @ a))
-        M.append(-J_L * (c @ slope + Omd) - l * M_L * a_tip - rho_A * l * (wq @ (s * a)) - l * (wq @ (N * ws)))
+        M.append(
+            -J_L * ((c + alpha * d) @ slope + Omd) - l * M_L * a_tip - rho_A * l * (wq @ (s * a)) - l * (wq @ (N * ws))
+        )
     return np.array(M), np.array(Q)
 
 
@@ -517,7 +525,13 @@ def balance_of_the_computed_shape(r, times, h=1e-3, nodes=48):
 # and the dense output's rounding over h^2; halving h: 4x smaller). Each frame term is far above:
 # on the second, at their peaks, Euler 20.8, Coriolis 3.6, the centrifugal -θ̇² w 2.0, the axial
 # force's moment 2.2 (tension) and 1.9 (gravity along the beam), J_L θ̈ 0.014 N m (|M_root| ≤ 32.9)
-TOLERANCES = {"rp-arm-slew": (2e-7, 5e-6), "prescribed-hub-tip-mass": (1.5e-7, 1e-6)}
+# torque-hub-force-l (θ and l integrated, mass damping α = 0.8/s): M 1.5e-7, Q 3.7e-7, not falling
+# with h (the dense output's own accuracy); leaving α v out of the shape's balance: 0.14 N m, 0.20 N
+TOLERANCES = {
+    "rp-arm-slew": (2e-7, 5e-6),
+    "prescribed-hub-tip-mass": (1.5e-7, 1e-6),
+    "torque-hub-force-l": (1.5e-6, 4e-6),
+}
 
 
 @pytest.mark.parametrize("case", list(TOLERANCES))
@@ -529,9 +543,14 @@ def test_root_loads_with_a_hub_against_the_momentum_balance_of_the_computed_shap
         sets = [*ALL_SETS, "hub.motion=prescribed", "hub.theta=0.8*sin(3*t)", "hub.r_h=0.2", "hub.J_h=0.05"]
         s = scene(*sets, "motion.l=2.0 + 0.3*sin(2*t)", "time.dt_out=0.05")
         times = [0.2, 0.45, 0.6, 0.85]
+    if case == "torque-hub-force-l":  # θ and l integrated (their accelerations solved for), mass damping
+        sets = [*ALL_SETS[:2], ALL_SETS[3], "damping.model=rayleigh", "damping.alpha=0.8", "damping.kv=0.0005"]
+        sets += ["hub.motion=torque", "hub.torque=2*sin(4*t)", "hub.J_h=0.3", "hub.omega_init=0.5"]
+        s = scene(*sets, "time.t_end=0.6", "time.dt_out=0.05", base="force-deployment.toml")
+        times = [0.1, 0.25, 0.4, 0.5]
     r = axbeam.simulate(s, method="cvodes-adams")
     assert r.success, r.message
-    k = np.searchsorted(r.t, times)
+    k = np.array([np.argmin(np.abs(r.t - tk)) for tk in times])
     assert np.allclose(r.t[k], times)
     M, Q = balance_of_the_computed_shape(r, r.t[k])
     scale_M, scale_Q = np.max(np.abs(r.M_root)), np.max(np.abs(r.Q_root))
