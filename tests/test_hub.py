@@ -531,19 +531,20 @@ TOLERANCES = {
     "rp-arm-slew": (2e-7, 5e-6),
     "prescribed-hub-tip-mass": (1.5e-7, 1e-6),
     "torque-hub-force-l": (1.5e-6, 4e-6),
+    "inclined-boom": (2e-7, 2e-7),  # deploying against gravity on a fixed hub: 1.7e-8, 1.9e-8
 }
 
 
 @pytest.mark.parametrize("case", list(TOLERANCES))
 def test_root_loads_with_a_hub_against_the_momentum_balance_of_the_computed_shape(case):
-    if case == "rp-arm-slew":
-        s = axbeam.load_scene(ROOT / "scenes" / "rp-arm-slew.toml", ["time.dt_out=0.05"])
-        times = [0.3, 0.7, 1.0, 1.4, 1.8, 2.5]
-    else:  # gravity, the tip body's J_L, Kelvin-Voigt, the hub swinging and the length oscillating
+    if case in ("rp-arm-slew", "inclined-boom"):
+        s = axbeam.load_scene(ROOT / "scenes" / f"{case}.toml", ["time.dt_out=0.05"])
+        times = [0.3, 0.7, 1.0, 1.4, 1.8, 2.5] if case == "rp-arm-slew" else [1.0, 3.0, 5.0, 7.5]
+    elif case == "prescribed-hub-tip-mass":  # gravity, J_L, Kelvin-Voigt, the hub swinging, l oscillating
         sets = [*ALL_SETS, "hub.motion=prescribed", "hub.theta=0.8*sin(3*t)", "hub.r_h=0.2", "hub.J_h=0.05"]
         s = scene(*sets, "motion.l=2.0 + 0.3*sin(2*t)", "time.dt_out=0.05")
         times = [0.2, 0.45, 0.6, 0.85]
-    if case == "torque-hub-force-l":  # θ and l integrated (their accelerations solved for), mass damping
+    else:  # θ and l integrated (their accelerations solved for), mass damping
         sets = [*ALL_SETS[:2], ALL_SETS[3], "damping.model=rayleigh", "damping.alpha=0.8", "damping.kv=0.0005"]
         sets += ["hub.motion=torque", "hub.torque=2*sin(4*t)", "hub.J_h=0.3", "hub.omega_init=0.5"]
         s = scene(*sets, "time.t_end=0.6", "time.dt_out=0.05", base="force-deployment.toml")
