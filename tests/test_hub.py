@@ -27,7 +27,7 @@ from quadrature import QuadratureModel  # noqa: E402
 
 import axbeam  # noqa: E402
 from axbeam.errors import SceneError  # noqa: E402
-from axbeam.models import ensure_model  # noqa: E402
+from axbeam.models import damping_parameters, ensure_model  # noqa: E402
 from axbeam.modes import make_basis  # noqa: E402
 from axbeam.runtime.system.coefficients import CoefficientTable  # noqa: E402
 from axbeam.spec import PARAMETERS, model_spec  # noqa: E402
@@ -333,9 +333,10 @@ def test_tools_without_the_hub_refuse_a_hub_scene(tmp_path):
     from axbeam.runtime.studies.linearize import linearize
 
     hub_scene = axbeam.load_scene(path)
-    for call in (lambda: ocp.dynamics(hub_scene), lambda: linearize(hub_scene, 1.0)):
-        with pytest.raises(SceneError, match="does not support a rotating hub yet"):
-            call()
+    with pytest.raises(SceneError, match="does not support a rotating hub yet"):
+        ocp.dynamics(hub_scene)
+    with pytest.raises(SceneError, match="does not support a prescribed hub"):  # fixed, torque: it does
+        linearize(hub_scene, 1.0)
 
 
 def test_hub_radius_stiffens_by_the_first_order_perturbation_of_mode_one():
@@ -457,9 +458,208 @@ def test_sweep_of_a_hub_scene_reports_the_torque(tmp_path):
     argv = ["sweep", str(path), "--grid", "hub.J_h=0:0.2:2", *[a for k in sets for a in ("--set", k)]]
     assert cli.main([*argv, "--jobs", "1", "--out", str(out)]) == 0
     rows = list(csv.DictReader(open(out / "sweep.csv")))
-    assert [r["status"] for r in rows] == ["0", "0"] and all(r["max_abs_M_root"] == "nan" for r in rows)
+    assert [r["status"] for r in rows] == ["0", "0"] and all(float(r["max_abs_M_root"]) > 0 for r in rows)
     # θ is prescribed, so J_h changes the torque alone, by J_h θ̈: the peak |τ| is at t_end on this
     # rising part of the cycloid, θ̈(0.3) = (π²/4) sin(0.3π). Measured 1.8e-8 relative: the work W
     # (through τ) is in CVODES' error test, so the two runs take other steps (rtol 1e-10)
     tau = [float(r["max_abs_tau"]) for r in rows]
     np.testing.assert_allclose(tau[1] - tau[0], 0.2 * np.pi**2 / 4 * np.sin(0.3 * np.pi), rtol=1e-7)
+
+
+# ------------------------------------------------------------------ root loads with a hub
+def balance_of_the_computed_shape(r, times, h=1e-3, nodes=48):
+    """(M_root, Q_root) at the times by the beam's own momentum balance, from the run's shape alone:
+    w(s, t) = Σ ψ_i(s/l, l) ξ_i(t) from the dense output r.sol, each material point's transverse
+    acceleration by a 5-point central difference along its path s(t) = s + l(t) − l(t_k) (the
+    shapes continued to s < 0 for the points next to the joint), the frame's terms
+    2θ̇U + θ̈ (r_h + s) − θ̇² w (θ̇, θ̈ by differences of θ(t)), gravity's components −g cos θ
+    across and −g sin θ along, the axial force N(s) the model keeps (centripetal tension and
+    gravity along the beam) with its moment −∫ N w_s ds, mass damping's α v (v by differences
+    along the path too), and Gauss-Legendre quadrature on [0, l]. θ and l from the states when
+    integrated.
+    Nothing from runtime/outputs/loads.py or the model's accelerations."""
+    s_, b, hub = r.scene, r.scene.beam, r.scene.hub
+    basis, n = r.problem.basis, r.problem.n
+    rho_A, M_L, J_L, r_h = b.rho_A, b.M_L, b.J_L, hub.r_h
+    g = b.g if s_.effects.gravity else 0.0
+    alpha = damping_parameters(s_)[0] if s_.effects.mass_damping else 0.0
+    x, wq = np.polynomial.legendre.leggauss(nodes)
+    eta, wq = (x + 1) / 2, wq / 2
+    c = np.array([-1.0, 16.0, -30.0, 16.0, -1.0]) / (12 * h**2)  # d²/dt² on t + (-2..2) h
+    d = np.array([1.0, -8.0, 0.0, 8.0, -1.0]) / (12 * h)  # d/dt
+    M, Q = [], []
+    for tk in times:
+        ts = tk + h * np.arange(-2, 3)
+        Y = r.sol(ts)
+        if r.problem.prescribed:
+            length, xi, k = np.asarray(s_.motion.l(ts), float) * np.ones(5), Y[:n].T, 2 * n
+        else:
+            length, xi, k = Y[0], Y[1 : n + 1].T, 2 * n + 2
+        theta = Y[k] if hub.motion == "torque" else np.asarray(hub.theta(ts), float) * np.ones(5)
+        Om, Omd, U = d @ theta, c @ theta, d @ length
+        l = length[2]
+        s = eta * l
+        w = np.zeros((5, nodes))
+        tip, slope = np.zeros(5), np.zeros(5)
+        for j in range(5):
+            w[j] = basis.shapes((s + length[j] - l) / length[j], length[j]).T @ xi[j]
+            tip[j] = basis.shapes(np.ones(1), length[j])[:, 0] @ xi[j]
+            slope[j] = basis.shapes(np.ones(1), length[j], d_eta=1)[:, 0] @ xi[j] / length[j]
+        w0, ws = w[2], basis.shapes(eta, l, d_eta=1).T @ xi[2] / l
+        # + α v: mass damping's viscous force on the velocity relative to the joint
+        a = (c + alpha * d) @ w + 2 * Om * U + Omd * (r_h + s) - Om**2 * w0 + g * np.cos(theta[2])
+        a_tip = (c + alpha * d) @ tip + 2 * Om * U + Omd * (r_h + l) - Om**2 * tip[2] + g * np.cos(theta[2])
+        N = np.zeros(nodes)
+        if s_.effects.axial_stress:
+            N = rho_A * Om**2 * (r_h * (l - s) + (l**2 - s**2) / 2) + M_L * Om**2 * (r_h + l)
+            N -= g * np.sin(theta[2]) * (rho_A * (l - s) + M_L)
+        Q.append(-M_L * a_tip - rho_A * l * (wq @ a))
+        M.append(
+            -J_L * ((c + alpha * d) @ slope + Omd) - l * M_L * a_tip - rho_A * l * (wq @ (s * a)) - l * (wq @ (N * ws))
+        )
+    return np.array(M), np.array(Q)
+
+
+# measured (h = 1e-3, relative to the run's peak |M_root|, |Q_root|): rp-arm-slew M 1.6e-8, Q 4.8e-7;
+# prescribed-hub-tip-mass M 1.1e-8, Q 6.2e-8 (the differences' h^4 truncation on the higher modes
+# and the dense output's rounding over h^2; halving h: 4x smaller). Each frame term is far above:
+# on the second, at their peaks, Euler 20.8, Coriolis 3.6, the centrifugal -θ̇² w 2.0, the axial
+# force's moment 2.2 (tension) and 1.9 (gravity along the beam), J_L θ̈ 0.014 N m (|M_root| ≤ 32.9)
+# torque-hub-force-l (θ and l integrated, mass damping α = 0.8/s): M 1.5e-7, Q 3.7e-7, not falling
+# with h (the dense output's own accuracy); leaving α v out of the shape's balance: 0.14 N m, 0.20 N
+TOLERANCES = {
+    "rp-arm-slew": (2e-7, 5e-6),
+    "prescribed-hub-tip-mass": (1.5e-7, 1e-6),
+    "torque-hub-force-l": (1.5e-6, 4e-6),
+    "inclined-boom": (2e-7, 2e-7),  # deploying against gravity on a fixed hub: 1.7e-8, 1.9e-8
+}
+
+
+@pytest.mark.parametrize("case", list(TOLERANCES))
+def test_root_loads_with_a_hub_against_the_momentum_balance_of_the_computed_shape(case):
+    if case in ("rp-arm-slew", "inclined-boom"):
+        s = axbeam.load_scene(ROOT / "scenes" / f"{case}.toml", ["time.dt_out=0.05"])
+        times = [0.3, 0.7, 1.0, 1.4, 1.8, 2.5] if case == "rp-arm-slew" else [1.0, 3.0, 5.0, 7.5]
+    elif case == "prescribed-hub-tip-mass":  # gravity, J_L, Kelvin-Voigt, the hub swinging, l oscillating
+        sets = [*ALL_SETS, "hub.motion=prescribed", "hub.theta=0.8*sin(3*t)", "hub.r_h=0.2", "hub.J_h=0.05"]
+        s = scene(*sets, "motion.l=2.0 + 0.3*sin(2*t)", "time.dt_out=0.05")
+        times = [0.2, 0.45, 0.6, 0.85]
+    else:  # θ and l integrated (their accelerations solved for), mass damping
+        sets = [*ALL_SETS[:2], ALL_SETS[3], "damping.model=rayleigh", "damping.alpha=0.8", "damping.kv=0.0005"]
+        sets += ["hub.motion=torque", "hub.torque=2*sin(4*t)", "hub.J_h=0.3", "hub.omega_init=0.5"]
+        s = scene(*sets, "time.t_end=0.6", "time.dt_out=0.05", base="force-deployment.toml")
+        times = [0.1, 0.25, 0.4, 0.5]
+    r = axbeam.simulate(s, method="cvodes-adams")
+    assert r.success, r.message
+    k = np.array([np.argmin(np.abs(r.t - tk)) for tk in times])
+    assert np.allclose(r.t[k], times)
+    M, Q = balance_of_the_computed_shape(r, r.t[k])
+    scale_M, scale_Q = np.max(np.abs(r.M_root)), np.max(np.abs(r.Q_root))
+    err_M = np.max(np.abs(r.M_root[k] - M)) / scale_M
+    err_Q = np.max(np.abs(r.Q_root[k] - Q)) / scale_Q
+    tol_M, tol_Q = TOLERANCES[case]
+    assert err_M < tol_M and err_Q < tol_Q, (err_M, err_Q)
+    cols = r.columns()
+    assert "M_root" in cols and "Q_root" in cols and "tip_static" not in cols
+
+
+def test_root_loads_of_a_boom_at_rest_are_the_weight_and_its_lean_on_the_sag():
+    """A fixed boom at rest at θ: M_root = −(ρA l²/2 + M_L l) g cos θ + g sin θ (ρA ∫₀ˡ w ds + M_L w(l))
+    (the weight across the beam, and along it acting on the sag: the axial force's moment), Q_root =
+    −(ρA l + M_L) g cos θ; the modal route EI w_ss(0), independent of both, agrees to its 1/n²
+    truncation (n = 4: 5.3e-3, n = 8: 1.2e-3 measured at θ = 60°), well below the lean's 4.8 %."""
+    from axbeam.runtime.outputs.loads import load_vectors, root_loads
+
+    l, g = 2.0, 9.81
+    for theta in (np.pi / 3, np.pi / 2, -np.pi / 2):
+        sets = ["motion.l=2.0", "time.t_end=0.1", "time.dt_out=0.05", f"hub.theta={theta!r}"]
+        r = axbeam.simulate(axbeam.load_scene(ROOT / "scenes" / "inclined-boom.toml", sets))
+        b, xi = r.scene.beam, r.xi[0]
+        V = load_vectors(r.problem, l)
+        lean = g * np.sin(theta) * (b.rho_A * l * (V[0] @ xi) + b.M_L * (V[6] @ xi))
+        across = -(b.rho_A * l**2 / 2 + b.M_L * l) * g * np.cos(theta)
+        Q = -(b.rho_A * l + b.M_L) * g * np.cos(theta)
+        np.testing.assert_allclose(r.M_root, across + lean, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(r.Q_root, Q, rtol=1e-12, atol=1e-12)
+        if theta == np.pi / 3:
+            assert abs(lean / (across + lean)) > 0.04  # the boom's own measure: 0.0476
+            M_modal = root_loads(r.problem, r.t, r.y.T, route="modal")[0]
+            assert abs(M_modal[0] / r.M_root[0] - 1) < 1e-2
+
+
+# ------------------------------------------------------------------ linearize with a hub
+STANDING = ["beam.rho_A=1", "beam.EI=1", "beam.l0=1", "motion.l=1", "beam.M_L=0", "modes.basis=clamped-free"]
+STANDING += ["modes.n=6", "hub.motion=fixed", "hub.theta=pi/2"]
+
+
+def test_linearize_a_standing_boom_loses_its_first_frequency_at_greenhill():
+    """The fixed hub at θ = π/2 (unit beam, l = l0 = 1, so ρA g l³/EI = g): linearize's A (the
+    force-driven length free, F its input) against the flexible block's (K, M) of
+    test_standing_boom_buckles_at_greenhill_and_a_hanging_one_stiffens; and at 0.9999 and 1.0001 of
+    that route's load (7.83747, n = 6; Greenhill 7.8373) the first frequency is just above zero,
+    then an eigenvalue is real and positive: the boom buckles."""
+    from scipy.linalg import eigh
+
+    from axbeam.runtime.studies.linearize import linearize
+
+    n, q = 6, 4.0
+    lin = linearize(scene(*STANDING, f"beam.g={q!r}"), 1.0)
+    m = model("clamped-free", n, SPIN)
+    basis = make_basis("clamped-free", n, rho_A=1.0)
+    p = list(P_UNIT)
+    p[5] = q
+    K, M = stiffness_and_mass(m, coef_at(m, basis, p, 1.0), n, theta=np.pi / 2)
+    omega = np.sqrt(eigh(K, M, eigvals_only=True))
+    # measured 7.0e-13 (the length's row does not couple: the standing boom has no sag)
+    np.testing.assert_allclose(2 * np.pi * lin["f_Hz"], omega, rtol=1e-11)
+    assert lin["inputs"] == ["F"] and lin["A"].shape == (2 * n + 2, 2 * n + 2)
+    np.testing.assert_allclose(lin["F_equilibrium"], 1.0 * q, rtol=1e-12)  # the whole weight, along the beam
+    below = linearize(scene(*STANDING, f"beam.g={0.9999 * 7.83747!r}"), 1.0)
+    above = linearize(scene(*STANDING, f"beam.g={1.0001 * 7.83747!r}"), 1.0)
+    # measured λ₁ = 0.0353 below (√1e-4 of 3.516: the stiffness falls linearly to zero there)
+    assert 0 < 2 * np.pi * below["f_Hz"][0] < 0.02 * 3.516 and np.max(below["eigenvalues"].real) < 1e-8
+    assert np.max(above["eigenvalues"].real) > 0.01 and 2 * np.pi * above["f_Hz"][0] > 20  # mode 2 is first
+
+
+def test_linearize_a_torque_driven_hub_swings_as_a_pendulum_and_couples_the_length():
+    """A torque-driven hub (inputs F and τ, states θ, θ̇ added) with a stiff beam (EI = 1e4 N m²:
+    its first mode ~300 rad/s) against the rigid body's closed forms. Hanging (θ = −π/2): a
+    pendulum, ω² = g S / J_O with S = Σ m r and J_O = J_h + Σ m r² about the hub's axis (the piece
+    inside, at radii r_h − (l0 − l) … r_h, included); τ holds nothing, F the whole weight.
+    Horizontal (θ = 0): τ holds g S, and with F and τ held a turn δθ pulls the length by −g δθ
+    while δl turns the hub by −g m δl / J_O (m = ρA l0 + M_L): λ⁴ = g² m / J_O, one pair
+    oscillating, one real."""
+    from axbeam.runtime.studies.linearize import linearize
+
+    rho_A, l0, M_L, r_h, J_h, g, l = 0.5, 3.0, 0.125, 0.2, 0.05, 9.81, 2.0
+    inner = r_h - (l0 - l)
+    J = J_h + rho_A * ((r_h + l) ** 3 - inner**3) / 3 + M_L * (r_h + l) ** 2
+    S, mass = rho_A * ((r_h + l) ** 2 - inner**2) / 2 + M_L * (r_h + l), rho_A * l0 + M_L
+    sets = ["hub.motion=torque", "hub.torque=0", "hub.r_h=0.2", "hub.J_h=0.05", "beam.g=9.81", "beam.EI=1e4"]
+    hanging = linearize(scene(*sets, f"hub.theta_init={-np.pi / 2!r}"), l)
+    level = linearize(scene(*sets, "hub.theta_init=0"), l)
+    for lin in (hanging, level):
+        assert lin["inputs"] == ["F", "tau"] and lin["state"][-2:] == ["theta", "omega"]
+        assert lin["B"].shape == (10, 2) and lin["D"].shape == (2, 2)
+    # measured 1.6e-6 (hanging) and 1.1e-4 (level): the beam's flexibility, falling as 1/EI
+    assert abs(2 * np.pi * hanging["f_Hz"][0] / np.sqrt(g * S / J) - 1) < 1e-5
+    assert abs(hanging["tau_equilibrium"]) < 1e-12 and abs(hanging["F_equilibrium"] + mass * g) < 1e-12
+    assert abs(2 * np.pi * level["f_Hz"][0] / (g**2 * mass / J) ** 0.25 - 1) < 1e-3
+    assert abs(level["tau_equilibrium"] / (g * S) - 1) < 1e-6  # measured 1.7e-7: the sag's foreshortening
+    lam = level["eigenvalues"]
+    real = np.sort(lam[(np.abs(lam.imag) < 1e-9) & (np.abs(lam) > 1e-3)].real)  # not the rigid length's 0
+    np.testing.assert_allclose(real, np.array([-1, 1]) * (g**2 * mass / J) ** 0.25, rtol=1e-3)  # 1.1e-4
+
+
+def test_linearize_cli_takes_a_fixed_hub(tmp_path):
+    import json
+
+    from axbeam import cli
+
+    out = tmp_path / "lin"
+    argv = ["linearize", str(ROOT / "scenes" / "inclined-boom.toml"), "--l", "2.0", "--lengths", "1:2:2"]
+    assert cli.main([*argv, "--out", str(out)]) == 0
+    info = json.loads((out / "linearize.json").read_text())
+    assert info["input_names"] == ["F"] and len(info["f_Hz"]) == 4
+    # the boom at 60°: gravity along it softens it below the level boom's 1.6258 Hz (measured 1.5678)
+    assert 1.5 < info["f_Hz"][0] < 1.6

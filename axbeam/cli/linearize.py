@@ -14,6 +14,7 @@ __all__ = ["linearize"]
 def linearize(args) -> int:
     """`axbeam linearize SCENE --l L --out DIR [--lengths LO:HI:COUNT]`."""
     scene = load_scene(args.scene, args.set)
+    study.check_hub(scene)
     l0 = scene.beam.l0
     lo, hi, count = study.parse_range(args.lengths, "--lengths") if args.lengths else (0.2 * l0, l0, 25)
     if not (0 < lo <= hi <= l0 and count >= 1):
