@@ -349,3 +349,28 @@ def test_collocation_optimize_during_the_compile_of_its_nlp(folder):
     time.sleep(0.2)
     assert not cmd.session_left() and snapshot(folder) == before and not leftovers(folder)
     print(f"SIGTERM: exit 143 {elapsed:.2f} s after the signal; stderr before: {prior.strip()[-200:]!r}")
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupt_inside_an_import_still_exits_with_its_status(tmp_path, sig, code):
+    """A Ctrl-C that lands while numpy or scipy is imported runs inside PyRun_String, which leaves
+    CPython's record of an unhandled KeyboardInterrupt set although main() handles it: the process
+    then killed itself with SIGINT (status -2; 7 of 8 runs signalled 0.3 s after start on a loaded
+    machine). Planted here deterministically: an interrupt raised inside PyRun_SimpleString, then
+    the command's own exit path, run as `python -m` runs axbeam (a script's SystemExit ends the
+    process before CPython looks at the record; `-m` returns through Py_RunMain, which does)."""
+    script = tmp_path / "planted.py"
+    script.write_text(
+        "import ctypes, sys\n"
+        "from axbeam import interrupt\n"
+        "from axbeam.cli.app import main\n"
+        "import axbeam.cli.app as app\n"
+        "def planted(args):\n"
+        "    ctypes.pythonapi.PyRun_SimpleString(b'raise KeyboardInterrupt')  # sets the record, prints\n"
+        f"    interrupt.handler({int(sig)}, None)\n"
+        "app._lazy = lambda module, name, hub=True: planted\n"
+        "sys.exit(main(['keys']))\n"
+    )
+    proc = subprocess.run([sys.executable, "-m", "planted"], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == code, (proc.returncode, proc.stderr[-400:])
+    assert proc.stderr.strip().splitlines()[-1] == "axbeam: interrupted"
