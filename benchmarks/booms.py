@@ -2,8 +2,10 @@
 what it reports, on scenes/booms/*.toml.
 
 Tools: run (the first call includes generating and compiling the model once; "run again" is the
-same command with the model cached), linearize, sweep (EI +- 10 %, 3 points), accuracy (a small
-grid: clamped-mass 2-4 modes, hermite-fe 2 and 4 elements), export (C program, make, ./simulate).
+same command with the model cached), linearize, sweep (3 points of M_L, or of E for the CFRP boom),
+accuracy (a small grid: clamped-mass 2-4 modes, hermite-fe 2 and 4 elements), fit (EI from the
+run's own tip, starting 10 % stiff; the time includes that run), export (C program, make,
+./simulate). optimize is left out: its steel-boom attempt is measured in docs/guide.md (issue 23).
 Each command runs as a user would run it, in its own process, into a fresh folder.
 
 Writes DIR/booms.json and DIR/booms.md (a table: boom x tool, seconds and status).
@@ -28,10 +30,20 @@ ROOT = Path(__file__).resolve().parent.parent
 BOOMS = sorted((ROOT / "scenes" / "booms").glob("*.toml"))
 
 
-def _l0(scene: Path) -> float:
+def axbeam_scene(scene: Path):
     import axbeam
 
-    return axbeam.load_scene(scene).beam.l0
+    return axbeam.load_scene(scene)
+
+
+def _l0(scene: Path) -> float:
+    return axbeam_scene(scene).beam.l0
+
+
+def _stiffness_off(scene: Path) -> str:
+    """The --set that starts `fit` 10 % stiff: beam.E with a section, beam.EI without."""
+    beam = axbeam_scene(scene).beam
+    return f"beam.E={1.1 * beam.section.E!r}" if beam.section is not None else f"beam.EI={1.1 * beam.EI!r}"
 
 
 def _commands(scene: Path, out: Path) -> dict:
@@ -68,6 +80,23 @@ def _commands(scene: Path, out: Path) -> dict:
                 "--out",
                 out / "accuracy",
             ]
+        ],
+        # EI recovered from the run's own tip, starting 10 % stiff (fit.json: value and 95 % interval)
+        "fit": [
+            [*ax, "run", scene, "--out", out / "fit-data", "--quiet", "--no-plots"],
+            [
+                *ax,
+                "fit",
+                scene,
+                "--data",
+                out / "fit-data" / "trajectory.csv",
+                "--params",
+                "EI",
+                "--set",
+                _stiffness_off(scene),
+                "--out",
+                out / "fit",
+            ],
         ],
         "export": [
             [*ax, "export", scene, "--out", out / "export"],
@@ -107,6 +136,12 @@ def main(argv=None) -> int:
                 if res.returncode != 0:
                     status, note = res.returncode, (res.stderr.strip().splitlines() or [""])[-1][:160]
                     break
+            if tool == "fit" and status == 0:  # what it recovered, against the scene's own EI
+                got = json.loads((Path(scratch) / boom.stem / "fit" / "fit.json").read_text())["EI"]
+                true = axbeam_scene(boom).beam.EI
+                note = (
+                    f"EI {got['value']:.6g} (true {true:.6g}, error {got['value'] / true - 1:.1e}), ci95 {got['ci95']}"
+                )
             rows.append(
                 {
                     "boom": boom.stem,
@@ -128,9 +163,9 @@ def main(argv=None) -> int:
             if r["boom"] == b
         }
         lines.append(f"| {b} | " + " | ".join(cells.get(t, "") for t in tools) + " |")
-    failures = [f"- {r['boom']} {r['tool']}: {r['note']}" for r in rows if r["status"]]
-    (out / "booms.md").write_text("\n".join(lines + [""] + failures) + "\n")
-    print("\n".join(lines + failures))
+    notes = [f"- {r['boom']} {r['tool']}: {r['note']}" for r in rows if r["status"] or r["note"]]
+    (out / "booms.md").write_text("\n".join(lines + [""] + notes) + "\n")
+    print("\n".join(lines + notes))
     return 0
 
 

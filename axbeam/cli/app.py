@@ -21,10 +21,6 @@ EXIT_OK, EXIT_BAD_INPUT = 0, 2
 _Terminated = interrupt.Terminated  # SIGTERM, raised like Ctrl-C (status 143): axbeam/interrupt.py
 
 
-def _on_sigterm(signum, frame):
-    interrupt.handler(signum, frame)
-
-
 def _interrupt_in(exc: BaseException):
     """The KeyboardInterrupt (SIGINT, or SIGTERM as _Terminated) behind exc, or None. A signal that
     lands inside a C extension's callback (casadi's SWIG layer) surfaces as a SystemError whose
