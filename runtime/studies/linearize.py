@@ -10,6 +10,7 @@ of it wrote it; links and folders are never replaced, followed or deleted.
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -47,7 +48,12 @@ def write_study(out, command: str, manifest: str, info: dict, writers: dict) -> 
 
 
 def save_figure(fig):
-    return lambda path: fig.savefig(path, dpi=110)
+    def save(path):
+        with warnings.catch_warnings():  # a one-point chart or sweep leaves no room to lay out: noise
+            warnings.filterwarnings("ignore", "constrained_layout not applied")
+            fig.savefig(path, dpi=110)
+
+    return save
 
 
 # ----------------------------------------------------------------------------- linearize
