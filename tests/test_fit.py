@@ -73,3 +73,25 @@ def test_recovers_known_parameters_within_their_intervals(tmp_path, capsys):
         assert main(a) == 2
         err = capsys.readouterr().err
         assert msg in err and len(err.strip().splitlines()) == 1 and not (tmp_path / "bad").exists()
+
+
+def test_a_boom_given_by_material_and_section_is_fitted_in_EI(tmp_path, capsys):
+    """The steel tube boom (beam.E, rho, section): fit varies beam.EI, which such a scene may not
+    also give (it stopped with "both given" on every shipped boom). Its own noiseless tip over the
+    first 0.5 s of the deployment, from E 10 % high: EI back to the section's E I = 8643.15 N m²
+    (measured 2.0e-7 relative: the data's and the fit's integrations differ at their tolerances)."""
+    boom = Path(SCENE).parent / "booms" / "steel-tube.toml"
+    short = {"time.t_end": 0.5, "time.dt_out": 0.005}
+    sc = axbeam.load_scene(boom, short)
+    r = axbeam.simulate(sc)
+    data = tmp_path / "tip.csv"
+    np.savetxt(data, np.column_stack([r.t, r.tip]), delimiter=",", header="t,tip", comments="")
+    args = ["fit", str(boom), "--data", str(data), "--params", "EI", "--out", str(tmp_path / "fit")]
+    args += [a for k, v in short.items() for a in ("--set", f"{k}={v}")] + [
+        "--set",
+        f"beam.E={1.1 * sc.beam.section.E}",
+    ]
+    assert main(args) == 0, capsys.readouterr().err
+    info = json.loads((tmp_path / "fit" / "fit.json").read_text())
+    assert abs(info["_fit"]["start"]["EI"] / sc.beam.EI - 1.1) < 1e-12
+    assert abs(info["EI"]["value"] / sc.beam.EI - 1) < 1e-6, info["EI"]

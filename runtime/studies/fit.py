@@ -67,6 +67,20 @@ def read_tip(path) -> tuple[np.ndarray, np.ndarray]:
     return data[:, 0], data[:, 1]
 
 
+def in_rho_A_and_EI(scene):
+    """The same beam with beam.rho_A and beam.EI in place of a material and section: fit varies
+    those two, and a scene may not give both forms (its E, rho and dimensions fix them)."""
+    if scene.beam.section is None:
+        return scene
+    from axbeam.scene import scene_from_dict
+
+    data = scene.to_dict()
+    given = scene.beam.section.keys()
+    data["beam"] = {k: v for k, v in data["beam"].items() if k not in given}
+    data["beam"].update(rho_A=scene.beam.rho_A, EI=scene.beam.EI)
+    return scene_from_dict(data, scene.source)
+
+
 class TipModel:
     """tip(t; theta) and d tip/d theta for a prescribed-motion scene at the data's times."""
 
@@ -77,6 +91,7 @@ class TipModel:
         if bad or not names or len(set(names)) != len(names):
             raise SceneError(f"`--params` must be distinct names from {', '.join(FITTABLE)} (got {','.join(names)})")
         self.names, self.t = list(names), np.asarray(t, float)
+        scene = in_rho_A_and_EI(scene)
         self.scene = scene.replace(**{"time.t_end": float(self.t[-1]), "time.dt_out": float(self.t[-1])})
         self._integ, self.D, self._base = None, None, None
 
