@@ -365,3 +365,42 @@ int main(void) {{
     err = np.max(np.abs(tip - ref["tip"][2::2])) / np.max(np.abs(ref["tip"]))
     print(f"the API at t = 0.01 k vs ./simulate: {err:.2g}")
     assert err < 1e-13
+
+
+def test_fill_refuses_a_missing_an_unused_or_a_malformed_name(monkeypatch):
+    from axbeam.runtime.export import template
+
+    monkeypatch.setattr(template, "template_text", lambda name: "int ${prefix}f(void) { return $(X) + $@; }\n")
+    assert template.fill("t.c.in", prefix="axb_") == "int axb_f(void) { return $(X) + $@; }\n"  # make's $ stays
+    with pytest.raises(KeyError, match=r"missing \['prefix'\], unused \[\]"):
+        template.fill("t.c.in")
+    with pytest.raises(KeyError, match=r"missing \[\], unused \['extra'\]"):
+        template.fill("t.c.in", prefix="axb_", extra=1)
+    for bad in ("$prefix", "a $$ b", "${1x}", "${prefix", "x\n${ prefix }"):
+        monkeypatch.setattr(template, "template_text", lambda name, bad=bad: bad)
+        with pytest.raises(ValueError, match="a placeholder must be"):
+            template.fill("t.c.in", prefix="axb_")
+
+
+def test_every_template_is_filled_completely(tmp_path, monkeypatch):
+    """A force-driven scene with --fmu fills every template in runtime/export/templates/ (all its
+    optional pieces), and no placeholder is left in any file written from one."""
+    import zipfile
+    from importlib.resources import files
+
+    from axbeam.runtime.export import template
+
+    used = []
+    read = template.template_text
+    monkeypatch.setattr(template, "template_text", lambda name: used.append(name) or read(name))
+    out = tmp_path / "c"
+    scene = ROOT / "scenes" / "force-deployment.toml"
+    assert main(["export", str(scene), "--set", "time.t_end=0.1", "--out", str(out), "--fmu"]) == 0
+    shipped = sorted(p.name for p in (files("axbeam.runtime.export") / "templates").iterdir())
+    assert sorted(set(used)) == shipped and len(shipped) == 10
+    texts = {p.name: p.read_text() for p in out.iterdir() if p.suffix in (".c", ".h") or p.name == "Makefile"}
+    with zipfile.ZipFile(next(out.glob("*.fmu"))) as z:
+        texts["modelDescription.xml"] = z.read("modelDescription.xml").decode()
+    assert len(texts) == 16
+    for name, text in texts.items():  # the only `$` left: the Makefile's $(CC), $@, $<
+        assert not re.findall(r"\$(?![(@<]).{0,12}", text), name
