@@ -7,6 +7,9 @@ motion, F for force-driven), the scene's plain-C API `<prefix>scene.h/.c` (doubl
 initial state, right-hand side, tip, length, with units), `simulate.c` (fixed-step RK4 of the
 scene, printing CSV `t,tip` at the scene's output times) and a `Makefile` (`-Wall -Wextra -O2`;
 default target `simulate`, also `lib<prefix>scene.a`). <prefix> is `axb_<model hash>_`.
+
+The files' fixed text is in runtime/export/templates/*.in; the functions here compute the
+pieces (numbers, tables, the mode-dependent bodies) and template.fill substitutes them.
 """
 
 from __future__ import annotations
@@ -200,20 +203,10 @@ def _default_substeps(P) -> int:
     return max(1, math.ceil(dt * omega / RK4_H_OMEGA))
 
 
-def _scene_files(prefix: str, P) -> tuple[str, str]:
-    """(<prefix>scene.h, <prefix>scene.c): the scene's plain-C public API (double arrays only, no
-    CasADi types): initial state, right-hand side, its Jacobian, the output columns."""
-    M = prefix.upper()
-    pre = P.prescribed
-    x0 = P.initial_state()  # with the W, D accumulators (zero)
-    n_out = len(P.t_out) - 1
-    t_end = float(P.t_out[-1])
-    x0s = ", ".join(_num(v) for v in x0)
-    names = output_names(P.scene)
-    from axbeam.runtime.outputs.files import units
-
-    unit = units(names)
-    col_doc = "\n".join(f"         y[{i:2d}] {nm:<10} [{unit[nm]}]" for i, nm in enumerate(names))
+def _mode_pieces(prefix: str, pre: bool) -> dict[str, str]:
+    """The text of <prefix>scene.h/.c that differs between a prescribed motion (pre) and a
+    force-driven scene: the state's description, the bodies of the API's functions, the
+    right-hand side's name, the locals and scene_set_force (force-driven only)."""
     if pre:
         state = (
             "x = (xi [m] (N), xidot [m/s] (N), W [J], D [J]), 2N + 2 entries; the length follows the scene's "
@@ -280,9 +273,6 @@ def _scene_files(prefix: str, P) -> tuple[str, str]:
   *l = x[0];
   return 0;"""
         rhs_name, locals_ = "rhs_force", "double mo[1];"
-    jac_name = "jac_" + rhs_name
-    jac_rows, jac_cols = P.model[jac_name].size_out(0)
-    ny = len(names)
     set_force_doc = (
         ""
         if pre
@@ -297,6 +287,46 @@ def _scene_files(prefix: str, P) -> tuple[str, str]:
         else f'''
 void {prefix}scene_set_force(const double *F);'''
     )
+    set_force_def = (
+        ""
+        if pre
+        else f'''static const double *force_in = NULL;   /* {prefix}scene_set_force's F, or NULL: motion.F */
+void {prefix}scene_set_force(const double *F) {{ force_in = F; }}
+'''
+    )
+    return {
+        "state": state,
+        "rhs": rhs,
+        "jac": jac,
+        "outputs": outs,
+        "tip": tip,
+        "length": length,
+        "rhs_name": rhs_name,
+        "locals": locals_,
+        "set_force_doc": set_force_doc,
+        "set_force_decl": set_force_decl,
+        "set_force_def": set_force_def,
+    }
+
+
+def _scene_files(prefix: str, P) -> tuple[str, str]:
+    """(<prefix>scene.h, <prefix>scene.c): the scene's plain-C public API (double arrays only, no
+    CasADi types): initial state, right-hand side, its Jacobian, the output columns."""
+    M = prefix.upper()
+    pre = P.prescribed
+    x0 = P.initial_state()  # with the W, D accumulators (zero)
+    n_out = len(P.t_out) - 1
+    t_end = float(P.t_out[-1])
+    x0s = ", ".join(_num(v) for v in x0)
+    names = output_names(P.scene)
+    from axbeam.runtime.outputs.files import units
+
+    unit = units(names)
+    col_doc = "\n".join(f"         y[{i:2d}] {nm:<10} [{unit[nm]}]" for i, nm in enumerate(names))
+    mode = _mode_pieces(prefix, pre)
+    jac_name = "jac_" + mode["rhs_name"]
+    jac_rows, jac_cols = P.model[jac_name].size_out(0)
+    ny = len(names)
     header = fill(
         "scene.h.in",
         scene=_ident(P.scene.name),
@@ -307,20 +337,13 @@ void {prefix}scene_set_force(const double *F);'''
         ny=ny,
         n_out=n_out,
         t_end=repr(t_end),
-        state=state,
+        state=mode["state"],
         prefix=prefix,
         columns=col_doc,
-        set_force_doc=set_force_doc,
-        set_force_decl=set_force_decl,
+        set_force_doc=mode["set_force_doc"],
+        set_force_decl=mode["set_force_decl"],
     )
     quoted = lambda xs: ", ".join(_c_string(v) for v in xs)
-    set_force_def = (
-        ""
-        if pre
-        else f'''static const double *force_in = NULL;   /* {prefix}scene_set_force's F, or NULL: motion.F */
-void {prefix}scene_set_force(const double *F) {{ force_in = F; }}
-'''
-    )
     source = fill(
         "scene.c.in",
         scene=_ident(P.scene.name),
@@ -336,20 +359,20 @@ void {prefix}scene_set_force(const double *F) {{ force_in = F; }}
         scene_name=_c_string(P.scene.name),
         output_names=quoted(names),
         output_units=quoted(unit[nm] for nm in names),
-        rhs_name=rhs_name,
+        rhs_name=mode["rhs_name"],
         rhs_n_in=5 if pre else 3,
         rhs_n_out=4 if pre else 3,
         jac_name=jac_name,
         jac_n_in=5 if pre else 4,
         motion_n_out=3 if pre else 1,
         dcoef_decl='' if pre else ' static double dcoef[NCOEF];',
-        set_force_def=set_force_def,
-        locals=locals_,
-        rhs=rhs,
-        jac=jac,
-        outputs=outs,
-        tip=tip,
-        length=length,
+        set_force_def=mode["set_force_def"],
+        locals=mode["locals"],
+        rhs=mode["rhs"],
+        jac=mode["jac"],
+        outputs=mode["outputs"],
+        tip=mode["tip"],
+        length=mode["length"],
     )
     return header, source
 

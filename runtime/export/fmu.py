@@ -7,6 +7,8 @@ system compiler. Co-simulation steps with the export's Radau IIA (re-started at 
 communication point, the input held over the step). Inputs: for a force-driven scene the axial
 force F_in [N] (its start value is the scene's F(0); it replaces motion.F); a prescribed motion's
 l(t) is fixed at export. One instance per process (the C API's work arrays are static).
+fmu.c and modelDescription.xml are templates/fmu.c.in and templates/modelDescription.xml.in,
+filled by template.fill.
 """
 
 from __future__ import annotations
