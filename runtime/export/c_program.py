@@ -61,6 +61,12 @@ def _c_string(text: str) -> str:
     return '"' + "".join(out) + '"'
 
 
+def _names(prefix: str, P) -> dict[str, str]:
+    """The placeholders most templates share: the scene's name for a comment, the model's key,
+    the symbol prefix and its upper case (the macros' prefix)."""
+    return {"scene": _ident(P.scene.name), "model": P.model.key, "prefix": prefix, "M": prefix.upper()}
+
+
 LOAD_ROWS = 14  # rows of runtime/outputs/loads.py load_vectors (the shape integrals of the root loads)
 
 
@@ -99,13 +105,10 @@ def _table_files(prefix: str, P, V) -> tuple[str, str]:
         f"{c['nnz']} nonzeros of a {c['shape'][0]}x{c['shape'][1]} matrix"
         for c in P.model.manifest["coefficients"]
     )
+    both = dict(scene=_ident(P.scene.name), model=P.model.key, prefix=prefix, l_min=repr(lo), l_max=repr(hi))
     h = fill(
         "table.h.in",
-        scene=_ident(P.scene.name),
-        model=P.model.key,
-        prefix=prefix,
-        l_min=repr(lo),
-        l_max=repr(hi),
+        **both,
         slack_short=f"{slack:.3g}",
         M=M,
         ncoef=rows,
@@ -117,11 +120,7 @@ def _table_files(prefix: str, P, V) -> tuple[str, str]:
     )
     c = fill(
         "table.c.in",
-        scene=_ident(P.scene.name),
-        model=P.model.key,
-        prefix=prefix,
-        l_min=repr(lo),
-        l_max=repr(hi),
+        **both,
         slack=repr(slack),
         table_series=_series("TABLE", C, tab.table.a, tab.table.b),
         loadv_series=_series("LOADV", CV, V.a, V.b),
@@ -312,7 +311,6 @@ void {prefix}scene_set_force(const double *F) {{ force_in = F; }}
 def _scene_files(prefix: str, P) -> tuple[str, str]:
     """(<prefix>scene.h, <prefix>scene.c): the scene's plain-C public API (double arrays only, no
     CasADi types): initial state, right-hand side, its Jacobian, the output columns."""
-    M = prefix.upper()
     pre = P.prescribed
     x0 = P.initial_state()  # with the W, D accumulators (zero)
     n_out = len(P.t_out) - 1
@@ -329,16 +327,13 @@ def _scene_files(prefix: str, P) -> tuple[str, str]:
     ny = len(names)
     header = fill(
         "scene.h.in",
-        scene=_ident(P.scene.name),
-        model=P.model.key,
-        M=M,
+        **_names(prefix, P),
         n=P.n,
         nx=len(x0),
         ny=ny,
         n_out=n_out,
         t_end=repr(t_end),
         state=mode["state"],
-        prefix=prefix,
         columns=col_doc,
         set_force_doc=mode["set_force_doc"],
         set_force_decl=mode["set_force_decl"],
@@ -346,10 +341,7 @@ def _scene_files(prefix: str, P) -> tuple[str, str]:
     quoted = lambda xs: ", ".join(_c_string(v) for v in xs)
     source = fill(
         "scene.c.in",
-        scene=_ident(P.scene.name),
-        model=P.model.key,
-        prefix=prefix,
-        M=M,
+        **_names(prefix, P),
         jac_rows=jac_rows,
         jac_cols=jac_cols,
         x0=x0s,
@@ -422,10 +414,7 @@ def _solver_files(prefix: str, P) -> tuple[str, str]:
     rows = lambda m: ", ".join("{" + arr(r) + "}" for r in m)
     header = fill(
         "solver.h.in",
-        scene=_ident(P.scene.name),
-        model=P.model.key,
-        prefix=prefix,
-        M=M,
+        **_names(prefix, P),
     )
     mu = R["MU_COMPLEX"]
     source = fill(
@@ -447,20 +436,16 @@ def _solver_files(prefix: str, P) -> tuple[str, str]:
 
 def _program(prefix: str, P, substeps: int) -> str:
     """simulate.c: the command-line program over the plain-C API."""
-    M = prefix.upper()
     n_out = len(P.t_out) - 1
     t_end = float(P.t_out[-1])
     names = ",".join(["t", *output_names(P.scene)])
     return fill(
         "simulate.c.in",
-        scene=_ident(P.scene.name),
-        model=P.model.key,
+        **_names(prefix, P),
         n_out=n_out,
         t_end=repr(t_end),
-        prefix=prefix,
         columns=names,
         substeps=substeps,
-        M=M,
         max_substeps=MAX_SUBSTEPS,
         l0=_num(P.scene.beam.l0),
         columns_after_t=names[2:],
