@@ -89,6 +89,18 @@ class Expression:
         return hash(self.text)
 
 
+def kinematics(l, t):
+    """(l, dl/dt, d²l/dt²) of a length given as a CasADi expression of the symbol t (MX or SX), or
+    as a constant, which is lifted to t's type so that its (zero) derivatives exist. The one place
+    that differentiates a motion: the runtime, the studies, the export and the validator call it."""
+    import casadi
+
+    kind = type(t)
+    l = l if isinstance(l, kind) else kind(l)
+    U = casadi.jacobian(l, t)
+    return l, U, casadi.jacobian(U, t)
+
+
 def parse_expression(text: str, key: str) -> Expression:
     """Parse `text` (the value of scene key `key`) or raise SceneError naming the key."""
     if isinstance(text, bool) or not isinstance(text, (str, int, float)):

@@ -20,7 +20,7 @@ from typing import Any, Mapping, Sequence
 import numpy
 
 from axbeam.errors import SceneError
-from axbeam.expr import Expression, parse_expression
+from axbeam.expr import Expression, kinematics, parse_expression
 from axbeam.spec import EFFECTS  # one vocabulary: the model key and the scene share it
 from axbeam.tables import INTERP, MAX_TABLE_BYTES, Tabulated, decode_text, load_tabulated, read_bounded
 
@@ -1693,9 +1693,7 @@ def _on_grid(expr: Expression, grid: numpy.ndarray) -> list[numpy.ndarray]:
         return list(expr.derivatives(grid))
 
     t = casadi.SX.sym("t")
-    l = expr(t, casadi)
-    U = casadi.jacobian(l, t)
-    f = casadi.Function("l_U_dU", [t], [l, U, casadi.jacobian(U, t)])
+    f = casadi.Function("l_U_dU", [t], list(kinematics(expr(t, casadi), t)))
     with numpy.errstate(all="ignore"):
         return [numpy.asarray(v, dtype=float).ravel() for v in f.map(grid.size, "serial")(grid[None, :])]
 

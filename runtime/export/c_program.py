@@ -21,6 +21,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from axbeam.expr import kinematics
 from axbeam.runtime.export.template import fill
 
 
@@ -179,10 +180,9 @@ def _motion_function(prefix: str, scene) -> ca.Function:
     S = ca.MX if tabulated else ca.SX  # a table (motion.l_table / F_table) indexes by MX only
     t = S.sym("t")
     if scene.motion.axial == "prescribed":
-        l = scene.motion.l(t, ca)
-        l = l if isinstance(l, S) else S(l)
-        U = ca.jacobian(l, t)
-        return ca.Function(prefix + "motion", [t], [l, U, ca.jacobian(U, t)], ["t"], ["l", "U", "Udot"])
+        return ca.Function(
+            prefix + "motion", [t], list(kinematics(scene.motion.l(t, ca), t)), ["t"], ["l", "U", "Udot"]
+        )
     F = scene.motion.F(t, ca)
     F = F if isinstance(F, S) else S(F)
     return ca.Function(prefix + "motion", [t], [F], ["t"], ["F"])

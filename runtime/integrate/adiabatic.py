@@ -49,6 +49,7 @@ from scipy.optimize import brentq
 
 from axbeam.build import compile_library
 from axbeam.errors import BuildError, SolverError
+from axbeam.expr import kinematics
 from axbeam.runtime.system.coefficients import buffer_call
 
 NOISE_CAP = 1e-5  # Frame._fit: a rounding floor below this is accepted (see there)
@@ -165,10 +166,7 @@ def _frame_function(problem) -> ca.Function:
     rows = m.n_dynamics
     t, t0 = ca.MX.sym("t"), ca.MX.sym("t0")
     c = ca.MX.sym("c", rows, 3)
-    l = problem.scene.motion.l(t, ca)
-    l = l if isinstance(l, ca.MX) else ca.MX(l)
-    U = ca.jacobian(l, t)
-    Ud = ca.jacobian(U, t)
+    l, U, Ud = kinematics(problem.scene.motion.l(t, ca), t)
     tau = t - t0
     coef = ca.vertcat(c[:, 0] + c[:, 1] * tau + c[:, 2] * (tau**2 / 2), ca.MX(m.n_coef - rows, 1))
     A_p, A_v, b = m["linearized"](U, Ud, coef)

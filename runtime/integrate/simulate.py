@@ -18,6 +18,7 @@ import numpy as np
 
 from axbeam import interrupt
 from axbeam.errors import SceneError, SolverError
+from axbeam.expr import kinematics
 from axbeam.models import Model, ensure_model, parameter_vector, scene_basis, scene_spec
 from axbeam.scene import MIN_LENGTH
 from axbeam.runtime.system.glue import CFunction, build_library, cached_library, graph_digest
@@ -397,9 +398,7 @@ class Problem:
             p = ca.MX.sym("p", 2 + rows * (D + 1) + extra)
             data = p[: 2 + rows * (D + 1)]
             l = self.scene.motion.l(t, ca) if table is None else table.symbolic(t, p[p.numel() - extra :])
-            l = l if isinstance(l, ca.MX) else ca.MX(l)
-            U = ca.jacobian(l, t)
-            Udot = ca.jacobian(U, t)
+            l, U, Udot = kinematics(l, t)
             x = ca.MX.sym("x", 2 * n + 2)
             coef = ca.vertcat(CoefficientTable.casadi(l, data, rows, D), pad)
             ode, _, power, dis = m.external("rhs_prescribed")(U, Udot, x[:n], x[n : 2 * n], coef)
@@ -459,10 +458,7 @@ class Problem:
             return tuple(np.atleast_1d(v) for v in self.motion_table.derivatives(np.atleast_1d(np.asarray(t, float))))
         if not hasattr(self, "_motion"):
             ts = ca.SX.sym("t")
-            l = self.scene.motion.l(ts, ca)
-            l = l if isinstance(l, ca.SX) else ca.SX(l)
-            U = ca.jacobian(l, ts)
-            self._motion = ca.Function("motion", [ts], [l, U, ca.jacobian(U, ts)])
+            self._motion = ca.Function("motion", [ts], list(kinematics(self.scene.motion.l(ts, ca), ts)))
         t = np.atleast_1d(np.asarray(t, float))
         return tuple(v.ravel() for v in map_chunks(self._motion, [t], t.size))
 

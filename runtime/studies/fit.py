@@ -21,6 +21,7 @@ import casadi as ca
 import numpy as np
 
 from axbeam.errors import SceneError
+from axbeam.expr import kinematics
 
 FITTABLE = ("EI", "rho_A", "kv", "M_L", "J_L", "g")
 STEP = 1e-5
@@ -107,10 +108,7 @@ class TipModel:
         """The MX right-hand side with the table data as parameter; CVODES over the data's times."""
         m, n = problem.model, problem.n
         t = ca.MX.sym("t")
-        l = self.scene.motion.l(t, ca)
-        l = l if isinstance(l, ca.MX) else ca.MX(l)
-        U = ca.jacobian(l, t)
-        Udot = ca.jacobian(U, t)
+        l, U, Udot = kinematics(self.scene.motion.l(t, ca), t)
         data = ca.MX.sym("data", 2 + m.n_coef * (D + 1))
         coef = ca.vertcat(problem.table.casadi(l, data, m.n_coef, D))
         x = ca.MX.sym("x", 2 * n)

@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 
 from axbeam.errors import SceneError
+from axbeam.expr import kinematics
 from axbeam.runtime.integrate.simulate import Problem
 from axbeam.runtime.system.coefficients import map_chunks
 
@@ -25,10 +26,7 @@ UNSTABLE = 1e-6  # max|mu| > 1 + UNSTABLE: unstable (the monodromy's own accurac
 def _kinematics(problem):
     """(t, l, U, dU/dt) as CasADi MX of a Problem's (or a scene's) prescribed motion."""
     t = ca.MX.sym("t")
-    l = getattr(problem, "scene", problem).motion.l(t, ca)
-    l = l if isinstance(l, ca.MX) else ca.MX(l)
-    U = ca.jacobian(l, t)
-    return t, l, U, ca.jacobian(U, t)
+    return (t, *kinematics(getattr(problem, "scene", problem).motion.l(t, ca), t))
 
 
 def frozen_eigenvalues(problem: Problem, result) -> np.ndarray:
