@@ -98,12 +98,15 @@ def _cache_names(root: Path) -> set[str]:
 @pytest.fixture(scope="module")
 def solved(tmp_path_factory):
     """`axbeam optimize` by collocation with F(0) = F(T) = 0 (F continuous, piecewise linear),
-    compiled into the cache on the first solve."""
+    compiled into a cache of this module's own on the first solve: the shared one gains the other
+    worker's libraries at any time, so "nothing compiled" could not be read from it."""
     folder = tmp_path_factory.mktemp("colloc")
     (folder / "s.toml").write_text(SCENE)
     args = ["optimize", str(folder / "s.toml"), "--quiet", "--no-plots", "--set", "ocp.elements=4"]
-    assert main([*args, "--out", str(folder / "out"), "--set", "ocp.F_ends=zero"]) == 0
-    return folder, args, json.loads((folder / "out" / "summary.json").read_text())
+    with pytest.MonkeyPatch.context() as env:
+        env.setenv("AXBEAM_CACHE", str(folder / "cache"))
+        assert main([*args, "--out", str(folder / "out"), "--set", "ocp.F_ends=zero"]) == 0
+        yield folder, args, json.loads((folder / "out" / "summary.json").read_text())
 
 
 def test_collocation_optimum_resimulated_is_at_rest_at_T_with_zero_end_forces(solved):
