@@ -374,3 +374,31 @@ def test_an_interrupt_inside_an_import_still_exits_with_its_status(tmp_path, sig
     proc = subprocess.run([sys.executable, "-m", "planted"], cwd=tmp_path, capture_output=True, text=True, timeout=60)
     assert proc.returncode == code, (proc.returncode, proc.stderr[-400:])
     assert proc.stderr.strip().splitlines()[-1] == "axbeam: interrupted"
+
+
+def test_a_stopped_pool_leaves_no_resource_tracker_report_on_stderr(tmp_path):
+    """A sweep or chart stopped while its pool's semaphores are live (its workers killed, the
+    command ending hard after the grace) let multiprocessing's resource tracker print "There appear
+    to be N leaked semaphore objects" after our one line (failed once in .ci/run at load 5). Pool
+    children started under `single_threaded_children` run the tracker with that report off; the
+    control without it shows the report (so the check can fail)."""
+    script = tmp_path / "pool.py"
+    script.write_text(
+        "import contextlib, multiprocessing as mp, os, sys\n"
+        "from concurrent.futures import ProcessPoolExecutor\n"
+        "if __name__ == '__main__':\n"
+        "    from axbeam.runtime.studies.sweep import single_threaded_children\n"
+        "    quiet = single_threaded_children() if sys.argv[1] == 'quiet' else contextlib.nullcontext()\n"
+        "    with quiet:\n"
+        "        pool = ProcessPoolExecutor(2, mp_context=mp.get_context('spawn'))\n"
+        "        pool.submit(abs, 1).result()\n"
+        "        for p in pool._processes.values():\n"
+        "            p.kill()\n"
+        "    os._exit(130)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONWARNINGS"}
+    for mode, reports in (("control", True), ("quiet", False)):
+        # run() returns when every holder of the stderr pipe is gone: the tracker, which outlives the parent
+        proc = subprocess.run([sys.executable, str(script), mode], capture_output=True, text=True, env=env, timeout=60)
+        assert proc.returncode == 130
+        assert ("leaked semaphore" in proc.stderr) is reports, (mode, proc.stderr[-300:])

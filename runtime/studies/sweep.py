@@ -48,9 +48,13 @@ _THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 @contextlib.contextmanager
 def single_threaded_children():
     """Worker processes started in this block run their BLAS on one thread, as Dask's workers do
-    (two processes with two BLAS threads each would oversubscribe two cores)."""
-    saved = {k: os.environ.get(k) for k in _THREADS}
+    (two processes with two BLAS threads each would oversubscribe two cores). The resource tracker
+    that multiprocessing starts beside the pool does not report, on the command's stderr, the
+    semaphores it cleans up after a stopped command ended (one line, and nothing else, on a stop)."""
+    saved = {k: os.environ.get(k) for k in (*_THREADS, "PYTHONWARNINGS")}
     os.environ.update({k: "1" for k in _THREADS})
+    quiet = "ignore::UserWarning:multiprocessing.resource_tracker"
+    os.environ["PYTHONWARNINGS"] = ",".join(w for w in (saved["PYTHONWARNINGS"], quiet) if w)
     try:
         yield
     finally:
