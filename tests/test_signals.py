@@ -223,10 +223,22 @@ def test_floquet_inside_the_cvodes_monodromy(folder, sig):
 
 def test_floquet_chart_on_two_worker_processes(folder):
     """The chart's workers: SIGTERM to the command ends them too (none left in its session) and
-    their CVODES reports do not reach stderr."""
+    their CVODES reports do not reach stderr. 320 points, so that the signal 4 s in lands while
+    they run (80 sometimes ended first with a warm cache)."""
     before = snapshot(folder)
     cmd = Command(
-        ["floquet", MATERIAL, "--lm", "1.5", "--chart", "a=0:0.05:8,Omega=1.9:2.1:10", "--out", "chart", "--jobs", "2"],
+        [
+            "floquet",
+            MATERIAL,
+            "--lm",
+            "1.5",
+            "--chart",
+            "a=0:0.05:16,Omega=1.9:2.1:20",
+            "--out",
+            "chart",
+            "--jobs",
+            "2",
+        ],
         folder,
     )
     cmd.wait_for(delay(4.0))
@@ -309,7 +321,9 @@ def test_optimize_refuses_a_transcription_beyond_the_limit_up_front(folder):
 
 def test_sweep_on_two_worker_processes(folder):
     """`sweep` of 8 runs on 2 workers: SIGINT to the command (its workers ignore a terminal's
-    Ctrl-C and are ended by it): 130, no worker left, no sweep.csv."""
+    Ctrl-C and are ended by it): 130, no worker left, no sweep.csv. The runs are long (t_end 7.5 s,
+    as long as the scene's motion allows: ~12 s of work) so that the signal 5 s in lands while they
+    run, also with a warm cache (with t_end 3 s the sweep sometimes ended first)."""
     before = snapshot(folder)
     cmd = Command(
         [
@@ -318,7 +332,7 @@ def test_sweep_on_two_worker_processes(folder):
             "--grid",
             "beam.EI=80:120:4,beam.M_L=0:0.25:2",
             "--set",
-            "time.t_end=3",
+            "time.t_end=7.5",
             "--jobs",
             "2",
             "--out",
