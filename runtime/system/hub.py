@@ -99,8 +99,7 @@ def glue(problem, D: int, probe_rows: int | None = None):
         p = ca.MX.sym("p", size + 3)
         data, clock = p[:size], t
         l = scene.motion.l(t, ca)
-        # a constant l stays a node of t here (as the hub's glue was first built and tested)
-        l, U, Udot = kinematics(l if isinstance(l, ca.MX) else ca.MX(l) + 0 * t, t)
+        l, U, Udot = kinematics(l, t)
         x = ca.MX.sym("x", 2 * n + h + 2)
         xi, xid, k = x[:n], x[n : 2 * n], 2 * n
         coef = ca.vertcat(CoefficientTable.casadi(l, data, rows, D), pad)
