@@ -1226,18 +1226,9 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
     damping = _damping(r, beam.l0)
     if damping is not None:
         beam = dataclasses.replace(beam, kv=damping.kv, alpha=damping.alpha)
-    lo, hi = BEAM_RANGE
     for name in ("rho_A", "EI", "l0", "M_L", "J_L", "kv", "g", "alpha"):
-        value = abs(getattr(beam, name))
-        floor = lo if name in ("rho_A", "EI", "l0") else 0.0
-        if value > hi or (value < lo and value != floor):
-            allowed = "in [1e-30, 1e30]" if floor else "0 or of magnitude in [1e-30, 1e30]"
-            key = f"damping.{name}" if damping is not None and name in ("kv", "alpha") else f"beam.{name}"
-            r.fail(
-                key,
-                f"`{key}` must be {allowed} (got {getattr(beam, name)!r}): beyond, the "
-                f"model's products overflow or underflow double precision (docs/scenes.md, Limits)",
-            )
+        key = f"damping.{name}" if damping is not None and name in ("kv", "alpha") else f"beam.{name}"
+        _check_range(r, key, getattr(beam, name), zero=name not in ("rho_A", "EI", "l0"))
 
     basis = r.choice("modes.basis", BASES)
     n = r.get("modes.n")
@@ -1470,14 +1461,20 @@ def _hub(r: _Reader, beam: Beam) -> Hub | None:
 def _beam_number(r: _Reader, key: str) -> float:
     """A nonnegative number of the hub, 0 or inside BEAM_RANGE like the beam's own."""
     value = r.nonnegative(key)
+    _check_range(r, key, value, zero=True)
+    return value
+
+
+def _check_range(r: _Reader, key: str, value: float, zero: bool) -> None:
+    """|value| inside BEAM_RANGE (or 0 where zero is allowed): beyond, products of a few overflow."""
     lo, hi = BEAM_RANGE
-    if value > hi or 0 < value < lo:
+    if abs(value) > hi or (abs(value) < lo and not (zero and value == 0)):
+        allowed = "0 or of magnitude in [1e-30, 1e30]" if zero else "in [1e-30, 1e30]"
         r.fail(
             key,
-            f"`{key}` must be 0 or of magnitude in [1e-30, 1e30] (got {value!r}): beyond, the "
-            "model's products overflow or underflow double precision (docs/scenes.md, Limits)",
+            f"`{key}` must be {allowed} (got {value!r}): beyond, the "
+            f"model's products overflow or underflow double precision (docs/scenes.md, Limits)",
         )
-    return value
 
 
 def _hub_effects(r: _Reader, hub: Hub | None, beam: Beam) -> dict:
