@@ -320,9 +320,9 @@ def test_optimize_refuses_a_transcription_beyond_the_limit_up_front(folder):
 
 
 def test_sweep_on_two_worker_processes(folder):
-    """`sweep` of 8 runs on 2 workers: SIGINT to the command (its workers ignore a terminal's
+    """`sweep` of 32 runs on 2 workers: SIGINT to the command (its workers ignore a terminal's
     Ctrl-C and are ended by it): 130, no worker left, no sweep.csv. The runs are long (t_end 7.5 s,
-    as long as the scene's motion allows: ~12 s of work) so that the signal 5 s in lands while they
+    as long as the scene's motion allows: ~40 s of work) so that the signal 5 s in lands while they
     run, also with a warm cache (with t_end 3 s the sweep sometimes ended first)."""
     before = snapshot(folder)
     cmd = Command(
@@ -330,7 +330,7 @@ def test_sweep_on_two_worker_processes(folder):
             "sweep",
             GRAVITY,
             "--grid",
-            "beam.EI=80:120:4,beam.M_L=0:0.25:2",
+            "beam.EI=80:120:8,beam.M_L=0:0.25:4",
             "--set",
             "time.t_end=7.5",
             "--jobs",
@@ -394,15 +394,15 @@ def test_a_stopped_pool_leaves_no_resource_tracker_report_on_stderr(tmp_path):
     """A sweep or chart stopped while its pool's semaphores are live (its workers killed, the
     command ending hard after the grace) let multiprocessing's resource tracker print "There appear
     to be N leaked semaphore objects" after our one line (failed once in .ci/run at load 5). Pool
-    children started under `single_threaded_children` run the tracker with that report off; the
+    children started under `pool_children` run the tracker with that report off; the
     control without it shows the report (so the check can fail)."""
     script = tmp_path / "pool.py"
     script.write_text(
         "import contextlib, multiprocessing as mp, os, sys\n"
         "from concurrent.futures import ProcessPoolExecutor\n"
         "if __name__ == '__main__':\n"
-        "    from axbeam.runtime.studies.sweep import single_threaded_children\n"
-        "    quiet = single_threaded_children() if sys.argv[1] == 'quiet' else contextlib.nullcontext()\n"
+        "    from axbeam.runtime.studies.sweep import pool_children\n"
+        "    quiet = pool_children() if sys.argv[1] == 'quiet' else contextlib.nullcontext()\n"
         "    with quiet:\n"
         "        pool = ProcessPoolExecutor(2, mp_context=mp.get_context('spawn'))\n"
         "        pool.submit(abs, 1).result()\n"

@@ -168,14 +168,14 @@ def stability_chart(scene, lm: float, grid: dict, jobs: int | None = None, progr
 
         chart = Chart(scene, lm, a_max)  # builds (and caches) the model and glue once, here
         setup = time.perf_counter() - t0
-        from axbeam.runtime.studies.sweep import single_threaded_children
+        from axbeam.runtime.studies.sweep import pool_children
         from functools import partial
 
         from axbeam import interrupt
 
         # workers: Ctrl-C ignored, SIGTERM unwinds their task; an interrupt here ends them at once
         with (
-            single_threaded_children(),
+            pool_children(),
             ProcessPoolExecutor(
                 jobs,
                 mp_context=mp.get_context("spawn"),

@@ -46,7 +46,7 @@ _THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @contextlib.contextmanager
-def single_threaded_children():
+def pool_children():
     """Worker processes started in this block run their BLAS on one thread, as Dask's workers do
     (two processes with two BLAS threads each would oversubscribe two cores). The resource tracker
     that multiprocessing starts beside the pool does not report, on the command's stderr, the
@@ -179,7 +179,7 @@ def sweep(
 
             # workers: Ctrl-C ignored, SIGTERM unwinds their task; an interrupt here ends them at once
             with (
-                single_threaded_children(),
+                pool_children(),
                 ProcessPoolExecutor(
                     workers, mp_context=mp.get_context("spawn"), initializer=interrupt.worker_init
                 ) as pool,
