@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import threading
 from pathlib import Path
 
 import casadi as ca
@@ -230,6 +231,21 @@ def _dense_outputs(fn: ca.Function, patterns, args) -> list[np.ndarray]:
 
 
 _FRAMES: dict = {}  # (frame function, maps by size, their output patterns) by (model, motion expression)
+_FRAME_LOCK = threading.Lock()  # simulate_many's threads share a Problem: one of them fits its frame
+
+
+def frame_of(problem) -> "Frame":
+    """The problem's fitted Frame, kept on it as CVODES' integrators are (problem.integrators): it
+    depends on the model, the table, the motion and the span of the run only, not on rtol (its
+    fit took 30-40 ms of a 0.3 s run on the paper retraction)."""
+    key = ("adiabatic frame", float(problem.t_out[0]), float(problem.t_out[-1]))
+    with _FRAME_LOCK:
+        if key not in problem.integrators:
+            frame = Frame(problem)
+            if frame.span[1] > frame.span[0]:
+                frame._fit()
+            problem.integrators[key] = frame
+        return problem.integrators[key]
 
 
 class Frame:
@@ -651,7 +667,7 @@ def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tupl
     W and D are under the same control: the run at s and one at s/2, both with the forms, give
     err_E ~ max(|ΔW|, |ΔD|) / (2^p - 1) relative to max E of the run (the energy balance's own
     scale), which must also be at most rtol (stats "energy_error_estimate")."""
-    frame = Frame(problem)
+    frame = frame_of(problem)
     n, intervals = problem.n, problem.t_out.size - 1
     # (steps per output interval, states) from coarse to fine, compared on xi only
     chain = [(1 / k, run(problem, x0, frame, 1, stride=k, forms=False)) for k in (4, 2) if intervals % k == 0]
@@ -661,7 +677,7 @@ def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tupl
     s = 2 if chain[-1][0] >= 1 else 1
     if diffs:  # the probes' difference: r = 2
         s = max(s, _steps_for(diffs[0] / 15, chain[-1][0], rtol))
-    err = math.nan
+    err = scale = math.nan
     with_forms: dict = {}  # steps per output interval -> a run with the forms (W, D)
     energy_steps = 0  # steps of the runs made only for W and D
     while True:
@@ -685,7 +701,8 @@ def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tupl
         levels = [spo for spo, _ in chain]
         order = _observed_order(levels, diffs) if len(diffs) >= 2 else 4.0
         err = diffs[-1] / (2**order - 1)
-        scale = _energy_scale(problem, fine)
+        if not np.isfinite(scale):  # max E of the first finite fine run: refinements change it by their error
+            scale = _energy_scale(problem, fine)  # only (each call took 12 ms of a 0.3 s run)
         # W and D converge at their own, often lower, order in this range (the 1 % retraction: the
         # differences fall 2.1x, 3.3x, 10x per doubling while xi's fall 30x): from the last three
         # levels with the forms, else 4 (as for xi; xi's own order is no guide: near its rounding

@@ -258,6 +258,21 @@ def test_adiabatic_frame_graph_is_shared_and_keeps_no_numbers():
     assert not np.allclose(first.raw(t), second.raw(t))
 
 
+def test_adiabatic_frame_kept_on_the_problem_gives_the_states_of_a_fresh_one(monkeypatch):
+    """frame_of keeps one fitted Frame per Problem (and span), as CVODES' integrators are kept: a
+    second run on the Problem reuses it, and the runs of two Problems of one model and motion
+    (different EI) give bit for bit the states of runs through a Frame built afresh for each."""
+    name = "paper-retraction"
+    pbs = [problem(name), Problem(axbeam.load_scene(SCENES / f"{name}.toml", {"beam.EI": 150.0}))]
+    kept = [simulate(pb.scene, problem=pb, method="adiabatic", rtol=1e-6) for pb in pbs]
+    assert ad.frame_of(pbs[0]) is ad.frame_of(pbs[0]) and ad.frame_of(pbs[0]) is not ad.frame_of(pbs[1])
+    monkeypatch.setattr(ad, "frame_of", ad.Frame)
+    fresh = [simulate(pb.scene, problem=pb, method="adiabatic", rtol=1e-6) for pb in pbs]
+    for a, b in zip(kept, fresh):
+        assert np.array_equal(a.y, b.y) and a.stats["nsteps"] == b.stats["nsteps"]
+    assert not np.allclose(kept[0].tip, kept[1].tip)
+
+
 def test_adiabatic_error_control_stops_at_a_rounding_floor(monkeypatch):
     """Runs whose differences stop falling on refinement (as the frame's rounding makes them at
     hermite-fe 64 elements) end the refinement with `rounding_limited` in the stats; runs that
@@ -266,7 +281,7 @@ def test_adiabatic_error_control_stops_at_a_rounding_floor(monkeypatch):
 
     t = np.linspace(0.0, 1.0, 11)
     pb = SimpleNamespace(n=1, t_out=t, outputs=lambda t, X: np.ones((t.size, 5)))  # E = 1; W = D = 0
-    monkeypatch.setattr(ad, "Frame", lambda problem: None)
+    monkeypatch.setattr(ad, "frame_of", lambda problem: None)
 
     def runs(floor):
         def run(problem, x0, frame, s, stride=1, forms=True):
