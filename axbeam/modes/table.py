@@ -7,6 +7,25 @@ from numpy.polynomial import chebyshev as C
 from scipy.fft import dct
 
 
+# OpenBLAS runs a product of at most this many multiply-adds (rows x inner x columns) on one thread
+# (its threshold, 4 x 65536). Threaded, the small products of a run waited for each other on a busy
+# 2-core machine: the frame's 512 x 40 x 256 took 4-15 ms instead of 0.27 ms, the coefficient
+# table's 401 x 18 x 214 at the output rows 11 ms instead of 0.2 ms. Row pieces give the same bits.
+SERIAL_PRODUCT = 4 * 65536
+
+
+def serial_matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """A @ B (2-d) in row pieces of at most SERIAL_PRODUCT multiply-adds each."""
+    rows = max(1, SERIAL_PRODUCT // max(1, B.size))
+    if A.shape[0] <= rows:
+        return np.matmul(A, B, out=out)
+    if out is None:
+        out = np.empty((A.shape[0], B.shape[1]), np.result_type(A, B))
+    for r in range(0, A.shape[0], rows):
+        np.matmul(A[r : r + rows], B, out=out[r : r + rows])
+    return out
+
+
 class ChebTable:
     """Chebyshev interpolant in x = (2l - a - b)/(b - a), one common degree for all columns.
 
@@ -98,7 +117,7 @@ class ChebTable:
             c = C.chebder(c, deriv) * (2.0 / (self.b - self.a)) ** deriv
         # one product with the Chebyshev-Vandermonde matrix: 4x faster than chebval's Clenshaw
         # loop over (k, points) arrays at the output rows
-        y = (C.chebvander(self.x(l).ravel(), c.shape[0] - 1) @ c).reshape(l.shape + c.shape[1:])
+        y = serial_matmul(C.chebvander(self.x(l).ravel(), c.shape[0] - 1), c).reshape(l.shape + c.shape[1:])
         return y[..., 0] if self.scalar else y
 
 

@@ -51,15 +51,11 @@ from scipy.optimize import brentq
 from axbeam.build import compile_library
 from axbeam.errors import BuildError, SolverError
 from axbeam.expr import kinematics
+from axbeam.modes.table import serial_matmul
 from axbeam.runtime.system.coefficients import buffer_call
 
 NOISE_CAP = 1e-5  # Frame._fit: a rounding floor below this is accepted (see there)
 ROUNDING_DIFF = 1e-4  # adiabatic_flow: differences below this that do not fall are rounding
-# Frame.entries: rows x (coefficients x columns) of at most this many multiply-adds per product, which
-# OpenBLAS runs on one thread (its threshold, 4 x 65536): threaded, the batch's 512 x 40 x 256 product
-# took 4-15 ms instead of 0.27 ms on a busy 2-core machine (its threads wait for each other), most of
-# a run's time; in pieces it takes 0.35 ms and gives the same bits
-SERIAL_PRODUCT = 4 * 65536
 K_NODES = 4  # Gauss-Legendre nodes per step (cubic amplitudes)
 SMALL = 1.0  # |kappa h| below which the exponentials are treated as smooth
 _gs, _gw = np.polynomial.legendre.leggauss(K_NODES)
@@ -378,11 +374,9 @@ class Frame:
         layout, coefs, _ = self.columns[tag]
         out = np.empty((t.size, coefs[0].shape[1] // 2), complex)
         flat = out.view(float)
-        rows = max(1, SERIAL_PRODUCT // coefs[0].size)
         cuts = np.r_[0, np.flatnonzero(np.diff(k)) + 1, t.size]  # runs of one panel
         for a, b in zip(cuts[:-1], cuts[1:]):
-            for r in range(a, b, rows):  # products BLAS keeps on one thread (SERIAL_PRODUCT)
-                np.matmul(T[r : min(r + rows, b)], coefs[k[a]], out=flat[r : min(r + rows, b)])
+            serial_matmul(T[a:b], coefs[k[a]], out=flat[a:b])  # products BLAS keeps on one thread
         return out, layout
 
     @staticmethod

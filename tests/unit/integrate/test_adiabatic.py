@@ -14,6 +14,7 @@ import pytest
 
 import axbeam
 from axbeam.errors import SceneError
+from axbeam.modes.table import SERIAL_PRODUCT
 from axbeam.runtime.integrate import adiabatic as ad
 from axbeam.runtime.integrate.simulate import Problem, simulate
 
@@ -368,7 +369,7 @@ def test_frame_entries_in_serial_products_match_clenshaw(monkeypatch):
     monkeypatch.setattr(np, "matmul", spy)
     values, layout = frame.entries(t, keys)
     monkeypatch.setattr(np, "matmul", real_matmul)
-    assert len(shapes) > 2 and all(x[0] * x[1] * y[1] <= ad.SERIAL_PRODUCT for x, y in shapes), shapes[:3]
+    assert len(shapes) > 2 and all(x[0] * x[1] * y[1] <= SERIAL_PRODUCT for x, y in shapes), shapes[:3]
     starts = dict(zip(frame.shapes, np.cumsum([0] + [int(np.prod(s)) for s in frame.shapes.values()])))
     panel = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, 1)
     x = (2 * t - edges[panel] - edges[panel + 1]) / (edges[panel + 1] - edges[panel])

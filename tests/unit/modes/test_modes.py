@@ -405,3 +405,33 @@ def test_hermite_element_matrices_against_the_closed_forms(n):
     eM = np.max(np.abs(Mq - Mg[2:, 2:])) / np.max(np.abs(Mg))
     eK = np.max(np.abs(Kq - Kg[2:, 2:])) / np.max(np.abs(Kg))
     assert eM < 3e-14 and eK < 3e-14
+
+
+def test_serial_matmul_pieces_stay_on_one_blas_thread_and_give_the_product(monkeypatch):
+    """serial_matmul cuts A @ B into row pieces of at most SERIAL_PRODUCT multiply-adds (OpenBLAS's
+    one-thread threshold; threaded, the coefficient table at the output rows took 11 ms instead of
+    0.2 ms on a busy 2-core machine). The pieces cover every row once: against a product row by
+    row (numpy's dot per row, independent of the cuts) to 2 K eps max|A| max|B| (K = inner size,
+    the rounding bound of a K-term sum); an uneven last piece and a product below the threshold
+    (one call) included."""
+    from axbeam.modes import table
+
+    rng = np.random.default_rng(3)
+    calls = []
+    real = np.matmul
+
+    def spy(x, y, **kw):
+        calls.append(x.shape[0] * x.shape[1] * y.shape[1])
+        return real(x, y, **kw)
+
+    for rows, inner, cols in ((1001, 18, 214), (7, 40, 30)):
+        A, B = rng.standard_normal((rows, inner)), rng.standard_normal((inner, cols))
+        calls.clear()
+        monkeypatch.setattr(np, "matmul", spy)
+        got = table.serial_matmul(A, B)
+        monkeypatch.setattr(np, "matmul", real)
+        want = np.array([A[i] @ B for i in range(rows)])
+        bound = 2 * inner * np.finfo(float).eps * np.abs(A).max() * np.abs(B).max()
+        assert np.max(np.abs(got - want)) <= bound
+        assert sum(calls) == rows * inner * cols and max(calls) <= table.SERIAL_PRODUCT, calls[:3]
+        assert len(calls) == -(-rows // max(1, table.SERIAL_PRODUCT // (inner * cols)))  # as few as may be
