@@ -613,11 +613,13 @@ def _energy_difference(fine: np.ndarray, coarse: np.ndarray, n: int, scale: floa
     return float(np.max(d)) / max(scale, 1e-300) if np.all(np.isfinite(d)) else math.nan
 
 
-def _energy_scale(problem, X: np.ndarray) -> float:
-    """max |E| over a run's states (the denominator of the energy balance error, Result.energy_error)."""
+def _energy_scale(E0: float, X: np.ndarray, n: int) -> float:
+    """max |E| over a run (the denominator of the energy balance error, Result.energy_error) as
+    max |E(0) + W - D|: the balance makes them equal to its error, which is what the scale is used
+    to estimate (the outputs of every row took 12 ms of a 65 ms run; E(0) is one row's)."""
     if not np.all(np.isfinite(X)):
         return math.nan
-    return float(np.max(np.abs(problem.outputs(problem.t_out, X)[:, 4])))
+    return float(np.max(np.abs(E0 + X[:, 2 * n] - X[:, 2 * n + 1])))
 
 
 def _steps_for(err: float, spo: float, rtol: float, order: float = 4.0) -> int:
@@ -672,6 +674,7 @@ def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tupl
     if diffs:  # the probes' difference: r = 2
         s = max(s, _steps_for(diffs[0] / 15, chain[-1][0], rtol))
     err = scale = math.nan
+    E0 = float(problem.outputs(problem.t_out[:1], x0[None, :])[0, 4])
     with_forms: dict = {}  # steps per output interval -> a run with the forms (W, D)
     energy_steps = 0  # steps of the runs made only for W and D
     while True:
@@ -696,7 +699,7 @@ def adiabatic_flow(problem, x0: np.ndarray, rtol: float, max_steps: int) -> tupl
         order = _observed_order(levels, diffs) if len(diffs) >= 2 else 4.0
         err = diffs[-1] / (2**order - 1)
         if not np.isfinite(scale):  # max E of the first finite fine run: refinements change it by their error
-            scale = _energy_scale(problem, fine)  # only (each call took 12 ms of a 0.3 s run)
+            scale = _energy_scale(E0, fine, n)
         # W and D converge at their own, often lower, order in this range (the 1 % retraction: the
         # differences fall 2.1x, 3.3x, 10x per doubling while xi's fall 30x): from the last three
         # levels with the forms, else 4 (as for xi; xi's own order is no guide: near its rounding
