@@ -124,19 +124,20 @@ def test_hermite_fe_64_elements_from_clamped_mass_modes():
 def test_hermite_fe_from_clamped_mass_modes_on_a_moving_beam():
     """The same on the moving tip-mass beam (material kinematics, 0.2 s of the retraction): auto
     runs the adiabatic method for the fine meshes (its steps do not grow with the mesh: 100 here),
-    and hermite-fe meets clamped-mass n = 8 (itself 1.1e-8 from n = 10) at h^4: measured 1.0e-6 at
-    16 elements and 5.9e-8 at 32 (ratio 17). 64 elements run in benchmarks/fem_fig3.py (minutes)."""
+    and hermite-fe meets clamped-mass n = 8 (itself 1.1e-8 from n = 10) at h^4: measured 1.5e-5 at
+    8 elements and 1.0e-6 at 16 (ratio 15.4; 5.9e-8 at 32, whose run takes a minute). 64 elements
+    run in benchmarks/fem_fig3.py (minutes)."""
     import axbeam
 
     base = ["initial.xi_basis=clamped-mass", "time.t_end=0.2", "time.dt_out=0.002", "initial.xidot=[0.0, 0.05, 0.01]"]
     cm = axbeam.simulate(load_scene(SCENE, base + ["modes.n=8"]))
     errors = []
-    for elements in (16, 32):
+    for elements in (8, 16):
         fe = axbeam.simulate(load_scene(SCENE, base + ["modes.basis=hermite-fe", f"modes.n={2 * elements}"]))
         assert fe.success and fe.method == "adiabatic" and fe.stats["nsteps"] <= 200, fe.stats
         assert fe.energy_error < 1e-8
         errors.append(np.abs(fe.tip - cm.tip).max() / np.abs(cm.tip).max())
-    assert errors[1] < 6e-7 and 12 < errors[0] / errors[1] < 22, errors
+    assert errors[1] < 2e-6 and 12 < errors[0] / errors[1] < 22, errors
 
 
 @pytest.mark.parametrize("basis,n", [("hermite-fe", 8), ("clamped-free", 4)])
@@ -164,10 +165,11 @@ def test_a_static_start_is_kept_when_xi_basis_is_set(basis, n):
 
 # ------------------------------------------------------------------ with a rotating hub
 HUB_CASES = {
-    # scene, overrides, tolerances of the hermite-fe route against the clamped-mass reference
-    # (measured: rp-arm-slew tip 4.0e-6, tau 2.3e-6; inclined-boom tip 9.7e-7, tau 1.0e-8)
+    # scene, overrides, tolerances of the hermite-fe route against the clamped-mass n = 4 reference
+    # (measured: rp-arm-slew tip 5.8e-6, tau 2.3e-6, tip_X 1.2e-9, tip_Y 2.1e-8; inclined-boom tip
+    # 2.6e-6, tau 4.8e-9, tip_X 4.4e-9, tip_Y 1.5e-9)
     "rp-arm-slew": (["time.t_end=0.6", "time.dt_out=0.003"], {"tip": 4e-5, "tau": 2e-5, "tip_X": 1e-8, "tip_Y": 2e-7}),
-    "inclined-boom": (["time.t_end=2", "time.dt_out=0.005"], {"tip": 1e-5, "tau": 1e-7, "tip_X": 3e-8, "tip_Y": 1e-8}),
+    "inclined-boom": (["time.t_end=1", "time.dt_out=0.005"], {"tip": 1e-5, "tau": 5e-8, "tip_X": 3e-8, "tip_Y": 1e-8}),
 }
 
 
@@ -175,16 +177,16 @@ HUB_CASES = {
 def test_accuracy_with_a_hub_has_the_hub_errors_and_a_second_basis_agrees(name, tmp_path):
     """`axbeam accuracy` on the shipped hub scenes (a prescribed slew, a fixed inclined boom), cut
     short: the rows carry tau_error, tip_X_error, tip_Y_error; clamped-mass converges in n and the
-    independent route, hermite-fe from the same static start, meets the clamped-mass n = 5
+    independent route, hermite-fe from the same static start, meets the clamped-mass n = 4
     reference in every hub quantity (bounds ~10x the measured differences, which are
-    discretisation: hermite-fe's τ falls 9x (slew) and 16x (boom) from 2 to 4 elements), and a
+    discretisation: hermite-fe's τ falls 8.8x (slew) and 10.8x (boom) from 2 to 4 elements), and a
     row's τ error is what `simulate` gives with the row's settings."""
     import axbeam
     from axbeam.runtime.studies import accuracy as study
 
     sets, tol = HUB_CASES[name]
     path = f"scenes/{name}.toml"
-    report = study.accuracy(path, sets, study.default_grid(["clamped-mass=3-5", "hermite-fe=2,4"]), 600, progress=False)
+    report = study.accuracy(path, sets, study.default_grid(["clamped-mass=2-4", "hermite-fe=2,4"]), 600, progress=False)
     hub_columns = ["tau_error", "tip_X_error", "tip_Y_error"]
     assert report["columns"][2:8] == ["tip_error", "tip_rms_error", "F_error", *hub_columns]
     runs = report["runs"]
@@ -192,7 +194,7 @@ def test_accuracy_with_a_hub_has_the_hub_errors_and_a_second_basis_agrees(name, 
     cm = [r for r in runs[1:] if r["family"] == "clamped-mass"]
     fe = [r for r in runs if r["family"] == "hermite-fe"]
     for q in ("tip", "tau", "tip_X", "tip_Y"):
-        assert cm[0][f"{q}_error"] > cm[1][f"{q}_error"] > 0, (q, cm)  # n = 3 -> 4
+        assert cm[0][f"{q}_error"] > cm[1][f"{q}_error"] > 0, (q, cm)  # n = 2 -> 3
         assert 0 < report["reference"][f"route_{q}_difference"] < tol[q], (q, report["reference"])
     assert fe[0]["tau_error"] > 5 * fe[1]["tau_error"], fe
     study.write(report, tmp_path / "acc")
@@ -218,8 +220,9 @@ def test_hub_error_columns_follow_what_the_hub_leaves_free(tmp_path):
 
 def test_xi_basis_with_a_hub_projects_the_start():
     """initial.xi_basis on a hub scene (the slew, mode 2 excited): the start in hermite-fe is the
-    clamped-mass shape projected, its tip converging faster than h^4 (measured 7.4e-5 at 4
-    elements, 7.0e-7 at 8: nodal values of cubic elements superconverge) and its energy with it."""
+    clamped-mass shape projected, its tip converging faster than h^4 (measured 3.4e-3 at 2
+    elements, 7.4e-5 at 4, 7.0e-7 at 8: nodal values of cubic elements superconverge) and its energy
+    with it (2.3e-2, 1.5e-3). The meshes are the hub accuracy test's, so no model of its own."""
     import axbeam
 
     base = ["initial.static=false", "initial.xi=[0.0, 0.002]", "initial.xi_basis=clamped-mass"]
@@ -227,8 +230,8 @@ def test_xi_basis_with_a_hub_projects_the_start():
     path = "scenes/rp-arm-slew.toml"
     ref = axbeam.simulate(load_scene(path, [*base, "modes.n=4"]))
     errors = []
-    for elements in (4, 8):
+    for elements in (2, 4):
         fe = axbeam.simulate(load_scene(path, [*base, "modes.basis=hermite-fe", f"modes.n={2 * elements}"]))
         errors.append((abs(fe.tip[0] / ref.tip[0] - 1), abs(fe.E[0] / ref.E[0] - 1)))
-    assert errors[1][0] < 3e-6 and errors[0][0] > 16 * errors[1][0], errors
-    assert errors[1][1] < 1e-3 and errors[0][1] > 4 * errors[1][1], errors
+    assert errors[1][0] < 1.5e-4 and errors[0][0] > 16 * errors[1][0], errors
+    assert errors[1][1] < 3e-3 and errors[0][1] > 4 * errors[1][1], errors
