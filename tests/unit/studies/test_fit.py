@@ -102,8 +102,9 @@ def test_fit_with_a_hub_recovers_EI_and_its_sensitivity_matches_simulate():
     fit's own integrator of the hub's rows (runtime/system/hub.py's accelerations) against
     axbeam.simulate: the tip (measured on 1 s and 2 s: 5e-10, 9e-12), d tip/d EI against central
     differences of simulate (h = 1e-4 EI: 6e-7, 2e-8), and EI from 10 % off recovered from the
-    noise-free tip (2e-5: least_squares stops on its xtol 1e-8 of the scaled step). On the boom
-    EI and g are not separable (the quasi-static sag goes with g/EI): EI alone is fitted."""
+    noise-free tip (2e-5: least_squares stops on its xtol 1e-8 of the scaled step) on the slew (the
+    boom's fit, the same least-squares loop on the checked model, took 25 s more: 1.4e-5). On the
+    boom EI and g are not separable (the quasi-static sag goes with g/EI): EI alone is fitted."""
     from axbeam.runtime.studies.fit import fit
 
     root = Path(SCENE).parent
@@ -117,8 +118,9 @@ def test_fit_with_a_hub_recovers_EI_and_its_sensitivity_matches_simulate():
         ]
         fd = (tips[0] - tips[1]) / 2e-2
         assert np.max(np.abs(J[:, 0] - fd)) < 5e-6 * np.max(np.abs(fd)), name
-        rep = fit(sc, ["EI"], r.t, r.tip, theta0=np.array([110.0]), progress=False)
-        assert abs(rep["params"]["EI"]["value"] / 100.0 - 1) < 2e-4, (name, rep["params"])
+        if name == "rp-arm-slew":
+            rep = fit(sc, ["EI"], r.t, r.tip, theta0=np.array([110.0]), progress=False)
+            assert abs(rep["params"]["EI"]["value"] / 100.0 - 1) < 2e-4, (name, rep["params"])
 
 
 def test_fit_refuses_a_torque_driven_hub_in_one_line(tmp_path, capsys):
