@@ -17,24 +17,22 @@ additions, so that T = T_beam + hub_kinetic(...), and V_gravity is replaced by h
 
 from __future__ import annotations
 
-import sympy as sp
-
-from .fields import C, Field, J_h, Om, S, U, l, r_h
+from .fields import C, Field, J_h, Om, S, Sum, U, l, r_h, scalar
 
 
-def _u_f_weighted(slope: Field, a, b, c) -> sp.MatrixExpr:
+def _u_f_weighted(slope: Field, a, b, c) -> Sum:
     """∫0^1 G(eta) w_eta^2 d eta / (2 l) with G = a + b eta + c eta^2 (a quadratic form in xi)."""
     weighted = slope.scale(a) + slope.times_eta().scale(b) + slope.times_eta().times_eta().scale(c)
     return weighted.inner(slope) / (2 * l)
 
 
-def hub_kinetic(P: dict, on: set, w: Field, v: Field, slope_rate) -> sp.MatrixExpr:
+def hub_kinetic(P: dict, on: set, w: Field, v: Field, slope_rate) -> Sum:
     """T's terms in the hub rate Om (the 1x1 expression to add to the beam's T).
 
     w, v: the deflection and the hub-frame transverse velocity fields (lagrangian.derive's);
     slope_rate: the tip slope's rate (a 1x1 expression) when rotary_inertia is on, else None."""
     rho_A, l0 = P["rho_A"], P["l0"]
-    one = sp.ImmutableMatrix([[1]])
+    one = scalar(1)
     inner_radius = r_h - (l0 - l)  # the inside part spans radii inner_radius .. r_h
     T = Om**2 / 2 * (J_h + rho_A * (r_h**3 - inner_radius**3) / 3) * one
     # the vibrating part: Coriolis, transport, centrifugal softening, rigid spin
@@ -55,11 +53,11 @@ def hub_kinetic(P: dict, on: set, w: Field, v: Field, slope_rate) -> sp.MatrixEx
     return T
 
 
-def hub_gravity(P: dict, on: set, w: Field) -> sp.MatrixExpr:
+def hub_gravity(P: dict, on: set, w: Field) -> Sum:
     """V of gravity along -Y inertial on the rotated beam, tip mass and inside part (replaces the
     transverse g w of the model without the hub: at theta = 0, C = 1 and S = 0 it is that)."""
     g, rho_A, l0 = P["g"], P["rho_A"], P["l0"]
-    one = sp.ImmutableMatrix([[1]])
+    one = scalar(1)
     inner_radius = r_h - (l0 - l)
     V = g * C * rho_A * l * w.integral()
     V += g * S * (rho_A * l * (r_h + l / 2) + rho_A * (r_h**2 - inner_radius**2) / 2) * one
@@ -74,9 +72,9 @@ def hub_gravity(P: dict, on: set, w: Field) -> sp.MatrixExpr:
     return V
 
 
-def tip_along(P: dict, on: set, w: Field) -> sp.MatrixExpr:
+def tip_along(P: dict, on: set, w: Field) -> Sum:
     """The tip's hub-frame coordinate along the beam, r_h + l - u_f(l) (u_f with axial_stress)."""
-    x = (r_h + l) * sp.ImmutableMatrix([[1]])
+    x = (r_h + l) * scalar(1)
     if "axial_stress" in on:
         x += -_u_f_weighted(w.d_eta(), 1, 0, 0)
     return x

@@ -29,8 +29,8 @@ import sympy as sp
 
 from axbeam.spec import EFFECT_PARAMETER, EFFECTS
 
-from .fields import HUB, ATOMS, Field, Om, U, Udot, d_dt, d_l, d_scalar, d_theta, gradient, l, n, symmetric_form
-from .fields import xi, xid, xidd
+from .fields import HUB, ATOMS, Field, Om, Sum, U, Udot, d_dt, d_l, d_scalar, d_theta, gradient, l, n, scalar
+from .fields import symmetric_form, xi, xid, xidd, zero
 
 VECTORS = {"xi": xi, "xid": xid, "xidd": xidd}
 _ORDER = ("xi", "xid", "xidd")
@@ -79,10 +79,6 @@ class Derivation:
         return sorted(found)
 
 
-def scalar(s) -> sp.ImmutableMatrix:
-    return sp.ImmutableMatrix([[s]])
-
-
 def derive(basis: str, l_dependent: bool, effects) -> Derivation:
     """Derive the model of a basis for any n; `effects` is any subset of EFFECTS."""
     unknown = set(effects) - set(EFFECTS)
@@ -128,7 +124,7 @@ def derive(basis: str, l_dependent: bool, effects) -> Derivation:
         V += P["g"] * P["rho_A"] * l * w.integral()
         if "tip_mass" in on:
             V += P["g"] * P["M_L"] * w.at_tip()
-    dissipation = sp.ZeroMatrix(1, 1)
+    dissipation = zero(1, 1)
     if "damping" in on:
         rate = Field.expansion(xid, l_dependent).d_eta().d_eta()
         dissipation = P["kv"] * P["EI"] / (2 * l**3) * rate.inner(rate)
@@ -143,41 +139,42 @@ def derive(basis: str, l_dependent: bool, effects) -> Derivation:
     if damped:
         row_xi += gradient(dissipation, xid)
     row_U = dt(d_scalar(T, U)) - d_l(T, l_dependent) + d_l(V, l_dependent)
-    dD_U = tidy(d_scalar(dissipation, U)) if "mass_damping" in on else sp.ZeroMatrix(1, 1)
+    dD_U = tidy(d_scalar(dissipation, U)) if "mass_damping" in on else zero(1, 1)
     if "mass_damping" in on:
         row_U += dD_U
+    row_U, row_xi, tip = tidy(row_U), tidy(row_xi), tidy(w.at_tip())
 
     d = Derivation(
         basis=basis,
         l_dependent=l_dependent,
         effects=effects,
         params=P,
-        T=T,
-        V=V,
-        dissipation=dissipation,
-        row_U=tidy(row_U),
-        row_xi=tidy(row_xi),
-        tip=tidy(w.at_tip()),
+        T=T.sympy(),
+        V=V.sympy(),
+        dissipation=dissipation.sympy(),
+        row_U=row_U.sympy(),
+        row_xi=row_xi.sympy(),
+        tip=tip.sympy(),
     )
     groups = Grouping()
     parts = {
-        "row_U": d.row_U,
-        "row_xi": d.row_xi,
+        "row_U": row_U,
+        "row_xi": row_xi,
         "T": T,
         "V": V,
         "D": dissipation,
-        "tip": d.tip,
+        "tip": tip,
         # k = dV/dq and d𝒟/dxid on their own, for the mass/bias/stiffness functions
         "k_U": tidy(d_l(V, l_dependent)),
         "k_xi": tidy(gradient(V, xi)),
-        "dD_xi": tidy(gradient(dissipation, xid)) if damped else sp.ZeroMatrix(n, 1),
+        "dD_xi": tidy(gradient(dissipation, xid)) if damped else zero(n, 1),
         "dD_U": dD_U,
     }
     # h on its own, cancelled in sympy: h = row - M q'' - k - d𝒟/dq' (in floating point the large
     # elastic forces would cancel against k and cost digits)
     still = {xidd: sp.ZeroMatrix(n, 1), Udot: 0}
-    parts["h_U"] = tidy(d.row_U.xreplace(still).doit() - parts["k_U"] - dD_U)
-    parts["h_xi"] = tidy(d.row_xi.xreplace(still).doit() - parts["k_xi"] - parts["dD_xi"])
+    parts["h_U"] = tidy(row_U.xreplace(still) - parts["k_U"] - dD_U)
+    parts["h_xi"] = tidy(row_xi.xreplace(still) - parts["k_xi"] - parts["dD_xi"])
     if hub:  # the hub's row (= tau) and the tip's hub-frame position along the beam, last
         from .hub import tip_along
 
@@ -199,7 +196,11 @@ def mass_damping(alpha, T_rel):
 
 def tidy(expr):
     """Expanded, X^T = X for symmetric atoms, like terms collected (so that terms which cancel
-    exactly do so in sympy, not in floating point at run time) and zero terms gone."""
+    exactly do so in sympy, not in floating point at run time) and zero terms gone. A Sum is
+    collected already (fields.Sum); a sympy expression (a coefficient) comes out in sympy's
+    canonical order, which the emitted code follows."""
+    if isinstance(expr, Sum):
+        return expr.expanded()
     if isinstance(expr, sp.ZeroMatrix):
         return expr
     expr = symmetric_form(sp.expand(expr.doit()).doit())
@@ -230,31 +231,29 @@ class Grouping:
     def __init__(self):
         self.coefficients: dict[str, sp.MatrixExpr] = {}
         self.shapes: dict[str, tuple] = {}
+        self.tidied: dict[tuple, sp.MatrixExpr] = {}
 
-    def terms(self, expr) -> list[Term]:
-        if isinstance(expr, sp.ZeroMatrix):
-            return []
+    def terms(self, expr: Sum) -> list[Term]:
         vector_row = expr.shape[0] != 1
         groups: dict[tuple, list] = {}
-        for term in expr.args if isinstance(expr, sp.MatAdd) else (expr,):
-            if isinstance(term, sp.ImmutableMatrix):  # a scalar 1x1 part
-                c, mats = term[0, 0], []
-            else:
-                c, mats = term.as_coeff_matrices()
+        for key, c in expr.terms.items():
+            mats = list(key)
             left = right = None
             if mats and not vector_row and _vector_name(mats[0], transposed=True):
                 left, mats = _vector_name(mats[0], transposed=True), mats[1:]
             if mats and _vector_name(mats[-1]):
                 right, mats = _vector_name(mats[-1]), mats[:-1]
             for piece in sp.Add.make_args(sp.expand(c)):
-                u = int(sp.degree(piece, U))
-                ud = int(sp.degree(piece, Udot))
-                hub = tuple(int(sp.degree(piece, s)) for s in HUB) if piece.has(*HUB) else ()
+                # an expanded monomial: the powers of U, Udot and the hub's symbols divide out exactly
+                powers = piece.as_powers_dict()
+                u, ud, *hub = (sp.sympify(powers.get(s, 0)) for s in (U, Udot) + HUB)
+                hub = tuple(hub) if any(hub) else ()
                 monomial = sp.Mul(*[s**e for s, e in zip(HUB, hub)])
-                rest = sp.simplify(piece / (U**u * Udot**ud * monomial))
-                if rest.has(U) or rest.has(Udot) or rest.has(*HUB):
+                rest = piece / (U**u * Udot**ud * monomial)
+                if rest.has(U, Udot, *HUB) or any(not e.is_Integer or e < 0 for e in (u, ud, *hub)):
                     raise ValueError(f"not polynomial in U, Udot and the hub's symbols: {piece}")
-                X = rest * sp.MatMul(*mats) if mats else scalar(rest)
+                u, ud, hub = int(u), int(ud), tuple(int(e) for e in hub)
+                X = rest * sp.MatMul(*mats) if mats else sp.ImmutableMatrix([[rest]])
                 if left is None and right is not None and not vector_row:
                     X = X.T  # a^T y: keep a as a column
                 lo, hi = left, right
@@ -263,21 +262,29 @@ class Grouping:
                 groups.setdefault((u, ud, lo, hi) + ((hub,) if hub else ()), []).append(X)
         out = []
         for (u, ud, lo, hi, *hub), Xs in sorted(groups.items(), key=lambda kv: str(kv[0])):
-            X = tidy(sp.MatAdd(*Xs)) if len(Xs) > 1 else tidy(Xs[0])
+            X = self.tidy(tuple(Xs))
             if isinstance(X, sp.ZeroMatrix) or X == sp.ZeroMatrix(*X.shape):
                 continue
             out.append(Term(u, ud, lo, hi, self.name(X), *hub))
         return out
 
+    def tidy(self, Xs: tuple):
+        """tidy(sum of Xs), once for each Xs: the rows share groups (row_U's and h_U's, ...), and
+        sympy's canonical form of a coefficient is most of a derivation's time."""
+        if Xs not in self.tidied:
+            self.tidied[Xs] = tidy(sp.MatAdd(*Xs)) if len(Xs) > 1 else tidy(Xs[0])
+        return self.tidied[Xs]
+
     def name(self, X) -> str:
-        """The coefficient's name, shared with an equal earlier one (or its transpose)."""
-        XT = tidy(X.T)
+        """The coefficient's name, shared with an equal earlier one (or its transpose, if square)."""
         for name, Y in self.coefficients.items():
             if Y == X:
                 return name
-        for name, Y in self.coefficients.items():
-            if Y == XT and X.shape == Y.shape[::-1] and X.shape[0] == X.shape[1]:
-                return name + ".T"
+        if X.shape[0] == X.shape[1]:
+            XT = self.tidy((X.T,))
+            for name, Y in self.coefficients.items():
+                if Y == XT and Y.shape == X.shape:
+                    return name + ".T"
         name = f"c{len(self.coefficients)}"
         self.coefficients[name] = X
         self.shapes[name] = tuple("n" if s == n else int(s) for s in X.shape)
