@@ -23,7 +23,8 @@ of l and beam parameters) is what the runtime tabulates in l.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import sympy as sp
 
@@ -80,11 +81,18 @@ class Derivation:
 
 
 def derive(basis: str, l_dependent: bool, effects) -> Derivation:
-    """Derive the model of a basis for any n; `effects` is any subset of EFFECTS."""
+    """Derive the model of a basis for any n; `effects` is any subset of EFFECTS.
+
+    The derivation reads neither n nor the basis (only whether it depends on l), so one process
+    derives each (l_dependent, effects) once: the models of other n and bases share it (read-only)."""
     unknown = set(effects) - set(EFFECTS)
     if unknown:
         raise ValueError(f"unknown effects {sorted(unknown)}; allowed: {', '.join(EFFECTS)}")
-    effects = tuple(e for e in EFFECTS if e in set(effects))
+    return replace(_derive(bool(l_dependent), tuple(e for e in EFFECTS if e in set(effects))), basis=basis)
+
+
+@lru_cache(maxsize=None)
+def _derive(l_dependent: bool, effects: tuple) -> Derivation:
     on = set(effects)
     needed = ["rho_A", "EI", "l0"] + [p for e, p in EFFECT_PARAMETER.items() if e in on]
     P = {name: sp.Symbol(name, positive=True) if name != "g" else sp.Symbol(name) for name in needed}
@@ -145,7 +153,7 @@ def derive(basis: str, l_dependent: bool, effects) -> Derivation:
     row_U, row_xi, tip = tidy(row_U), tidy(row_xi), tidy(w.at_tip())
 
     d = Derivation(
-        basis=basis,
+        basis="",
         l_dependent=l_dependent,
         effects=effects,
         params=P,
@@ -253,12 +261,13 @@ class Grouping:
                 if rest.has(U, Udot, *HUB) or any(not e.is_Integer or e < 0 for e in (u, ud, *hub)):
                     raise ValueError(f"not polynomial in U, Udot and the hub's symbols: {piece}")
                 u, ud, hub = int(u), int(ud), tuple(int(e) for e in hub)
-                X = rest * sp.MatMul(*mats) if mats else sp.ImmutableMatrix([[rest]])
+                # left unevaluated: tidy canonicalizes the group's sum once
+                X = sp.MatMul(rest, *mats) if mats else sp.ImmutableMatrix([[rest]])
                 if left is None and right is not None and not vector_row:
-                    X = X.T  # a^T y: keep a as a column
+                    X = sp.Transpose(X)  # a^T y: keep a as a column
                 lo, hi = left, right
                 if lo is not None and hi is not None and _ORDER.index(lo) > _ORDER.index(hi):
-                    lo, hi, X = hi, lo, X.T  # x^T X y = y^T X^T x
+                    lo, hi, X = hi, lo, X.T if isinstance(X, sp.ImmutableMatrix) else sp.Transpose(X)  # = y^T X^T x
                 groups.setdefault((u, ud, lo, hi) + ((hub,) if hub else ()), []).append(X)
         out = []
         for (u, ud, lo, hi, *hub), Xs in sorted(groups.items(), key=lambda kv: str(kv[0])):
