@@ -9,16 +9,17 @@ Lagrange's equations with the Christoffel terms,
 
     d/dt dT/dq' - dT/dq + dV/dq + d𝒟/dq' = (F, 0),   q = (l, xi), q' = (U, xid),
 
-all as sympy matrix expressions in the n-vectors xi, xid, xidd (n symbolic)
-and the shape atoms of fields.py. The product rule d/dt, d/dl and sympy's
-matrix calculus (d/dxi of a quadratic form) do the work; expanding the
+all as expanded matrix polynomials (fields.Sum) in the n-vectors xi, xid, xidd
+(n symbolic) and the shape atoms of fields.py. The product rule d/dt, d/dl and
+the gradient of a quadratic form (fields.gradient) do the work; expanding the
 quadratic form M q'' + h + k + d𝒟/dq' is never needed, so h keeps O(1) terms
 for any n. An effect the scene does not call for adds no term.
 
 Each row and energy is then grouped into *terms* U^a Udot^b x^T X y (scalar
 rows) or U^a Udot^b X y (vector rows), x, y in {xi, xid, xidd} or absent: the
 coefficient X (a matrix, vector or scalar function of l alone: atoms, powers
-of l and beam parameters) is what the runtime tabulates in l.
+of l and beam parameters, a sympy matrix expression in sympy's canonical form,
+whose order the emitted code follows) is what the runtime tabulates in l.
 """
 
 from __future__ import annotations
@@ -61,7 +62,7 @@ class Derivation:
     l_dependent: bool
     effects: tuple[str, ...]
     params: dict  # name -> sympy Symbol
-    T: sp.MatrixExpr  # 1x1 matrix expressions (rigid part included)
+    T: sp.MatrixExpr  # 1x1 matrix expressions (rigid part included), unevaluated: to read (emit uses terms)
     V: sp.MatrixExpr
     dissipation: sp.MatrixExpr
     row_U: sp.MatrixExpr  # d/dt dT/dU - dT/dl + dV/dl           (= F)

@@ -675,7 +675,7 @@ def test_entrywise_comparison_catches_a_planted_bug(tmp_path, planted):
     """A bug planted in a copy of the derivation's velocity or field algebra makes the matrix form
     differ from the entrywise route by 3e-1 .. 35 (relative), 1e12 times and more
     test_matrix_form_equals_entrywise's 1e-13; the unpatched copy differs by 1.8e-15 (clamped-mass
-    with a tip mass, n = 2; about 5 s each). So the entrywise route does not share the derivation's
+    with a tip mass, n = 2; about 2-4 s each). So the entrywise route does not share the derivation's
     velocity or field algebra (test_entrywise_route_imports_nothing_of_the_derivation: nor any code)."""
     patch, measured = PLANTED[planted]
     basis = make_basis("clamped-mass", 2, rho_A=RHO_A, M_L=M_L, J_L=0.0)
@@ -722,7 +722,7 @@ def test_hub_matrix_form_equals_entrywise(tmp_path, n, effects):
     """The hub model (derive/hub.py's terms) against the entrywise route's hub terms, written from
     docs/model.md's inertial velocities and positions (T from them, M its Hessian): measured
     M 5.5e-16, rest 3.8e-16 (where axial_stress alone changes rest by 4e-4 .. 2e-2 and r_h + 0.01
-    by 1e-3 .. 4e-3). About 17 s for HUB_ALL, 8-14 s for the others (the sympy derivations)."""
+    by 1e-3 .. 4e-3). About 12 s for HUB_ALL, 5-10 s for the others (mostly the entrywise route's sympy)."""
     from axbeam.derive import emit, lagrangian
 
     basis = make_basis("clamped-mass", n, rho_A=RHO_A, M_L=M_L, J_L=J_L)
@@ -737,7 +737,7 @@ def test_hub_comparison_catches_a_planted_bug(tmp_path):
     """A sign wrong in the weight G(eta) = ∫_eta^1 (r_h + l x) dx of the centripetal tension, in a
     copy of derive/hub.py, makes the hub model differ from the entrywise route by 5.6e-4 (rest; M
     8.8e-5: relative), 1e11 times test_hub_matrix_form_equals_entrywise's 5e-15: the entrywise
-    route does not share the derivation's by-parts form of u_f (n = 2, no tip body; about 13 s)."""
+    route does not share the derivation's by-parts form of u_f (n = 2, no tip body; about 3 s)."""
     effects = HUB_VS_ENTRYWISE[2][1]
     patch = (
         "hub.py",
