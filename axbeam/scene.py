@@ -29,6 +29,7 @@ __all__ = [
     "Modes",
     "Effects",
     "Damping",
+    "Mpc",
     "Motion",
     "Initial",
     "Solver",
@@ -116,6 +117,7 @@ SCHEMA: dict[str, dict[str, str]] = {
         "theta_end": "float",
         "tau_max": "float",
     },
+    "mpc": {"steps": "int", "plant_extra_modes": "int", "EI_error": "float", "M_L_error": "float"},
 }
 OBJECTIVES = ("effort", "time", "vibration")
 MAX_INTERVALS = 2000
@@ -123,6 +125,8 @@ TRANSCRIPTIONS = ("rk4-shooting", "collocation", "cvodes-shooting")
 HESSIANS = ("exact", "limited-memory")
 F_ENDS = ("free", "zero", "static")
 MAX_ELEMENTS = 200  # collocation elements per control interval
+MAX_MPC_STEPS = 2000  # re-solves of `axbeam mpc`
+MAX_EXTRA_MODES = 16  # modes the mpc plant adds
 
 # Resource limits: a scene beyond one is refused before any work (exit 2, one line naming the key,
 # the value and the limit). Each is stated, with its reason, in docs/scenes.md (LIMITS below).
@@ -537,6 +541,21 @@ KEY_DOCS: dict[str, KeyDoc] = {
     "ocp.tau_max": KeyDoc(
         "none", "N m", "> 0; needs [hub] motion = \"torque\"", "|τ| ≤ tau_max throughout (the hub's torque)"
     ),
+    "mpc.steps": KeyDoc(
+        "ocp.intervals",
+        "—",
+        f"integer in [1, {MAX_MPC_STEPS}]",
+        "`axbeam mpc`: re-solves of the [ocp] problem, one every ocp.T / steps (a shrinking horizon to ocp.T)",
+    ),
+    "mpc.plant_extra_modes": KeyDoc(
+        "4", "—", f"integer in [0, {MAX_EXTRA_MODES}]", "`axbeam mpc`'s plant: the scene's model at modes.n + this"
+    ),
+    "mpc.EI_error": KeyDoc(
+        "0.05", "—", "(−1, 10]", "`axbeam mpc`'s plant: EI (or E) × (1 + EI_error), unknown to the controller"
+    ),
+    "mpc.M_L_error": KeyDoc(
+        "0.1", "—", "(−1, 10]", "`axbeam mpc`'s plant: M_L × (1 + M_L_error), unknown to the controller"
+    ),
 }
 
 
@@ -795,6 +814,16 @@ class Ocp:
 
 
 @dataclass(frozen=True)
+class Mpc:
+    """The [mpc] table of `axbeam mpc` (runtime/control/mpc.py): the loop and its plant."""
+
+    steps: int | None = None  # None: ocp.intervals
+    plant_extra_modes: int = 4
+    EI_error: float = 0.05
+    M_L_error: float = 0.1
+
+
+@dataclass(frozen=True)
 class Scene:
     name: str
     description: str
@@ -809,6 +838,7 @@ class Scene:
     ocp: Ocp | None = None  # the [ocp] table, if the scene has one
     damping: Damping | None = None  # the [damping] table, if the scene has one (beam.kv alone: None)
     hub: Hub | None = None  # the [hub] table, if the scene has one
+    mpc: Mpc = Mpc()  # the [mpc] table (its defaults without one)
     # The input as given (before defaults), so that replace() re-derives defaults.
     _data: dict = field(default_factory=dict, compare=False, hash=False, repr=False)
 
@@ -841,6 +871,7 @@ class Scene:
             "time": vars(self.time).copy(),
             **({"ocp": vars(self.ocp).copy()} if self.ocp is not None else {}),
             **({"hub": self.hub.keys()} if self.hub is not None else {}),
+            **({"mpc": vars(self.mpc).copy()} if "mpc" in self._data else {}),
             "source": self.source,
         }
 
@@ -1334,8 +1365,29 @@ def _build(data: dict, source: str, set_from: Mapping[str, str]) -> Scene:
         ocp=_ocp(r, beam.l0, hub),
         damping=damping,
         hub=hub,
+        mpc=_mpc(r),
         _data=data,
     )
+
+
+def _mpc(r: _Reader) -> Mpc:
+    """The [mpc] table (its defaults when absent)."""
+    steps = r.get("mpc.steps", None)
+    if steps is not None and not 1 <= steps <= MAX_MPC_STEPS:
+        r.fail("mpc.steps", f"`mpc.steps` must be an integer in [1, {MAX_MPC_STEPS}] (got {steps})")
+    extra = r.get("mpc.plant_extra_modes", 4)
+    if not 0 <= extra <= MAX_EXTRA_MODES:
+        r.fail(
+            "mpc.plant_extra_modes",
+            f"`mpc.plant_extra_modes` must be an integer in [0, {MAX_EXTRA_MODES}] (got {extra})",
+        )
+    errors = {}
+    for name, default in (("EI_error", 0.05), ("M_L_error", 0.1)):
+        value = r.get(f"mpc.{name}", default)
+        if not -1 < value <= 10:
+            r.fail(f"mpc.{name}", f"`mpc.{name}` must be in (-1, 10] (a relative error; got {value!r})")
+        errors[name] = value
+    return Mpc(steps=steps, plant_extra_modes=extra, **errors)
 
 
 def _damping(r: _Reader, l0: float) -> Damping | None:

@@ -270,6 +270,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true", help="skip optimize.png")
     p.add_argument("--quiet", action="store_true", help="no iteration display or summary")
     p.set_defaults(handler=_lazy("axbeam.cli.optimize", "optimize"))  # refuses all but a torque hub itself
+
+    p = sub.add_parser(
+        "mpc",
+        help="closed-loop deployment: the [ocp] problem re-solved from a perturbed plant's state ([mpc] table)",
+        description="Receding-horizon control: re-solve the scene's [ocp] problem by collocation every "
+        "ocp.T / mpc.steps from the measured state of a plant that is the scene at modes.n + "
+        "mpc.plant_extra_modes with EI and M_L off by mpc.EI_error, mpc.M_L_error; write the closed "
+        "loop (trajectory.csv), summary.json (solve_time_s) and mpc.png into DIR.",
+    )
+    scene_args(p)
+    out_arg(p)
+    p.add_argument("--no-plots", action="store_true", help="skip mpc.png")
+    p.add_argument("--quiet", action="store_true", help="no progress display or summary")
+    p.set_defaults(handler=_lazy("axbeam.cli.mpc", "mpc"))
     return parser
 
 

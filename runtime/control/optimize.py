@@ -70,7 +70,7 @@ def _mass(scene) -> float:
     return scene.beam.rho_A * scene.beam.l0 + (scene.beam.M_L if scene.effects.tip_mass else 0.0)
 
 
-def _l_start(scene) -> float:
+def start_length(scene) -> float:
     m = scene.motion
     return float(np.asarray(m.l(0.0))) if m.axial == "prescribed" else float(m.l_init)
 
@@ -248,8 +248,8 @@ def _solve_collocation(scene, fm, l0, l1, limits, progress, warm=None):
             file=sys.stderr,
         )
     x0, x1 = fm.static_state(l0), fm.static_state(l1)
-    ends = _ends(scene, fm, x0, x1)
-    T_guess, state_at, force_at, guess = _guess(scene, fm, l0, l1, limits, ends, tr, N * m, linear)
+    ends = force_ends(scene, fm, x0, x1)
+    T_guess, state_at, force_at, guess = rigid_guess(scene, fm, l0, l1, limits, ends, tr, N * m, linear)
     w0 = tr.guess(state_at, force_at, T_guess) if warm is None else warm
     t_min = 2 * math.sqrt(_mass(scene) * abs(l1 - l0) / limits["F_max"]) if tr.free else 0.0
     lbx, ubx, lbg, ubg = tr.bounds(fm, x0, x1, limits, ends, (0.5 * t_min, o.T) if tr.free else None)
@@ -257,7 +257,7 @@ def _solve_collocation(scene, fm, l0, l1, limits, progress, warm=None):
     notice = (lambda text: print(f"axbeam: {text}", file=sys.stderr)) if progress is not None else None  # noqa: E731
     S = C.solver(tr, "ipopt", o.hessian, compiled=COMPILED, progress=progress, say=notice)
     build_s = time.perf_counter() - t_build
-    sol, stats, wall = _solve_nlp(
+    sol, stats, wall = solve_nlp(
         S, x0=w0, p=tr.parameters(data, None if tr.free else o.T), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
     )
     z, u, Z, T = tr.layout(sol["x"])
@@ -291,7 +291,7 @@ def _solve_collocation(scene, fm, l0, l1, limits, progress, warm=None):
     }
 
 
-def _solve_nlp(solver, **args):
+def solve_nlp(solver, **args):
     """(solution, stats, wall) of one nlpsol call with the signals watched: a SIGINT / SIGTERM is
     raised as such, never reported as an ordinary stop or as infeasibility."""
     t0 = time.perf_counter()
@@ -305,7 +305,7 @@ def _solve_nlp(solver, **args):
     return sol, solver.stats(), time.perf_counter() - t0
 
 
-def _guess(scene, fm, l0, l1, limits, ends, tr, points: int, linear: bool):
+def rigid_guess(scene, fm, l0, l1, limits, ends, tr, points: int, linear: bool):
     """The rigid profile as a start (collocation and cvodes-shooting): (T, state_at, force_at, a
     summary); the force clipped to F_max and, with fixed ends, blended to them over the move; the
     transcription's scales set from it on `points` + 1 times."""
@@ -328,7 +328,7 @@ def _guess(scene, fm, l0, l1, limits, ends, tr, points: int, linear: bool):
     return T_guess, state_at, force_at, guess
 
 
-def _ends(scene, fm, x0, x1):
+def force_ends(scene, fm, x0, x1):
     """(F(0), F(T)) fixed by ocp.F_ends, or None (free)."""
     if scene.ocp.F_ends == "zero":
         return (0.0, 0.0)
@@ -348,15 +348,15 @@ def _solve_shooting(scene, fm, l0, l1, limits, progress, warm=None):
     t_build = time.perf_counter()
     tr = S.Transcription(fm, shape)
     x0, x1 = fm.static_state(l0), fm.static_state(l1)
-    ends = _ends(scene, fm, x0, x1)
-    T_guess, state_at, force_at, guess = _guess(scene, fm, l0, l1, limits, ends, tr, N, False)
+    ends = force_ends(scene, fm, x0, x1)
+    T_guess, state_at, force_at, guess = rigid_guess(scene, fm, l0, l1, limits, ends, tr, N, False)
     w0 = tr.guess(state_at, force_at, T_guess) if warm is None else warm
     t_min = 2 * math.sqrt(_mass(scene) * abs(l1 - l0) / limits["F_max"]) if tr.free else 0.0
     lbx, ubx, lbg, ubg = tr.bounds(fm, x0, x1, limits, ends, (0.5 * t_min, o.T) if tr.free else None)
     cb = C.Progress(tr.nw, tr.nlp["g"].numel(), tr.nlp["p"].numel(), progress) if progress is not None else None
     solver = S.solver(tr, o.hessian, cb)
     build_s = time.perf_counter() - t_build
-    sol, stats, wall = _solve_nlp(
+    sol, stats, wall = solve_nlp(
         solver, x0=w0, p=tr.parameters(data, None if tr.free else o.T), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
     )
     X, F, T = tr.layout(sol["x"])
@@ -481,7 +481,7 @@ def _solve_hub(scene, fm, l0, l1, th0, th1, limits, progress):
     solver = S.solver(tr, o.hessian, cb)
     build_s = time.perf_counter() - t_build
     w0 = tr.guess(state_at, force_at, T)
-    sol, stats, wall = _solve_nlp(solver, x0=w0, p=tr.parameters(data, T), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    sol, stats, wall = solve_nlp(solver, x0=w0, p=tr.parameters(data, T), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     X, F, _ = tr.layout(sol["x"])
     t_ctrl, ctrl = tr.control_table(F, T)
     return {
@@ -538,7 +538,7 @@ def _which_limit(scene, fm, l0, l1, limits, steps) -> str:
     return ""
 
 
-def _resimulate(scene, kind: str, T: float, control: Path | None = None, l0=None, l1=None, interp="zoh"):
+def resimulate(scene, kind: str, T: float, control: Path | None = None, l0=None, l1=None, interp="zoh"):
     """The optimum (F_table, zoh) or the baseline (motion.l) through the ordinary runtime."""
     from axbeam.runtime.integrate.simulate import simulate
 
@@ -575,10 +575,10 @@ def robustness(scene, control: Path, T: float, l0: float, l1: float, interp: str
     for name, change in cases.items():
         interrupt.check()
         plant = scene.replace(**change)
-        _, res = _resimulate(plant, "optimum", T, control, l0, l1, interp)
+        _, res = resimulate(plant, "optimum", T, control, l0, l1, interp)
         fm = ForceModel(plant, (min(l0, l1) / 2, plant.beam.l0))
         out[name] = {
-            "residual_vibration_energy_J": float(fm.vibration_energy()(_state(res, -1))),
+            "residual_vibration_energy_J": float(fm.vibration_energy()(end_state(res, -1))),
             "l_T_minus_l_end": float(res.l[-1] - l1),
             "U_T": float(res.U[-1]),
             "success": bool(res.success),
@@ -591,7 +591,7 @@ def robustness(scene, control: Path, T: float, l0: float, l1: float, interp: str
     }
 
 
-def _state(res, k: int) -> np.ndarray:
+def end_state(res, k: int) -> np.ndarray:
     return np.r_[res.l[k], res.xi[k], res.U[k], res.xidot[k]]
 
 
@@ -630,7 +630,7 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
         check_ocp_out(out, plots)  # before any work
     if scene.hub is not None and scene.effects.hub_rotation:
         return _optimize_hub(scene, out, progress, plots)
-    l0, l1 = _l_start(scene), o.l_end
+    l0, l1 = start_length(scene), o.l_end
     if abs(l1 - l0) < 1e-9 * scene.beam.l0:
         raise SceneError(f"`ocp.l_end` = {l1!r} m is the start length l(0): there is nothing to move")
     nx = 2 * scene.modes.n + 2
@@ -681,14 +681,14 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
         np.savetxt(
             control, np.c_[r["control_t"], r["control_F"]], delimiter=",", header="t,F", comments="", fmt="%.17g"
         )
-        s_opt, opt = _resimulate(scene, "optimum", T, control, l0, l1, r["interpolation"])
-        s_base, base = _resimulate(scene, "baseline", T, None, l0, l1)
+        s_opt, opt = resimulate(scene, "optimum", T, control, l0, l1, r["interpolation"])
+        s_base, base = resimulate(scene, "baseline", T, None, l0, l1)
         if not (opt.success and base.success):
             bad = opt if not opt.success else base
             raise SceneError(f"{scene.name}: the re-simulation failed: {bad.message}")
         robust = robustness(scene, control, T, l0, l1, r["interpolation"]) if steps is None else None
         e_vib = fm.vibration_energy()
-        res_opt, res_base = float(e_vib(_state(opt, -1))), float(e_vib(_state(base, -1)))
+        res_opt, res_base = float(e_vib(end_state(opt, -1))), float(e_vib(end_state(base, -1)))
         info = {
             "status": r["status"],
             "iterations": r["iterations"],
@@ -808,7 +808,7 @@ def _optimize_hub(scene, out, progress, plots) -> dict:
     if not (opt.success and base.success):
         bad = opt if not opt.success else base
         raise SceneError(f"{scene.name}: the re-simulation failed: {bad.message}")
-    hub_state = lambda res: np.r_[_state(res, -1), res.theta[-1], res.omega[-1]]  # noqa: E731
+    hub_state = lambda res: np.r_[end_state(res, -1), res.theta[-1], res.omega[-1]]  # noqa: E731
     res_opt, res_base = fm.vibration_energy_at(hub_state(opt)), fm.vibration_energy_at(hub_state(base))
     F_s, tau_s = effort_scales(scene)
     info = {

@@ -19,7 +19,7 @@ from axbeam.models import effective_tip
 from axbeam.modes import make_basis
 from axbeam.modes.quadrature import gauss_panels
 
-__all__ = ["mass_product", "projection_matrix", "project_initial", "source_basis"]
+__all__ = ["carry_state", "mass_product", "projection_matrix", "project_initial", "source_basis"]
 
 
 def _panels(*bases) -> int:
@@ -46,8 +46,11 @@ def source_basis(scene, n: int, name: str | None = None):
 def projection_matrix(scene, run_basis, l: float, n_source: int, source: str | None = None) -> np.ndarray:
     """P (n_run, n_source) with a = P ξ_s, the mass-matrix projection at length l, from the basis
     `source` (default: the scene's initial.xi_basis)."""
+    return _projection(scene, run_basis, source_basis(scene, n_source, source), l)
+
+
+def _projection(scene, run_basis, src, l: float) -> np.ndarray:
     M_L, J_L = effective_tip(scene)
-    src = source_basis(scene, n_source, source)
     rho_A = scene.beam.rho_A
     M_rr = mass_product(run_basis, run_basis, l, rho_A, M_L, J_L)
     M_rs = mass_product(run_basis, src, l, rho_A, M_L, J_L)
@@ -65,21 +68,34 @@ def project_initial(scene, run_basis, l: float, U: float = 0.0, size=None):
     used = np.flatnonzero((xi != 0) | (xid != 0))
     n_source = int(used[-1]) + 1 if used.size else 1
     xi, xid = xi[:n_source], xid[:n_source]
-    P = projection_matrix(scene, run_basis, l, n_source)
+    src = source_basis(scene, n_source)
+    P = _projection(scene, run_basis, src, l)
     a, ad = P @ xi, P @ xid
     if size is not None:
         a = size(P[:, 0])
         xi = np.eye(n_source)[0] * float(a @ P[:, 0] / (P[:, 0] @ P[:, 0]))
     if scene.effects.shape_rate and U != 0:
-        ad = ad + U * shape_rate_correction(scene, run_basis, l, n_source, xi, a)
+        ad = ad + U * shape_rate_correction(scene, run_basis, l, src, xi, a)
     return a, ad
 
 
-def shape_rate_correction(scene, run_basis, l, n_source, xi_s, xi_r):
+def carry_state(scene, run_basis, src, l: float, U: float, xi_s, xid_s):
+    """(ξ, ξ̇) in run_basis of a state (ξ_s, ξ̇_s) given in the basis object src at length l and
+    axial speed U: the start's projection, for a state measured in another model (`axbeam mpc`'s
+    plant, whose basis has more modes and may have another tip)."""
+    xi_s, xid_s = np.asarray(xi_s, float), np.asarray(xid_s, float)
+    P = _projection(scene, run_basis, src, l)
+    a, ad = P @ xi_s, P @ xid_s
+    if scene.effects.shape_rate and U != 0:
+        ad = ad + U * shape_rate_correction(scene, run_basis, l, src, xi_s, a)
+    return a, ad
+
+
+def shape_rate_correction(scene, run_basis, l, src, xi_s, xi_r):
     """M_rr⁻¹ (⟨ψ_r, ∂_lψ_s⟩ ξ_s − ⟨ψ_r, ∂_lψ_r⟩ ξ_r): the ξ̇_r that carries the difference of the
-    two bases' shape-rate velocities (per unit U)."""
+    two bases' shape-rate velocities (per unit U); src: the source basis object."""
     M_L, J_L = effective_tip(scene)
-    src, rho = source_basis(scene, n_source), scene.beam.rho_A
+    rho = scene.beam.rho_A
     M_rr = mass_product(run_basis, run_basis, l, rho, M_L, J_L)
     rhs = mass_product(run_basis, src, l, rho, M_L, J_L, (0, 1)) @ xi_s
     if getattr(run_basis, "depends_on_l", True):
