@@ -128,8 +128,10 @@ class Model(Mapping):  # dataclass __eq__ (key, folder, manifest), not Mapping's
         """The static deflection xi_s = -K^-1 k(l, 0) at length l from the stiffness rows (affine in
         xi; gravity the constant part), as a CasADi expression: of l and coef when they are
         symbols (the optimal-control costs), a number for numbers (ca.evalf)."""
-        xi = ca.MX.sym("xi", self.n)
-        k = self["stiffness"](ca.vertcat(l, xi), coef)[1:]
+        sym = ca.SX if isinstance(coef, ca.SX) else ca.MX  # SX through the expanded function
+        xi = sym.sym("xi", self.n)
+        stiffness = self["stiffness"].expand() if sym is ca.SX else self["stiffness"]
+        k = stiffness(ca.vertcat(l, xi), coef)[1:]
         zero = ca.DM.zeros(self.n)
         return -ca.solve(ca.substitute(ca.jacobian(k, xi), xi, zero), ca.substitute(k, xi, zero))
 

@@ -32,7 +32,6 @@ from axbeam.runtime.system.coefficients import CoefficientTable
 
 __all__ = ["Shape", "Transcription", "parametric_table"]
 
-MAP = False  # True: the elements through Function.map (its derivatives made the C 7-9x larger)
 VIBRATION_REGULARISATION = 1e-6  # J/N²: the ∫F² weight beside ∫E_vib in objective "vibration"
 
 
@@ -47,73 +46,92 @@ def parametric_table(fm):
 
 @dataclass(frozen=True)
 class Shape:
-    """What the structure of the NLP depends on (and so the compiled solver): nothing else."""
+    """What the structure of the NLP depends on: the element (what is compiled) and the mesh."""
 
     model: str  # model key (basis, n, effects, generator)
     rows: int  # table rows
     table_degree: int  # padded Chebyshev degree
     intervals: int  # control intervals (u held on each)
-    elements: int  # collocation elements per control interval
+    elements: tuple  # collocation elements in each control interval (the mesh; an int: that many in each)
     degree: int  # collocation degree
     objective: str  # effort | time | vibration
     control: str  # zoh | linear
 
-    def digest(self) -> str:
-        return hashlib.sha256(repr(self).encode()).hexdigest()[:10]
+    def __post_init__(self):
+        if isinstance(self.elements, int):
+            object.__setattr__(self, "elements", (self.elements,) * self.intervals)
+        if len(self.elements) != self.intervals or min(self.elements) < 1:
+            raise ValueError(f"elements {self.elements!r} must give ≥ 1 element to each of {self.intervals} intervals")
+
+    def element_key(self) -> tuple:
+        """What the compiled element depends on: not the intervals or the mesh."""
+        return (self.model, self.rows, self.table_degree, self.degree, self.objective, self.control)
 
 
-class Transcription:
-    """The collocation NLP of one shape: nlp (x, p, f, g), the index of every part of x and g,
-    and the bounds and the guess from a problem's numbers (`bounds`, `guess`)."""
+class Element:
+    """One collocation element as functions of its own variables v (scaled): the node z0, the
+    collocation states Z (nz × degree), the next node (continuity), the control u and T, with
+    the parameters frac (the element's share of T), K (the coefficient table at the collocation
+    points: `table_points`) and the scales. Nothing in it depends on the mesh, so it is compiled
+    once per model and element shape and serves any number of elements (the NLP is assembled
+    from its values: `Transcription.functions`).
+
+    stage(v, frac, K, sz, su) -> (defects, next − z_end, tips, cost); jac -> the nonzeros of
+    d stage / dv (pattern `jac_sp`); hess(…, lam) -> the nonzeros of triu(∇²_v lamᵀ stage)
+    (`hess_sp`). The element is a scalar (SX) graph through the model's expanded mass, bias,
+    stiffness and damping rows (M q'' = (F, 0) − h − k − dD, as derive/emit.py's rhs_force; SX
+    cannot pass rhs_force's sparse LDLᵀ solve): its derivatives are 7-26x cheaper than the MX
+    graph's. The table enters as its value and first two l-derivatives at each collocation
+    point, a quadratic in l about that point's length, so the derivatives at the point are the
+    table's own and the 7 250-number Chebyshev table stays out of the scalar graph (which made
+    12 MB of C, 10 min of gcc)."""
 
     def __init__(self, fm, shape: Shape):
-        self.shape, self.n = shape, fm.n
-        n, N, d, m = fm.n, shape.intervals, shape.degree, shape.elements
-        E_ = N * m
-        model = fm.model
+        n, d, model, rows = fm.n, shape.degree, fm.model, shape.rows
         nx = 2 * n + 2
-        self.nx = nx
         linear = shape.control == "linear"
         nz = nx + 1 if linear else nx
-        self.nz = nz
-        P = ca.MX.sym("table", 2 + shape.rows * (shape.table_degree + 1))
-
-        def coef(l):
-            return CoefficientTable.casadi(l, P, shape.rows, shape.table_degree)
-
-        x, F = ca.MX.sym("x", nx), ca.MX.sym("F")
-        c = coef(x[0])
-        self.f = ca.Function("dynamics", [x, F, P], [model["rhs_force"](x, F, c)[0]], ["x", "F", "table"], ["xdot"])
-        self.tip = ca.Function("tip", [x, P], [model["tip"](x[: n + 1], c)], ["x", "table"], ["tip"])
-        qd = x[n + 1 :]
-        E = lambda q_, qd_: model["energy"](q_, qd_, c)[0]
-        calm = ca.vertcat(x[0], model.static_xi(x[0], c))
-        self.e_vib = ca.Function(
-            "vibration_energy",
-            [x, P],
-            [E(x[: n + 1], ca.vertcat(0, qd[1:])) - E(calm, ca.DM.zeros(n + 1))],
-            ["x", "table"],
-            ["E_vib"],
+        self.nz, self.ns, self.nv, self.rows = nz, nz + nz * d, 2 * nz + nz * d + 2, rows
+        self.nout = nz * d + nz + d + 1  # the stage's constraints, then its cost
+        self.nk = 3 * rows + 1  # per collocation point: l, coef, d coef/dl, d² coef/dl²
+        mass, bias, stiffness, damping, tip, energy = (
+            model[k].expand() for k in ("mass", "bias", "stiffness", "damping", "tip", "energy")
         )
+        K = ca.SX.sym("K", self.nk, d)
 
-        # one interval: (z0, u, Z, h, P) -> (defects, z_end, cost, tips)
+        def coef(l, j):  # the table's quadratic about the point's length K[0, j]
+            s = l - K[0, j]
+            return K[1 : rows + 1, j] + s * K[rows + 1 : 2 * rows + 1, j] + 0.5 * s**2 * K[2 * rows + 1 :, j]
+
+        def f(x, F, c):  # M q'' = (F, 0) − h − k − dD
+            q, qd = x[: n + 1], x[n + 1 :]
+            rhs = ca.vertcat(F, ca.SX.zeros(n)) - bias(q, qd, c) - stiffness(q, c) - damping(q, qd, c)[0]
+            return ca.vertcat(qd, ca.solve(mass(q, c), rhs))
+
+        def e_vib(x, c):
+            calm = ca.vertcat(x[0], model.static_xi(x[0], c))
+            still = ca.vertcat(0, x[n + 2 :])
+            return energy(x[: n + 1], still, c)[0] - energy(calm, ca.SX.zeros(n + 1), c)[0]
+
         tau = ca.collocation_points(d, "radau")
         C, D, B = ca.collocation_coeff(tau)
         self.tau = np.asarray(tau, float)
-        # scaled variables: z = sz ⊙ z̃, u = su ũ (sz, su parameters: scale())
-        z0s, us, Zsc, h = ca.MX.sym("z0", nz), ca.MX.sym("u"), ca.MX.sym("Z", nz, d), ca.MX.sym("h")
-        sz, su = ca.MX.sym("sz", nz), ca.MX.sym("su")
+        v, frac = ca.SX.sym("v", self.nv), ca.SX.sym("frac")
+        sz, su = ca.SX.sym("sz", nz), ca.SX.sym("su")
+        ns = self.ns
+        z0s, Zsc, nxt = v[:nz], ca.reshape(v[nz:ns], nz, d), v[ns : ns + nz]
+        us, h = v[ns + nz], v[ns + nz + 1] * frac
         z0, u, Z = z0s * sz, us * su, Zsc * ca.repmat(sz, 1, d)
         slopes = ca.mtimes(ca.horzcat(z0s, Zsc), C)  # h · dz̃/dt at the collocation points
         rates, tips, evib = [], [], []
         for j in range(d):
             zj = Z[:, j]
-            force = zj[nx] if linear else u
-            xdot = self.f(zj[:nx], force, P)
+            c = coef(zj[0], j)
+            xdot = f(zj[:nx], zj[nx] if linear else u, c)
             rates.append(ca.vertcat(xdot, u) if linear else xdot)
-            tips.append(self.tip(zj[:nx], P))
+            tips.append(tip(zj[: n + 1], c))
             if shape.objective == "vibration":
-                evib.append(self.e_vib(zj[:nx], P))
+                evib.append(e_vib(zj[:nx], c))
         defects = slopes - h * ca.horzcat(*rates) / ca.repmat(sz, 1, d)  # in units of each state's scale
         if linear:  # ∫F² of the line from F0 to F0 + u h, exactly
             F0 = z0[nx]
@@ -123,47 +141,126 @@ class Transcription:
             effort = h * u**2
         cost = {
             "effort": effort,
-            "time": ca.MX(0),
+            "time": ca.SX(0),
             "vibration": (h * ca.mtimes(ca.horzcat(*evib), ca.DM(B)) if evib else 0)
             + VIBRATION_REGULARISATION * effort,
         }[shape.objective]
-        interval = ca.Function(
-            "interval",
-            [z0s, us, Zsc, h, P, sz, su],
-            [ca.vec(defects), ca.mtimes(ca.horzcat(z0s, Zsc), D), cost, ca.vertcat(*tips)],
-            ["z0", "u", "Z", "h", "table", "sz", "su"],
-            ["defects", "z_end", "cost", "tips"],
-        )
-        self.interval = interval
+        z_end = ca.mtimes(ca.horzcat(z0s, Zsc), D)
+        out = ca.vertcat(ca.vec(defects), nxt - z_end, *tips, cost)
+        args = [v, frac, ca.vec(K), sz, su]
+        self.stage = ca.Function("el", args, [out])
+        J = ca.jacobian(out, v)
+        lam = ca.SX.sym("lam", self.nout)
+        H = ca.triu(ca.hessian(ca.dot(lam, out), v)[0])
+        self.jac_sp, self.hess_sp = J.sparsity(), H.sparsity()
+        self.jac = ca.Function("el_jac", args, [J.nz[:]])
+        self.hess = ca.Function("el_hess", [*args, lam], [H.nz[:]])
+        # the table at one length: (l, coef, d coef/dl, d² coef/dl²), Chebyshev recurrences (MX)
+        L, P = ca.MX.sym("l"), ca.MX.sym("table", 2 + rows * (shape.table_degree + 1))
+        value, slope = CoefficientTable.casadi(L, P, rows, shape.table_degree, d_l=True)
+        self.table_points = ca.Function("el_table", [L, P], [ca.vertcat(L, value, slope, ca.jacobian(slope, L))])
 
-        # the decision vector: element columns (z_e, vec Z_e), then z_N, the controls u_k (one
-        # per control interval of m elements), then T if free
-        ns = nz + nz * d
-        self.ns, self.elements = ns, E_
-        W = ca.MX.sym("W", ns, E_)
-        zN = ca.MX.sym("zN", nz)
-        Uc = ca.MX.sym("u", 1, N)
-        free = shape.objective == "time"
-        T = ca.MX.sym("T")
-        w = ca.vertcat(ca.vec(W), zN, Uc.T, T) if free else ca.vertcat(ca.vec(W), zN, Uc.T)
-        SZ, SU = ca.MX.sym("sz", nz), ca.MX.sym("su")
-        p = ca.vertcat(P, SZ, SU) if free else ca.vertcat(P, SZ, SU, T)
-        zs = W[:nz, :]
-        Zs = ca.reshape(W[nz:, :], nz, d * E_)  # horzcat(Z_0, …, Z_E-1)
-        us = ca.reshape(ca.repmat(Uc, m, 1), 1, E_)  # u_k on each of its m elements
-        h = T / E_
-        if MAP:
-            dfx, zend, costs, tipv = interval.map(E_)(zs, us, Zs, h, P, SZ, SU)
-        else:  # one call per element: derivative functions (and their sparsity) do not grow with E
-            parts = [interval(zs[:, e], us[e], Zs[:, e * d : (e + 1) * d], h, P, SZ, SU) for e in range(E_)]
-            dfx, zend, costs, tipv = (ca.horzcat(*[q[i] for q in parts]) for i in range(4))
-        after = ca.horzcat(zs[:, 1:], zN)
-        G = ca.vertcat(dfx, after - zend, tipv)  # per stage: nz·d defects, nz continuity, d tips
+    def functions(self) -> list:
+        return [self.stage, self.jac, self.hess, self.table_points]
+
+
+def _assembly(rows, cols, weights_len, positions, nrow, ncol):
+    """(sparsity, A): the global sparse matrix's pattern from the entries (rows, cols) and the
+    0/1 matrix A (pattern nonzeros × weights_len) that sums the local values at `positions`
+    into it (duplicates, e.g. a control shared by the elements of its interval, add up)."""
+    rows, cols, positions = (np.asarray(a, np.int64) for a in (rows, cols, positions))
+    key = cols * nrow + rows
+    unique, slot = np.unique(key, return_inverse=True)  # column-major order: CCS's
+    sp = ca.Sparsity.triplet(nrow, ncol, (unique % nrow).tolist(), (unique // nrow).tolist())
+    A = ca.DM.triplet(slot.tolist(), positions.tolist(), ca.DM.ones(len(slot)), len(unique), weights_len)
+    return sp, A
+
+
+class Transcription:
+    """The collocation NLP of one shape, assembled from one element's functions: the index of
+    every part of the decision vector x and of g, the bounds and the guess from a problem's
+    numbers (`bounds`, `guess`), and the NLP's functions from compiled or plain element
+    functions (`functions`)."""
+
+    def __init__(self, fm, shape: Shape, element: Element | None = None):
+        self.shape, self.n = shape, fm.n
+        self.element = element or Element(fm, shape)
+        el = self.element
+        N, d = shape.intervals, shape.degree
+        self.nx, self.nz, self.ns = 2 * fm.n + 2, el.nz, el.ns
+        nz, ns = self.nz, self.ns
+        counts = np.asarray(shape.elements)
+        E = int(counts.sum())
+        self.elements, self.counts = E, counts
+        self.interval_of = np.repeat(np.arange(N), counts)  # the control interval of each element
+        self.frac = np.concatenate([np.full(m, 1.0 / (N * m)) for m in counts])  # h_e / T
+        self.starts = np.r_[0.0, np.cumsum(self.frac)]
+        self.starts[-1] = 1.0
+        self.free = shape.objective == "time"
+        # the decision vector: element columns (z_e, vec Z_e), then z_N, the controls u_k, then T if free
+        self.nw = ns * E + nz + N + (1 if self.free else 0)
+        self.np = 2 + shape.rows * (shape.table_degree + 1) + nz + 1 + (0 if self.free else 1)
         self.ng_stage = nz * d + nz + d
-        f = T if free else ca.sum2(costs)
-        self.nlp = {"x": w, "p": p, "f": f, "g": ca.vec(G)}
-        self.nw, self.free = w.numel(), free
-        self.sym = {"W": W, "zN": zN, "T": T}
+        self.ng = self.ng_stage * E
+        # index of each element's variables v in vertcat(x, T): W column, next node, u, T
+        e = np.arange(E)
+        nxt = np.where(e[None, :] < E - 1, (e[None, :] + 1) * ns, ns * E) + np.arange(nz)[:, None]
+        own = e[None, :] * ns + np.arange(ns)[:, None]
+        self.cols = np.vstack([own, nxt, ns * E + nz + self.interval_of[None, :], np.full((1, E), self.nw)])
+
+    def _global(self, local_cols, e):
+        """Global column of the local variable indices at element e (−1: T when it is fixed)."""
+        g = self.cols[local_cols, e]
+        return np.where(g == self.nw, self.nw - 1 if self.free else -1, g)
+
+    def functions(self, stage, jac, hess, table_points):
+        """The NLP's functions from the element's (compiled or not): nlp (x, p) -> (f, g),
+        grad_f, jac_g, hess_lag (IPOPT's signatures), each a map over the elements plus a
+        constant sparse assembly, so their size does not grow with the mesh."""
+        E, el, nw, ng_st, d = self.elements, self.element, self.nw, self.ng_stage, self.shape.degree
+        x, p = ca.MX.sym("x", nw), ca.MX.sym("p", self.np)
+        nP = self.np - self.nz - 1 - (0 if self.free else 1)
+        P, SZ, SU = p[:nP], p[nP : nP + self.nz], p[nP + self.nz]
+        T = x[-1] if self.free else p[-1]
+        V = ca.reshape(ca.vertcat(x, T)[self.cols.ravel(order="F").tolist()], el.nv, E)
+        lengths = V[[self.nz * (1 + j) for j in range(d)], :] * SZ[0]  # l at the collocation points
+        K = table_points.map("map_table", "serial", d * E, [1], [])(ca.vec(lengths).T, P)
+        frac = ca.DM(self.frac).T
+        args = [V, frac, ca.reshape(K, el.nk * d, E), SZ, SU]
+        mapped = lambda fn: fn.map(f"map_{fn.name()}", "serial", E, [3, 4], [])  # noqa: E731  (scales: one for all)
+        out = mapped(stage)(*args)
+        g = ca.vec(out[:-1, :])
+        f = T if self.free else ca.sum2(out[-1, :])
+        fs = {"nlp": ca.Function("nlp", [x, p], [f, g], ["x", "p"], ["f", "g"])}
+        e_idx = np.repeat(np.arange(E), el.jac_sp.nnz())
+        r, c = (np.tile(np.asarray(a), E) for a in el.jac_sp.get_triplet())
+        pos = np.arange(el.jac_sp.nnz() * E)
+        gc = self._global(c, e_idx)
+        Jv = ca.vec(mapped(jac)(*args))
+        con, obj = (r < el.nout - 1) & (gc >= 0), (r == el.nout - 1) & (gc >= 0)
+        sp, A = _assembly(e_idx[con] * ng_st + r[con], gc[con], len(pos), pos[con], self.ng, nw)
+        fs["jac_g"] = ca.Function("jac_g", [x, p], [g, ca.MX(sp, ca.mtimes(A, Jv))], ["x", "p"], ["g", "jac_g_x"])
+        if self.free:
+            grad = ca.DM.zeros(nw)
+            grad[-1] = 1
+        else:
+            sp, A = _assembly(gc[obj], np.zeros(obj.sum()), len(pos), pos[obj], nw, 1)
+            grad = ca.densify(ca.MX(sp, ca.mtimes(A, Jv)))
+        fs["grad_f"] = ca.Function("grad_f", [x, p], [f, grad], ["x", "p"], ["f", "grad_f_x"])
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.ng)
+        lam = ca.vertcat(ca.reshape(lam_g, ng_st, E), ca.repmat(lam_f, 1, E))
+        Hv = ca.vec(mapped(hess)(*args, lam))
+        e_idx = np.repeat(np.arange(E), el.hess_sp.nnz())
+        i, j = (np.tile(np.asarray(a), E) for a in el.hess_sp.get_triplet())
+        gi, gj = self._global(i, e_idx), self._global(j, e_idx)
+        keep = (gi >= 0) & (gj >= 0)
+        lo, hi = np.minimum(gi, gj)[keep], np.maximum(gi, gj)[keep]
+        sp, A = _assembly(lo, hi, el.hess_sp.nnz() * E, np.arange(el.hess_sp.nnz() * E)[keep], nw, nw)
+        H = ca.MX(sp, ca.mtimes(A, Hv))
+        fs["hess_lag"] = ca.Function(
+            "hess_lag", [x, p, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]
+        )
+        return fs
 
     # ----------------------------------------------------------------------------------------------
     def set_scale(self, sz, su: float) -> None:
@@ -176,7 +273,7 @@ class Transcription:
 
     def layout(self, values: np.ndarray):
         """Split a decision vector (scaled, as the solver sees it) into physical nodes z
-        (nz × N+1), controls u (N), collocation states Z (nz × d × N), T (None if fixed)."""
+        (nz × E+1), controls u (N), collocation states Z (nz × d × E), T (None if fixed)."""
         N, d, nz, ns, E = self.shape.intervals, self.shape.degree, self.nz, self.ns, self.elements
         v = np.asarray(values, float).ravel()
         W = v[: ns * E].reshape(E, ns).T
@@ -200,12 +297,11 @@ class Transcription:
         return np.concatenate(parts)
 
     def times(self, T: float) -> np.ndarray:
-        """The collocation times (d × E) of a move of duration T (E elements)."""
-        E = self.elements
-        return (np.arange(E)[None, :] + self.tau[:, None]) * (T / E)
+        """The collocation times (d × E) of a move of duration T."""
+        return (self.starts[None, :-1] + self.element.tau[:, None] * self.frac[None, :]) * T
 
     def node_times(self, T: float) -> np.ndarray:
-        return np.linspace(0, T, self.elements + 1)
+        return self.starts * T
 
     # ----------------------------------------------------------------------------------------------
     def bounds(self, fm, x0, x1, limits: dict, ends=None, T_range=None):
@@ -269,15 +365,14 @@ class Transcription:
         N = self.shape.intervals
         t = np.linspace(0, T, N + 1)
         if self.shape.control == "linear":
-            return t, z[self.nx, :: self.shape.elements]
+            return t, z[self.nx, np.r_[0, np.cumsum(self.counts)]]
         return t, np.r_[u, u[-1]]
 
 
 # -------------------------------------------------------------------------------------------- solvers
-# IPOPT's options per Hessian choice; the compiled library depends on them (exact: nlp_hess_l)
 IPOPT = {"print_level": 0, "sb": "yes", "tol": 1e-8, "max_iter": 1000}
 HESSIANS = ("exact", "limited-memory")
-LIBRARY_FORMAT = "nlp+dependencies 1"  # what the compiled library holds (in its name's digest)
+LIBRARY_FORMAT = "element 1"  # what the compiled library holds (in its name's digest)
 
 
 class Progress(ca.Callback):
@@ -312,67 +407,48 @@ class Progress(ca.Callback):
         return [0]
 
 
-def solver_options(method: str, hessian: str) -> dict:
-    if method == "ipopt":
-        return {"print_time": False, "ipopt": {**IPOPT, "hessian_approximation": hessian}}
-    if method == "sqpmethod":
-        return {
-            "print_time": False,
-            "print_header": False,
-            "print_iteration": False,
-            "print_status": False,
-            "qpsol": "qrqp",
-            "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
-            "hessian_approximation": hessian,
-            "max_iter": 200,
-            "tol_pr": 1e-8,
-            "tol_du": 1e-8,
-        }
-    raise ValueError(f"unknown NLP method {method!r}")
+def solver_options(hessian: str) -> dict:
+    return {"print_time": False, "ipopt": {**IPOPT, "hessian_approximation": hessian}}
 
 
-def library_name(tr: Transcription, method: str, hessian: str) -> str:
-    """The cache name of the compiled NLP: a digest of its graph and of the solver options that
-    decide which derivative functions are generated."""
-    nlp = ca.Function("nlp", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["f"], tr.nlp["g"]])
-    text = nlp.serialize() + method + hessian + ca.__version__ + LIBRARY_FORMAT
+def library_name(tr: Transcription) -> str:
+    """The cache name of the compiled element: a digest of its functions' graphs (the mesh, the
+    intervals and every number of a problem are not in it)."""
+    text = "".join(f.serialize() for f in tr.element.functions()) + ca.__version__ + LIBRARY_FORMAT
     return f"ocp_{tr.shape.model.split('-')[-1]}_{hashlib.sha256(text.encode()).hexdigest()[:16]}"
 
 
-def solver(
-    tr: Transcription, method: str = "ipopt", hessian: str = "exact", compiled: bool = True, progress=None, say=None
-):
-    """The NLP solver of a transcription. compiled: its functions (objective, constraints, their
-    Jacobians, the Lagrangian's Hessian) generated as C once per shape and compiled into the cache
-    (axbeam/build.py); later calls, in this or another process, load the library and compile
-    nothing. progress(i): called once per iteration; say(text): told before a compile."""
+def solver(tr: Transcription, hessian: str = "exact", compiled: bool = True, progress=None, say=None):
+    """IPOPT on a transcription, its derivatives assembled from the element's (`functions`).
+    compiled: the element's functions (constraints, their Jacobian, the Hessian of their
+    Lagrangian) generated as C once per model and element shape and compiled into the cache
+    (axbeam/build.py); later calls, for any mesh, in this or another process, load the library
+    and compile nothing. progress(i): called once per iteration; say(text): told before a compile."""
     from axbeam.runtime.system.glue import build_library, cached_library
 
-    opts = solver_options(method, hessian)
+    opts = solver_options(hessian)
     if progress is not None:
-        cb = Progress(tr.nw, tr.nlp["g"].numel(), tr.nlp["p"].numel(), progress)
+        cb = Progress(tr.nw, tr.ng, tr.np, progress)
         opts = {**opts, "iteration_callback": cb}
         tr._callback = cb  # kept alive with the solver
-    if not compiled:
-        with interrupt.watched():
-            return ca.nlpsol("ocp", method, tr.nlp, opts)
-    name = library_name(tr, method, hessian)
-
-    lib = cached_library(name)
-    if lib is None:
-        if say is not None:
-            say(
-                f"compiling the NLP ({tr.nw} variables, {tr.nlp['g'].numel()} constraints) "
-                "into the cache, once per shape"
-            )
-        with interrupt.watched():  # the derivatives are built in one C++ call
-            plain = ca.nlpsol(name, method, tr.nlp, solver_options(method, hessian))
-            nlp = ca.Function("nlp", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["f"], tr.nlp["g"]], ["x", "p"], ["f", "g"])
-            functions = [nlp] + [plain.get_function(k) for k in plain.get_function()]
-        interrupt.check()
-        lib = build_library(name, functions)  # C in a scratch folder, gcc into the cache (a signal unwinds it)
+    parts = tr.element.functions()
+    if compiled:
+        name = library_name(tr)
+        lib = cached_library(name)
+        if lib is None:
+            if say is not None:
+                say(f"compiling the NLP's collocation element ({tr.element.nv} variables) into the cache, once")
+            interrupt.check()
+            lib = build_library(name, parts)  # C in a scratch folder, gcc into the cache (a signal unwinds it)
+        parts = [ca.external(f.name(), str(lib)) for f in parts]
+    fs = tr.functions(*parts)
+    # every derivative IPOPT takes is given; nlp_grad (for lam_p, which nothing reads) would
+    # differentiate the compiled element, which has no derivatives of its own
+    derivatives = {"jac_g": fs["jac_g"], "grad_f": fs["grad_f"], "no_nlp_grad": True, "calc_lam_p": False}
+    if hessian == "exact":
+        derivatives["hess_lag"] = fs["hess_lag"]
     with interrupt.watched():
-        return ca.nlpsol("ocp", method, str(lib), opts)
+        return ca.nlpsol("ocp", "ipopt", fs["nlp"], {**opts, **derivatives})
 
 
 def scales(n: int, nodes: np.ndarray, forces: np.ndarray, T: float, linear: bool):

@@ -240,7 +240,7 @@ def _solve_collocation(scene, fm, l0, l1, limits, progress, warm=None):
     data, rows, deg = C.parametric_table(fm)
     shape = C.Shape(fm.model.key, rows, deg, N, m, d, o.objective, "linear" if linear else "zoh")
     tr = C.Transcription(fm, shape)
-    ng = int(tr.nlp["g"].numel())
+    ng = tr.ng
     if tr.nw > LARGE_NLP:
         print(
             f"axbeam: a large NLP: {tr.nw} variables, {ng} constraints ({N} intervals × {m} elements of "
@@ -249,13 +249,13 @@ def _solve_collocation(scene, fm, l0, l1, limits, progress, warm=None):
         )
     x0, x1 = fm.static_state(l0), fm.static_state(l1)
     ends = _ends(scene, fm, x0, x1)
-    T_guess, state_at, force_at, guess = _guess(scene, fm, l0, l1, limits, ends, tr, N * m, linear)
+    T_guess, state_at, force_at, guess = _guess(scene, fm, l0, l1, limits, ends, tr, tr.elements, linear)
     w0 = tr.guess(state_at, force_at, T_guess) if warm is None else warm
     t_min = 2 * math.sqrt(_mass(scene) * abs(l1 - l0) / limits["F_max"]) if tr.free else 0.0
     lbx, ubx, lbg, ubg = tr.bounds(fm, x0, x1, limits, ends, (0.5 * t_min, o.T) if tr.free else None)
     t_build = time.perf_counter()
     notice = (lambda text: print(f"axbeam: {text}", file=sys.stderr)) if progress is not None else None  # noqa: E731
-    S = C.solver(tr, "ipopt", o.hessian, compiled=COMPILED, progress=progress, say=notice)
+    S = C.solver(tr, o.hessian, compiled=COMPILED, progress=progress, say=notice)
     build_s = time.perf_counter() - t_build
     sol, stats, wall = _solve_nlp(
         S, x0=w0, p=tr.parameters(data, None if tr.free else o.T), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
@@ -285,7 +285,7 @@ def _solve_collocation(scene, fm, l0, l1, limits, progress, warm=None):
             "scheme": "radau",
             "variables": tr.nw,
             "constraints": ng,
-            "library": C.library_name(tr, "ipopt", o.hessian) if COMPILED else None,
+            "library": C.library_name(tr) if COMPILED else None,
         },
         "ends": ends,
     }
