@@ -451,13 +451,18 @@ def solver(tr: Transcription, hessian: str = "exact", compiled: bool = True, pro
         return ca.nlpsol("ocp", "ipopt", fs["nlp"], {**opts, **derivatives})
 
 
-def scales(n: int, nodes: np.ndarray, forces: np.ndarray, T: float, linear: bool):
+def scales(n: int, nodes: np.ndarray, forces: np.ndarray, T: float, linear: bool, common_xi: bool = False):
     """Scales (sz, su) from a guess (nodes: nx × N+1 states, forces: F at the nodes): l, U and F
     by their largest values, ξ_i by its largest static value along the guess, ξ̇_i by ξ_i · 2π/T
-    (a quasi-static change over the move). Floors keep every scale positive."""
+    (a quasi-static change over the move). Floors keep every scale positive. common_xi: every
+    ξ_i by the largest of them (collocation: the higher modes' static values are 1e-4 of the
+    first's on the steel boom, where scaling each by its own gave the rigid guess scaled defects
+    of 1.6e3 through the modes' coupling, 0.14 with one scale)."""
     a = np.abs(nodes)
     l_s = a[0].max()
     xi = np.maximum(a[1 : n + 1].max(axis=1), 1e-9 * l_s)
+    if common_xi:
+        xi = np.full(n, xi.max())
     U_s = max(a[n + 1].max(), 1e-6 * l_s / T)
     F_s = max(np.abs(forces).max(), 1e-9)
     sz = np.r_[l_s, xi, U_s, xi * 2 * np.pi / T]

@@ -319,7 +319,7 @@ def _guess(scene, fm, l0, l1, limits, ends, tr, points: int, linear: bool):
     tn = np.linspace(0, T_guess, points + 1)
     nodes = np.array([state_at(t) for t in tn]).T
     forces = np.array([force_at(t) for t in tn])
-    tr.set_scale(*C.scales(fm.n, nodes, forces, T_guess, linear))
+    tr.set_scale(*C.scales(fm.n, nodes, forces, T_guess, linear, common_xi=isinstance(tr, C.Transcription)))
     guess = {"max_abs_F": float(np.abs(forces).max()), "max_abs_U": float(np.abs(nodes[fm.n + 1]).max()), "T": T_guess}
     guess["within_limits"] = all(
         limits.get(k) is None or v <= limits[k]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -212,3 +213,56 @@ def test_static_end_forces_hold_the_beam_at_rest(solved, tmp_path):
         moved[F] = float(np.abs(axbeam.simulate(s).l - 1.5).max())
     print("holding forces", hold, "drift", moved)
     assert moved[hold[1]] < 2e-11 and moved[0.0] > 2e-3, moved
+
+
+def test_assembled_derivatives_match_central_differences(tmp_path):
+    """The NLP's jac_g, grad_f and hess_lag are assembled from one element's compiled-once
+    functions by constant sparse matrices (no CasADi AD of the whole NLP): against central
+    differences of g, f and of the Lagrangian's gradient at a perturbed guess, on a graded mesh
+    (1 to 3 elements per interval: shared controls and unequal elements) with free T (objective
+    time: T in every element). Step 1e-6 relative: truncation ~ 1e-12·|d³|, rounding ~ 1e-16/1e-6
+    of the values, so 1e-6 of each matrix's largest entry is far above both; measured: J 6.7e-11,
+    grad 1.4e-11, H 1.3e-10 (relative). Planted: the table's quadratic without d²coef/dl² gives
+    H 1.29; an assembly that writes shared entries (a control over its interval's elements, T)
+    instead of adding them gives grad 2.0e-3; both fail."""
+    (tmp_path / "s.toml").write_text(SCENE)
+    scene = axbeam.load_scene(tmp_path / "s.toml", ["ocp.F_max=2.0"])
+    fm = ForceModel(scene, (0.5, 3.0))
+    data, rows, deg = C.parametric_table(fm)
+    mesh = (2, 1, 3, 1, 2, 1, 1, 2, 1, 3)
+    checked = {}
+    for objective in ("effort", "time"):
+        tr = C.Transcription(fm, C.Shape(fm.model.key, rows, deg, N, mesh, 3, objective, "linear"))
+        _, state_at, force_at, _ = O._guess(scene, fm, 1.0, 1.5, {"F_max": 2.0}, (0.0, 0.0), tr, tr.elements, True)
+        rng = np.random.default_rng(3)
+        w = tr.guess(state_at, force_at, T) * (1 + 0.05 * rng.standard_normal(tr.nw))
+        p = tr.parameters(data, None if tr.free else T)
+        fs = tr.functions(*tr.element.functions())
+        lam, sigma = rng.standard_normal(tr.ng), 0.7
+        J = np.asarray(ca.densify(fs["jac_g"](w, p)[1]))
+        grad = np.asarray(fs["grad_f"](w, p)[1]).ravel()
+        H = np.asarray(ca.densify(fs["hess_lag"](w, p, sigma, lam)))
+        assert np.allclose(H, np.triu(H)), "hess_lag is its upper triangle"
+        H = H + np.triu(H, 1).T
+
+        def g_f(v):
+            f, g = fs["nlp"](v, p)
+            return float(f), np.asarray(g).ravel()
+
+        def grad_lagrangian(v):
+            jac = np.asarray(ca.densify(fs["jac_g"](v, p)[1]))
+            return sigma * np.asarray(fs["grad_f"](v, p)[1]).ravel() + jac.T @ lam
+
+        err = {"J": 0.0, "grad": 0.0, "H": 0.0}
+        for c in [*rng.choice(tr.nw - 1, 30, replace=False), tr.nw - 1]:  # the last: T or a control
+            e = np.zeros(tr.nw)
+            e[c] = 1e-6 * max(1.0, abs(w[c]))
+            (fp, gp), (fm_, gm) = g_f(w + e), g_f(w - e)
+            err["J"] = max(err["J"], np.abs((gp - gm) / (2 * e[c]) - J[:, c]).max())
+            err["grad"] = max(err["grad"], abs((fp - fm_) / (2 * e[c]) - grad[c]))
+            dL = (grad_lagrangian(w + e) - grad_lagrangian(w - e)) / (2 * e[c])
+            err["H"] = max(err["H"], np.abs(dL - H[:, c]).max())
+        rel = {k: err[k] / max(np.abs(m).max(), 1e-300) for k, m in (("J", J), ("grad", grad), ("H", H))}
+        checked[objective] = rel
+        assert all(v < 1e-6 for v in rel.values()), (objective, rel)
+    print("assembled derivatives against central differences (relative):", checked)
