@@ -93,9 +93,9 @@ class _Controller:
         self.tr = C.Transcription(fm, shape)
         self.x1 = fm.static_state(l1)
         self.ends = force_ends(scene, fm, fm.static_state(l0), self.x1)
-        T_guess, state_at, force_at, _ = rigid_guess(scene, fm, l0, l1, limits, self.ends, self.tr, N * m, self.linear)
+        T_guess, state_at, force_at, _ = rigid_guess(scene, fm, l0, l1, limits, self.ends, self.tr, self.tr.elements, self.linear)
         self.warm = self.tr.guess(state_at, force_at, T_guess)
-        self.solver = C.solver(self.tr, "ipopt", o.hessian)
+        self.solver = C.solver(self.tr, o.hessian)
         self.last = None  # (t, T_left, z, u, Z) of the last good plan
 
     def plan(self, x, t_now: float, F_start: float | None):
