@@ -15,6 +15,7 @@ __all__ = ["mpc"]
 def mpc(args) -> int:
     """`axbeam mpc SCENE --out DIR [--set K=V ...] [--no-plots] [--quiet]`."""
     scene = load_scene(args.scene, args.set)
+    loop.check_problem(scene)
     loop.check_mpc_out(args.out, not args.no_plots)  # before any work
     bar = tqdm(desc="re-solves", unit="solve", file=sys.stderr, disable=args.quiet, leave=False)
 

@@ -418,15 +418,17 @@ def library_name(tr: Transcription) -> str:
     return f"ocp_{tr.shape.model.split('-')[-1]}_{hashlib.sha256(text.encode()).hexdigest()[:16]}"
 
 
-def solver(tr: Transcription, hessian: str = "exact", compiled: bool = True, progress=None, say=None):
+def solver(tr: Transcription, hessian: str = "exact", compiled: bool = True, progress=None, say=None, ipopt=None):
     """IPOPT on a transcription, its derivatives assembled from the element's (`functions`).
     compiled: the element's functions (constraints, their Jacobian, the Hessian of their
     Lagrangian) generated as C once per model and element shape and compiled into the cache
     (axbeam/build.py); later calls, for any mesh, in this or another process, load the library
-    and compile nothing. progress(i): called once per iteration; say(text): told before a compile."""
+    and compile nothing. progress(i): called once per iteration; say(text): told before a compile;
+    ipopt: IPOPT options over the defaults (`axbeam mpc`'s warm start)."""
     from axbeam.runtime.system.glue import build_library, cached_library
 
     opts = solver_options(hessian)
+    opts["ipopt"].update(ipopt or {})
     if progress is not None:
         cb = Progress(tr.nw, tr.ng, tr.np, progress)
         opts = {**opts, "iteration_callback": cb}

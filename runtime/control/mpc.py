@@ -43,7 +43,7 @@ from axbeam.runtime.integrate.backends import Tolerances, cvodes_integrator
 from axbeam.runtime.outputs.files import OutputFolder
 from axbeam.runtime.system.projection import carry_state
 
-__all__ = ["mpc", "plant_scene", "check_mpc_out", "MPC"]
+__all__ = ["mpc", "plant_scene", "check_problem", "check_mpc_out", "MPC"]
 
 # the output-folder rule (runtime/outputs/files.py): summary.json is the record of what it wrote
 MPC = OutputFolder("mpc", "summary.json", ("trajectory.csv", "summary.json", "mpc.png"))
@@ -79,6 +79,18 @@ def _plant_step(fm: ForceModel, tol: Tolerances) -> ca.Function:
     return cvodes_integrator("plant", {"x": x, "t": s, "p": p, "ode": ode}, 0.0, [1.0], tol)
 
 
+# IPOPT from a warm start: the shifted last plan is close to the new optimum, so start the barrier
+# small and keep the last multipliers (the cold first solve uses them too: mu 1e-5 from the rigid guess
+# measured as fast as the default)
+WARM_START = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-5,
+    "warm_start_bound_push": 1e-9,
+    "warm_start_mult_bound_push": 1e-9,
+    "max_iter": 300,
+}
+
+
 class _Controller:
     """The collocation NLP of the scene's [ocp] problem, built once: plan(x, T_left, F_start, warm)."""
 
@@ -93,10 +105,13 @@ class _Controller:
         self.tr = C.Transcription(fm, shape)
         self.x1 = fm.static_state(l1)
         self.ends = force_ends(scene, fm, fm.static_state(l0), self.x1)
-        T_guess, state_at, force_at, _ = rigid_guess(scene, fm, l0, l1, limits, self.ends, self.tr, self.tr.elements, self.linear)
+        T_guess, state_at, force_at, _ = rigid_guess(
+            scene, fm, l0, l1, limits, self.ends, self.tr, self.tr.elements, self.linear
+        )
         self.warm = self.tr.guess(state_at, force_at, T_guess)
-        self.solver = C.solver(self.tr, o.hessian)
+        self.solver = C.solver(self.tr, o.hessian, ipopt=WARM_START)
         self.last = None  # (t, T_left, z, u, Z) of the last good plan
+        self.duals = None  # its multipliers (lam_x, lam_g)
 
     def plan(self, x, t_now: float, F_start: float | None):
         """(t, F, stats, wall): the plan from state x at t_now to rest at T (t from t_now), started
@@ -107,12 +122,14 @@ class _Controller:
             ends = (F_start, self.ends[1] if self.ends is not None else None)
         lbx, ubx, lbg, ubg = tr.bounds(self.fm, x, self.x1, self.limits, ends)
         warm = self.warm if self.last is None else tr.guess(*self._shifted(t_now), T_left)
+        duals = {} if self.duals is None else {"lam_x0": self.duals[0], "lam_g0": self.duals[1]}
         sol, stats, wall = solve_nlp(
-            self.solver, x0=warm, p=tr.parameters(self.data, T_left), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
+            self.solver, x0=warm, p=tr.parameters(self.data, T_left), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **duals
         )
         z, u, Z, _ = tr.layout(sol["x"])
         if stats.get("success"):
             self.last = (t_now, T_left, z, u, Z)
+            self.duals = (sol["lam_x"], sol["lam_g"])
         t, F = tr.control_table(u, z, T_left)
         return np.asarray(t, float), np.asarray(F, float), stats, wall
 
@@ -145,9 +162,8 @@ def _force_on(t_plan, F_plan, linear: bool, a: float, b: float):
     return ts, F_plan[k]
 
 
-def mpc(scene, out=None, progress=None, plots: bool = True) -> dict:
-    """Run the closed loop; write trajectory.csv, summary.json (and mpc.png) into `out` if given.
-    Returns the summary."""
+def check_problem(scene) -> None:
+    """What the loop cannot take, refused in one line before any work."""
     o = scene.ocp
     if o is None:
         raise SceneError(f"{Path(scene.source).name} has no [ocp] table: `axbeam mpc` re-solves it (docs/scenes.md)")
@@ -155,6 +171,13 @@ def mpc(scene, out=None, progress=None, plots: bool = True) -> dict:
         raise SceneError("`axbeam mpc` with a rotating hub ([hub]) is not supported yet: remove [hub]")
     if o.objective == "time":
         raise SceneError('`axbeam mpc` needs a fixed end time: ocp.objective = "effort" or "vibration" (not "time")')
+
+
+def mpc(scene, out=None, progress=None, plots: bool = True) -> dict:
+    """Run the closed loop; write trajectory.csv, summary.json (and mpc.png) into `out` if given.
+    Returns the summary."""
+    check_problem(scene)
+    o = scene.ocp
     if out is not None:
         check_mpc_out(out, plots)
     l0, l1, T = start_length(scene), o.l_end, o.T
