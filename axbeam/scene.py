@@ -92,6 +92,8 @@ SCHEMA: dict[str, dict[str, str]] = {
         "motion": "str",
         "theta": "expr",
         "torque": "expr",
+        "torque_table": "str",
+        "torque_interp": "str",
         "theta_init": "float",
         "omega_init": "float",
         "J_h": "float",
@@ -347,6 +349,20 @@ KEY_DOCS: dict[str, KeyDoc] = {
         "the hub angle θ(t): 0 puts the beam along +X, π/2 stands it up against gravity (−Y), −π/2 hangs it",
     ),
     "hub.torque": KeyDoc("required (torque)", "N m", "expression in t", "the torque τ(t) on the hub"),
+    "hub.torque_table": KeyDoc(
+        "not set",
+        "s, N m",
+        "CSV file as motion.F_table's, with the header line `t,tau` (or a wider one naming tau: optimize's "
+        "control.csv); not with hub.torque",
+        "instead of hub.torque: the torque as a table, interpolated as hub.torque_interp says (data: a new "
+        "table of the same size compiles nothing)",
+    ),
+    "hub.torque_interp": KeyDoc(
+        "linear",
+        "-",
+        " \\| ".join(INTERP),
+        "how hub.torque_table is read between rows: linear, or zoh (τ_k holds on [t_k, t_k+1))",
+    ),
     "hub.theta_init": KeyDoc("0", "rad", "any number (torque only)", "θ(0) of a torque-driven hub"),
     "hub.omega_init": KeyDoc("0", "rad/s", "any number (torque only)", "θ̇(0) of a torque-driven hub"),
     "hub.J_h": KeyDoc("0", "kg m²", ">= 0", "the hub's rotary inertia J_h"),
@@ -745,7 +761,8 @@ class Hub:
     def keys(self) -> dict:
         out: dict = {"motion": self.motion, "J_h": self.J_h, "r_h": self.r_h}
         if self.motion == "torque":
-            out.update(torque=self._expr("torque").text, theta_init=self.theta_init, omega_init=self.omega_init)
+            out.update(_table_keys("torque", self._expr("torque"), "torque_interp"))
+            out.update(theta_init=self.theta_init, omega_init=self.omega_init)
         else:
             out.update(theta=self._expr("theta").text)
         return out
@@ -826,9 +843,9 @@ class Scene:
             "modes": vars(self.modes).copy(),
             "effects": vars(self.effects).copy(),
             "motion": (
-                {"axial": m.axial, **_motion_keys("l", m.l)}
+                {"axial": m.axial, **_table_keys("l", m.l, None)}
                 if m.axial == "prescribed"
-                else {"axial": m.axial, **_motion_keys("F", m.F), "l_init": m.l_init, "U_init": m.U_init}
+                else {"axial": m.axial, **_table_keys("F", m.F, "F_interp"), "l_init": m.l_init, "U_init": m.U_init}
             ),
             "initial": {
                 "xi": list(self.initial.xi),
@@ -1433,15 +1450,20 @@ def _hub(r: _Reader, beam: Beam) -> Hub | None:
     used = {
         "fixed": ("hub.theta",),
         "prescribed": ("hub.theta",),
-        "torque": ("hub.torque", "hub.theta_init", "hub.omega_init"),
+        "torque": ("hub.torque", "hub.torque_table", "hub.torque_interp", "hub.theta_init", "hub.omega_init"),
     }
-    for key in ("hub.theta", "hub.torque", "hub.theta_init", "hub.omega_init"):
+    keys = ("hub.theta", "hub.torque", "hub.torque_table", "hub.torque_interp", "hub.theta_init", "hub.omega_init")
+    for key in keys:
         if key not in used[motion] and r.has(key):
             r.fail(key, f"`{key}` does not apply to hub.motion = {motion!r} (it uses {', '.join(used[motion])})")
-    grid = numpy.linspace(0.0, float(r.get("time.t_end", 1.0)), 2001)
+    t_end = float(r.get("time.t_end", 1.0))
+    grid = numpy.linspace(0.0, t_end, 2001)
     theta = torque = None
     if motion == "torque":
-        torque = r.get("hub.torque")
+        if r.has("hub.torque_interp") and not r.has("hub.torque_table"):
+            r.fail("hub.torque_interp", "`hub.torque_interp` applies to `hub.torque_table` only (not given)")
+        interp = r.choice("hub.torque_interp", INTERP, "linear") if r.has("hub.torque_table") else "linear"
+        torque = _expression_or_table(r, "hub.torque", "hub.torque_table", "tau", interp, t_end)
         with numpy.errstate(all="ignore"):
             taus = numpy.broadcast_to(numpy.asarray(torque(grid, numpy), float), grid.shape)
         if not numpy.all(numpy.isfinite(taus)):
@@ -1525,16 +1547,17 @@ def hub_warning(scene: "Scene") -> str | None:
     return None
 
 
-def _motion_keys(name: str, f) -> dict:
-    """The scene keys of motion.l / motion.F: the expression's text, or the table's file and interpolation."""
+def _table_keys(name: str, f, interp: str | None) -> dict:
+    """The scene keys of motion.l / motion.F / hub.torque: the expression's text, or the table's file
+    and interpolation (its key interp; None: a spline, which has no choice)."""
     if isinstance(f, Tabulated):
-        return {f"{name}_table": str(f.path), **({"F_interp": f.kind} if name == "F" else {})}
+        return {f"{name}_table": str(f.path), **({interp: f.kind} if interp else {})}
     return {name: f.text}
 
 
-def _expression_or_table(r: _Reader, name: str, t_end: float):
-    """motion.l or motion.F: the expression, or the table named by motion.l_table / F_table."""
-    key, table = f"motion.{name}", f"motion.{name}_table"
+def _expression_or_table(r: _Reader, key: str, table: str, column: str, kind: str, t_end: float):
+    """An expression key (motion.l, motion.F, hub.torque), or the table that replaces it (key_table:
+    its `column`, read as `kind`)."""
     given = [k for k in (key, table) if r.has(k)]
     if len(given) == 2:
         # an override of one replaces the other written in the file; both in one place is an error
@@ -1546,10 +1569,9 @@ def _expression_or_table(r: _Reader, name: str, t_end: float):
         if not r.has(key):
             r.fail(key, f"`{key}` is required (missing; or give `{table}`)")
         return r.get(key)
-    kind = "spline" if name == "l" else r.choice("motion.F_interp", INTERP, "linear")
     folder = Path(r.source).parent if r.source != "<dict>" else Path.cwd()
     try:
-        return load_tabulated(r.get(table), table, name, kind, folder, t_end)
+        return load_tabulated(r.get(table), table, column, kind, folder, t_end)
     except SceneError as exc:
         r.fail(table, str(exc))
 
@@ -1629,7 +1651,7 @@ def _motion(r: _Reader, l0: float, time: Time) -> tuple[Motion, float]:
         r.fail("motion.F_interp", "`motion.F_interp` applies to `motion.F_table` only (not given)")
     grid = check_grid(time)
     if axial == "prescribed":
-        l = _expression_or_table(r, "l", time.t_end)
+        l = _expression_or_table(r, "motion.l", "motion.l_table", "l", "spline", time.t_end)
         checked = (l.text, grid.size, time.t_end, l0) if isinstance(l, Expression) else None
         if checked in _CHECKED_LENGTHS:  # passed before: simulate(scene, rtol=...) re-builds the scene
             return Motion(axial=axial, l=l, F=None, l_init=None, U_init=0.0), _CHECKED_LENGTHS[checked]
@@ -1685,7 +1707,8 @@ def _motion(r: _Reader, l0: float, time: Time) -> tuple[Motion, float]:
         if checked is not None and len(_CHECKED_LENGTHS) < 256:
             _CHECKED_LENGTHS[checked] = l_min
         return Motion(axial=axial, l=l, F=None, l_init=None, U_init=0.0), l_min
-    F = _expression_or_table(r, "F", time.t_end)
+    F_kind = r.choice("motion.F_interp", INTERP, "linear") if r.has("motion.F_table") else "linear"
+    F = _expression_or_table(r, "motion.F", "motion.F_table", "F", F_kind, time.t_end)
     with numpy.errstate(all="ignore"):
         forces = numpy.broadcast_to(F(grid, numpy), grid.shape)
     bad = ~numpy.isfinite(forces)

@@ -1,4 +1,5 @@
-"""Tabulated motion: `[motion] F_table = "file.csv"` (t,F) and `l_table` (t,l) as functions of t.
+"""Tabulated drives: `[motion] F_table = "file.csv"` (t,F), `l_table` (t,l) and `[hub] torque_table`
+(t,tau) as functions of t (a wider CSV is read for its named column: optimize's control.csv t,F,tau).
 
 A `Tabulated` is called like an `Expression` (`f(t, lib=numpy)` or with a casadi MX `t`), and
 the runtime's glue uses `symbolic(t, p)` with the table as data in its parameter vector
@@ -156,7 +157,8 @@ class Tabulated:
 
 
 def read_table(path: Path, key: str, column: str) -> tuple[numpy.ndarray, numpy.ndarray]:
-    """The columns t and `column` of a CSV file, checked; a SceneError (one line, naming `key`)
+    """The columns t and `column` of a CSV file (header t,column, or a wider one naming column once:
+    the others are not read), checked; a SceneError (one line, naming `key`)
     when the file is missing, too large, has another header, a non-number, a non-finite value,
     fewer than 2 rows or times that do not strictly increase."""
     header = f"t,{column}"
@@ -176,11 +178,15 @@ def read_table(path: Path, key: str, column: str) -> tuple[numpy.ndarray, numpy.
     except UnicodeDecodeError:
         raise SceneError(f"`{key}`: {path.name} is not a UTF-8 text file (a CSV with header {header!r})") from None
     first, _, body = text.partition("\n")
-    if first.strip().replace(" ", "") != header:
+    names = first.strip().replace(" ", "").split(",")
+    # t,column, or a wider table naming column once after t (optimize's control.csv t,F,tau)
+    if names[0] != "t" or names.count(column) != 1:
         raise SceneError(
-            f"`{key}`: {path} must start with the header line {header!r} "
-            f"(its first line is something else; the file's contents are not shown)"
+            f"`{key}`: {path} must start with the header line {header!r} (or a wider one that starts with t and "
+            f"names {column!r} once; its first line is something else; the file's contents are not shown)"
         )
+    width, use = len(names), names.index(column)
+    count, cols = ("two", f"t,{column}") if width == 2 else (str(width), "(its header's columns)")  # no file text shown
     if body.count("\n") > MAX_TABLE_ROWS:
         raise SceneError(f"`{key}`: {path.name} has more than {MAX_TABLE_ROWS} rows, the most a table may have")
     try:
@@ -188,12 +194,13 @@ def read_table(path: Path, key: str, column: str) -> tuple[numpy.ndarray, numpy.
     except ValueError as exc:
         found = re.search(r"at row (\d+)", str(exc))  # numpy's message quotes the text: only the row
         where = f" (row {int(found.group(1)) + 1} is not)" if found else ""
-        raise SceneError(f"`{key}`: {path} must hold two numbers per row, t,{column}{where}") from None
-    if data.shape[0] < 2 or data.shape[1] != 2:
+        raise SceneError(f"`{key}`: {path} must hold {count} numbers per row, {cols}{where}") from None
+    if data.shape[0] < 2 or data.shape[1] != width:
         raise SceneError(
-            f"`{key}`: {path.name} must hold at least 2 rows of two numbers t,{column} "
+            f"`{key}`: {path.name} must hold at least 2 rows of {count} numbers {cols} "
             f"(got {data.shape[0]} rows of {data.shape[1] if data.size else 0})"
         )
+    data = data[:, [0, use]]
     bad = ~numpy.isfinite(data)
     if bad.any():
         row = int(bad.any(axis=1).argmax())

@@ -180,8 +180,9 @@ def output_names(scene) -> list[str]:
 def _motion_function(prefix: str, scene) -> ca.Function:
     from axbeam.tables import Tabulated
 
-    tabulated = isinstance(scene.motion.l if scene.motion.axial == "prescribed" else scene.motion.F, Tabulated)
-    S = ca.MX if tabulated else ca.SX  # a table (motion.l_table / F_table) indexes by MX only
+    axial = scene.motion.l if scene.motion.axial == "prescribed" else scene.motion.F
+    drives = (axial, getattr(scene.hub, "torque", None))
+    S = ca.MX if any(isinstance(f, Tabulated) for f in drives) else ca.SX  # a table (l, F, τ) indexes by MX only
     t = S.sym("t")
     lift = lambda v: v if isinstance(v, S) else S(v)
     if scene.motion.axial == "prescribed":

@@ -258,11 +258,6 @@ class Problem:
         self.prescribed = scene.motion.axial == "prescribed"
         self.hub = scene.hub is not None and scene.effects.hub_rotation  # runtime/system/hub.py
         self.layout = StateLayout(self.n, not self.prescribed, spin=self.hub and scene.hub.motion == "torque")
-        if self.hub and self.motion_table is not None:
-            raise SceneError(
-                "a rotating hub ([hub]) with `motion.l_table` / `motion.F_table` is not supported yet: "
-                "give motion.l or motion.F as an expression"
-            )
         self.t_out = np.linspace(0.0, scene.time.t_end, int(round(scene.time.t_end / scene.time.dt_out)) + 1)
         a, b = self.l_range = l_range or self.length_range()  # checked before the model is built
         self.model = model or ensure_model(scene_spec(scene), log=log)
@@ -330,8 +325,8 @@ class Problem:
         self.params = self.table.data(rows, D)
         if not self.prescribed:
             self.params = np.r_[0.0, self.params]
-        if self.motion_table is not None:
-            self.params = np.r_[self.params, self.motion_table.params()]
+        for tabulated in self.drive_tables:  # a tabulated l or F, then a tabulated torque
+            self.params = np.r_[self.params, tabulated.params()]
         if self.hub:  # the hub's numbers are data too
             self.params = np.r_[self.params, self.scene.hub.r_h, self.scene.hub.J_h, self.scene.hub.angle0]
         self.ops = {
@@ -359,9 +354,10 @@ class Problem:
         # a tabulated motion's glue depends on its kind and size only (its values are data in p)
         shape = None if self.motion_table is None else (self.motion_table.kind, self.motion_table.params().size)
         key = (self.model.key, self.prescribed, motion.text if shape is None else shape, D, name)
-        if self.hub:  # the hub's motion is compiled in as the axial one is (a fixed angle is data)
-            hub = self.scene.hub
-            key += ("fixed" if hub.motion == "fixed" else repr(hub.theta or hub.torque),)
+        if self.hub:  # the hub's motion is compiled in as the axial one is (a fixed angle, a table are data)
+            hub, tau = self.scene.hub, self.hub_table
+            spin = repr(hub.theta or hub.torque) if tau is None else (tau.kind, tau.params().size)
+            key += ("fixed" if hub.motion == "fixed" else spin,)
         if key not in _GLUES:
             if name:
                 rows, tag = self.model.n_dynamics, self.model.key.rsplit("-", 1)[-1]
@@ -444,6 +440,19 @@ class Problem:
 
         f = self.scene.motion.l if self.prescribed else self.scene.motion.F
         return f if isinstance(f, Tabulated) else None
+
+    @property
+    def hub_table(self):
+        """A torque-driven hub's hub.torque_table (axbeam.tables.Tabulated), or None."""
+        from axbeam.tables import Tabulated
+
+        tau = self.scene.hub.torque if self.hub else None
+        return tau if isinstance(tau, Tabulated) else None
+
+    @property
+    def drive_tables(self) -> list:
+        """The tabulated drives, in the order their data follow the table's in the glue's parameters."""
+        return [tb for tb in (self.motion_table, self.hub_table) if tb is not None]
 
     def motion(self, t):
         """l, U, dU/dt of a prescribed motion at the times t (exact derivatives of the expression,

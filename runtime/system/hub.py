@@ -109,26 +109,30 @@ def glue(problem, D: int, probe_rows: int | None = None):
     h = hub_states(scene)
     t = ca.MX.sym("t")
     size = 2 + rows * (D + 1)
+    tables = problem.drive_tables  # their data sit between the table's and the hub's numbers
+    extra = sum(tb.params().size for tb in tables)
     if problem.prescribed:
-        p = ca.MX.sym("p", size + 3)
+        p = ca.MX.sym("p", size + extra + 3)
         data, clock = p[:size], t
-        l = scene.motion.l(t, ca)
+        drive = _drives(p, tables, extra)
+        l = drive(scene.motion.l, t)
         l, U, Udot = kinematics(l, t)
         x = ca.MX.sym("x", 2 * n + h + 2)
         k = 2 * n
         coef = ca.vertcat(CoefficientTable.casadi(l, data, rows, D), pad)
         axial = {"Udot": Udot}
     else:
-        p = ca.MX.sym("p", 1 + size + 3)
+        p = ca.MX.sym("p", 1 + size + extra + 3)
         data, clock = p[1 : 1 + size], t + p[0]
+        drive = _drives(p, tables, extra)
         x = ca.MX.sym("x", 2 * n + h + 4)
         l, U, k = x[0], x[n + 1], 2 * n + 2
         coef = ca.vertcat(CoefficientTable.casadi(l, data, rows, D), pad)
-        axial = {"F": scene.motion.F(clock, ca) + 0 * t}
+        axial = {"F": drive(scene.motion.F, clock) + 0 * t}
     par = p[p.numel() - 3 : p.numel() - 1]  # (r_h, J_h, theta of a fixed hub): data, as the table
     if torque:
         theta, Om = x[k], x[k + 1]
-        spin = {"tau": scene.hub.torque(clock, ca) + 0 * t}
+        spin = {"tau": drive(scene.hub.torque, clock) + 0 * t}
     elif scene.hub.motion == "fixed":
         theta, Om, spin = p[p.numel() - 1], 0, {"Omd": 0}
     else:
@@ -140,6 +144,19 @@ def glue(problem, D: int, probe_rows: int | None = None):
     if probe_rows is not None:
         return ca.Function("probe", [t, x, p], [xdot, jac])
     return (t, x, z, p, u), xdot, jac
+
+
+def _drives(p, tables: list, extra: int):
+    """drive(f, t): a drive f (motion.l, motion.F, hub.torque) at CasADi time t, an expression
+    compiled in or a table read from its data in p (tables in order, extra numbers before the hub's 3)."""
+    start, at = p.numel() - 3 - extra, {}
+    for tb in tables:
+        at[id(tb)], start = p[start : start + tb.params().size], start + tb.params().size
+
+    def drive(f, t):
+        return f.symbolic(t, at[id(f)]) if id(f) in at else f(t, ca)
+
+    return drive
 
 
 def _unpack(problem, x):
@@ -223,7 +240,8 @@ def _points(problem, t, X) -> tuple:
     coef = np.atleast_2d(problem.table(np.asarray(l, float))).T
     par = np.array([problem.scene.hub.r_h, problem.scene.hub.J_h], float)
     s = problem.scene
-    key = (problem.model.key, problem.prescribed, repr(s.motion.l or s.motion.F), tuple(sorted(s.hub.keys().items())))
+    # the drives themselves (a table by its data: it is compiled into the output function)
+    key = (problem.model.key, problem.prescribed, s.motion.l or s.motion.F, s.hub.motion, s.hub.theta, s.hub.torque)
     if key not in _POINTS:
         if len(_POINTS) > 64:
             _POINTS.clear()

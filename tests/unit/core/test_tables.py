@@ -128,3 +128,50 @@ def test_table_limits_and_rules(tmp_path, monkeypatch):
     write(tmp_path / "l.csv", "l", np.linspace(0, 4, 5), [2.5, 2, 1.5, 4, 0.5])
     with pytest.raises(SceneError, match="motion.l_table.*must stay in"):
         axbeam.load_scene(RETRACT, [f"motion.l_table={tmp_path / 'l.csv'}"])
+
+
+HUB = ["hub.motion=torque", "hub.J_h=0.3"]  # a torque-driven hub on the force-driven beam
+
+
+def test_hub_torque_table_rules_and_round_trip(tmp_path):
+    """hub.torque_table (issue 25) follows motion.F_table's rules: one of the pair, its interpolation
+    only with it, only for a torque-driven hub; a wide t,F,tau table serves both; to_dict round-trips."""
+    t = np.array([0.0, 0.5, 1.0])
+    csv = tmp_path / "control.csv"
+    np.savetxt(csv, np.c_[t, [0.1, 0.2, 0.3], [1.0, -1.0, 2.0]], delimiter=",", header="t,F,tau", comments="")
+    both = BASE + HUB + [f"motion.F_table={csv}", f"hub.torque_table={csv}"]
+    scene = axbeam.load_scene(FORCE, both)
+    assert scene.motion.F(0.25) == pytest.approx(0.15) and scene.hub.torque(0.25) == pytest.approx(0.0)
+    zoh = axbeam.load_scene(FORCE, both + ["hub.torque_interp=zoh"])
+    assert zoh.hub.torque(0.75) == -1.0 and zoh.motion.F(0.75) == pytest.approx(0.25)  # F stays linear
+    again = axbeam.scene_from_dict(zoh.to_dict())
+    assert again.hub.torque == zoh.hub.torque and again.to_dict()["hub"]["torque_interp"] == "zoh"
+    for sets, needle in [
+        ([f"hub.torque_table={csv}", "hub.torque=1"], "both given"),
+        (["hub.torque=1", "hub.torque_interp=zoh"], "applies to `hub.torque_table` only"),
+        ([f"hub.torque_table={csv}", "hub.torque_interp=cubic"], "torque_interp` must be one of linear | zoh"),
+        ([f"hub.torque_table={tmp_path / 'missing.csv'}"], "file not found"),
+    ]:
+        with pytest.raises(SceneError, match="hub.torque") as exc:
+            axbeam.load_scene(FORCE, BASE + HUB + sets)
+        assert needle in str(exc.value) and "\n" not in str(exc.value), str(exc.value)
+    with pytest.raises(SceneError, match="hub.torque_table` does not apply"):
+        axbeam.load_scene(FORCE, BASE + ["hub.motion=prescribed", "hub.theta=t", f"hub.torque_table={csv}"])
+
+
+@pytest.mark.parametrize(
+    "rows, needle",
+    [
+        ("t,F,F\n0,1,1\n1,1,1\n", "header line 't,F'"),  # named twice: which one is meant
+        ("F,t\n0,1\n1,1\n", "header line 't,F'"),  # t first
+        ("t,F,tau\n0,1\n1,1\n", "at least 2 rows of 3 numbers"),
+        ("t,tau,F\n0,1,x\n1,1,1\n", "3 numbers per row"),
+    ],
+)
+def test_wide_tables_are_read_for_their_column_or_refused(tmp_path, rows, needle):
+    (tmp_path / "F.csv").write_text(rows)
+    with pytest.raises(SceneError, match="motion.F_table") as exc:
+        axbeam.load_scene(FORCE, BASE + [f"motion.F_table={tmp_path / 'F.csv'}"])
+    assert needle in str(exc.value) and "\n" not in str(exc.value), str(exc.value)
+    (tmp_path / "G.csv").write_text("t,tau,F\n0,nan,1\n1,nan,3\n")  # only F's column is read (and checked)
+    assert axbeam.load_scene(FORCE, BASE + [f"motion.F_table={tmp_path / 'G.csv'}"]).motion.F(0.5) == 2.0
