@@ -102,8 +102,8 @@ class Result:
     @property
     def tip_static(self) -> np.ndarray | None:
         """Static tip deflection at each output length [m] (runtime/outputs/loads.py static_tip; with
-        a hub at the angle and rate of the moment, runtime/system/hub.py): tip - tip_static is the
-        vibration about the quasi-static shape."""
+        a hub at the angle, rate and axial speed of the moment, as initial.static, runtime/system/hub.py):
+        tip - tip_static is the vibration about the quasi-static shape."""
         if self._static is None and self.problem is not None:
             from axbeam.runtime.outputs.loads import static_tip
             from axbeam.runtime.system import hub
@@ -113,7 +113,8 @@ class Result:
             if self.problem.hub:  # at the hub's angle and rate too (runtime/system/hub.py)
                 ok &= np.isfinite(self.theta) & np.isfinite(self.omega)
                 if ok.any():
-                    self._static[ok] = hub.static_tip(self.problem, self.l[ok], self.theta[ok], self.omega[ok])
+                    args = self.l[ok], self.theta[ok], self.omega[ok], self.U[ok]
+                    self._static[ok] = hub.static_tip(self.problem, *args)
             elif ok.any():
                 self._static[ok] = static_tip(self.problem, self.l[ok])
         return self._static

@@ -68,7 +68,8 @@ COLUMNS = (
         "tip_static",
         "m",
         "static tip deflection at the instantaneous length l(t) (0 without gravity): tip − tip_static is the "
-        "vibration; with [hub] at rest relative to the hub at θ(t), θ̇(t) (gravity along the beam included)",
+        "vibration; with [hub] at rest relative to the hub at θ(t), θ̇(t), U(t) (gravity along the beam and the "
+        "Coriolis load 2θ̇U included; initial.static's state)",
     ),
     (
         "sigma_root",

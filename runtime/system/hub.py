@@ -292,17 +292,18 @@ def static_xi(problem, l: float, U: float, theta: float, Om: float) -> np.ndarra
     return np.asarray(_static_function(problem)(problem.table(l), U, theta, Om, par)[0]).ravel()
 
 
-def static_tip(problem, l, theta, Om) -> np.ndarray:
-    """tip_static with a hub [m]: the tip at rest relative to the hub at each length l, angle theta
-    and rate Om (the length held: U = 0): gravity across (g cos θ) and along the beam (g sin θ, whose
-    compression softens and tension stiffens), the centripetal tension of a steady Om."""
+def static_tip(problem, l, theta, Om, U=0.0) -> np.ndarray:
+    """tip_static with a hub [m]: the tip at rest relative to the hub at each length l, angle theta,
+    rate Om and axial speed U, the state initial.static starts from (static_xi): gravity across
+    (g cos θ) and along the beam (g sin θ, whose compression softens and tension stiffens), the
+    centripetal tension of a steady Om and the Coriolis load 2 Om U of the sliding beam."""
     l = np.asarray(l, float)
-    if not problem.scene.effects.gravity:
-        return np.zeros_like(l)
+    row = lambda v: np.broadcast_to(np.asarray(v, float), l.shape)[None, :]  # noqa: E731
+    if not problem.scene.effects.gravity and not np.any(row(Om) * row(U)):
+        return np.zeros_like(l)  # no load across the beam
     coef = np.atleast_2d(problem.table(l)).T
     par = np.array([problem.scene.hub.r_h, problem.scene.hub.J_h], float)[:, None]
-    row = lambda v: np.broadcast_to(np.asarray(v, float), l.shape)[None, :]
-    args = [coef, np.zeros((1, l.size)), row(theta), row(Om), par]
+    args = [coef, row(U), row(theta), row(Om), par]
     return map_chunks(_static_function(problem), args, l.size)[1].ravel()
 
 

@@ -84,3 +84,18 @@ def test_a_length_table_on_a_slewing_hub_gives_the_expressions_run(tmp_path):
     # measured 6.5e-9 at the shipped rtol 1e-10 (3.5e-10 at 1e-12: integration error where the spline's
     # dU/dt kinks at each knot, not a modelling one; the expression's run 5.8e-13)
     assert b.energy_error < 1e-7, b.energy_error
+
+
+def test_tip_static_with_a_hub_is_the_static_start_while_sliding_and_spinning():
+    """tip_static and initial.static are one definition (at rest relative to the hub at l, θ, θ̇ and
+    U): from the static start of a beam sliding out at 0.3 m/s on a hub spinning at 0.5 rad/s,
+    tip_static(0) is tip(0) to rounding (the solve's: 1e-12 of the tip), and it differs from the
+    sag with the length held by the Coriolis load 2ρA θ̇ U (U = 0 before: the two disagreed)."""
+    from axbeam.runtime.system.hub import static_tip
+
+    r = spin(f"hub.torque={TAU}", f"motion.F={F}", "initial.static=true", "initial.xi=[0]", "motion.U_init=0.3")
+    assert r.success, r.message
+    assert abs(r.tip_static[0] - r.tip[0]) < 1e-12 * abs(r.tip[0])
+    held = static_tip(r.problem, r.l[:1], r.theta[:1], r.omega[:1])[0]  # U = 0: the length held
+    # the Coriolis share ~ 2 θ̇ U / g of gravity's sag across (0.03 here): measured 2.3 %
+    assert abs(r.tip[0] - held) > 0.005 * abs(r.tip[0]), (r.tip[0], held)
