@@ -99,7 +99,7 @@ class Transcription:
         """weights: the effort's weight of each control's square (default 1: ∫F² dt; a hub:
         1/F_s², 1/τ_s², optimize.py's effort scales)."""
         self.shape, self.n = shape, fm.n
-        n, N, nu = fm.n, shape.intervals, shape.controls
+        N, nu = shape.intervals, shape.controls
         nx = self.nx = fm.nx
         linear = shape.control == "linear"
         self.nF = N + 1 if linear else N
@@ -115,19 +115,15 @@ class Transcription:
         p_int = ca.vertcat(Fa, Fb, ca.repmat(h, 1, N), ca.repmat(P, 1, N), par)
         out = I.map(N)(x0=X[:, :N], p=p_int)
         defects = (X[:, 1:] - out["xf"]) / ca.repmat(SZ, 1, N)  # in units of each state's scale
-        if fm.has_tip:
-            x = ca.MX.sym("x", nx)
-            c = CoefficientTable.casadi(x[0], P, shape.rows, shape.table_degree)
-            tip = ca.Function("tip", [x, P], [fm.model["tip"](x[: n + 1], c)]).map(N + 1)
-            tips = tip(X, ca.repmat(P, 1, N + 1))
-        else:  # a hub model: no tip limit (optimize.py refuses ocp.tip_max)
-            tips = ca.MX(0, 1)
-        rates = (F[:, 1:] - F[:, :-1]) / h if linear else ca.MX(1, 0)
+        x = ca.MX.sym("x", nx)
+        c = CoefficientTable.casadi(x[0], P, shape.rows, shape.table_degree)
+        tips = ca.Function("tip", [x, P], [fm.tip_at(x, c)]).map(N + 1)(X, ca.repmat(P, 1, N + 1))
+        rates = (F[0, 1:] - F[0, :-1]) / h if linear else ca.MX(1, 0)  # F's (ocp.F_rate_max); τ's are free
         self.ng_defects, self.ng_tips, self.ng_rates = nx * N, tips.numel(), rates.numel()
         g = ca.vertcat(ca.vec(defects), ca.vec(tips), ca.vec(rates))
         w2 = ca.DM.ones(nu) if weights is None else ca.DM(weights)
         if linear:
-            effort = h * ca.sum2(Fa**2 + Fa * Fb + Fb**2) / 3  # ∫F² of each line exactly
+            effort = h * ca.sum1(w2 * ca.sum2(Fa**2 + Fa * Fb + Fb**2)) / 3  # ∫F² of each line exactly
         else:
             effort = h * ca.sum1(w2 * ca.sum2(F**2))
         f = {
@@ -182,9 +178,10 @@ class Transcription:
         if self.shape.controls == 2:  # a hub's torque: row 2, |τ| <= tau_max
             tau_max = inf if limits.get("tau_max") is None else limits["tau_max"]
             lF, hF = np.vstack([lF, np.full(self.nF, -tau_max)]), np.vstack([hF, np.full(self.nF, tau_max)])
-        if ends is not None:
-            lF[0] = hF[0] = ends[0]
-            lF[-1] = hF[-1] = ends[1]
+        if ends is not None:  # F's (row 0 of a hub's two controls)
+            row = (0,) if lF.ndim == 2 else ()
+            lF[(*row, 0)] = hF[(*row, 0)] = ends[0]
+            lF[(*row, -1)] = hF[(*row, -1)] = ends[1]
         lbx = self.pack(lo, lF, T_range[0] if self.free else None)
         ubx = self.pack(hi, hF, T_range[1] if self.free else None)
         tmax = inf if limits.get("tip_max") is None else limits["tip_max"]

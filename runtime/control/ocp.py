@@ -25,7 +25,6 @@ class ForceModel:
     """The generated model of a scene with one coefficient table over l_range (default l0/20 to l0)."""
 
     controls = ("F",)  # the inputs of rhs, in order
-    has_tip = True  # model["tip"] exists (a hub model has hub_tip)
     par = ()  # rhs's extra numbers (a hub's r_h, J_h)
 
     @property
@@ -35,6 +34,10 @@ class ForceModel:
     def rhs(self, x, u, coef, par=None):
         """xdot at the state x, controls u and coefficients coef (CasADi)."""
         return self.model["rhs_force"](x, u, coef)[0]
+
+    def tip_at(self, x, coef):
+        """The tip deflection w(1) [m] at the state x and coefficients coef (CasADi)."""
+        return self.model["tip"](x[: self.n + 1], coef)
 
     def __init__(self, scene, l_range: tuple[float, float] | None = None):
         self.scene, self.n = scene, scene.modes.n
@@ -121,7 +124,6 @@ class HubModel(ForceModel):
     the accelerations from the model's hub rows (runtime/system/hub.py `accelerations`)."""
 
     controls = ("F", "tau")
-    has_tip = False
 
     def __init__(self, scene, l_range: tuple[float, float] | None = None):
         super().__init__(scene, l_range)
@@ -138,6 +140,23 @@ class HubModel(ForceModel):
         xi, U, xid, theta, Om = x[1 : n + 1], x[n + 1], x[n + 2 : 2 * n + 2], x[2 * n + 2], x[2 * n + 3]
         qdd, _, _ = accelerations(self.model, coef, xi, U, xid, Om, theta, par, F=u[0], tau=u[1])
         return ca.vertcat(U, xid, qdd[1], qdd[2:], Om, qdd[0])
+
+    def _hub(self, x):
+        n = self.n
+        return ca.vertcat(x[2 * n + 3], ca.sin(x[2 * n + 2]), ca.cos(x[2 * n + 2]), *self.par)
+
+    def tip_at(self, x, coef):
+        """The tip deflection in the turning frame [m] (hub_tip's first output, trajectory.csv's tip)."""
+        return self.model["hub_tip"](x[1 : self.n + 1], self._hub(x), coef)[0]
+
+    def holding(self, x) -> tuple[float, float]:
+        """(F, τ) that hold the state x (numbers) at rest: the forces with both accelerations zero."""
+        from axbeam.runtime.system.hub import accelerations
+
+        n, x = self.n, np.asarray(x, float)
+        xi, U, xid, th, Om = x[1 : n + 1], x[n + 1], x[n + 2 : 2 * n + 2], x[2 * n + 2], x[2 * n + 3]
+        _, tau, F = accelerations(self.model, self.table(x[0]), xi, U, xid, Om, th, self.par, Udot=0, Omd=0)
+        return float(F), float(tau)
 
     def static_state(self, l: float, theta: float = 0.0) -> np.ndarray:
         """x at rest relative to the still hub at length l and angle theta (hub.static_xi)."""

@@ -28,7 +28,6 @@ import numpy as np
 
 from axbeam import interrupt
 from axbeam.errors import SceneError
-from axbeam.expr import MAX_LENGTH
 from axbeam.scene import scene_from_dict
 from axbeam.runtime.control import collocation as C
 from axbeam.runtime.control import cvodes_shooting as S
@@ -55,7 +54,6 @@ H_OMEGA = 0.5  # RK4 step × highest modal frequency (stability limit 2.8)
 # 3e8 steps and grew without end while the graph was built
 MAX_RK4_STEPS = 20_000
 DEGREE = 3  # Radau IIA collocation degree (order 5 at the nodes)
-HUB_MAX_INTERVALS = 28  # F, τ as expressions of ≤ 28 steps of ≤ 69 characters: within MAX_LENGTH
 COMPILED = True  # collocation: the NLP's functions as C in the cache (False: CasADi's virtual machine)
 
 
@@ -221,6 +219,8 @@ def _solve(scene, fm, l0, l1, limits, steps, progress):
 
 def holding_force(fm, x) -> float:
     """The axial force that keeps the beam at rest at the state x (U' is affine in F)."""
+    if isinstance(fm, HubModel):  # with the hub's torque that holds it too
+        return fm.holding(x)[0]
     f, n = fm.dynamics(), fm.n
     a0, a1 = (float(np.asarray(f(x, F))[n + 1, 0]) for F in (0.0, 1.0))
     return -a0 / (a1 - a0)
@@ -397,23 +397,12 @@ def _hub_refusals(scene) -> None:
     refused = (
         ("ocp.transcription", o.transcription != "cvodes-shooting", '"cvodes-shooting"'),
         ("ocp.objective", o.objective != "effort", '"effort"'),
-        ("ocp.tip_max", o.tip_max is not None, "absent"),
-        ("ocp.F_rate_max", o.F_rate_max is not None, "absent"),
-        ("ocp.F_ends", o.F_ends != "free", '"free"'),
         ("motion.U_init", m.U_init != 0, "0 (rest to rest)"),
         ("hub.omega_init", scene.hub.omega_init != 0, "0 (rest to rest)"),
     )
     for key, bad, allowed in refused:
         if bad:
             raise SceneError(f"`{key}` with a torque-driven hub: `axbeam optimize` takes only {allowed} there")
-    # the re-simulation gives F(t), τ(t) as motion.F, hub.torque expressions (simulate takes no
-    # tables with a hub): one step term per interval within the expression length limit
-    if o.intervals > HUB_MAX_INTERVALS:
-        raise SceneError(
-            f"`ocp.intervals` = {o.intervals} is too many with a torque-driven hub: at most {HUB_MAX_INTERVALS} "
-            "(the optimum is re-simulated with F and τ as expressions, at most "
-            f"{MAX_LENGTH} characters each)"
-        )
 
 
 def effort_scales(scene) -> tuple[float, float]:
@@ -447,18 +436,22 @@ def _rigid_hub(scene, fm, l0, l1, th0, th1):
 
 def _solve_hub(scene, fm, l0, l1, th0, th1, limits, progress):
     """The hub's [ocp] problem by multiple shooting through CVODES (cvodes_shooting.py with the
-    controls (F, τ)): rest at (l0, θ0) to rest at (l1, θ1) in T, least ∫(F/F_s)² + (τ/τ_s)² dt."""
+    controls (F, τ)): rest at (l0, θ0) to rest at (l1, θ1) in T, least ∫(F/F_s)² + (τ/τ_s)² dt.
+    F and τ held per interval, or (ocp.F_rate_max, ocp.F_ends) both linear per interval, as the
+    other routes' "linear" control; F_rate_max and F_ends act on F."""
     o, s = scene.ocp, scene.solver
     N, T = o.intervals, o.T
+    linear = o.F_rate_max is not None or o.F_ends != "free"
     data, rows, deg = C.parametric_table(fm)
-    shape = S.Shape(fm.model.key, rows, deg, N, "effort", "zoh", s.rtol, s.atol, s.max_steps, controls=2)
+    control = "linear" if linear else "zoh"
+    shape = S.Shape(fm.model.key, rows, deg, N, "effort", control, s.rtol, s.atol, s.max_steps, controls=2)
     F_s, tau_s = effort_scales(scene)
     t_build = time.perf_counter()
     tr = S.Transcription(fm, shape, weights=(1 / F_s**2, 1 / tau_s**2))
     x0, x1 = fm.static_state(l0, th0), fm.static_state(l1, th1)
     state_at, force_at = _rigid_hub(scene, fm, l0, l1, th0, th1)
-    raw = force_at
-    force_at = lambda t: np.clip(raw(t), -np.array([F_s, tau_s]), [F_s, tau_s])  # noqa: E731
+    raw, most = force_at, np.array([o.F_max or np.inf, o.tau_max or np.inf])  # the limits given
+    force_at = lambda t: np.clip(raw(t), -most, most)  # noqa: E731
     tn = np.linspace(0, T, N + 1)
     nodes, forces = np.array([state_at(t) for t in tn]).T, np.array([raw(t) for t in tn]).T
     n = fm.n
@@ -476,7 +469,8 @@ def _solve_hub(scene, fm, l0, l1, th0, th1, limits, progress):
         "max_abs_U": float(np.abs(nodes[n + 1]).max()),
         "T": T,
     }
-    lbx, ubx, lbg, ubg = tr.bounds(fm, x0, x1, limits)
+    ends = _ends(scene, fm, x0, x1)
+    lbx, ubx, lbg, ubg = tr.bounds(fm, x0, x1, limits, ends)
     cb = C.Progress(tr.nw, tr.nlp["g"].numel(), tr.nlp["p"].numel(), progress) if progress is not None else None
     solver = S.solver(tr, o.hessian, cb)
     build_s = time.perf_counter() - t_build
@@ -496,7 +490,8 @@ def _solve_hub(scene, fm, l0, l1, th0, th1, limits, progress):
         "control_t": t_ctrl,
         "control_F": ctrl[0],
         "control_tau": ctrl[1],
-        "interpolation": "zoh",
+        "interpolation": control,
+        "ends": ends,
         "T": T,
         "objective": float(sol["f"]),
         "guess": guess,
@@ -511,14 +506,6 @@ def _solve_hub(scene, fm, l0, l1, th0, th1, limits, progress):
             "hessian": o.hessian,
         },
     }
-
-
-def steps_expression(t, values) -> str:
-    """A zero-order hold as an expression in t: values[k] on [t_k, t_k+1) (values[-1] from the
-    last t on), for a scene key that takes no table (motion.F, hub.torque with a hub)."""
-    v = [float(x) for x in values]
-    terms = [repr(v[0])] + [f"{v[k] - v[k - 1]!r}*where(t < {float(t[k])!r}, 0, 1)" for k in range(1, len(v))]
-    return " + ".join(terms).replace("+ -", "- ")
 
 
 def _which_limit(scene, fm, l0, l1, limits, steps) -> str:
@@ -752,9 +739,10 @@ def optimize(scene, out=None, progress=None, plots: bool = True) -> dict:
     return info
 
 
-def _resimulate_hub(scene, kind: str, r=None, l0=None, l1=None, th0=None, th1=None):
-    """The hub's optimum (F, τ as zoh step expressions) or baseline (l and θ on the rigid cycloid,
-    prescribed) through axbeam.simulate at the scene's tolerances, from rest in static equilibrium."""
+def _resimulate_hub(scene, kind: str, control=None, l0=None, l1=None, th0=None, th1=None, interp="zoh"):
+    """The hub's optimum (control.csv's t,F,tau as motion.F_table and hub.torque_table, read as interp) or
+    baseline (l and θ on the rigid cycloid, prescribed) through axbeam.simulate at the scene's
+    tolerances, from rest in static equilibrium."""
     from axbeam.runtime.integrate.simulate import simulate
 
     T = scene.ocp.T
@@ -765,8 +753,8 @@ def _resimulate_hub(scene, kind: str, r=None, l0=None, l1=None, th0=None, th1=No
     data["initial"] = {"static": True}
     hub = {"r_h": scene.hub.r_h, "J_h": scene.hub.J_h}
     if kind == "optimum":
-        data["motion"] = {"axial": "force", "F": steps_expression(r["control_t"], r["control_F"]), "l_init": l0}
-        data["hub"] = {**hub, "motion": "torque", "torque": steps_expression(r["control_t"], r["control_tau"])}
+        data["motion"] = {"axial": "force", "F_table": str(control), "F_interp": interp, "l_init": l0}
+        data["hub"] = {**hub, "motion": "torque", "torque_table": str(control), "torque_interp": interp}
         data["hub"]["theta_init"] = th0
     else:
         data["motion"] = {"axial": "prescribed", "l": baseline_profile(l0, l1, T)}
@@ -794,7 +782,13 @@ def _optimize_hub(scene, out, progress, plots) -> dict:
             f"2 n + 4 = {nx} numbers to rest, which needs at least n + 2 = {nx // 2} intervals"
         )
     fm = HubModel(scene, (min(l0, l1) / 2, scene.beam.l0))
-    limits = {"F_max": o.F_max, "U_max": o.U_max, "tau_max": o.tau_max}
+    limits = {
+        "F_max": o.F_max,
+        "U_max": o.U_max,
+        "tau_max": o.tau_max,
+        "tip_max": o.tip_max,
+        "F_rate_max": o.F_rate_max,
+    }
     r = _solve_hub(scene, fm, l0, l1, th0, th1, limits, progress)
     if not r["ok"]:
         raise SceneError(
@@ -802,12 +796,25 @@ def _optimize_hub(scene, out, progress, plots) -> dict:
             "no solution within the limits together (try a longer ocp.T, more ocp.intervals or wider "
             "ocp.F_max, ocp.tau_max, ocp.U_max)"
         )
-    T = o.T
-    _, opt = _resimulate_hub(scene, "optimum", r, l0, l1, th0, th1)
-    _, base = _resimulate_hub(scene, "baseline", None, l0, l1, th0, th1)
-    if not (opt.success and base.success):
-        bad = opt if not opt.success else base
-        raise SceneError(f"{scene.name}: the re-simulation failed: {bad.message}")
+    with tempfile.TemporaryDirectory(prefix="axbeam-ocp-") as tmp:
+        control = Path(tmp) / "control.csv"  # the re-simulation's drive and the file written
+        table = np.c_[r["control_t"], r["control_F"], r["control_tau"]]
+        np.savetxt(control, table, delimiter=",", header="t,F,tau", comments="", fmt="%.17g")
+        _, opt = _resimulate_hub(scene, "optimum", control, l0, l1, th0, th1, r["interpolation"])
+        _, base = _resimulate_hub(scene, "baseline", None, l0, l1, th0, th1)
+        if not (opt.success and base.success):
+            bad = opt if not opt.success else base
+            raise SceneError(f"{scene.name}: the re-simulation failed: {bad.message}")
+        info = _hub_summary(scene, fm, r, limits, opt, base, (l0, l1, th0, th1))
+        if out is not None:
+            _write(out, info, control, opt, base, plots)
+    return info
+
+
+def _hub_summary(scene, fm, r, limits, opt, base, ends) -> dict:
+    """summary.json of the hub's optimum: the solve, the limits and the re-simulations' checks."""
+    o, T = scene.ocp, scene.ocp.T
+    l0, l1, th0, th1 = ends
     hub_state = lambda res: np.r_[_state(res, -1), res.theta[-1], res.omega[-1]]  # noqa: E731
     res_opt, res_base = fm.vibration_energy_at(hub_state(opt)), fm.vibration_energy_at(hub_state(base))
     F_s, tau_s = effort_scales(scene)
@@ -830,10 +837,14 @@ def _optimize_hub(scene, out, progress, plots) -> dict:
         "shooting": r["shooting"],
         "control": {
             "file": "control.csv",
-            "interpolation": "zoh",
-            "meaning": "F_k, tau_k hold on [t_k, t_k+1); the last row repeats the last values",
+            "interpolation": r["interpolation"],
+            "meaning": "F_k, tau_k hold on [t_k, t_k+1); the last row repeats the last values"
+            if r["interpolation"] == "zoh"
+            else "F and tau linear between the rows (continuous); F_rate_max and F_ends act on F",
+            **({"F_ends": list(r["ends"])} if r["ends"] is not None else {}),
         },
-        "path_limits": "at the interval nodes only (|U|; |F|, |τ| hold on each interval)",
+        "path_limits": "at the interval nodes only (|U|, |tip| in the turning frame; |F|, |τ| at the nodes "
+        "and, zoh or linear, so between them)",
         "limits": limits,
         "initial_guess": {
             "profile": "l and θ on the baseline cycloid, xi at the static deflection of (l, θ), F = m l'', τ = J θ''",
@@ -843,8 +854,8 @@ def _optimize_hub(scene, out, progress, plots) -> dict:
             "optimum": res_opt,
             "baseline": res_base,
             "ratio_baseline_over_optimum": res_base / abs(res_opt) if res_opt else math.inf,
-            "definition": "E_vib at T from the re-simulation by axbeam.simulate (optimum: motion.F and hub.torque "
-            "= control.csv as step expressions; baseline: l and θ prescribed on the rigid cycloid), both from "
+            "definition": "E_vib at T from the re-simulation by axbeam.simulate (optimum: motion.F_table and "
+            "hub.torque_table = control.csv, zoh; baseline: l and θ prescribed on the rigid cycloid), both from "
             "static equilibrium: E(l, ξ, 0, ξ̇, θ, 0) − E(l, ξ_s(l, θ), 0, 0, θ, 0)",
         },
         "baseline": {
@@ -869,12 +880,6 @@ def _optimize_hub(scene, out, progress, plots) -> dict:
         "scene": scene.to_dict(),
         "model": {"key": fm.model.key},
     }
-    if out is not None:
-        with tempfile.TemporaryDirectory(prefix="axbeam-ocp-") as tmp:
-            control = Path(tmp) / "control.csv"
-            table = np.c_[r["control_t"], r["control_F"], r["control_tau"]]
-            np.savetxt(control, table, delimiter=",", header="t,F,tau", comments="", fmt="%.17g")
-            _write(out, info, control, opt, base, plots)
     return info
 
 
@@ -911,7 +916,17 @@ def _plot(info, opt, base, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
+    hub = opt.theta is not None  # a θ/τ panel: the hub's torque, its angle on the right axis
+    fig, ax = plt.subplots(4 if hub else 3, 1, figsize=(7, 9.5 if hub else 7.5), sharex=True)
+    if hub:
+        ax[3].step(opt.t, opt.tau, where="post", label="τ optimum (zoh)")
+        ax[3].plot(base.t, base.tau, "--", label="τ baseline")
+        ax[3].set_ylabel("τ [N m]")
+        right = ax[3].twinx()
+        right.plot(opt.t, opt.theta, color="C2", label="θ optimum")
+        right.plot(base.t, base.theta, ":", color="C3", label="θ baseline")
+        right.set_ylabel("θ [rad]")
+        right.legend(fontsize="small", loc="lower right")
     ax[0].step(opt.t, opt.F, where="post", label="optimum (zoh)")
     ax[0].plot(base.t, base.F, "--", label="baseline (rigid profile)")
     ax[0].set_ylabel("F [N]")
@@ -921,7 +936,7 @@ def _plot(info, opt, base, path):
     ax[2].plot(opt.t, 1e3 * opt.tip, label="optimum")
     ax[2].plot(base.t, 1e3 * base.tip, "--", label="baseline")
     ax[2].set_ylabel("tip [mm]")
-    ax[2].set_xlabel("t [s]")
+    ax[-1].set_xlabel("t [s]")
     r = info["residual_vibration_energy_J"]
     ax[0].set_title(
         f"{info['objective']}: residual vibration {r['optimum']:.2e} J (baseline {r['baseline']:.2e} J)",

@@ -106,9 +106,7 @@ def test_hub_slew_and_deploy_ends_at_rest_within_limits_and_balances_energy(tmp_
     [
         (["ocp.objective=time"], "`ocp.objective` with a torque-driven hub"),
         (["ocp.transcription=collocation"], "`ocp.transcription` with a torque-driven hub"),
-        (["ocp.tip_max=0.1"], "`ocp.tip_max` with a torque-driven hub"),
         (["hub.omega_init=0.1"], "`hub.omega_init` with a torque-driven hub"),
-        (["ocp.intervals=29"], "at most 28"),
         (["ocp.theta_end=0", "ocp.l_end=1.0"], "nothing to move"),
     ],
 )
