@@ -917,17 +917,20 @@ def _plot(info, opt, base, path):
     import matplotlib.pyplot as plt
 
     hub = opt.theta is not None  # a θ/τ panel: the hub's torque, its angle on the right axis
+    zoh = info["control"]["interpolation"] == "zoh"
+    drawn = lambda a, t, y, label: a.step(t, y, where="post", label=label) if zoh else a.plot(t, y, label=label)  # noqa: E731
     fig, ax = plt.subplots(4 if hub else 3, 1, figsize=(7, 9.5 if hub else 7.5), sharex=True)
     if hub:
-        ax[3].step(opt.t, opt.tau, where="post", label="τ optimum (zoh)")
+        drawn(ax[3], opt.t, opt.tau, f"τ optimum ({info['control']['interpolation']})")
         ax[3].plot(base.t, base.tau, "--", label="τ baseline")
         ax[3].set_ylabel("τ [N m]")
         right = ax[3].twinx()
         right.plot(opt.t, opt.theta, color="C2", label="θ optimum")
         right.plot(base.t, base.theta, ":", color="C3", label="θ baseline")
         right.set_ylabel("θ [rad]")
-        right.legend(fontsize="small", loc="lower right")
-    ax[0].step(opt.t, opt.F, where="post", label="optimum (zoh)")
+        right.legend(fontsize="small", loc="lower center")
+        ax[3].legend(fontsize="small", loc="upper center")
+    drawn(ax[0], opt.t, opt.F, f"optimum ({info['control']['interpolation']})")
     ax[0].plot(base.t, base.F, "--", label="baseline (rigid profile)")
     ax[0].set_ylabel("F [N]")
     ax[1].plot(opt.t, opt.l, label="optimum")
@@ -942,9 +945,10 @@ def _plot(info, opt, base, path):
         f"{info['objective']}: residual vibration {r['optimum']:.2e} J (baseline {r['baseline']:.2e} J)",
         fontsize="medium",
     )
-    for a in ax:
+    for a in ax[:3]:
         a.grid(alpha=0.3)
         a.legend(fontsize="small")
+    ax[-1].grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

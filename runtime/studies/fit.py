@@ -90,11 +90,6 @@ class TipModel:
     def __init__(self, scene, names, t):
         if scene.motion.axial != "prescribed":
             raise SceneError("`motion.axial` must be 'prescribed' for `axbeam fit` (got 'force')")
-        if scene.hub is not None and scene.effects.hub_rotation and scene.hub.motion == "torque":
-            raise SceneError(
-                "`axbeam fit` takes a fixed or prescribed hub, not hub.motion = 'torque' (its angle is a "
-                "state the fit does not carry); prescribe the measured θ(t) instead"
-            )
         bad = [k for k in names if k not in FITTABLE]
         if bad or not names or len(set(names)) != len(names):
             raise SceneError(f"`--params` must be distinct names from {', '.join(FITTABLE)} (got {','.join(names)})")
@@ -118,10 +113,15 @@ class TipModel:
         l, U, Udot = kinematics(self.scene.motion.l(t, ca), t)
         data = ca.MX.sym("data", 2 + m.n_coef * (D + 1))
         coef = ca.vertcat(problem.table.casadi(l, data, m.n_coef, D))
-        x = ca.MX.sym("x", 2 * n)
-        if problem.hub:  # a fixed or prescribed hub: theta(t) given, the flexible rows free
+        spin = hub.hub_states(self.scene) if problem.hub else 0  # θ, θ̇ states of a torque-driven hub
+        x = ca.MX.sym("x", 2 * n + spin)
+        par = [self.scene.hub.r_h, self.scene.hub.J_h] if problem.hub else None
+        if spin:  # torque-driven: τ(t) given, θ's acceleration free as the flexible rows'
+            th, Om, tau = x[2 * n], x[2 * n + 1], self.scene.hub.torque(t, ca) + 0 * t
+            qdd = hub.accelerations(m, coef, x[:n], U, x[n : 2 * n], Om, th, par, Udot=Udot, tau=tau)[0]
+            ode = ca.vertcat(x[n : 2 * n], qdd[2:], Om, qdd[0])
+        elif problem.hub:  # a fixed or prescribed hub: theta(t) given, the flexible rows free
             th, Om, Omd = hub.angle(self.scene, t)
-            par = [self.scene.hub.r_h, self.scene.hub.J_h]
             ode = ca.vertcat(x[n:], hub.accelerations(m, coef, x[:n], U, x[n:], Om, th, par, Udot=Udot, Omd=Omd)[0][2:])
         else:
             ode = m["rhs_prescribed"](U, Udot, x[:n], x[n:], coef)[0]
@@ -129,35 +129,35 @@ class TipModel:
         dae = {"t": t, "x": x, "p": data, "ode": ode}
         self._integ = cvodes_integrator("fit", dae, 0.0, grid, FIT_TOLERANCES, fsens_err_con=True)
         # tip at the data's times from the states: tip(q, coef(l(t)))
-        xi, tk = ca.MX.sym("xi", n), ca.MX.sym("tk")
+        xk, tk = ca.MX.sym("xk", 2 * n + spin), ca.MX.sym("tk")
+        xi = xk[:n]
         lk = self.scene.motion.l(tk, ca)
         lk = lk if isinstance(lk, ca.MX) else ca.MX(lk)
         ck = problem.table.casadi(lk, data, m.n_coef, D)
         if problem.hub:
-            th, Om, _ = hub.angle(self.scene, tk)
-            spin = ca.vertcat(Om, ca.sin(th), ca.cos(th), self.scene.hub.r_h, self.scene.hub.J_h)
-            tip = m["hub_tip"](xi, spin, ck)[0]
+            th, Om = (xk[2 * n], xk[2 * n + 1]) if spin else hub.angle(self.scene, tk)[:2]
+            tip = m["hub_tip"](xi, ca.vertcat(Om, ca.sin(th), ca.cos(th), *par), ck)[0]
         else:
             tip = m["tip"](ca.vertcat(lk, xi), ck)
-        self._tip = ca.Function("tipk", [tk, xi, data], [tip])
+        self._tip = ca.Function("tipk", [tk, xk, data], [tip])
         self._tip = self._tip.map(self.t.size)
-        self.D, self.n = D, n
+        self.D, self.n, self.nx = D, n, 2 * n + spin
 
     def _function(self):
         """tip and d tip/d theta as one Function of (x0, dx0/dtheta, data, d data/d theta), built once."""
-        n, k, nd = self.n, len(self.names), self._nd
-        th, x0, X0 = ca.MX.sym("th", k), ca.MX.sym("x0", 2 * n), ca.MX.sym("X0", 2 * n, k)
+        nx, k, nd = self.nx, len(self.names), self._nd
+        th, x0, X0 = ca.MX.sym("th", k), ca.MX.sym("x0", nx), ca.MX.sym("X0", nx, k)
         d0, V = ca.MX.sym("d0", nd), ca.MX.sym("V", nd, k)
         xs, ds = x0 + ca.mtimes(X0, th), d0 + ca.mtimes(V, th)
         xf = self._integ(x0=xs, p=ds)["xf"]
         if self.t[0] == 0:
             xf = ca.horzcat(xs, xf)
-        tip = self._tip(self.t.reshape(1, -1), xf[:n, :], ca.repmat(ds, 1, self.t.size)).T
+        tip = self._tip(self.t.reshape(1, -1), xf, ca.repmat(ds, 1, self.t.size)).T
         J = ca.substitute(ca.jacobian(tip, th), th, ca.DM.zeros(k))
         xv = self._integ(x0=x0, p=d0)["xf"]
         if self.t[0] == 0:
             xv = ca.horzcat(x0, xv)
-        value = self._tip(self.t.reshape(1, -1), xv[:n, :], ca.repmat(d0, 1, self.t.size)).T
+        value = self._tip(self.t.reshape(1, -1), xv, ca.repmat(d0, 1, self.t.size)).T
         return (
             ca.Function("fit_tip", [x0, d0], [value]),
             ca.Function("fit_tip_jac", [x0, X0, d0, V], [ca.substitute(tip, th, ca.DM.zeros(k)), J]),
@@ -172,9 +172,9 @@ class TipModel:
         table = CoefficientTable.build(p.model, scene_basis(sc), parameter_vector(sc), p.table.a, p.table.b)
         i = sc.initial
         x0 = (
-            self._problem(theta).initial_state()[: 2 * self.n]
+            self._problem(theta).initial_state()[: self.nx]
             if (i.V0 is not None or i.static or i.xi_basis)
-            else p.initial_state()[: 2 * self.n]
+            else p.initial_state()[: self.nx]
         )
         return table, x0
 
@@ -188,7 +188,7 @@ class TipModel:
             self._build(self._base, self._base.table.padded_degree + 8)
             self._nd = 2 + self._base.model.n_coef * (self.D + 1)
             self._value, self._f = self._function()
-        n, k, D, rows = self.n, len(self.names), self.D, self._base.model.n_coef
+        k, D, rows = len(self.names), self.D, self._base.model.n_coef
         tables, x0 = self._table(theta)
         if tables.degree > D:
             raise SceneError(
@@ -197,7 +197,7 @@ class TipModel:
             )
         if not jacobian:
             return np.asarray(self._value(x0, tables.data(rows, D))).ravel(), None
-        V, X0 = np.zeros((self._nd, k)), np.zeros((2 * n, k))
+        V, X0 = np.zeros((self._nd, k)), np.zeros((self.nx, k))
         for j in range(k):
             h = STEP * max(abs(theta[j]), 1e-3 * _typical(self.names[j], self.scene))
             e = np.zeros(k)

@@ -121,12 +121,21 @@ def test_fit_with_a_hub_recovers_EI_and_its_sensitivity_matches_simulate():
         assert abs(rep["params"]["EI"]["value"] / 100.0 - 1) < 2e-4, (name, rep["params"])
 
 
-def test_fit_refuses_a_torque_driven_hub_in_one_line(tmp_path, capsys):
+def test_fit_with_a_torque_driven_hub_carries_its_angle(tmp_path):
+    """A torque-driven hub (issue 25): θ and θ̇ join the fit's state, τ(t) drives them, the tip is
+    read in the turning frame at the integrated angle. The inclined boom on a free hub under
+    τ = 1.5 sin 8t for 0.15 s against axbeam.simulate, as the hub test above: the tip, and d tip/d EI
+    against central differences of simulate (the least-squares loop on top is the same as there;
+    one evaluation of the hub's rows with sensitivities costs ~10 s, so it is not repeated here)."""
     text = (Path(SCENE).parent / "inclined-boom.toml").read_text().replace('"fixed"', '"torque"')
-    path = tmp_path / "swing.toml"
-    path.write_text(text.replace('theta  = "pi/3"', 'torque = "0"'))
-    (tmp_path / "tip.csv").write_text("t,tip\n0,0\n0.1,0.001\n")
-    argv = ["fit", str(path), "--data", str(tmp_path / "tip.csv"), "--params", "EI", "--out", str(tmp_path / "fit")]
-    assert main(argv) == 2 and not (tmp_path / "fit").exists()
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "takes a fixed or prescribed hub" in err[0]
+    hub = 'torque = "1.5*sin(8*t)"\ntheta_init = 1.0471975511965976\nJ_h = 0.5'
+    (tmp_path / "swing.toml").write_text(text.replace('theta  = "pi/3"', hub))
+    sc = axbeam.load_scene(tmp_path / "swing.toml", {"time.t_end": 0.15, "time.dt_out": 0.01})
+    r = axbeam.simulate(sc, rtol=1e-11, atol=1e-14)
+    assert np.ptp(r.theta) > 0.005  # the angle is a state that moves (measured 0.027 rad)
+    y, J = TipModel(sc, ["EI"], r.t).evaluate(np.array([100.0]))
+    # measured: tip 3.4e-10, d tip/d EI 5.5e-8 (the bounds of the prescribed and fixed hubs above)
+    assert np.max(np.abs(y - r.tip)) < 5e-9 * np.max(np.abs(r.tip))
+    tips = [axbeam.simulate(sc, rtol=1e-11, atol=1e-14, overrides={"beam.EI": 100.0 + s * 1e-2}).tip for s in (1, -1)]
+    fd = (tips[0] - tips[1]) / 2e-2
+    assert np.max(np.abs(J[:, 0] - fd)) < 5e-6 * np.max(np.abs(fd))
