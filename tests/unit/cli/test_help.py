@@ -37,6 +37,7 @@ def test_every_command_is_listed():
         "export",
         "export-c",
         "optimize",
+        "mpc",
     } <= set(COMMANDS)
 
 
