@@ -74,9 +74,7 @@ def project_initial(scene, run_basis, l: float, U: float = 0.0, size=None):
     if size is not None:
         a = size(P[:, 0])
         xi = np.eye(n_source)[0] * float(a @ P[:, 0] / (P[:, 0] @ P[:, 0]))
-    if scene.effects.shape_rate and U != 0:
-        ad = ad + U * shape_rate_correction(scene, run_basis, l, src, xi, a)
-    return a, ad
+    return a, _velocity(scene, run_basis, src, l, U, xi, a, ad)
 
 
 def carry_state(scene, run_basis, src, l: float, U: float, xi_s, xid_s):
@@ -85,10 +83,16 @@ def carry_state(scene, run_basis, src, l: float, U: float, xi_s, xid_s):
     plant, whose basis has more modes and may have another tip)."""
     xi_s, xid_s = np.asarray(xi_s, float), np.asarray(xid_s, float)
     P = _projection(scene, run_basis, src, l)
-    a, ad = P @ xi_s, P @ xid_s
+    a = P @ xi_s
+    return a, _velocity(scene, run_basis, src, l, U, xi_s, a, P @ xid_s)
+
+
+def _velocity(scene, run_basis, src, l, U, xi_s, a, ad):
+    """ξ̇ in the run's basis: the projected ξ̇_s, plus with shape_rate at U ≠ 0 the difference of the
+    two bases' shape-rate velocities (the whole field ψᵀξ̇ + U (∂ψ/∂l)ᵀξ matched)."""
     if scene.effects.shape_rate and U != 0:
         ad = ad + U * shape_rate_correction(scene, run_basis, l, src, xi_s, a)
-    return a, ad
+    return ad
 
 
 def shape_rate_correction(scene, run_basis, l, src, xi_s, xi_r):

@@ -80,7 +80,7 @@ def test_collocation_converges_at_radau_order_against_cvodes(tmp_path):
     F = m * 0.5 / T**2 * 2 * np.pi * np.sin(2 * np.pi * mid)
     control = tmp_path / "F.csv"
     np.savetxt(control, np.c_[np.linspace(0, T, N + 1), np.r_[F, F[-1]]], delimiter=",", header="t,F", comments="")
-    _, ref = O._resimulate(scene, "optimum", T, control, 1.0, 1.5)
+    _, ref = O.resimulate(scene, "optimum", T, control, 1.0, 1.5)
     exact = np.r_[ref.l[-1], ref.xi[-1], ref.U[-1], ref.xidot[-1]]
     scale = np.abs(np.c_[ref.l, ref.xi, ref.U, ref.xidot]).max(axis=0)
     errors = [float(np.max(np.abs(_forward(scene, fm, F, e) - exact) / scale)) for e in (2, 4, 8, 16)]
@@ -233,7 +233,7 @@ def test_assembled_derivatives_match_central_differences(tmp_path):
     checked = {}
     for objective in ("effort", "time"):
         tr = C.Transcription(fm, C.Shape(fm.model.key, rows, deg, N, mesh, 3, objective, "linear"))
-        _, state_at, force_at, _ = O._guess(scene, fm, 1.0, 1.5, {"F_max": 2.0}, (0.0, 0.0), tr, tr.elements, True)
+        _, state_at, force_at, _ = O.rigid_guess(scene, fm, 1.0, 1.5, {"F_max": 2.0}, (0.0, 0.0), tr, tr.elements, True)
         rng = np.random.default_rng(3)
         w = tr.guess(state_at, force_at, T) * (1 + 0.05 * rng.standard_normal(tr.nw))
         p = tr.parameters(data, None if tr.free else T)
