@@ -62,8 +62,8 @@ intervals = 20
 class Command:
     """`python -m axbeam ARGV` in folder, in a session of its own; stderr read as it comes."""
 
-    def __init__(self, argv, folder: Path):
-        env = dict(os.environ, MPLBACKEND="Agg")
+    def __init__(self, argv, folder: Path, env=None):
+        env = dict(os.environ, MPLBACKEND="Agg", **(env or {}))
         # a shell without job control starts background jobs with SIGINT ignored, and Python then
         # keeps it ignored: the command gets the default disposition, as in a terminal
         self.proc = subprocess.Popen(
@@ -286,6 +286,17 @@ def test_optimize_during_ipopt_iterations_is_interrupted_not_failed(folder):
     interrupted(cmd, signal.SIGINT, folder, before, progress="IPOPT:")
 
 
+def test_cvodes_shooting_during_its_sensitivities_is_interrupted_not_failed(folder):
+    """cvodes-shooting (issue 23 item 5): SIGTERM after IPOPT's second iteration, while CVODES
+    integrates the intervals and their sensitivities inside IPOPT's callbacks: exit 143 within
+    the grace, the one line, never reported as infeasible, nothing written."""
+    (folder / "s.toml").write_text(OCP_SCENE)
+    before = snapshot(folder)
+    cmd = Command(["optimize", "s.toml", "--out", "out", "--set", "ocp.transcription=cvodes-shooting"], folder)
+    cmd.wait_for(lambda err: "IPOPT: 2it" in err, timeout=120)
+    interrupted(cmd, signal.SIGTERM, folder, before, progress="IPOPT:")
+
+
 def test_optimize_during_the_set_up_of_a_large_transcription(folder):
     """ocp.T = 20 s: 10 100 RK4 steps, tens of seconds of set-up (the transcription in Python, then
     IPOPT's set-up in one C call, which a watcher ends after its grace). SIGTERM 4 s in, before the
@@ -347,14 +358,23 @@ def test_sweep_on_two_worker_processes(folder):
 COLLOCATION = ["--set", "ocp.transcription=collocation", "--set", "ocp.intervals=17", "--set", "ocp.elements=3"]
 
 
-def test_collocation_optimize_during_the_compile_of_its_nlp(folder):
-    """Collocation (issue 23): SIGTERM 4 s in, while the NLP's derivatives are built, generated as
-    C and compiled (a shape no other test uses, so never cached: the interrupted build leaves
-    nothing): exit 143 within 3 s, the one line last, no traceback, the folder as it was."""
+def test_collocation_optimize_during_the_compile_of_its_nlp(folder, tmp_path_factory):
+    """Collocation (issue 23): SIGTERM 0.5 s after the command says it compiles the NLP's
+    collocation element (gcc on the element's C, 3 s), in a cache of its own so that the element is
+    never cached by another test (the library's name no longer depends on the mesh): exit 143
+    within 3 s, the one line last, no traceback, the folder as it was."""
     (folder / "s.toml").write_text(OCP_SCENE)
     before = snapshot(folder)
-    cmd = Command(["optimize", "s.toml", "--out", "out", *COLLOCATION], folder)
-    cmd.wait_for(delay(4.0))
+    cache = tmp_path_factory.mktemp("own-cache")
+    cmd = Command(["optimize", "s.toml", "--out", "out", *COLLOCATION], folder, {"AXBEAM_CACHE": str(cache)})
+    compiling = []
+
+    def ready(err):
+        if "compiling the NLP's collocation element" in err and not compiling:
+            compiling.append(time.monotonic())
+        return bool(compiling) and time.monotonic() - compiling[0] >= 0.5
+
+    cmd.wait_for(ready, timeout=120)
     elapsed, prior, after = cmd.stop(signal.SIGTERM)
     assert cmd.proc.returncode == 143, prior + after
     assert elapsed < 3.0, (elapsed, prior + after)
