@@ -119,7 +119,7 @@ SCHEMA: dict[str, dict[str, str]] = {
         "theta_end": "float",
         "tau_max": "float",
     },
-    "mpc": {"steps": "int", "plant_extra_modes": "int", "EI_error": "float", "M_L_error": "float"},
+    "mpc": {"steps": "int", "plant_extra_modes": "int", "EI_error": "float", "M_L_error": "float", "measure": "str"},
 }
 OBJECTIVES = ("effort", "time", "vibration")
 MAX_INTERVALS = 2000
@@ -128,6 +128,7 @@ HESSIANS = ("exact", "limited-memory")
 F_ENDS = ("free", "zero", "static")
 MAX_ELEMENTS = 200  # collocation elements per control interval
 MAX_MPC_STEPS = 2000  # re-solves of `axbeam mpc`
+MEASURES = ("vibration", "deflection")  # mpc.measure
 MAX_EXTRA_MODES = 16  # modes the mpc plant adds
 
 # Resource limits: a scene beyond one is refused before any work (exit 2, one line naming the key,
@@ -572,6 +573,13 @@ KEY_DOCS: dict[str, KeyDoc] = {
     "mpc.M_L_error": KeyDoc(
         "0.1", "—", "(−1, 10]", "`axbeam mpc`'s plant: M_L × (1 + M_L_error), unknown to the controller"
     ),
+    "mpc.measure": KeyDoc(
+        "vibration",
+        "—",
+        "vibration | deflection",
+        "`axbeam mpc`: what the controller reads of the plant's beam: its vibration about its own static "
+        "sag (a calibrated sag) or its whole deflection (the controller then brings it to the model's sag)",
+    ),
 }
 
 
@@ -838,6 +846,7 @@ class Mpc:
     plant_extra_modes: int = 4
     EI_error: float = 0.05
     M_L_error: float = 0.1
+    measure: str = "vibration"
 
 
 @dataclass(frozen=True)
@@ -1404,7 +1413,7 @@ def _mpc(r: _Reader) -> Mpc:
         if not -1 < value <= 10:
             r.fail(f"mpc.{name}", f"`mpc.{name}` must be in (-1, 10] (a relative error; got {value!r})")
         errors[name] = value
-    return Mpc(steps=steps, plant_extra_modes=extra, **errors)
+    return Mpc(steps=steps, plant_extra_modes=extra, measure=r.choice("mpc.measure", MEASURES, "vibration"), **errors)
 
 
 def _damping(r: _Reader, l0: float) -> Damping | None:

@@ -12,6 +12,11 @@ Plant: the scene's model at modes.n + mpc.plant_extra_modes with EI (or E) × (1
 and M_L × (1 + mpc.M_L_error), integrated by CVODES (the scene's tolerances) under the applied
 force; what the controller measures is the plant's state carried into its own basis by the
 mass-matrix projection (runtime/system/projection.py), the way initial.xi_basis carries a start.
+mpc.measure = "vibration" (default) carries the plant's deflection about its own static sag (a sag
+calibrated on the real boom) onto the model's sag; "deflection" carries the whole deflection, and
+then the controller's rest at T, its model's sag, is not the plant's: the plant is left vibrating
+by the sag's error (measured on the paper beam at EI +5 %: 2e-4 J, against 2.8e-10 J with the sag
+calibrated and the errors off).
 The closed loop written (trajectory.csv) is the plant re-run by axbeam.simulate under the force it
 received (motion.F_table), so every column of `axbeam run` is there.
 """
@@ -190,11 +195,16 @@ def mpc(scene, out=None, progress=None, plots: bool = True) -> dict:
     ctrl = _Controller(scene, fm, l0, l1, limits)
     build_s = time.perf_counter() - t_build
     step = _plant_step(fm_plant, Tolerances.of(scene))
-    basis, basis_plant, n_p = scene_basis(scene), scene_basis(plant), fm_plant.n
+    basis, basis_plant, n, n_p = scene_basis(scene), scene_basis(plant), fm.n, fm_plant.n
+
+    relative = scene.mpc.measure == "vibration"
 
     def measured(xp):
         l, U = float(xp[0]), float(xp[n_p + 1])
-        xi, xid = carry_state(scene, basis, basis_plant, l, U, xp[1 : n_p + 1], xp[n_p + 2 :])
+        xi_p = xp[1 : n_p + 1] - (fm_plant.static_state(l)[1 : n_p + 1] if relative else 0.0)
+        xi, xid = carry_state(scene, basis, basis_plant, l, U, xi_p, xp[n_p + 2 :])
+        if relative:  # the plant's vibration about its own sag, on the model's sag
+            xi = xi + fm.static_state(l)[1 : n + 1]
         return np.r_[l, xi, U, xid]
 
     x = fm_plant.static_state(l0)

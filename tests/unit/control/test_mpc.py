@@ -62,21 +62,25 @@ def test_an_exact_plant_is_brought_to_rest_like_the_open_loop_optimum(scene):
     assert info["solve_time_s"]["max"] >= info["solve_time_s"]["mean"] > 0
 
 
-def test_feedback_corrects_the_end_length_of_a_perturbed_plant(scene, tmp_path):
+def test_feedback_brings_a_perturbed_plant_closer_to_rest_than_the_open_loop(scene, tmp_path):
     """The default plant (n + 4 modes, EI +5 %, M_L +10 %): one solve applied open loop (mpc.steps
-    = 1) ends 2.9e-3 m short of l_end; re-solving ten times from the measured state ends 2.6e-4 m
-    past it (bound: 5x better). What feedback on a shrinking horizon does not buy here (measured,
-    bounded as measured x3): the end speed (open 1.6e-4, closed 1.5e-3 m/s) and the residual
-    vibration (4.8e-6, 3.6e-5 J): each re-solve plans an effort optimum that cancels its own
-    vibration at T, and the last plan, 0.2 s long, runs open loop on a plant with other
-    frequencies (docs/guide.md, "mpc")."""
+    = 1) against ten re-solves from the measured vibration (mpc.measure = "vibration"). Measured:
+    l(T) − l_end 3.0e-3 → 5.8e-5 m, residual vibration 2.2e-6 → 7.3e-9 J (bounds: 5x and 10x
+    better); U(T) 1.4e-4 → 5.1e-4 m/s (not better: the last plan, 0.2 s, runs open loop on a
+    heavier plant; bound 2e-3). Reading the whole deflection instead ("deflection") makes the
+    controller bring the plant to the model's sag, 5 % off the plant's: the plant is left vibrating
+    by that error (measured 3.6e-5 J, ½ k δ² of a 2 mm tip offset; bound: 100x the calibrated run)."""
     assert plant_scene(scene).modes.n == 6 and plant_scene(scene).beam.EI == pytest.approx(105.0)
     open_loop = mpc(scene.replace(**{"mpc.steps": 1}), plots=False)
     out = tmp_path / "out"
     closed = mpc(scene, out=out)
-    print({k: (open_loop[k], closed[k]) for k in ("l_T_minus_l_end", "U_T", "residual_vibration_energy_J")})
+    absolute = mpc(scene.replace(**{"mpc.measure": "deflection"}), plots=False)
+    keys = ("l_T_minus_l_end", "U_T", "residual_vibration_energy_J")
+    print({k: (open_loop[k], closed[k], absolute[k]) for k in keys})
     assert abs(closed["l_T_minus_l_end"]) < abs(open_loop["l_T_minus_l_end"]) / 5
-    assert abs(closed["U_T"]) < 5e-3 and closed["residual_vibration_energy_J"] < 1.1e-4
+    assert closed["residual_vibration_energy_J"] < open_loop["residual_vibration_energy_J"] / 10
+    assert abs(closed["U_T"]) < 2e-3
+    assert absolute["residual_vibration_energy_J"] > 100 * closed["residual_vibration_energy_J"]
     assert {p.name for p in out.iterdir()} == {"trajectory.csv", "summary.json", "mpc.png"}
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["solve_time_s"]) >= {"mean", "max"} and len(summary["solves"]) == 10
