@@ -453,13 +453,16 @@ def solver(tr: Transcription, hessian: str = "exact", compiled: bool = True, pro
         return ca.nlpsol("ocp", "ipopt", fs["nlp"], {**opts, **derivatives})
 
 
-def scales(n: int, nodes: np.ndarray, forces: np.ndarray, T: float, linear: bool, common_xi: bool = False):
+def scales(n: int, nodes: np.ndarray, forces: np.ndarray, T: float, linear: bool, common_xi: bool = False, omega=None):
     """Scales (sz, su) from a guess (nodes: nx × N+1 states, forces: F at the nodes): l, U and F
     by their largest values, ξ_i by its largest static value along the guess, ξ̇_i by ξ_i · 2π/T
-    (a quasi-static change over the move). Floors keep every scale positive. common_xi: every
-    ξ_i by the largest of them (collocation: the higher modes' static values are 1e-4 of the
-    first's on the steel boom, where scaling each by its own gave the rigid guess scaled defects
-    of 1.6e3 through the modes' coupling, 0.14 with one scale)."""
+    (a quasi-static change over the move) or, given omega (mode i's frequency [rad/s]), by
+    ξ_i · max(2π/T, ω_i): a mode's velocity at rest-to-rest's end is set by its own frequency (the
+    steel boom at n = 4: with 2π/T for every mode IPOPT stalls at 1.5e-6 on the last element's
+    ξ̇ defects for 300 iterations; with ω_i it stops in 35). Floors keep every scale positive.
+    common_xi: every ξ_i by the largest of them (collocation: the higher modes' static values
+    are 1e-4 of the first's on the steel boom, where scaling each by its own gave the rigid
+    guess scaled defects of 1.6e3 through the modes' coupling, 0.14 with one scale)."""
     a = np.abs(nodes)
     l_s = a[0].max()
     xi = np.maximum(a[1 : n + 1].max(axis=1), 1e-9 * l_s)
@@ -467,7 +470,8 @@ def scales(n: int, nodes: np.ndarray, forces: np.ndarray, T: float, linear: bool
         xi = np.full(n, xi.max())
     U_s = max(a[n + 1].max(), 1e-6 * l_s / T)
     F_s = max(np.abs(forces).max(), 1e-9)
-    sz = np.r_[l_s, xi, U_s, xi * 2 * np.pi / T]
+    rate = np.full(n, 2 * np.pi / T) if omega is None else np.maximum(2 * np.pi / T, np.asarray(omega, float)[:n])
+    sz = np.r_[l_s, xi, U_s, xi * rate]
     if linear:
         return np.r_[sz, F_s], F_s / T
     return sz, F_s
@@ -476,18 +480,25 @@ def scales(n: int, nodes: np.ndarray, forces: np.ndarray, T: float, linear: bool
 THETA = {2: 0.5, 3: 1.0, 4: 1.5, 5: 2.0}  # element length × ω_osc per collocation degree (accuracy)
 
 
-def oscillatory_omega(scene, l: float) -> float:
-    """The highest frequency [rad/s] at length l among the modes that still oscillate (Kelvin-Voigt
-    ζ_i = kv ω_i / 2 < 1): what the collocation mesh must resolve. Overdamped modes need no
-    resolution (Radau IIA is L-stable: they follow their quasi-static response), so a damped real
-    boom's mesh follows its few oscillating modes, not ω_max. 0 if none oscillates."""
+def mode_omegas(scene, l: float) -> np.ndarray:
+    """ω_i [rad/s] of the scene's n modes at length l (axbeam modes's numbers)."""
     from axbeam.models import scene_basis
     from axbeam.modes import modes_report
 
     b = scene.beam
-    omega = np.asarray(modes_report(scene_basis(scene), l, b.EI, b.rho_A)["omega"], float)
-    kv = b.kv if scene.effects.damping else 0.0
-    live = omega[kv * omega / 2 < 1]
+    return np.asarray(modes_report(scene_basis(scene), l, b.EI, b.rho_A)["omega"], float)
+
+
+def oscillatory_omega(scene, l: float) -> float:
+    """The highest frequency [rad/s] at length l among the modes that still oscillate (ζ_i =
+    α/(2ω_i) + kv ω_i/2 < 1, models.damping_ratios: Kelvin-Voigt and Rayleigh): what the collocation
+    mesh must resolve. Overdamped modes need no resolution (Radau IIA is L-stable: they follow
+    their quasi-static response), so a damped real boom's mesh follows its few oscillating modes,
+    not ω_max. 0 if none oscillates."""
+    from axbeam.models import damping_ratios
+
+    omega = mode_omegas(scene, l)
+    live = omega[damping_ratios(scene, omega) < 1]
     return float(live.max()) if live.size else 0.0
 
 

@@ -80,7 +80,7 @@ def test_collocation_converges_at_radau_order_against_cvodes(tmp_path):
     F = m * 0.5 / T**2 * 2 * np.pi * np.sin(2 * np.pi * mid)
     control = tmp_path / "F.csv"
     np.savetxt(control, np.c_[np.linspace(0, T, N + 1), np.r_[F, F[-1]]], delimiter=",", header="t,F", comments="")
-    _, ref = O._resimulate(scene, "optimum", T, control, 1.0, 1.5)
+    _, ref = O.resimulate(scene, "optimum", T, control, 1.0, 1.5)
     exact = np.r_[ref.l[-1], ref.xi[-1], ref.U[-1], ref.xidot[-1]]
     scale = np.abs(np.c_[ref.l, ref.xi, ref.U, ref.xidot]).max(axis=0)
     errors = [float(np.max(np.abs(_forward(scene, fm, F, e) - exact) / scale)) for e in (2, 4, 8, 16)]
@@ -233,7 +233,7 @@ def test_assembled_derivatives_match_central_differences(tmp_path):
     checked = {}
     for objective in ("effort", "time"):
         tr = C.Transcription(fm, C.Shape(fm.model.key, rows, deg, N, mesh, 3, objective, "linear"))
-        _, state_at, force_at, _ = O._guess(scene, fm, 1.0, 1.5, {"F_max": 2.0}, (0.0, 0.0), tr, tr.elements, True)
+        _, state_at, force_at, _ = O.rigid_guess(scene, fm, 1.0, 1.5, {"F_max": 2.0}, (0.0, 0.0), tr, tr.elements, True)
         rng = np.random.default_rng(3)
         w = tr.guess(state_at, force_at, T) * (1 + 0.05 * rng.standard_normal(tr.nw))
         p = tr.parameters(data, None if tr.free else T)
@@ -266,3 +266,18 @@ def test_assembled_derivatives_match_central_differences(tmp_path):
         checked[objective] = rel
         assert all(v < 1e-6 for v in rel.values()), (objective, rel)
     print("assembled derivatives against central differences (relative):", checked)
+
+
+def test_oscillatory_omega_sees_rayleigh_damping():
+    """The automatic mesh's ω_osc under Rayleigh damping (issue 23: it read beam.kv only, 0 under
+    [damping] model = "rayleigh", so every mode counted as oscillating). Independent route: α and kv
+    solved here from the scene's own statement, ζ = α/(2ω) + kv ω/2 = 1 % on modes 1 and 2 at 3 m,
+    then ζ_i at 0.5 m. On the steel boom mode 4 is overdamped there (ζ₄ = 1.9), mode 3 not (0.93),
+    so ω_osc(0.5 m) is ω₃ = 13 695 rad/s, not ω₄ = 28 441 (what the old rule gave)."""
+    scene = axbeam.load_scene(Path(__file__).resolve().parents[3] / "scenes" / "booms" / "steel-tube.toml")
+    w1, w2 = C.mode_omegas(scene, 3.0)[:2]
+    alpha, kv = np.linalg.solve([[1 / (2 * w1), w1 / 2], [1 / (2 * w2), w2 / 2]], [0.01, 0.01])
+    omega = C.mode_omegas(scene, 0.5)
+    zeta = alpha / (2 * omega) + kv * omega / 2
+    assert zeta[3] > 1 > zeta[2]  # the case the rule must tell apart
+    assert C.oscillatory_omega(scene, 0.5) == pytest.approx(omega[2], rel=1e-12)
