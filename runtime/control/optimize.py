@@ -319,7 +319,9 @@ def rigid_guess(scene, fm, l0, l1, limits, ends, tr, points: int, linear: bool):
     tn = np.linspace(0, T_guess, points + 1)
     nodes = np.array([state_at(t) for t in tn]).T
     forces = np.array([force_at(t) for t in tn])
-    tr.set_scale(*C.scales(fm.n, nodes, forces, T_guess, linear, common_xi=isinstance(tr, C.Transcription)))
+    colloc = isinstance(tr, C.Transcription)
+    omega = C.mode_omegas(scene, float(nodes[0].max())) if colloc else None  # the lowest ω_i of the move
+    tr.set_scale(*C.scales(fm.n, nodes, forces, T_guess, linear, common_xi=colloc, omega=omega))
     guess = {"max_abs_F": float(np.abs(forces).max()), "max_abs_U": float(np.abs(nodes[fm.n + 1]).max()), "T": T_guess}
     guess["within_limits"] = all(
         limits.get(k) is None or v <= limits[k]
