@@ -531,7 +531,7 @@ KEY_DOCS: dict[str, KeyDoc] = {
         "-",
         f"integer in [1, {MAX_ELEMENTS}]",
         "collocation elements per control interval; auto: h·ω_osc ≤ 1, ω_osc the highest mode "
-        "that still oscillates (ζ < 1) at the shorter length",
+        "that still oscillates (ζ = α/(2ω) + kv ω/2 < 1) over the move's lengths",
     ),
     "ocp.hessian": KeyDoc(
         "exact (collocation), limited-memory (cvodes-shooting)",
