@@ -266,3 +266,18 @@ def test_assembled_derivatives_match_central_differences(tmp_path):
         checked[objective] = rel
         assert all(v < 1e-6 for v in rel.values()), (objective, rel)
     print("assembled derivatives against central differences (relative):", checked)
+
+
+def test_oscillatory_omega_sees_rayleigh_damping():
+    """The automatic mesh's ω_osc under Rayleigh damping (issue 23: it read beam.kv only, 0 under
+    [damping] model = "rayleigh", so every mode counted as oscillating). Independent route: α and kv
+    solved here from the scene's own statement, ζ = α/(2ω) + kv ω/2 = 1 % on modes 1 and 2 at 3 m,
+    then ζ_i at 0.5 m. On the steel boom mode 4 is overdamped there (ζ₄ = 1.9), mode 3 not (0.93),
+    so ω_osc(0.5 m) is ω₃ = 13 695 rad/s, not ω₄ = 28 441 (what the old rule gave)."""
+    scene = axbeam.load_scene(Path(__file__).resolve().parents[3] / "scenes" / "booms" / "steel-tube.toml")
+    w1, w2 = C.mode_omegas(scene, 3.0)[:2]
+    alpha, kv = np.linalg.solve([[1 / (2 * w1), w1 / 2], [1 / (2 * w2), w2 / 2]], [0.01, 0.01])
+    omega = C.mode_omegas(scene, 0.5)
+    zeta = alpha / (2 * omega) + kv * omega / 2
+    assert zeta[3] > 1 > zeta[2]  # the case the rule must tell apart
+    assert C.oscillatory_omega(scene, 0.5) == pytest.approx(omega[2], rel=1e-12)
