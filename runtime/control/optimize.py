@@ -379,17 +379,23 @@ def _solve_shooting(scene, fm, l0, l1, limits, progress, warm=None):
         "objective": float(sol["f"]),
         "guess": guess,
         "w": np.asarray(sol["x"]).ravel(),
-        "shooting": {
-            "intervals": N,
-            "integrator": "cvodes (BDF), forward sensitivities",
-            "rtol": s.rtol,
-            "atol": s.atol,
-            "max_steps": s.max_steps,
-            "variables": tr.nw,
-            "constraints": int(tr.nlp["g"].numel()),
-            "hessian": o.hessian,
-        },
+        "shooting": _shooting_summary(tr, scene),
         "ends": ends,
+    }
+
+
+def _shooting_summary(tr, scene) -> dict:
+    """summary.json's "shooting": the transcription's size and its integrator's settings."""
+    s = scene.solver
+    return {
+        "intervals": scene.ocp.intervals,
+        "integrator": "cvodes (BDF), forward sensitivities",
+        "rtol": s.rtol,
+        "atol": s.atol,
+        "max_steps": s.max_steps,
+        "variables": tr.nw,
+        "constraints": int(tr.nlp["g"].numel()),
+        "hessian": scene.ocp.hessian,
     }
 
 
@@ -497,16 +503,7 @@ def _solve_hub(scene, fm, l0, l1, th0, th1, limits, progress):
         "T": T,
         "objective": float(sol["f"]),
         "guess": guess,
-        "shooting": {
-            "intervals": N,
-            "integrator": "cvodes (BDF), forward sensitivities",
-            "rtol": s.rtol,
-            "atol": s.atol,
-            "max_steps": s.max_steps,
-            "variables": tr.nw,
-            "constraints": int(tr.nlp["g"].numel()),
-            "hessian": o.hessian,
-        },
+        "shooting": _shooting_summary(tr, scene),
     }
 
 
